@@ -1,0 +1,3 @@
+from mrm_codegen.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,78 @@
+"""Command-line interface: ``mrm-codegen {generate,verify,simulate,spec}``.
+
+User errors (bad spec, bad arguments, unwritable output) print one line to stderr and exit 2;
+``verify`` exits 1 when a required condition is not PROVED.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from mrm_codegen import __version__
+from mrm_codegen.errors import UserError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse's default prints usage too)
+        sys.stderr.write(f"mrm-codegen: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mrm-codegen", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"mrm-codegen {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    gen = sub.add_parser("generate", help="generate embedded C and NumPy step functions")
+    gen.add_argument("--spec", default=None, help="spec file (default: the shipped reference spec)")
+    gen.add_argument("--out", default="generated", help="output folder (default: generated/)")
+    gen.add_argument("--precision", choices=("double", "single", "both"), default="both",
+                     help="C floating-point precision (default: both variants)")
+
+    ver = sub.add_parser("verify", help="verify the paper's gain and stability conditions")
+    ver.add_argument("--spec", default=None)
+    ver.add_argument("--out", default="verify")
+
+    sim = sub.add_parser("simulate", help="run the reference simulation of the paper's experiment")
+    sim.add_argument("--spec", default=None)
+    sim.add_argument("--out", default="simulation")
+    sim.add_argument("--method", choices=("proposed", "baseline", "all"), default="all")
+    sim.add_argument("--duration", type=float, default=None, help="seconds (default: the spec's)")
+    sim.add_argument("--quiet", action="store_true")
+
+    chk = sub.add_parser("spec", help="validate a spec and print it in SI units")
+    chk.add_argument("--spec", default=None)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "spec":
+            from mrm_codegen.spec import load_spec
+
+            spec = load_spec(args.spec)
+            print(spec)
+            return 0
+        if args.command == "generate":
+            from mrm_codegen.generate import run_generate
+
+            return run_generate(args.spec, args.out, args.precision)
+        if args.command == "verify":
+            from mrm_codegen.verify import run_verify
+
+            return run_verify(args.spec, args.out)
+        if args.command == "simulate":
+            from mrm_codegen.simulate import run_simulate
+
+            return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet)
+    except UserError as exc:
+        sys.stderr.write(f"mrm-codegen: error: {exc}\n")
+        return exc.exit_code
+    return 2  # pragma: no cover - argparse rejects unknown commands
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Shipped specs (installed as the package data ``mrm_codegen.specs``)."""
