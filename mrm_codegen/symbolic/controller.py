@@ -1,0 +1,278 @@
+"""The decentralized ACI controller as IR functions: ``init``, ``step`` and the component laws.
+
+``step``: (state, measurements, reference, parameters) → (torque command, next state, diagnostics)
+for an n-joint stack, n copies of the per-joint law (the identifier of joint i also sees the
+reference of the lower joints, A2). The sample order follows notes §0, with the errata applied in
+the equation functions this module calls; no equation is written here, only wired.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import sympy as sp
+
+from mrm_codegen.symbolic import basis, compliance, control_law, critic, identifier, joint_model
+from mrm_codegen.symbolic.ir import Builder, Function, Port, PortBuilder, real
+from mrm_codegen.symbolic.layout import DIAG, JOINT_PARAMS, MEAS, REF, Structure
+
+Expr = sp.Expr
+TWO_PI = 2 * sp.pi
+
+
+@dataclass
+class JointParams:
+    """Symbols of one joint's parameter block."""
+
+    s: dict[str, Expr]
+    id_scale: list[Expr]      # normalisation of each x_v component (A5)
+    id_centres: list[list[Expr]]  # N_h × dim
+    w_c0: list[Expr]
+
+    def __getattr__(self, name: str) -> Expr:
+        try:
+            return self.s[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+def _param_port(st: Structure) -> tuple[Port, Expr, list[JointParams]]:
+    pb = PortBuilder("params", "run-time parameters (the spec's values are in the generated initializer)")
+    T = pb.add("T", "s", "controller sampling period T (A14, I3)")
+    joints = []
+    for i in range(st.n):
+        j = f"j{i + 1}_"
+        s = {name: pb.add(j + name, unit, meaning) for name, unit, meaning in JOINT_PARAMS}
+        d = st.id_input_dim(i)
+        scale = pb.add_vector(j + "id_scale", d, "SI", "identifier input normalisation (A5)")
+        centres = [pb.add_vector(f"{j}id_c{k}", d, "1", f"identifier RBF centre {k} (34)")
+                   for k in range(st.n_hidden_id)]
+        w_c0 = pb.add_vector(j + "w_c0", st.n_hidden_c, "1", "initial critic weights (A13)")
+        joints.append(JointParams(s, scale, centres, w_c0))
+    return pb.freeze(), T, joints
+
+
+def _vec_port(name: str, desc: str, fields: Sequence[tuple[str, str, str]], n: int) -> tuple[Port, list[dict]]:
+    pb = PortBuilder(name, desc)
+    per = [{f: pb.add(f"j{i + 1}_{f}", unit, meaning) for f, unit, meaning in fields} for i in range(n)]
+    return pb.freeze(), per
+
+
+def _state_port(st: Structure, name: str = "state") -> tuple[Port, list[dict[str, list[Expr]]]]:
+    pb = PortBuilder(name, "controller state, per joint (layout: docs/equations.md)")
+    per = []
+    for i in range(st.n):
+        fields = {}
+        for f, size, unit, meaning in st.state_fields():
+            base = f"j{i + 1}_{f}"
+            fields[f] = [pb.add(base, unit, meaning)] if size == 1 else pb.add_vector(base, size, unit, meaning)
+        per.append(fields)
+    return pb.freeze(), per
+
+
+def _lowpass_omega(f_hz: Expr) -> Expr:
+    return TWO_PI * f_hz
+
+
+def _identifier_basis(b: Builder, st: Structure, i: int, P: JointParams, refs: list[dict], x_id: Expr,
+                      tag: str) -> tuple[list[Expr], list[Expr]]:
+    """σ_iv and σ'_iv = ∂σ_iv/∂x̂_iv (A4) at identifier state value ``x_id`` (A3)."""
+    comps: list[Expr] = []
+    for j in st.id_reference_joints(i):
+        comps += [refs[j]["q_d"], refs[j]["qd_d"]]
+    xs = real(f"_xid_{tag}{i}")  # differentiation variable for the identifier-state component
+    xv = [c / sc for c, sc in zip([*comps, xs], P.id_scale, strict=True)]
+    sig_exprs = [basis.gaussian_rbf(xv, c, P.id_width) for c in P.id_centres]
+    dsig_exprs = basis.gradient(sig_exprs, xs)
+    sigma = b.let_vector(f"j{i + 1}_sigma_iv{tag}", [e.subs(xs, x_id) for e in sig_exprs], "(34)",
+                         "identifier Gaussian activation")
+    dsigma = b.let_vector(f"j{i + 1}_dsigma_iv{tag}", [e.subs(xs, x_id) for e in dsig_exprs], "(42)",
+                          "sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34)")
+    return sigma, dsigma
+
+
+def _critic_basis(st: Structure, P: JointParams, l: Expr) -> tuple[list[Expr], list[Expr]]:
+    ls = real("_l")
+    sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P.critic_scale, P.critic_width)
+    grad = basis.gradient(sig, ls)
+    return [e.subs(ls, l) for e in sig], [e.subs(ls, l) for e in grad]
+
+
+def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: dict, refs: list[dict],
+               x: dict[str, list[Expr]]) -> tuple[Expr, dict[str, Expr], dict[str, list[Expr]]]:
+    """One joint, one sample (notes §0 steps 1–9). Returns (u_i, diagnostics, next state)."""
+    J = f"j{i + 1}_"
+    r = refs[i]
+    B = b.let(J + "B", joint_model.input_gain(P.motor_inertia, P.gear), "(21)", "input gain B_i")
+
+    # 1. measurements and velocity estimate (notes 3.6)
+    if st.velocity_source == "link":
+        pos = m["q_link"]
+    else:
+        pos = b.let(J + "pos_motor", m["theta_motor"] / P.gear, "(2)", "motor angle on the link side")
+    v_raw = b.let(J + "v_raw", (pos - x["pos_prev"][0]) / T, "notes 3.6", "differenced velocity")
+    x2 = b.let(J + "x2", control_law.first_order_lowpass(x["vel_filt"][0], v_raw,
+                                                         _lowpass_omega(P.velocity_filter_hz), T),
+               "notes 3.6", "filtered velocity x_i2")
+    # 2. filtered error (24)
+    e = b.let(J + "e", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "position error")
+    edot = b.let(J + "edot", control_law.tracking_error(x2, r["qd_d"]), "(24)", "velocity error")
+    l = b.let(J + "l", control_law.filtered_error(e, edot, P.alpha_e), "(24)", "filtered error")
+    # 3. joint torque estimate (2), (11), (13), (14)
+    delta = b.let(J + "delta", compliance.total_torsion(m["q_link"], m["theta_motor"], P.gear, st.torsion_sign),
+                  "(2)", f"total torsion, E7 sign '{st.torsion_sign}'")
+    tau_W = compliance.wave_generator_torque(m["tau_motor"])
+    limit = b.let(J + "tan_limit", compliance.tan_clamp_limit(P.c_F, P.tau_clamp), "(13)", "E9 clamp")
+    tau_F = b.let(J + "tau_F_hat", compliance.joint_torque_estimate(delta, tau_W, P.gear, P.c_F, P.e_F10, P.c_W,
+                                                                    P.e_W10, limit),
+                  "(13)", "joint torque estimate (E5, E9)")
+    # 4. model compensation (32) and known dynamics (22)
+    smoothing = P.friction_eps if st.friction_smoothing else None
+    F_hat = b.let(J + "F_hat", joint_model.nominal_friction(x2, P.fb, P.fc, P.fs, P.ftau, smoothing),
+                  "(16)", "nominal friction at x_i2")
+    u1 = b.let(J + "u1", control_law.model_compensation(F_hat, tau_F, P.gear, B, r["qdd_d"], edot, P.alpha_e),
+               "(32)", "model compensation u_i1")
+    phi = b.let(J + "phi", joint_model.known_dynamics(F_hat, tau_F, P.gear, B), "(22)", "known dynamics phi_i")
+    # 5. identifier output (34), (36), (37)
+    x_iv = x2 if st.identifier_state == "velocity" else l
+    xhat = x["xhat_iv"][0]
+    x_nn = xhat if st.id_nn_input == "estimated" else x_iv
+    sigma, dsigma = _identifier_basis(b, st, i, P, refs, x_nn, "")
+    e_iv = b.let(J + "e_iv", identifier.identifier_error(x_iv, xhat), "(37)", "identifier error")
+    delta_iv = b.let(J + "delta_iv", identifier.rise_feedback(e_iv, x["xi_lin"][0], x["xi_sgn"][0], P.alpha_iv),
+                     "(37)", "RISE feedback")
+    nn = b.let(J + "nn_iv", identifier.nn_output(x["w_iv"], sigma), "(36)", "identifier NN output")
+    nu_hat = b.let(J + "nu_hat", identifier.lumped_uncertainty_estimate(nn, delta_iv), "(39)", "nu_i + p_i estimate")
+    # 6. learning compensation (50)
+    u2 = b.let(J + "u2", control_law.learning_compensation(nn, e_iv, x["xi_lin"][0], x["xi_sgn"][0], P.alpha_iv,
+                                                           B, st.u2_sgn),
+               "(50)", f"learning compensation u_i2 (E4 u2_sgn={st.u2_sgn})")
+    # 7. zero-sum part (64), (65); actors (61), (62)
+    sig_c, grad_c = _critic_basis(st, P, l)
+    b.hoist_calls(J + "g_c", sig_c, "(51)", "critic Gaussian (shared by the basis and its gradient)")
+    sig_c = b.let_vector(J + "sigma_c", sig_c, "(51)", "critic basis (A13)")
+    grad_c = b.let_vector(J + "grad_sigma_c", grad_c, "(52)", "nabla sigma_c, by differentiation")
+    w_c, w_a, w_p = x["w_c"], x["w_a"], x["w_p"]
+    gJ = b.let(J + "grad_J", critic.value_gradient(w_c, grad_c), "(64)", "dJ/dl (A8)")
+    u3_c = b.let(J + "u3_critic", control_law.zero_sum_control(gJ, P.R, B), "(64)", "zero-sum control")
+    p_c = b.let(J + "p_critic", control_law.worst_case_disturbance(gJ, P.gamma_p), "(65)", "worst-case p")
+    u3_a = b.let(J + "u3_actor", identifier.nn_output(w_a, sig_c), "(61)", "u-actor output (A12)")
+    p_a = b.let(J + "p_actor", identifier.nn_output(w_p, sig_c), "(62)", "p-actor output (A12)")
+    u3 = u3_c if st.u3_source == "critic" else u3_a
+    p_hat = p_c if st.utility_p == "critic" else p_a
+    # 8. applied torque (71)
+    u_unsat = b.let(J + "u_unsat", u1 + u2 + u3, "(71)", "u_i1 + u_i2 + u_i3")
+    u = b.let(J + "u", control_law.applied_torque(u1, u2, u3, P.u_max), "(71)", "applied torque (saturated)")
+    # 9. state updates
+    u_iv = b.let(J + "u_iv", identifier.identifier_input(phi, B, u, st.identifier_state, edot, P.alpha_e,
+                                                         r["qdd_d"]), "(35)", f"identifier input (A1 {st.identifier_state})")
+    xhat_dot = b.let(J + "xhat_dot", identifier.identifier_rate(nn, u_iv, delta_iv), "(36)", "identifier rate")
+    dxi_lin, dxi_sgn = identifier.rise_integral_rates(e_iv, P.alpha_iv, P.beta_iv, P.gamma_iv, P.eta_iv1)
+    w_iv_dot = identifier.identifier_weight_rate(P.P_v, dsigma, xhat_dot, e_iv)
+    w_iv_step = b.let_vector(J + "w_iv_euler", [control_law.forward_euler(w, wd, T)
+                                                for w, wd in zip(x["w_iv"], w_iv_dot, strict=True)],
+                             "(42)", "identifier weight Euler step")
+    w_iv_next = identifier.ball_projection(w_iv_step, P.W_bar)
+    # critic regressor: l-dot source (A9)
+    ldot_raw = b.let(J + "ldot_raw", (l - x["l_prev"][0]) / T, "(57)", "differenced l (A9a)")
+    ldot_filt = b.let(J + "ldot_lp", control_law.first_order_lowpass(x["ldot_filt"][0], ldot_raw,
+                                                                       _lowpass_omega(P.ldot_filter_hz), T),
+                      "(57)", "filtered l-dot (A9a)")
+    if st.ldot_source == "measured":
+        ldot = ldot_filt
+    elif st.ldot_source == "model":  # A9b: l̇ ≈ x̂̇_iv − ẍ_id + α_ie ė_i (velocity state), x̂̇_iv (l state)
+        ldot = xhat_dot - r["qdd_d"] + P.alpha_e * edot if st.identifier_state == "velocity" else xhat_dot
+    else:  # A9c: the game model l̇ = B û3 + p̂
+        ldot = B * u3 + p_hat
+    ldot = b.let(J + "ldot", ldot, "(57)", f"l-dot in the critic regressor (A9 {st.ldot_source})")
+    psi = b.let_vector(J + "psi_c", critic.critic_regressor(grad_c, ldot), "(57)", "critic regressor p_ic")
+    u_pen = u3 if st.utility_u == "u3" else u
+    U = b.let(J + "U", critic.utility(l, u_pen, p_hat, P.Q, P.R, P.gamma_p), "(26)",
+              f"utility (A10 {st.utility_u}, A11 {st.utility_p})")
+    w_c_dot = critic.critic_weight_rate(psi, w_c, U, P.alpha_c)
+    e_a = b.let(J + "e_a", critic.actor_u_error(w_a, sig_c, u3_c), "(66)", "u-actor error")
+    e_p = b.let(J + "e_p", critic.actor_p_error(w_p, sig_c, p_c), "(66)", "p-actor error")
+    w_a_dot = critic.actor_weight_rate(sig_c, e_a, P.alpha_a)
+    w_p_dot = critic.actor_weight_rate(sig_c, e_p, P.alpha_p)
+    J_hat = b.let(J + "J_hat", critic.value_estimate(w_c, sig_c), "(55)", "critic value")
+
+    euler = control_law.forward_euler
+    nxt = {
+        "xhat_iv": [euler(xhat, xhat_dot, T)],
+        "xi_lin": [euler(x["xi_lin"][0], dxi_lin, T)],
+        "xi_sgn": [euler(x["xi_sgn"][0], dxi_sgn, T)],
+        "w_iv": w_iv_next,
+        "w_c": [euler(w, wd, T) for w, wd in zip(w_c, w_c_dot, strict=True)],
+        "w_a": [euler(w, wd, T) for w, wd in zip(w_a, w_a_dot, strict=True)],
+        "w_p": [euler(w, wd, T) for w, wd in zip(w_p, w_p_dot, strict=True)],
+        "pos_prev": [pos],
+        "vel_filt": [x2],
+        "l_prev": [l],
+        "ldot_filt": [ldot_filt],
+    }
+    diag = {"x2": x2, "e": e, "edot": edot, "l": l, "tau_F_hat": tau_F, "u1": u1, "u2": u2, "u3": u3,
+            "p_hat": p_hat, "nu_hat": nu_hat, "e_iv": e_iv, "J_hat": J_hat, "U": U, "ldot": ldot,
+            "u3_actor": u3_a, "p_actor": p_a, "u_unsat": u_unsat}
+    return u, diag, nxt
+
+
+def build_step(st: Structure) -> Function:
+    """The whole n-joint controller step (notes §0), forward Euler at T."""
+    b = Builder()
+    params, T, P = _param_port(st)
+    state, x = _state_port(st)
+    meas, m = _vec_port("meas", "measurements: link/motor encoder angles, motor torque", MEAS, st.n)
+    ref, r = _vec_port("ref", "reference trajectory sample", REF, st.n)
+    u_out = PortBuilder("u", "motor torque command (71)")
+    nxt_out = PortBuilder("state_next", "controller state at the next sample")
+    diag_out = PortBuilder("diag", "diagnostics")
+    per_joint = [_joint_law(b, st, i, T, P[i], m[i], r, x[i]) for i in range(st.n)]
+    for i, (u, _, _) in enumerate(per_joint):
+        u_out.add(f"j{i + 1}_u", "Nm", "applied motor torque u_i (71)", u)
+    for i, (_, _, nxt) in enumerate(per_joint):
+        for f, size, unit, meaning in st.state_fields():
+            for k in range(size):
+                name = f"j{i + 1}_{f}" + ("" if size == 1 else f"_{k}")
+                nxt_out.add(name, unit, meaning, nxt[f][k])
+    for i, (_, diag, _) in enumerate(per_joint):
+        for f, unit, meaning in DIAG:
+            diag_out.add(f"j{i + 1}_{f}", unit, meaning, diag[f])
+    return b.function(
+        "step", "one sample of the decentralized ACI controller (notes §0)",
+        ("(2)", "(11)", "(13)", "(14)", "(16)", "(21)", "(22)", "(24)", "(32)", "(34)", "(35)", "(36)", "(37)",
+         "(38)", "(39)", "(42)", "(50)", "(51)", "(52)", "(55)", "(57)", "(61)", "(62)", "(64)", "(65)", "(66)",
+         "(67)", "(68)", "(71)"),
+        (state, meas, ref, params), (u_out.freeze(), nxt_out.freeze(), diag_out.freeze()))
+
+
+def build_init(st: Structure) -> Function:
+    """Initial controller state from the first measurement and reference sample (notes §2.9 I2).
+
+    x̂_iv(0) = q̇_id(0) − α_ie e_i(0) for the velocity state (so e_iv(0) = l_i(0)), x̂_iv(0) = 0 for
+    the filtered-error state; Ξ_iv(0) = 0, ŵ_iv(0) = 0, ŵ_ic(0) = w_c0 (A13), actors 0 (Section IV),
+    filters at rest (q̇(0) = 0).
+    """
+    b = Builder()
+    params, _, P = _param_port(st)
+    meas, m = _vec_port("meas", "first measurement sample", MEAS, st.n)
+    ref, r = _vec_port("ref", "first reference sample", REF, st.n)
+    out = PortBuilder("state0", "initial controller state")
+    for i in range(st.n):
+        J = f"j{i + 1}_"
+        e0 = b.let(J + "e0", control_law.tracking_error(m[i]["q_link"], r[i]["q_d"]), "(24)", "initial error")
+        l0 = b.let(J + "l0", control_law.filtered_error(e0, -r[i]["qd_d"], P[i].alpha_e), "(24)",
+                   "initial filtered error at rest")
+        pos = m[i]["q_link"] if st.velocity_source == "link" else m[i]["theta_motor"] / P[i].gear
+        init = {
+            "xhat_iv": [r[i]["qd_d"] - P[i].alpha_e * e0 if st.identifier_state == "velocity" else sp.Integer(0)],
+            "xi_lin": [sp.Integer(0)], "xi_sgn": [sp.Integer(0)],
+            "w_iv": [sp.Integer(0)] * st.n_hidden_id, "w_c": list(P[i].w_c0),
+            "w_a": [sp.Integer(0)] * st.n_hidden_c, "w_p": [sp.Integer(0)] * st.n_hidden_c,
+            "pos_prev": [pos], "vel_filt": [sp.Integer(0)], "l_prev": [l0], "ldot_filt": [sp.Integer(0)],
+        }
+        for f, size, unit, meaning in st.state_fields():
+            for k in range(size):
+                out.add(J + f + ("" if size == 1 else f"_{k}"), unit, meaning, init[f][k])
+    return b.function("init", "initial controller state (notes §2.9 I2)", ("(24)", "I2"), (meas, ref, params),
+                      (out.freeze(),))

@@ -1,0 +1,143 @@
+"""The intermediate representation every backend prints: a function is a straight-line sequence of
+named scalar assignments, each tagged with the paper equation it implements.
+
+Backends (C, NumPy, CasADi) never see the spec or the paper; they see only :class:`Function`.
+Named intermediates give traceability (a comment per assignment citing "(24)" etc.) and sharing:
+:meth:`Builder.let` replaces any sub-expression that an earlier assignment already computed by
+that assignment's symbol, so e.g. the ``exp`` inside a Gaussian and inside its derivative is
+evaluated once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One scalar element of a port: identifier-safe name, SI unit and meaning."""
+
+    name: str
+    unit: str
+    meaning: str
+
+
+@dataclass(frozen=True)
+class Port:
+    """A dense vector input or output. For inputs ``values`` are symbols; for outputs, expressions."""
+
+    name: str
+    description: str
+    signals: tuple[Signal, ...]
+    values: tuple[sp.Expr, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.signals)
+
+
+@dataclass(frozen=True)
+class Assignment:
+    target: sp.Symbol
+    expr: sp.Expr
+    equation: str
+    note: str
+
+
+@dataclass(frozen=True)
+class Function:
+    name: str
+    description: str
+    equations: tuple[str, ...]
+    inputs: tuple[Port, ...]
+    outputs: tuple[Port, ...]
+    body: tuple[Assignment, ...]
+
+    def input_symbols(self) -> list[sp.Symbol]:
+        return [s for p in self.inputs for s in p.values]  # type: ignore[misc]
+
+
+def real(name: str) -> sp.Symbol:
+    return sp.Symbol(name, real=True)
+
+
+@dataclass
+class PortBuilder:
+    """Collects signals of one port in order."""
+
+    name: str
+    description: str
+    signals: list[Signal] = field(default_factory=list)
+    values: list[sp.Expr] = field(default_factory=list)
+
+    def add(self, name: str, unit: str, meaning: str, value: sp.Expr | None = None) -> sp.Expr:
+        if value is None:
+            value = real(name)
+        self.signals.append(Signal(name, unit, meaning))
+        self.values.append(value)
+        return value
+
+    def add_vector(self, name: str, size: int, unit: str, meaning: str,
+                   values: Sequence[sp.Expr] | None = None) -> list[sp.Expr]:
+        return [self.add(f"{name}_{k}", unit, f"{meaning} [{k}]", None if values is None else values[k])
+                for k in range(size)]
+
+    def freeze(self) -> Port:
+        return Port(self.name, self.description, tuple(self.signals), tuple(self.values))
+
+
+class Builder:
+    """Accumulates the body of one function."""
+
+    def __init__(self) -> None:
+        self.body: list[Assignment] = []
+        self._known: dict[sp.Expr, sp.Symbol] = {}
+        self._names: set[str] = set()
+
+    def let(self, name: str, expr: sp.Expr | float, equation: str, note: str) -> sp.Expr:
+        """Name ``expr`` (an equation's result); returns the symbol to use downstream."""
+        e = sp.sympify(expr).xreplace(self._known)
+        if e.is_Atom:
+            return e
+        if e in self._known:
+            return self._known[e]
+        if name in self._names:
+            raise ValueError(f"duplicate intermediate name {name!r}")
+        sym = real(name)
+        self._names.add(name)
+        self.body.append(Assignment(sym, e, equation, note))
+        self._known[e] = sym
+        return sym
+
+    def hoist_calls(self, name: str, exprs: Iterable[sp.Expr], equation: str, note: str) -> None:
+        """Name every elementary-function call (exp, tan, …) inside ``exprs`` so that later expressions
+        containing the same call (e.g. a derivative of a basis) reuse it instead of calling it again."""
+        seen: list[sp.Expr] = []
+        for e in exprs:
+            for node in sp.preorder_traversal(sp.sympify(e).xreplace(self._known)):
+                if isinstance(node, sp.Function) and not node.is_Atom and node not in seen:
+                    seen.append(node)
+        # innermost first, so that outer calls are written in terms of inner names
+        seen.sort(key=sp.count_ops)
+        for k, node in enumerate(seen):
+            self.let(f"{name}_{k}", node, equation, note)
+
+    def let_vector(self, name: str, exprs: Iterable[sp.Expr], equation: str, note: str) -> list[sp.Expr]:
+        return [self.let(f"{name}_{k}", e, equation, f"{note} [{k}]") for k, e in enumerate(exprs)]
+
+    def share(self, expr: sp.Expr) -> sp.Expr:
+        """Rewrite ``expr`` in terms of already named intermediates (for outputs)."""
+        return sp.sympify(expr).xreplace(self._known)
+
+    def function(self, name: str, description: str, equations: Sequence[str], inputs: Sequence[Port],
+                 outputs: Sequence[Port]) -> Function:
+        inputs_named = {sig.name for p in inputs for sig in p.signals}
+        clash = inputs_named & self._names
+        if clash:
+            raise ValueError(f"{name}: intermediates shadow inputs: {sorted(clash)}")
+        outs = tuple(Port(p.name, p.description, p.signals, tuple(self.share(v) for v in p.values))
+                     for p in outputs)
+        return Function(name, description, tuple(equations), tuple(inputs), outs, tuple(self.body))
