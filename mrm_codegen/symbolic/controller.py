@@ -127,6 +127,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     tau_F = b.let(J + "tau_F_hat", compliance.joint_torque_estimate(delta, tau_W, P.gear, P.c_F, P.e_F10, P.c_W,
                                                                     P.e_W10, limit),
                   "(13)", "joint torque estimate (E5, E9)")
+    if "tauF" in st.ablations:  # notes §4 B2 (iii): no joint-torque feedback
+        tau_F = sp.Integer(0)
     # 4. model compensation (32) and known dynamics (22)
     smoothing = P.friction_eps if st.friction_smoothing else None
     F_hat = b.let(J + "F_hat", joint_model.nominal_friction(x2, P.fb, P.fc, P.fs, P.ftau, smoothing),
@@ -148,6 +150,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     u2 = b.let(J + "u2", control_law.learning_compensation(nn, e_iv, x["xi_lin"][0], x["xi_sgn"][0], P.alpha_iv,
                                                            B, st.u2_sgn),
                "(50)", f"learning compensation u_i2 (E4 u2_sgn={st.u2_sgn})")
+    if "u2" in st.ablations:  # notes §4 B2 (ii): no identifier compensation
+        u2 = sp.Integer(0)
     # 7. zero-sum part (64), (65); actors (61), (62)
     sig_c, grad_c = _critic_basis(st, P, l)
     b.hoist_calls(J + "g_c", sig_c, "(51)", "critic Gaussian (shared by the basis and its gradient)")
@@ -160,6 +164,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     u3_a = b.let(J + "u3_actor", identifier.nn_output(w_a, sig_c), "(61)", "u-actor output (A12)")
     p_a = b.let(J + "p_actor", identifier.nn_output(w_p, sig_c), "(62)", "p-actor output (A12)")
     u3 = u3_c if st.u3_source == "critic" else u3_a
+    if "u3" in st.ablations:  # notes §4 B2 (i): no zero-sum term
+        u3 = sp.Integer(0)
     p_hat = p_c if st.utility_p == "critic" else p_a
     # 8. applied torque (71)
     u_unsat = b.let(J + "u_unsat", u1 + u2 + u3, "(71)", "u_i1 + u_i2 + u_i3")

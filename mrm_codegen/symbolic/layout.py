@@ -99,9 +99,14 @@ class Structure:
     u3_source: str
     u2_sgn: bool
     friction_smoothing: bool
+    #: simulation-only ablations of the proposed law (notes §4 B2): any of "u2", "u3", "tauF"
+    ablations: tuple[str, ...] = ()
 
     @classmethod
-    def from_spec(cls, spec: Spec) -> Structure:
+    def from_spec(cls, spec: Spec, ablations: tuple[str, ...] = ()) -> Structure:
+        unknown = set(ablations) - {"u2", "u3", "tauF"}
+        if unknown:
+            raise ValueError(f"unknown ablations {sorted(unknown)}")
         it = spec.interpretation
         return cls(
             n=spec.n, n_hidden_id=spec.identifier.n_hidden, n_hidden_c=spec.critic.n_hidden,
@@ -109,7 +114,7 @@ class Structure:
             id_reference_inputs=it.id_reference_inputs, velocity_source=it.velocity_source,
             ldot_source=it.ldot_source, utility_u=it.utility_u, utility_p=it.utility_p,
             critic_basis=it.critic_basis, critic_init=it.critic_init, u3_source=it.u3_source,
-            u2_sgn=it.u2_sgn, friction_smoothing=it.friction_sgn_smoothing > 0,
+            u2_sgn=it.u2_sgn, friction_smoothing=it.friction_sgn_smoothing > 0, ablations=tuple(ablations),
         )
 
     def id_reference_joints(self, i: int) -> list[int]:
