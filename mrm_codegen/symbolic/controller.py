@@ -171,8 +171,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     u_unsat = b.let(J + "u_unsat", u1 + u2 + u3, "(71)", "u_i1 + u_i2 + u_i3")
     u = b.let(J + "u", control_law.applied_torque(u1, u2, u3, P.u_max), "(71)", "applied torque (saturated)")
     # 9. state updates
-    u_iv = b.let(J + "u_iv", identifier.identifier_input(phi, B, u, st.identifier_state, edot, P.alpha_e,
-                                                         r["qdd_d"]), "(35)", f"identifier input (A1 {st.identifier_state})")
+    u_iv_expr = identifier.identifier_input(phi, B, u, st.identifier_state, edot, P.alpha_e, r["qdd_d"])
+    u_iv = b.let(J + "u_iv", u_iv_expr, "(35)", f"identifier input (A1 {st.identifier_state})")
     xhat_dot = b.let(J + "xhat_dot", identifier.identifier_rate(nn, u_iv, delta_iv), "(36)", "identifier rate")
     dxi_lin, dxi_sgn = identifier.rise_integral_rates(e_iv, P.alpha_iv, P.beta_iv, P.gamma_iv, P.eta_iv1)
     w_iv_dot = identifier.identifier_weight_rate(P.P_v, dsigma, xhat_dot, e_iv)
