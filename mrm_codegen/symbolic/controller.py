@@ -227,6 +227,7 @@ def build_step(st: Structure) -> Function:
     """The whole n-joint controller step (notes §0), forward Euler at T."""
     b = Builder()
     params, T, P = _param_port(st)
+    b.parameters(params)
     state, x = _state_port(st)
     meas, m = _vec_port("meas", "measurements: link/motor encoder angles, motor torque", MEAS, st.n)
     ref, r = _vec_port("ref", "reference trajectory sample", REF, st.n)

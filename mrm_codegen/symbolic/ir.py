@@ -96,10 +96,36 @@ class Builder:
         self.body: list[Assignment] = []
         self._known: dict[sp.Expr, sp.Symbol] = {}
         self._names: set[str] = set()
+        self._invariant: set[sp.Symbol] = set()  # parameters and what depends on parameters only
+
+    def parameters(self, port: Port) -> None:
+        """Declare ``port`` as run-time parameters: divisions by parameter-only quantities are then
+        computed once as named reciprocals (one division instead of one per use; gcc may not do this
+        itself without -freciprocal-math)."""
+        self._invariant |= {v for v in port.values if isinstance(v, sp.Symbol)}
+
+    def _is_invariant(self, e: sp.Expr) -> bool:
+        return bool(e.free_symbols) and e.free_symbols <= self._invariant
+
+    def _hoist_reciprocals(self, e: sp.Expr, equation: str) -> sp.Expr:
+        def visit(node: sp.Expr) -> sp.Expr:
+            if node.is_Atom:
+                return node
+            node = node.func(*[visit(a) for a in node.args])
+            if (isinstance(node, sp.Pow) and node.exp.is_Integer and node.exp < 0
+                    and not node.base.is_Number and self._is_invariant(node.base)):
+                base = node.base
+                name = f"inv_{base.name}" if isinstance(base, sp.Symbol) else f"inv_{len(self.body)}"
+                inv = self.let(name, 1 / base, equation, "reciprocal of a parameter expression")
+                return inv if node.exp == -1 else inv ** (-node.exp)
+            return node
+        return visit(e)
 
     def let(self, name: str, expr: sp.Expr | float, equation: str, note: str) -> sp.Expr:
         """Name ``expr`` (an equation's result); returns the symbol to use downstream."""
         e = sp.sympify(expr).xreplace(self._known)
+        if self._invariant and not (isinstance(e, sp.Pow) and e.exp == -1 and self._is_invariant(e.base)):
+            e = self._hoist_reciprocals(e, equation).xreplace(self._known)
         if e.is_Atom:
             return e
         if e in self._known:
@@ -107,6 +133,8 @@ class Builder:
         if name in self._names:
             raise ValueError(f"duplicate intermediate name {name!r}")
         sym = real(name)
+        if self._is_invariant(e):
+            self._invariant.add(sym)
         self._names.add(name)
         self.body.append(Assignment(sym, e, equation, note))
         self._known[e] = sym
