@@ -1,0 +1,111 @@
+"""Expression printing shared by the C and NumPy backends: literals, products, integer powers.
+
+- Numeric factors of a product are folded into one literal, computed exactly by SymPy and rounded once
+  to the target precision (``2*pi*T`` prints as ``6.283185307179586*T``, or ``6.2831855F*T`` in float).
+- Integer powers print as multiplications of a symbol (``(x*x)``), never ``pow``; the scheduler has
+  already named every compound base (:mod:`mrm_codegen.backends.schedule`).
+- Denominators are grouped: ``a*b/(c*d)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import sympy as sp
+
+
+def format_literal(value: sp.Expr | float, precision: str) -> str:
+    """Round-trip literal of ``value`` rounded once to ``precision`` ("double" or "single"), no suffix."""
+    x = float(sp.N(value, 40)) if isinstance(value, sp.Basic) else float(value)
+    if not math.isfinite(x):
+        raise ValueError(f"non-finite constant {value}")
+    v = np.float32(x) if precision == "single" else np.float64(x)
+    a = abs(float(v))
+    if a == 0.0:
+        return "0.0"
+    if 1e-4 <= a < 1e7:
+        s = np.format_float_positional(v, unique=True, trim="0")
+    else:
+        s = np.format_float_scientific(v, unique=True, trim="0", exp_digits=2)
+        s = s.replace(".e", ".0e")
+    if "." not in s and "e" not in s:
+        s += ".0"
+    return s
+
+
+class ArithmeticMixin:
+    """Overrides for SymPy printers (put first in the bases). Subclasses define ``literal``."""
+
+    def literal(self, value: sp.Expr | float) -> str:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def power(self, base: str, n: int) -> str:
+        """``base`` (a printed symbol) to a positive integer power, as a product."""
+        return "(" + "*".join([base] * n) + ")"
+
+    def _print_Integer(self, expr: sp.Integer) -> str:
+        return self.literal(expr)
+
+    def _print_Rational(self, expr: sp.Rational) -> str:
+        return self.literal(expr)
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        return self.literal(expr)
+
+    def _print_NumberSymbol(self, expr: sp.Expr) -> str:
+        return self.literal(expr)
+
+    _print_Pi = _print_NumberSymbol
+    _print_Exp1 = _print_NumberSymbol
+
+    def _print_NegativeOne(self, expr: sp.Expr) -> str:
+        return self.literal(expr)
+
+    _print_One = _print_NegativeOne
+    _print_Zero = _print_NegativeOne
+    _print_Half = _print_NegativeOne
+
+    def _factor(self, f: sp.Expr) -> str:
+        s = self._print(f)  # type: ignore[attr-defined]
+        if f.is_Symbol or isinstance(f, (sp.Function, sp.Pow)) or (f.is_number and not s.startswith("-")):
+            return s
+        return f"({s})"
+
+    def _print_Mul(self, expr: sp.Mul) -> str:
+        numeric = [a for a in expr.args if a.is_number]
+        others = [a for a in expr.as_ordered_factors() if not a.is_number]
+        c = sp.Mul(*numeric) if numeric else sp.Integer(1)
+        sign = ""
+        if c.is_negative:
+            sign, c = "-", -c
+        num: list[sp.Expr] = []
+        den: list[sp.Expr] = []
+        for f in others:
+            if f.is_Pow and f.exp.is_Rational and f.exp.is_negative:
+                den.append(sp.Pow(f.base, -f.exp, evaluate=False) if f.exp != -1 else f.base)
+            else:
+                num.append(f)
+        parts = [] if c == 1 and num else [self.literal(c)]
+        parts += [self._factor(f) for f in num]
+        s = "*".join(parts)
+        if den:
+            d = [self._factor(f) for f in den]
+            s += "/" + (d[0] if len(d) == 1 else "(" + "*".join(d) + ")")
+        return sign + s
+
+    def _print_Pow(self, expr: sp.Pow) -> str:
+        b, e = expr.base, expr.exp
+        if e == sp.Rational(1, 2):
+            return self.call("sqrt", [b])
+        if e == sp.Rational(-1, 2):
+            return f"({self.literal(1)}/{self.call('sqrt', [b])})"
+        if e.is_Integer and int(e) != 0:
+            n = int(e)
+            base = self._print(b) if b.is_Symbol else f"({self._print(b)})"  # type: ignore[attr-defined]
+            p = base if abs(n) == 1 else self.power(base, abs(n))
+            return p if n > 0 else f"({self.literal(1)}/{p})"
+        return self.call("pow", [b, e])
+
+    def call(self, name: str, args: list[sp.Expr]) -> str:  # pragma: no cover - abstract
+        raise NotImplementedError
