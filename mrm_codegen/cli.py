@@ -7,6 +7,7 @@ User errors (bad spec, bad arguments, unwritable output) print one line to stder
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 
@@ -14,10 +15,26 @@ from mrm_codegen import __version__
 from mrm_codegen.errors import UserError
 
 
+def _one_line(text: str) -> str:
+    """Escape line breaks (from a file name or an argument) so every error stays one line."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2 (argparse's default prints usage too)
-        sys.stderr.write(f"mrm-codegen: error: {message}\n")
+        sys.stderr.write(f"mrm-codegen: error: {_one_line(message)}\n")
         raise SystemExit(2)
+
+
+def _seconds(text: str) -> float:
+    """A positive, finite duration (float() alone would accept 'nan', 'inf' and negatives)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive finite number of seconds, got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--spec", default=None)
     sim.add_argument("--out", default="simulation")
     sim.add_argument("--method", choices=("proposed", "baseline", "all"), default="all")
-    sim.add_argument("--duration", type=float, default=None, help="seconds (default: the spec's)")
+    sim.add_argument("--duration", type=_seconds, default=None, help="seconds (default: the spec's)")
     sim.add_argument("--quiet", action="store_true")
 
     chk = sub.add_parser("spec", help="validate a spec and print it in SI units")
@@ -52,9 +69,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "spec":
             from mrm_codegen.spec import load_spec
+            from mrm_codegen.spec.dump import dump_spec
 
             spec = load_spec(args.spec)
-            print(spec)
+            sys.stdout.write(dump_spec(spec))  # TOML in SI units; reads back to the same Spec
             return 0
         if args.command == "generate":
             from mrm_codegen.generate import run_generate
@@ -69,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet)
     except UserError as exc:
-        sys.stderr.write(f"mrm-codegen: error: {exc}\n")
+        sys.stderr.write(f"mrm-codegen: error: {_one_line(str(exc))}\n")
         return exc.exit_code
     return 2  # pragma: no cover - argparse rejects unknown commands
 

@@ -6,6 +6,8 @@ line naming the field.  Field metadata:
 
 ``dim``      unit dimension (see ``units.UNITS``), for numbers;
 ``check``    ``"pos"`` (> 0), ``"nonneg"`` (>= 0), ``"any"`` (finite), ``"prob"`` (0 < x < 1);
+``params``   (set by :data:`CONTROLLER_SECTIONS`) the field enters the generated controller's parameter
+             struct, so it must be a normal IEEE single as well (the generator offers a float32 build);
 ``per_joint`` a scalar broadcast to all joints, or a list of exactly ``n_joints`` values;
 ``length``   a fixed list length (``"n"`` for n_joints);
 ``choices``  allowed string values;
@@ -16,6 +18,9 @@ After loading, per-joint fields are ``tuple[float, ...]`` of length n, everythin
 
 from __future__ import annotations
 
+import dataclasses
+import typing
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -274,3 +279,25 @@ class Spec:
     @property
     def n(self) -> int:
         return self.robot.n_joints
+
+
+#: Sections whose numbers reach the generated controller's parameter struct (``symbolic/parameters.py``);
+#: the loader holds them to the normal float32 range because the generator also emits a float32 build.
+CONTROLLER_SECTIONS: tuple[str, ...] = ("model", "gains", "cost", "identifier", "critic", "controller",
+                                        "interpretation", "reference")
+
+
+def iter_fields(cls: type = Spec, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field[Any]]]:
+    """Every leaf field of the schema as (dotted path, field), in declaration order."""
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            yield from iter_fields(hints[f.name], f"{prefix}{f.name}.")
+        else:
+            yield f"{prefix}{f.name}", f
+
+
+def field_at(path: str) -> dataclasses.Field[Any] | None:
+    """The leaf field at a dotted path (list indices stripped), or ``None`` if there is none."""
+    base = path.split("[", 1)[0]
+    return dict(iter_fields()).get(base)

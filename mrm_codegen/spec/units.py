@@ -45,7 +45,10 @@ def to_si(value: object, dimension: str) -> float:
     if isinstance(value, bool):
         raise ValueError("a number")
     if isinstance(value, (int, float)):
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # a TOML integer beyond the float range (tomllib keeps arbitrary ints)
+            raise ValueError("a number within the float range") from None
     if not isinstance(value, str):
         raise ValueError("a number" + _unit_hint(dimension))
     match = _QUANTITY.match(value)

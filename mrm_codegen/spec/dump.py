@@ -1,0 +1,69 @@
+"""Write a validated :class:`~mrm_codegen.spec.schema.Spec` back to TOML, every number in SI.
+
+``parse_spec(dump_spec(s)) == s`` for every valid spec ``s``: floats are written with ``repr`` (the
+shortest text that reads back to the same double), per-joint values always as lists of n values, and
+fields with defaults explicitly. ``mrm-codegen spec`` prints this text, so a user sees exactly the SI
+values the loader derived from the units they wrote.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from typing import Any
+
+from mrm_codegen.spec import schema
+
+HEADER = "# mrm-codegen spec, all values in SI units (written by mrm_codegen.spec.dump)\n"
+
+#: TOML basic-string escapes; every other control character becomes \\uXXXX (TOML forbids them raw).
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def dump_spec(spec: schema.Spec) -> str:
+    """The spec as TOML text that :func:`~mrm_codegen.spec.loader.parse_spec` reads back to an equal Spec."""
+    out = [HEADER]
+    _table(spec, "", out)
+    return "".join(out)
+
+
+def _table(obj: Any, prefix: str, out: list[str]) -> None:
+    hints = typing.get_type_hints(type(obj))
+    nested = []
+    scalars = []
+    for f in dataclasses.fields(obj):
+        if dataclasses.is_dataclass(hints[f.name]):
+            nested.append(f.name)
+        else:
+            scalars.append(f"{f.name} = {toml_value(getattr(obj, f.name))}\n")
+    if prefix and scalars:  # TOML: a table's own keys before any of its sub-tables
+        out.append(f"\n[{prefix}]\n")
+        out.extend(scalars)
+    for name in nested:
+        _table(getattr(obj, name), f"{prefix}.{name}" if prefix else name, out)
+
+
+def toml_value(value: Any) -> str:
+    """One TOML value: bool, int, float, string or (nested) array."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):  # a validated Spec never holds one; refuse rather than write nan
+            raise ValueError(f"cannot dump non-finite {value!r}")
+        return repr(value)  # '1e-05', '100.0', '-0.0': all valid TOML floats that read back exactly
+    if isinstance(value, str):
+        return '"' + "".join(_escape(c) for c in value) + '"'
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot dump {type(value).__name__}")
+
+
+def _escape(c: str) -> str:
+    if c in _ESCAPES:
+        return _ESCAPES[c]
+    if ord(c) < 0x20 or ord(c) == 0x7F:
+        return f"\\u{ord(c):04X}"
+    return c
