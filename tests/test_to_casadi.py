@@ -1,0 +1,190 @@
+"""The CasADi translation of the IR agrees with the SymPy source, values and derivatives.
+
+Tolerances. Values: CasADi and the Evaluator compute the same straight-line expressions in float64
+with different operation orders; with ≲ 100 operations per output and no catastrophic cancellation
+on the sampled inputs the difference is a few hundred ulps at most, so rtol = 1e-11 relative to the
+magnitude of the port (atol) and of the element (rtol). Jacobians: CasADi's forward/reverse AD vs
+the chain rule of SymPy's own derivatives (same math, different evaluation): rtol = 1e-9;
+vs central finite differences with h = 1e-6·max(1, |x|): truncation O(h²·f''') plus rounding
+O(eps·|f|/h) ≈ 1e-10·|f|, so rtol = 1e-5 relative to the port magnitude.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+
+from mrm_codegen.symbolic.controller import build_init, build_step
+from mrm_codegen.symbolic.evaluate import Evaluator
+from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder, real
+from mrm_codegen.symbolic.layout import Structure
+from mrm_codegen.symbolic.parameters import param_values
+from mrm_codegen.symbolic.to_casadi import ExprTranslator, jacobian_function, to_casadi
+
+
+def _random_inputs(fn: Function, params: np.ndarray, rng: np.random.Generator, scale: float = 0.1) -> list[np.ndarray]:
+    ins = []
+    for port in fn.inputs:
+        if port.name == "params":
+            ins.append(params.copy())
+        else:
+            ins.append(rng.normal(size=port.size) * scale)
+    return ins
+
+
+def _casadi_eval(cf: ca.Function, ins: list[np.ndarray]) -> list[np.ndarray]:
+    return [np.asarray(o, dtype=float).ravel() for o in cf.call([ca.DM(x) for x in ins])]
+
+
+@pytest.fixture(scope="module")
+def ref_step(reference_structure):
+    return build_step(reference_structure)
+
+
+@pytest.fixture(scope="module")
+def ref_step_casadi(ref_step):
+    return to_casadi(ref_step)
+
+
+@pytest.fixture(scope="module")
+def ref_step_evaluator(ref_step):
+    return Evaluator(ref_step)
+
+
+def test_ports_are_named_as_the_ir(ref_step, ref_step_casadi):
+    cf = ref_step_casadi
+    assert [cf.name_in(k) for k in range(cf.n_in())] == [p.name for p in ref_step.inputs]
+    assert [cf.name_out(k) for k in range(cf.n_out())] == [p.name for p in ref_step.outputs]
+    assert [cf.size1_in(k) for k in range(cf.n_in())] == [p.size for p in ref_step.inputs]
+    assert [cf.size1_out(k) for k in range(cf.n_out())] == [p.size for p in ref_step.outputs]
+
+
+@pytest.mark.parametrize("scale", [0.1, 3.0])
+def test_step_values_match_the_evaluator(ref_step, ref_step_casadi, ref_step_evaluator, reference_params, scale):
+    """Random inputs, small (clamps inactive) and large (saturation, projection, tan clamp active)."""
+    rng = np.random.default_rng(1)
+    batch = [_random_inputs(ref_step, reference_params, rng, scale) for _ in range(20)]
+    stacked = [np.stack([b[k] for b in batch]) for k in range(len(ref_step.inputs))]
+    expected = ref_step_evaluator(*stacked)
+    for row, ins in enumerate(batch):
+        got = _casadi_eval(ref_step_casadi, ins)
+        for port, e, g in zip(ref_step.outputs, expected, got, strict=True):
+            atol = 1e-11 * max(1.0, float(np.max(np.abs(e[row]))))
+            np.testing.assert_allclose(g, e[row], rtol=1e-11, atol=atol, err_msg=f"{port.name} sample {row}")
+
+
+def test_init_and_paper_step_match_the_evaluator(paper_spec, reference_structure, reference_params):
+    rng = np.random.default_rng(2)
+    for st, params in ((reference_structure, reference_params),
+                       (Structure.from_spec(paper_spec), np.array(param_values(paper_spec)))):
+        for fn in (build_init(st), build_step(st)):
+            cf = to_casadi(fn)
+            ins = _random_inputs(fn, params, rng)
+            for e, g in zip(Evaluator(fn)(*ins), _casadi_eval(cf, ins), strict=True):
+                np.testing.assert_allclose(g, e, rtol=1e-11, atol=1e-11 * max(1.0, float(np.max(np.abs(e)))))
+
+
+def _sympy_jvp(fn: Function, ins: list[np.ndarray], directions: list[np.ndarray]) -> list[np.ndarray]:
+    """Directional derivative of every output by the chain rule over the IR body, each step's partial
+    derivatives taken by SymPy (sign' = DiracDelta -> 0 off the kink, Max' = Heaviside)."""
+    val: dict[sp.Symbol, float] = {}
+    tan: dict[sp.Symbol, float] = {}
+    for port, x, d in zip(fn.inputs, ins, directions, strict=True):
+        for s, xv, dv in zip(port.values, x, d, strict=True):
+            val[s], tan[s] = float(xv), float(dv)
+
+    def run(expr: sp.Expr) -> tuple[float, float]:
+        free = sorted(expr.free_symbols, key=str)
+        args = [val[s] for s in free]
+        v = float(sp.lambdify(free, expr, "math")(*args)) if free else float(expr)
+        smooth = expr.replace(sp.Max, _max_piecewise).replace(sp.Min, _min_piecewise)
+        t = 0.0
+        for s in free:
+            if tan[s] == 0.0:
+                continue
+            dexpr = sp.diff(smooth, s).replace(sp.DiracDelta, lambda *a: sp.Integer(0))
+            t += float(sp.lambdify(free, dexpr, "math")(*args)) * tan[s]
+        return v, t
+
+    for a in fn.body:
+        val[a.target], tan[a.target] = run(a.expr)
+    return [np.array([run(v)[1] for v in port.values]) for port in fn.outputs]
+
+
+def _max_piecewise(*args: sp.Expr) -> sp.Expr:
+    out = args[0]
+    for a in args[1:]:
+        out = sp.Piecewise((out, out >= a), (a, True))
+    return out
+
+
+def _min_piecewise(*args: sp.Expr) -> sp.Expr:
+    out = args[0]
+    for a in args[1:]:
+        out = sp.Piecewise((out, out <= a), (a, True))
+    return out
+
+
+def test_jacobians_match_sympy_and_finite_differences(ref_step, ref_step_casadi, reference_params):
+    """d(outputs)/d(state, meas, ref) along random directions (params held fixed)."""
+    rng = np.random.default_rng(3)
+    cf = ref_step_casadi
+    ins = _random_inputs(ref_step, reference_params, rng)
+    dirs = [rng.normal(size=p.size) if p.name != "params" else np.zeros(p.size) for p in ref_step.inputs]
+    jvp_sympy = _sympy_jvp(ref_step, ins, dirs)
+    h = 1e-6
+    plus = _casadi_eval(cf, [x + h * d for x, d in zip(ins, dirs, strict=True)])
+    minus = _casadi_eval(cf, [x - h * d for x, d in zip(ins, dirs, strict=True)])
+    for k, port in enumerate(ref_step.outputs):
+        jvp_ad = np.zeros(port.size)
+        for j, in_port in enumerate(ref_step.inputs):
+            if in_port.name == "params":
+                continue
+            jac = np.asarray(jacobian_function(cf, port.name, in_port.name).call([ca.DM(x) for x in ins])[0])
+            jvp_ad += jac @ dirs[j]
+        scale = max(1.0, float(np.max(np.abs(jvp_ad))))
+        np.testing.assert_allclose(jvp_ad, jvp_sympy[k], rtol=1e-9, atol=1e-9 * scale, err_msg=port.name)
+        fd = (plus[k] - minus[k]) / (2 * h)
+        np.testing.assert_allclose(jvp_ad, fd, rtol=1e-5, atol=1e-5 * scale, err_msg=port.name)
+
+
+def _all_nodes_function() -> Function:
+    b = Builder()
+    pb = PortBuilder("x", "inputs")
+    x, y, z = (pb.add(n, "1", n) for n in ("x", "y", "z"))
+    exprs = [
+        sp.Rational(1, 3) * x + sp.pi * y - sp.E * z + sp.Float(0.1),
+        x**3 + y**-2 + sp.sqrt(z**2 + 1) + 1 / sp.sqrt(x**2 + 2) + (z**2 + 1) ** sp.Rational(3, 2),
+        sp.exp(x) * sp.log(y**2 + 1) + sp.sin(x) * sp.cos(y) + sp.tan(z / 4),
+        sp.asin(x / 10) + sp.acos(y / 10) + sp.atan(z) + sp.atan2(y, x),
+        sp.sinh(x) + sp.cosh(y) + sp.tanh(z) + sp.Abs(x - y) + sp.sign(z),
+        sp.floor(3 * x) + sp.ceiling(3 * y),
+        sp.Min(x, y, z) + sp.Max(x, 2 * y),
+        sp.Piecewise((x, x > y), (y**2, sp.And(y >= z, sp.Not(sp.Eq(x, 0)))), (z, True)),
+        sp.Piecewise((1, sp.Or(x < -0.5, sp.Ne(y, y))), (sp.Integer(2), x <= 0.5), (3, True)),
+        (y**2 + 1) ** x,
+    ]
+    out = PortBuilder("f", "outputs")
+    for k, e in enumerate(exprs):
+        out.add(f"f{k}", "1", "", b.let(f"t{k}", e, "", ""))
+    return b.function("nodes", "", (), (pb.freeze(),), (out.freeze(),))
+
+
+def test_every_supported_node_translates_exactly():
+    fn = _all_nodes_function()
+    cf = to_casadi(fn)
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x = rng.uniform(-2, 2, size=3)
+        expected = Evaluator(fn)(x)[0]
+        np.testing.assert_allclose(_casadi_eval(cf, [x])[0], expected, rtol=1e-13, atol=1e-13)
+
+
+def test_unsupported_node_is_rejected():
+    t = ExprTranslator({real("x"): ca.SX.sym("x")})
+    with pytest.raises(TypeError, match="unsupported SymPy node"):
+        t(sp.gamma(real("x")))
+    with pytest.raises(KeyError, match="no value"):
+        t(real("unbound"))
