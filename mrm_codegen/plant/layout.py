@@ -1,0 +1,156 @@
+"""Structure, port layouts and parameter values of the simulated plant (notes §3).
+
+Like the controller (``symbolic/layout.py``) the generated plant code depends only on structure
+(n, level P0/P1, quantised or ideal sensors); every number is a run-time parameter, so one compiled
+plant serves every spec of the same shape, every parameter mismatch and every seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+import sympy as sp
+
+from mrm_codegen.errors import SpecError
+from mrm_codegen.spec.schema import Spec
+
+#: per-joint plant parameters: (name, unit, meaning)
+PLANT_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
+    ("gear", "1", "gear ratio gamma_i"),
+    ("motor_inertia", "kg*m^2", "rotor inertia I_im"),
+    ("fb", "Nm*s/rad", "true viscous friction (16)"),
+    ("fc", "Nm", "true Coulomb friction (16)"),
+    ("fs", "Nm", "true Stribeck friction (16)"),
+    ("ftau", "s^2/rad^2", "true Stribeck shape (16)"),
+    ("f_pos", "Nm", "position-dependent friction amplitude a_p (16) f_ip"),
+    ("v_s", "rad/s", "plant sgn smoothing tanh(v/v_s) (notes 3.3)"),
+    ("c_F", "1/Nm", "true flexspline stiffening (8)"),
+    ("e_F10", "Nm/rad", "true flexspline stiffness at zero torque (8)"),
+    ("c_W", "1/Nm", "true wave-generator stiffening (11)"),
+    ("e_W10", "Nm/rad", "true wave-generator stiffness at zero torque (11)"),
+    ("b_J", "Nm*s/rad", "torsional damping of the elastic transmission (P1, notes 3.1)"),
+    ("length", "m", "link length l_i"),
+    ("mass", "kg", "link mass m_i"),
+    ("com", "m", "centre of mass distance l_ci"),
+    ("inertia", "kg*m^2", "link inertia about its centre of mass I_i"),
+    ("zl_x", "1", "link axis z_li, x"), ("zl_y", "1", "link axis z_li, y"), ("zl_z", "1", "link axis z_li, z"),
+    ("zm_x", "1", "true motor axis z_mi, x"), ("zm_y", "1", "true motor axis z_mi, y"),
+    ("zm_z", "1", "true motor axis z_mi, z"),
+    ("link_lsb", "rad", "link encoder resolution 2 pi / 2^bits"),
+    ("motor_lsb", "rad", "motor encoder resolution 2 pi / (lines * quadrature), motor side"),
+    ("torsion_dir", "1", "+1 if the controller's torsion is theta_M/gear - q_L (E7), -1 for (2) as printed"),
+)
+
+#: reference torque of the damping design (notes 3.1: 10 % of critical at the 2 Nm stiffness)
+DAMPING_REFERENCE_TORQUE = 2.0
+#: axes closer than this (in |z_i × z_1|) count as parallel
+PARALLEL_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class PlantStructure:
+    n: int
+    level: str  # "P0" quasi-rigid, "P1" elastic two-mass (notes §3.1)
+    quantised: bool = True  # False: ideal sensors (tests, oracles)
+
+    @classmethod
+    def from_spec(cls, spec: Spec, quantised: bool = True) -> PlantStructure:
+        return cls(n=spec.n, level=spec.plant.level, quantised=quantised)
+
+    def state_fields(self) -> list[tuple[str, str, str]]:
+        """Per-joint plant state (name, unit, meaning)."""
+        fields = [("q", "rad", "link angle q_i"), ("qd", "rad/s", "link velocity")]
+        if self.level == "P1":
+            fields += [("omega_m", "rad/s", "motor velocity (motor side)"),
+                       ("tau_J", "Nm", "elastic joint torque (torque-state form, notes 3.1)")]
+        return fields
+
+    def state_names(self) -> list[str]:
+        return [f"j{i + 1}_{f}" for i in range(self.n) for f, _, _ in self.state_fields()]
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _misaligned(z: np.ndarray, angle: float) -> np.ndarray:
+    """z rotated by ``angle`` about a fixed axis perpendicular to it (notes §3.2: D = cos ε)."""
+    e = np.eye(3)[int(np.argmin(np.abs(z)))]
+    k = _unit(np.cross(z, e))
+    return z * math.cos(angle) + np.cross(k, z) * math.sin(angle) + k * np.dot(k, z) * (1 - math.cos(angle))
+
+
+def check_planar(spec: Spec) -> None:
+    """The plant is a planar arm: all link axes parallel (notes §3.2). Raise a one-line SpecError otherwise."""
+    z = [_unit(np.asarray(v, dtype=float)) for v in spec.robot.z_link]
+    for i, zi in enumerate(z):
+        if np.linalg.norm(np.cross(zi, z[0])) > PARALLEL_TOL:
+            raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),
+                            "parallel to z_link[0]: the simulated plant is a planar arm (notes 3.2)")
+
+
+@cache
+def _link_diag_inertia(n: int):
+    """Diagonal of the link mass matrix at q = 0, as a NumPy function of the link parameters."""
+    from mrm_codegen.plant.rigid_body import LinkSymbols, mass_matrix
+
+    q = sp.symbols(f"q0:{n}")
+    syms = [sp.symbols(f"{k}0:{n}") for k in ("l", "m", "c", "I")]
+    links = LinkSymbols(*syms, g_perp=sp.Symbol("g"))
+    M = mass_matrix(q, links).subs({qi: 0 for qi in q})
+    return sp.lambdify([*syms], [M[i, i] for i in range(n)], "numpy")
+
+
+def damping_coefficients(spec: Spec) -> list[float]:
+    """b_J = 2 ζ √(k J_red) per joint (notes §3.1): k the stiffness 1/C at 2 Nm, J_red the two-mass reduced
+    inertia of the link inertia M_ii(q = 0) and the reflected rotor γ² I_m."""
+    from mrm_codegen.plant.transmission import compliance
+
+    L = spec.plant.links
+    J_link = _link_diag_inertia(spec.n)(L.length, L.mass, L.com, L.inertia)
+    out = []
+    for i in range(spec.n):
+        c = spec.plant.compliance
+        gear, Im = spec.model.gear[i], spec.model.motor_inertia[i]
+        C = float(compliance(sp.Float(DAMPING_REFERENCE_TORQUE), gear, c.c_F[i], c.e_F10[i], c.c_W[i], c.e_W10[i]))
+        J_m = Im * gear**2
+        J_red = J_link[i] * J_m / (J_link[i] + J_m)
+        out.append(2.0 * spec.plant.compliance.damping_ratio * math.sqrt(J_red / C))
+    return out
+
+
+def plant_param_values(spec: Spec) -> list[float]:
+    """The plant ``params`` vector: g_perp, then per joint :data:`PLANT_JOINT_PARAMS` in order."""
+    check_planar(spec)
+    p = spec.plant
+    z_axis = _unit(np.asarray(spec.robot.z_link[0], dtype=float))
+    g_perp = p.links.gravity * float(np.linalg.norm(np.cross(z_axis, [0.0, 0.0, 1.0])))
+    b_J = damping_coefficients(spec)
+    s = p.sensors
+    torsion_dir = 1.0 if spec.interpretation.torsion_sign == "motor_minus_link" else -1.0
+    values = [g_perp]
+    for i in range(spec.n):
+        zl = _unit(np.asarray(spec.robot.z_link[i], dtype=float))
+        zm = _misaligned(_unit(np.asarray(spec.robot.z_motor[i], dtype=float)), p.links.misalignment)
+        row = {
+            "gear": spec.model.gear[i], "motor_inertia": spec.model.motor_inertia[i],
+            "fb": p.friction.fb[i], "fc": p.friction.fc[i], "fs": p.friction.fs[i], "ftau": p.friction.ftau[i],
+            "f_pos": p.friction.position_amplitude[i], "v_s": p.friction.smoothing,
+            "c_F": p.compliance.c_F[i], "e_F10": p.compliance.e_F10[i], "c_W": p.compliance.c_W[i],
+            "e_W10": p.compliance.e_W10[i], "b_J": b_J[i],
+            "length": p.links.length[i], "mass": p.links.mass[i], "com": p.links.com[i],
+            "inertia": p.links.inertia[i],
+            "zl_x": zl[0], "zl_y": zl[1], "zl_z": zl[2], "zm_x": zm[0], "zm_y": zm[1], "zm_z": zm[2],
+            "link_lsb": 2.0 * math.pi / 2**s.link_bits,
+            "motor_lsb": 2.0 * math.pi / (s.motor_lines * s.quadrature),
+            "torsion_dir": torsion_dir,
+        }
+        values += [float(row[name]) for name, _, _ in PLANT_JOINT_PARAMS]
+    return values
+
+
+def plant_param_names(n: int) -> list[str]:
+    return ["g_perp"] + [f"j{i + 1}_{name}" for i in range(n) for name, _, _ in PLANT_JOINT_PARAMS]

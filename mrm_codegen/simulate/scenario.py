@@ -1,0 +1,126 @@
+"""One closed-loop experiment, fully numeric: the controller and plant structures, their parameter
+vectors, the collision schedule, the timing and the initial state (notes §3.7, §3.8)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+
+from mrm_codegen.errors import SpecError, UserError
+from mrm_codegen.plant import PlantStructure, build_gravity, plant_param_values
+from mrm_codegen.plant import collisions as col
+from mrm_codegen.simulate.pyfunc import compile_python
+from mrm_codegen.simulate.reference import reference_param_values
+from mrm_codegen.spec.schema import Spec
+from mrm_codegen.symbolic import baseline
+from mrm_codegen.symbolic.controller import build_init, build_step
+from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.layout import Structure
+from mrm_codegen.symbolic.parameters import param_values
+
+METHODS = ("proposed", "baseline")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    spec: Spec
+    method: str
+    ablations: tuple[str, ...]
+    st: Structure
+    ps: PlantStructure
+    T: float
+    h: float
+    n_sub: int
+    K: int
+    seed: int
+    ctrl_params: np.ndarray
+    plant_params: np.ndarray
+    ref_params: np.ndarray
+    pulses: tuple[col.Pulse, ...]
+    pulse_table: np.ndarray  # (1 + n_pulses, 2 + 2n)
+    pulse_index: np.ndarray  # (K,) row of pulse_table active on [t_k, t_k+1]
+    noise: np.ndarray | None  # (K, n) motor-torque noise or None
+    x0: np.ndarray
+    tau_J0: np.ndarray
+    u_hold0: np.ndarray
+    baseline_gains: tuple[float, ...] | None
+
+    @property
+    def duration(self) -> float:
+        return self.K * self.T
+
+
+@cache
+def controller_functions(st: Structure, method: str) -> tuple[Function, Function]:
+    """(init, step) IR functions of the method."""
+    if method == "proposed":
+        return build_init(st), build_step(st)
+    if method == "baseline":
+        return baseline.build_baseline_init(st), baseline.build_baseline_step(st)
+    raise UserError(f"method = {method!r}: expected one of {', '.join(METHODS)}")
+
+
+@cache
+def _gravity(ps: PlantStructure):
+    return compile_python(build_gravity(ps))
+
+
+def timing(spec: Spec, duration: float | None) -> tuple[float, float, int, int]:
+    """(T, h, n_sub, K): controller period, RK4 step, RK4 steps per period, number of samples."""
+    T, h = spec.controller.sample_period, spec.plant.dt
+    n_sub = round(T / h)
+    if n_sub < 1 or abs(n_sub * h - T) > 1e-9 * T:
+        raise SpecError("plant.dt", h, f"a divisor of controller.sample_period = {T} s (zero-order hold)")
+    dur = spec.reference.duration if duration is None else duration
+    if not (isinstance(dur, int | float) and math.isfinite(dur) and dur > 0):
+        raise UserError(f"duration = {duration!r}: expected a positive number of seconds")
+    K = max(1, round(dur / T))
+    return T, h, n_sub, K
+
+
+def make_scenario(spec: Spec, method: str = "proposed", duration: float | None = None,
+                  ablations: tuple[str, ...] = (), seed: int | None = None,
+                  baseline_gains: tuple[float, ...] | None = None, quantised: bool = True) -> Scenario:
+    if method not in METHODS:
+        raise UserError(f"method = {method!r}: expected one of {', '.join(METHODS)}")
+    try:
+        st = Structure.from_spec(spec, ablations=tuple(ablations))
+    except ValueError as exc:
+        raise UserError(f"ablations = {list(ablations)!r}: {exc}; expected any of u2, u3, tauF") from None
+    if method == "baseline" and ablations:
+        raise UserError("ablations apply to the proposed method only (notes 4 B2)")
+    ps = PlantStructure.from_spec(spec, quantised=quantised)
+    T, h, n_sub, K = timing(spec, duration)
+    n = spec.n
+    if method == "proposed":
+        cparams = np.array(param_values(spec))
+    else:
+        if baseline_gains is None or len(baseline_gains) != n:
+            raise UserError(f"baseline_gains = {baseline_gains!r}: expected {n} values of k_r [Nm]")
+        cparams = np.array(baseline.baseline_param_values(spec, list(baseline_gains)))
+    pparams = np.array(plant_param_values(spec))
+    seed_ = spec.plant.collisions.seed if seed is None else int(seed)
+    pulses = col.schedule(spec.plant.collisions, n, K * T, seed_)
+    table = col.pulse_rows(pulses, n, spec.plant.collisions.mode)
+    tk = np.arange(K) * T
+    index = col.active_row(pulses, tk, tk + T)
+    std = spec.plant.sensors.torque_noise
+    noise = np.random.default_rng([seed_, 7]).normal(0.0, std, (K, n)) if std > 0 else None
+    q0 = np.array([spec.reference.offset[i] for i in range(n)])  # q(0) = q_d(0) (Section IV, notes 3.8)
+    x0 = np.zeros(len(ps.state_names()))
+    names = ps.state_names()
+    for i in range(n):
+        x0[names.index(f"j{i + 1}_q")] = q0[i]
+    G = _gravity(ps)(x0, pparams)[0]
+    if ps.level == "P1":
+        for i in range(n):
+            x0[names.index(f"j{i + 1}_tau_J")] = G[i]
+    gear = np.array(spec.model.gear)
+    return Scenario(spec=spec, method=method, ablations=tuple(ablations), st=st, ps=ps, T=T, h=h, n_sub=n_sub, K=K,
+                    seed=seed_, ctrl_params=cparams, plant_params=pparams,
+                    ref_params=np.array(reference_param_values(spec)), pulses=tuple(pulses), pulse_table=table,
+                    pulse_index=index, noise=noise, x0=x0, tau_J0=G, u_hold0=G / gear,
+                    baseline_gains=None if baseline_gains is None else tuple(float(k) for k in baseline_gains))

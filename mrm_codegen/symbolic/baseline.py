@@ -1,0 +1,211 @@
+"""The "existing method" baseline of notes §4 B1 — NOT the paper's controller; the paper only cites it.
+
+u_i = sat_umax(u_i1 + u_i,rob + u_i,HJB):
+* u_i1: the same model compensation (32), including the joint-torque estimate τ̂_iF of (13);
+* u_i,rob = −k_r sat(l_i/φ_b): a robust switching term with a boundary layer (the one new function,
+  :func:`robust_switching_term`);
+* u_i,HJB = −½R_i⁻¹B_i∇σ_icᵀŵ_ic: a critic-only HJB ADP term, i.e. (64) with the p-player removed
+  (γ_ip → ∞, no p̂), the critic trained by (57) with U_i = Q_i l_i² + R_i u_HJB²;
+* no identifier (u_i2 = 0) and no actors.
+
+Everything but the robust term is built from the paper's equation functions. k_r is tuned in the
+simulation (``mrm_codegen/simulate/baseline_tuning.py``) so that the baseline's mean |u| is 1.12× the
+proposed method's, the Table 2 ratio (notes §4); φ_b is fixed (:data:`BOUNDARY_LAYER`).
+The ports mirror the proposed controller's: (state, meas, ref, params) → (u, state_next, diag).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from mrm_codegen.symbolic import basis, compliance, control_law, critic, joint_model
+from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder, real
+from mrm_codegen.symbolic.layout import JOINT_PARAMS, MEAS, REF, Structure
+
+Expr = sp.Expr
+
+#: φ_b [rad/s], the boundary layer of sat(l/φ_b): 1e-2 rad/s, five times the mean velocity-error level
+#: that quantised encoders leave in |l| (notes §6.2: mean |ė| ≈ 2e-3 rad/s), so the term switches on
+#: genuine errors and acts as a saturated linear gain k_r/φ_b inside the layer [PROP].
+BOUNDARY_LAYER = 1e-2
+
+#: the controller parameters the baseline uses (a subset of JOINT_PARAMS) plus its own two
+_USED = ("gear", "motor_inertia", "fb", "fc", "fs", "ftau", "c_F", "e_F10", "c_W", "e_W10", "tau_clamp", "u_max",
+         "alpha_e", "alpha_c", "Q", "R", "critic_scale", "critic_width", "velocity_filter_hz", "ldot_filter_hz",
+         "friction_eps")
+BASELINE_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
+    *(p for p in JOINT_PARAMS if p[0] in _USED),
+    ("k_r", "Nm", "robust switching gain (notes 4 B1, tuned)"),
+    ("phi_b", "rad/s", "boundary layer of the switching term (notes 4 B1)"),
+)
+
+BASELINE_DIAG: tuple[tuple[str, str, str], ...] = (
+    ("x2", "rad/s", "velocity estimate x_i2"),
+    ("e", "rad", "position error e_i (24)"),
+    ("edot", "rad/s", "velocity error (24)"),
+    ("l", "rad/s", "filtered error l_i (24)"),
+    ("tau_F_hat", "Nm", "joint torque estimate (13)"),
+    ("u1", "Nm", "model compensation u_i1 (32)"),
+    ("u_rob", "Nm", "robust switching term (notes 4 B1)"),
+    ("u3", "Nm", "critic-only HJB term (64) without the p-player"),
+    ("J_hat", "1", "critic value (55)"),
+    ("U", "1", "utility Q l^2 + R u_HJB^2"),
+    ("ldot", "rad/s^2", "l-dot in the critic regressor (A9)"),
+    ("u_unsat", "Nm", "u_i1 + u_rob + u_HJB before saturation"),
+)
+
+
+def robust_switching_term(l: Expr, k_r: Expr, phi_b: Expr) -> Expr:
+    """Notes §4 B1 (not in the paper): u_rob = −k_r sat(l_i/φ_b), sat(x) = min(max(x, −1), 1).
+
+    The classical sliding-mode robust term on the filtered error with a boundary layer φ_b; for
+    φ_b → 0 it is −k_r sgn(l_i)."""
+    return -k_r * sp.Min(sp.Max(l / phi_b, -1), 1)
+
+
+def state_fields(st: Structure) -> list[tuple[str, int, str, str]]:
+    return [
+        ("w_c", st.n_hidden_c, "1", "critic weights (57)"),
+        ("pos_prev", 1, "rad", "previous position sample of the velocity source"),
+        ("vel_filt", 1, "rad/s", "filtered velocity x_i2"),
+        ("l_prev", 1, "rad/s", "previous filtered error"),
+        ("ldot_filt", 1, "rad/s^2", "filtered l-dot (A9a)"),
+    ]
+
+
+def _ports(st: Structure, with_state: bool):
+    pp = PortBuilder("params", "baseline parameters")
+    T = pp.add("T", "s", "controller sampling period")
+    P = []
+    for i in range(st.n):
+        j = f"j{i + 1}_"
+        s = {name: pp.add(j + name, unit, meaning) for name, unit, meaning in BASELINE_JOINT_PARAMS}
+        s["w_c0"] = pp.add_vector(j + "w_c0", st.n_hidden_c, "1", "initial critic weights (A13, no p-player)")
+        P.append(s)
+    mp = PortBuilder("meas", "measurements")
+    m = [{f: mp.add(f"j{i + 1}_{f}", u, d) for f, u, d in MEAS} for i in range(st.n)]
+    rp = PortBuilder("ref", "reference sample")
+    r = [{f: rp.add(f"j{i + 1}_{f}", u, d) for f, u, d in REF} for i in range(st.n)]
+    x = []
+    sp_ = PortBuilder("state", "baseline state, per joint")
+    if with_state:
+        for i in range(st.n):
+            fields = {}
+            for f, size, unit, meaning in state_fields(st):
+                base = f"j{i + 1}_{f}"
+                fields[f] = [sp_.add(base, unit, meaning)] if size == 1 else sp_.add_vector(base, size, unit, meaning)
+            x.append(fields)
+    return T, P, m, r, x, pp.freeze(), mp.freeze(), rp.freeze(), sp_.freeze()
+
+
+def _joint(b: Builder, st: Structure, i: int, T: Expr, P: dict, m: dict, r: dict, x: dict):
+    J = f"j{i + 1}_"
+    lp = control_law.first_order_lowpass
+    B = b.let(J + "B", joint_model.input_gain(P["motor_inertia"], P["gear"]), "(21)", "input gain")
+    pos = m["q_link"] if st.velocity_source == "link" else b.let(J + "pos_motor", m["theta_motor"] / P["gear"],
+                                                                   "(2)", "motor angle, link side")
+    v_raw = b.let(J + "v_raw", (pos - x["pos_prev"][0]) / T, "notes 3.6", "differenced velocity")
+    x2 = b.let(J + "x2", lp(x["vel_filt"][0], v_raw, 2 * sp.pi * P["velocity_filter_hz"], T), "notes 3.6",
+               "filtered velocity")
+    e = b.let(J + "e", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "position error")
+    edot = b.let(J + "edot", control_law.tracking_error(x2, r["qd_d"]), "(24)", "velocity error")
+    l = b.let(J + "l", control_law.filtered_error(e, edot, P["alpha_e"]), "(24)", "filtered error")
+    delta = b.let(J + "delta", compliance.total_torsion(m["q_link"], m["theta_motor"], P["gear"], st.torsion_sign),
+                  "(2)", "total torsion (E7)")
+    limit = b.let(J + "tan_limit", compliance.tan_clamp_limit(P["c_F"], P["tau_clamp"]), "(13)", "E9 clamp")
+    tau_F = b.let(J + "tau_F_hat", compliance.joint_torque_estimate(
+        delta, compliance.wave_generator_torque(m["tau_motor"]), P["gear"], P["c_F"], P["e_F10"], P["c_W"],
+        P["e_W10"], limit), "(13)", "joint torque estimate")
+    smoothing = P["friction_eps"] if st.friction_smoothing else None
+    F_hat = b.let(J + "F_hat", joint_model.nominal_friction(x2, P["fb"], P["fc"], P["fs"], P["ftau"], smoothing),
+                  "(16)", "nominal friction")
+    u1 = b.let(J + "u1", control_law.model_compensation(F_hat, tau_F, P["gear"], B, r["qdd_d"], edot, P["alpha_e"]),
+               "(32)", "model compensation")
+    u_rob = b.let(J + "u_rob", robust_switching_term(l, P["k_r"], P["phi_b"]), "notes 4 B1", "robust term")
+    ls = real("_l")
+    sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P["critic_scale"], P["critic_width"])
+    grad = basis.gradient(sig, ls)
+    b.hoist_calls(J + "g_c", [s.subs(ls, l) for s in sig], "(51)", "critic Gaussian")
+    sig_c = b.let_vector(J + "sigma_c", [s.subs(ls, l) for s in sig], "(51)", "critic basis")
+    grad_c = b.let_vector(J + "grad_sigma_c", [g.subs(ls, l) for g in grad], "(52)", "critic basis gradient")
+    w_c = x["w_c"]
+    gJ = b.let(J + "grad_J", critic.value_gradient(w_c, grad_c), "(64)", "dJ/dl")
+    u_hjb = b.let(J + "u_hjb", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "HJB term, no p-player")
+    u_unsat = b.let(J + "u_unsat", u1 + u_rob + u_hjb, "notes 4 B1", "sum before saturation")
+    u = b.let(J + "u", control_law.applied_torque(u1, u_rob, u_hjb, P["u_max"]), "(71)", "applied torque")
+    ldot_raw = b.let(J + "ldot_raw", (l - x["l_prev"][0]) / T, "(57)", "differenced l")
+    ldot_f = b.let(J + "ldot_lp", lp(x["ldot_filt"][0], ldot_raw, 2 * sp.pi * P["ldot_filter_hz"], T), "(57)",
+                   "filtered l-dot (A9a)")
+    ldot = ldot_f if st.ldot_source == "measured" else b.let(J + "ldot_model", B * u_hjb, "(57)",
+                                                              "game model without p-player")
+    psi = b.let_vector(J + "psi_c", critic.critic_regressor(grad_c, ldot), "(57)", "critic regressor")
+    U = b.let(J + "U", critic.utility(l, u_hjb if st.utility_u == "u3" else u, sp.Integer(0), P["Q"], P["R"],
+                                      sp.Integer(1)), "(26)", "utility without the p-player")
+    w_c_dot = critic.critic_weight_rate(psi, w_c, U, P["alpha_c"])
+    J_hat = b.let(J + "J_hat", critic.value_estimate(w_c, sig_c), "(55)", "critic value")
+    nxt = {"w_c": [control_law.forward_euler(w, wd, T) for w, wd in zip(w_c, w_c_dot, strict=True)],
+           "pos_prev": [pos], "vel_filt": [x2], "l_prev": [l], "ldot_filt": [ldot_f]}
+    diag = {"x2": x2, "e": e, "edot": edot, "l": l, "tau_F_hat": tau_F, "u1": u1, "u_rob": u_rob, "u3": u_hjb,
+            "J_hat": J_hat, "U": U, "ldot": ldot, "u_unsat": u_unsat}
+    return u, nxt, diag
+
+
+def build_baseline_step(st: Structure) -> Function:
+    b = Builder()
+    T, P, m, r, x, pport, mport, rport, sport = _ports(st, with_state=True)
+    joints = [_joint(b, st, i, T, P[i], m[i], r[i], x[i]) for i in range(st.n)]
+    u_out = PortBuilder("u", "motor torque command")
+    nxt_out = PortBuilder("state_next", "baseline state at the next sample")
+    diag_out = PortBuilder("diag", "diagnostics")
+    for i, (u, _, _) in enumerate(joints):
+        u_out.add(f"j{i + 1}_u", "Nm", "applied motor torque", u)
+    for i, (_, nxt, _) in enumerate(joints):
+        for f, size, unit, meaning in state_fields(st):
+            for k in range(size):
+                nxt_out.add(f"j{i + 1}_{f}" + ("" if size == 1 else f"_{k}"), unit, meaning, nxt[f][k])
+    for i, (_, _, diag) in enumerate(joints):
+        for f, unit, meaning in BASELINE_DIAG:
+            diag_out.add(f"j{i + 1}_{f}", unit, meaning, diag[f])
+    return b.function("baseline_step", "the 'existing method' baseline (notes 4 B1), one sample",
+                      ("(2)", "(13)", "(16)", "(24)", "(32)", "(51)", "(52)", "(55)", "(57)", "(64)", "(71)",
+                       "notes 4 B1"),
+                      (sport, mport, rport, pport), (u_out.freeze(), nxt_out.freeze(), diag_out.freeze()))
+
+
+def build_baseline_init(st: Structure) -> Function:
+    b = Builder()
+    _, P, m, r, _, pport, mport, rport, _ = _ports(st, with_state=False)
+    out = PortBuilder("state0", "initial baseline state")
+    for i in range(st.n):
+        J = f"j{i + 1}_"
+        e0 = b.let(J + "e0", control_law.tracking_error(m[i]["q_link"], r[i]["q_d"]), "(24)", "initial error")
+        l0 = b.let(J + "l0", control_law.filtered_error(e0, -r[i]["qd_d"], P[i]["alpha_e"]), "(24)",
+                   "initial filtered error at rest")
+        pos = m[i]["q_link"] if st.velocity_source == "link" else m[i]["theta_motor"] / P[i]["gear"]
+        init = {"w_c": list(P[i]["w_c0"]), "pos_prev": [pos], "vel_filt": [sp.Integer(0)], "l_prev": [l0],
+                "ldot_filt": [sp.Integer(0)]}
+        for f, size, unit, meaning in state_fields(st):
+            for k in range(size):
+                out.add(J + f + ("" if size == 1 else f"_{k}"), unit, meaning, init[f][k])
+    return b.function("baseline_init", "initial baseline state", ("(24)",), (mport, rport, pport), (out.freeze(),))
+
+
+def baseline_param_values(spec, k_r: list[float], phi_b: float = BOUNDARY_LAYER) -> list[float]:
+    """The baseline ``params`` vector. The critic starts from the HJB solution of the reduced error
+    system without the p-player (γ_ip → ∞: P = √(Q R)/B), fitted like the proposed method's "game"
+    initialisation (A13), or from 0 when the spec says ``critic_init = "zero"``."""
+    from mrm_codegen.symbolic.parameters import critic_game_weights, joint_param_values, scalar_game_value
+
+    st = Structure.from_spec(spec)
+    values = [spec.controller.sample_period]
+    for i in range(spec.n):
+        jp = {**joint_param_values(spec, i), "k_r": k_r[i], "phi_b": phi_b}
+        values += [jp[name] for name, _, _ in BASELINE_JOINT_PARAMS]
+        if st.critic_init == "game":
+            B = 1.0 / (jp["motor_inertia"] * jp["gear"])
+            P = scalar_game_value(jp["Q"], jp["R"], B, float("inf"))
+            values += list(critic_game_weights(st.critic_basis, st.n_hidden_c, jp["critic_scale"],
+                                               jp["critic_width"], P, spec.critic.fit_range))
+        else:
+            values += [0.0] * st.n_hidden_c
+    return values
