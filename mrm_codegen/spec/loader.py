@@ -87,6 +87,8 @@ def display_path(path: str) -> str:
 
 def load_spec(path: str | Path | None = None) -> schema.Spec:
     """Load and validate a spec file; ``None`` loads the embedded default (``reference.toml``)."""
+    if path is not None and not str(path):  # Path("") would silently mean the current directory
+        raise SpecError("<file>", "", "a spec file path (got an empty string)", source="--spec")
     p = Path(path) if path is not None else shipped_spec_path()
     source = display_path(str(p))
     # Check the kind of file before opening it: reading a FIFO blocks, a device may never end.
@@ -159,10 +161,12 @@ def _key(name: str) -> str:
 def _peek_n(data: dict[str, Any], source: str) -> int:
     robot = data.get("robot", MISSING)
     if not isinstance(robot, dict):
-        raise SpecError("robot", robot, "a table [robot] with n_joints", source=source)
+        missing = " (the key is missing)" if robot is MISSING else ""
+        raise SpecError("robot", robot, "a table [robot] with n_joints" + missing, source=source)
     n = robot.get("n_joints", MISSING)
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 64:
-        raise SpecError("robot.n_joints", n, "an integer in [1, 64]", source=source)
+        missing = " (the key is missing)" if n is MISSING else ""
+        raise SpecError("robot.n_joints", n, "an integer in [1, 64]" + missing, source=source)
     return n
 
 
@@ -194,8 +198,8 @@ def _build(cls: type, data: object, prefix: str, n: int, source: str) -> Any:
 
 def _unknown_key(prefix: str, key: str, value: object, known: list[str], source: str) -> typing.NoReturn:
     table = f"[{prefix.rstrip('.')}]" if prefix else "the top level"
-    close = difflib.get_close_matches(key, known, n=1, cutoff=0.6) or \
-        difflib.get_close_matches(key.lower(), known, n=1, cutoff=0.6)
+    close = difflib.get_close_matches(key, known, n=1, cutoff=0.7) or \
+        difflib.get_close_matches(key.lower(), known, n=1, cutoff=0.7)
     hint = f"did you mean {close[0]!r}?" if close else "one of " + ", ".join(known)
     raise SpecError(prefix + _key(key), value, f"a known key of {table}: {hint}", source=source)
 

@@ -19,6 +19,7 @@ After loading, per-joint fields are ``tuple[float, ...]`` of length n, everythin
 from __future__ import annotations
 
 import dataclasses
+import functools
 import typing
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -297,7 +298,11 @@ def iter_fields(cls: type = Spec, prefix: str = "") -> Iterator[tuple[str, datac
             yield f"{prefix}{f.name}", f
 
 
+@functools.cache
+def _leaf_fields() -> dict[str, dataclasses.Field[Any]]:
+    return dict(iter_fields())
+
+
 def field_at(path: str) -> dataclasses.Field[Any] | None:
     """The leaf field at a dotted path (list indices stripped), or ``None`` if there is none."""
-    base = path.split("[", 1)[0]
-    return dict(iter_fields()).get(base)
+    return _leaf_fields().get(path.split("[", 1)[0])

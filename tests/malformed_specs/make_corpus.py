@@ -1,0 +1,172 @@
+"""Regenerate the malformed-spec corpus from ``specs/reference.toml`` (one defect per file).
+
+    python tests/malformed_specs/make_corpus.py
+
+Each file starts with ``# expect: <field path>`` (the path the one-line error must name) and may carry
+``# shows: <text>`` (a substring the message must show, e.g. the value). The files are committed; rerun this only when
+the reference spec changes, then review the diff. Not collected by pytest (no ``test_`` prefix).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REFERENCE = HERE.parents[1] / "specs" / "reference.toml"
+
+Edit = Callable[[str], "str | bytes"]
+
+
+def sub(old: str, new: str) -> Edit:
+    """Replace a text that occurs exactly once in the reference spec."""
+    def edit(text: str) -> str:
+        assert text.count(old) == 1, f"{old!r} occurs {text.count(old)} times"
+        return text.replace(old, new)
+    return edit
+
+
+def drop_line(start: str) -> Edit:
+    def edit(text: str) -> str:
+        lines = text.splitlines(keepends=True)
+        hits = [ln for ln in lines if ln.startswith(start)]
+        assert len(hits) == 1, start
+        return "".join(ln for ln in lines if not ln.startswith(start))
+    return edit
+
+
+def drop_table(header: str) -> Edit:
+    """Remove a [table] header and its keys, up to the next header."""
+    def edit(text: str) -> str:
+        out, skipping = [], False
+        for ln in text.splitlines(keepends=True):
+            if ln.startswith("["):
+                skipping = ln.split("#")[0].strip() == header
+            if not skipping:
+                out.append(ln)
+        return "".join(out)
+    return edit
+
+
+def to_bytes(edit: Edit, old: bytes, new: bytes) -> Edit:
+    def wrapped(text: str) -> bytes:
+        data = str(edit(text)).encode()
+        assert data.count(old) == 1
+        return data.replace(old, new)
+    return wrapped
+
+
+def keep(text: str) -> str:
+    return text
+
+
+# (file stem, expected path, substring the message shows or "", edit)
+CASES: list[tuple[str, str, str, Edit]] = [
+    # --- TOML syntax and encoding --------------------------------------------------------------------
+    ("syntax_missing_equals", "<toml>", "gear 100", sub("gear = 100", "gear 100")),
+    ("syntax_unclosed_string", "<toml>", "", sub('name = "reference"', 'name = "reference')),
+    ("syntax_duplicate_key", "<toml>", "", sub("gear = 100\n", "gear = 100\ngear = 101\n")),
+    ("syntax_duplicate_table", "<toml>", "", sub("[cost]", "[cost]\n[cost]")),
+    ("syntax_unclosed_array", "<toml>", "", sub('amplitude = ["-30 deg", "45 deg"]', 'amplitude = ["-30 deg", "45 deg"')),
+    ("syntax_bad_number", "<toml>", "0.5.1", sub("alpha_e = 0.5", "alpha_e = 0.5.1")),
+    ("syntax_deep_nesting", "<toml>", "deeply nested", sub("rho_V = 2.3", "rho_V = " + "[" * 3000 + "]" * 3000)),
+    ("syntax_nul_byte", "<toml>", "", sub("rho_U = 2.6", "rho_U = 2.6\0")),
+    ("encoding_not_utf8", "<file>", "xff", to_bytes(keep, b"Recommended", b"Recommended \xff\xfe")),
+    ("empty_document", "<root>", "<empty>", lambda text: ""),
+    # --- structure: missing and unknown keys ---------------------------------------------------------
+    ("missing_key_gear", "model.gear", "<missing>", drop_line("gear = ")),
+    ("missing_key_n_joints", "robot.n_joints", "<missing>", drop_line("n_joints = ")),
+    ("missing_table_cost", "cost", "<missing>", drop_table("[cost]")),
+    ("missing_table_robot", "robot", "<missing>", drop_table("[robot]")),
+    ("missing_subtable_links", "plant.links", "<missing>", drop_table("[plant.links]")),
+    ("unknown_key_typo", "model.gaer", "did you mean 'gear'", sub("gear = 100", "gaer = 100")),
+    ("unknown_key_switch_typo", "interpretation.torsion_sgn", "did you mean 'torsion_sign'",
+     sub('torsion_sign = "motor_minus_link"', 'torsion_sgn = "motor_minus_link"')),
+    ("unknown_table", "extras", "", lambda text: text + "\n[extras]\nfoo = 1\n"),
+    ("unknown_key_quoted_newline", 'model."gear\\nx"', "", sub("gear = 100\n", 'gear = 100\n"gear\\nx" = 1\n')),
+    ("table_is_scalar", "cost", "", lambda text: "cost = 1\n" + str(drop_table("[cost]")(text))),
+    ("array_of_tables", "gains", "", sub("[gains]", "[[gains]]")),
+    # --- wrong types ---------------------------------------------------------------------------------
+    ("type_string_for_number", "gains.alpha_e", "'fast'", sub("alpha_e = 0.5", 'alpha_e = "fast"')),
+    ("type_bool_for_number", "model.gear", "True", sub("gear = 100", "gear = true")),
+    ("type_number_for_switch", "interpretation.torsion_sign", "",
+     sub('torsion_sign = "motor_minus_link"', "torsion_sign = 1")),
+    ("type_string_for_bool", "interpretation.u2_sgn", "'yes'", sub("u2_sgn = true", 'u2_sgn = "yes"')),
+    ("type_float_for_int", "identifier.n_hidden", "9.0", sub("n_hidden = 9", "n_hidden = 9.0")),
+    ("type_datetime", "reference.period", "1979", sub('period = "40 s"', "period = 1979-05-27")),
+    ("type_table_for_number", "cost.Q", "", sub("Q = 5.76e-4", "Q = { value = 5.76e-4 }")),
+    ("type_int_for_name", "meta.name", "42", sub('name = "reference"', "name = 42")),
+    ("type_list_element", "plant.links.mass[1]", "True", sub('mass = ["1.5 kg", "0.6 kg"]', 'mass = ["1.5 kg", true]')),
+    ("type_nested_list", "model.fb[0]", "", sub('fb = "12 mNm*s/rad"', "fb = [[0.012], [0.012]]")),
+    ("unit_wrong_dimension", "controller.sample_period", "Nm", sub('sample_period = "0.25 ms"', 'sample_period = "0.25 Nm"')),
+    ("unit_unknown", "model.fc", "30 kg", sub('fc = "30 mNm"', 'fc = "30 kg"')),
+    ("unit_malformed", "model.motor_inertia", "", sub('motor_inertia = "120 g*cm^2"', 'motor_inertia = "g*cm^2 120"')),
+    # --- NaN / inf / out of the float range ----------------------------------------------------------
+    ("nan_gain", "gains.alpha_iv", "nan", sub("alpha_iv = 800", "alpha_iv = nan")),
+    ("inf_inertia", "model.motor_inertia", "inf", sub('motor_inertia = "120 g*cm^2"', "motor_inertia = inf")),
+    ("neg_inf_list_element", "plant.friction.fb[0]", "-inf",
+     sub('fb = ["15 mNm*s/rad", "13 mNm*s/rad"]', 'fb = [-inf, "13 mNm*s/rad"]')),
+    ("nan_axis_component", "robot.z_link[0][0]", "nan",
+     sub("z_link = [[0.0, 1.0, 0.0],", "z_link = [[nan, 1.0, 0.0],")),
+    ("inf_via_unit_string", "model.u_max", "1e999", sub('u_max = "1.0 Nm"', 'u_max = "1e999 Nm"')),
+    ("huge_integer", "model.gear", "", sub("gear = 100", "gear = 1" + "0" * 400)),
+    ("float32_overflow", "cost.Q", "1e+39", sub("Q = 5.76e-4", "Q = 1e39")),
+    ("float32_underflow_product", "model.motor_inertia", "", sub("gear = 100", "gear = 1e-34")),
+    # --- signs and zeros -----------------------------------------------------------------------------
+    ("negative_mass", "plant.links.mass[0]", "-1.5 kg", sub('mass = ["1.5 kg", "0.6 kg"]', 'mass = ["-1.5 kg", "0.6 kg"]')),
+    ("negative_gain", "gains.alpha_e", "-0.5", sub("alpha_e = 0.5", "alpha_e = -0.5")),
+    ("negative_friction", "model.fc", "-30 mNm", sub('fc = "30 mNm"', 'fc = "-30 mNm"')),
+    ("negative_seed", "plant.collisions.seed", "-1", sub("seed = 1", "seed = -1")),
+    ("zero_e_F10", "model.e_F10", "0", sub('e_F10 = "1.33e4 Nm/rad"      #', "e_F10 = 0 #")),
+    ("zero_c_F", "model.c_F", "0", sub('c_F = "0.0835 1/Nm"          #', 'c_F = "0 1/Nm" #')),
+    ("zero_true_c_F", "plant.compliance.c_F", "",
+     sub('[plant.compliance]\nc_F = "0.0835 1/Nm"', '[plant.compliance]\nc_F = 0.0')),
+    ("zero_sample_period", "controller.sample_period", "", sub('sample_period = "0.25 ms"', "sample_period = 0")),
+    ("negative_n_joints", "robot.n_joints", "-2", sub("n_joints = 2", "n_joints = -2")),
+    # --- lengths and sizes ---------------------------------------------------------------------------
+    ("per_joint_too_long", "model.gear", "", sub("gear = 100", "gear = [100, 100, 100]")),
+    ("per_joint_too_short", "reference.amplitude", "", sub('amplitude = ["-30 deg", "45 deg"]', 'amplitude = ["-30 deg"]')),
+    ("axis_four_components", "robot.z_link[0]", "", sub("z_link = [[0.0, 1.0, 0.0],", "z_link = [[0.0, 1.0, 0.0, 0.0],")),
+    ("axes_fewer_than_joints", "robot.z_link", "", sub("n_joints = 2", "n_joints = 3")),
+    ("n_joints_too_many", "robot.n_joints", "65", sub("n_joints = 2", "n_joints = 65")),
+    ("collision_pair_length", "plant.collisions.amplitude", "",
+     sub('amplitude = ["0.2 Nm", "0.5 Nm"]', 'amplitude = ["0.2 Nm"]')),
+    ("huge_array", "bounds.rho_V", "", sub("rho_V = 2.3", "rho_V = [" + ", ".join(["2.3"] * 20000) + "]")),
+    ("int_out_of_range", "plant.sensors.link_bits", "64", sub("link_bits = 19", "link_bits = 64")),
+    # --- switches ------------------------------------------------------------------------------------
+    ("switch_unknown_value", "interpretation.critic_basis", "'odd'", sub('critic_basis = "even"', 'critic_basis = "odd"')),
+    ("switch_wrong_case", "interpretation.torsion_sign", "did you mean",
+     sub('torsion_sign = "motor_minus_link"', 'torsion_sign = "Motor_Minus_Link"')),
+    ("switch_integrator_rk4", "controller.integrator", "'rk4'", sub('integrator = "forward_euler"', 'integrator = "rk4"')),
+    ("switch_plant_level", "plant.level", "'P2'", sub('level = "P0"', 'level = "P2"')),
+    ("format_version_2", "meta.format_version", "2", sub("format_version = 1", "format_version = 2")),
+    ("name_with_spaces", "meta.name", "", sub('name = "reference"', 'name = "my reference spec"')),
+    ("description_control_char", "meta.description", "", sub('description = "Recommended', 'description = "Rec\\u0007ommended')),
+    # --- physics and cross-field consistency ---------------------------------------------------------
+    ("axis_not_unit", "robot.z_motor[0]", "", sub("z_motor = [[0.0, 1.0, 0.0],", "z_motor = [[0.0, 2.0, 0.0],")),
+    ("axis_zero", "robot.z_link[1]", "", sub("[0.0, 1.0, 0.0]]\nz_motor", "[0.0, 0.0, 0.0]]\nz_motor")),
+    ("dt_not_dividing_T", "plant.dt", "", sub('dt = "50 us"', 'dt = "70 us"')),
+    ("dt_larger_than_T", "plant.dt", "", sub('dt = "50 us"', 'dt = "1 ms"')),
+    ("dt_too_many_substeps", "plant.dt", "", sub('dt = "50 us"', "dt = 2.5e-11")),
+    ("filter_above_nyquist", "controller.velocity_filter_hz", "", sub("velocity_filter_hz = 200", "velocity_filter_hz = 3000")),
+    ("duration_below_period", "reference.duration", "", sub('duration = "80 s"', 'duration = "0.1 ms"')),
+    ("collision_range_reversed", "plant.collisions.duration", "",
+     sub('duration = ["20 ms", "80 ms"]', 'duration = ["80 ms", "20 ms"]')),
+    ("game_infeasible", "gains.gamma_p", "1.9", sub("R = 1.0", "R = 1e7")),
+]
+
+
+def main() -> None:
+    reference = REFERENCE.read_text(encoding="utf-8")
+    for old in HERE.glob("*.toml"):
+        old.unlink()
+    for stem, expect, value, edit in CASES:
+        body = edit(reference)
+        header = f"# expect: {expect}\n" + (f"# shows: {value}\n" if value else "")
+        data = header.encode() + (body if isinstance(body, bytes) else body.encode())
+        (HERE / f"{stem}.toml").write_bytes(data)
+    print(f"{len(CASES)} cases written to {HERE}")
+
+
+if __name__ == "__main__":
+    main()
