@@ -19,6 +19,7 @@ import pathlib
 import shutil
 import subprocess
 import tempfile
+import textwrap
 import unicodedata
 from collections.abc import Mapping, Sequence
 
@@ -26,7 +27,7 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from mrm_codegen.backends.printing import ArithmeticMixin, format_literal
-from mrm_codegen.backends.schedule import Program, lower
+from mrm_codegen.backends.schedule import Program, divisor_parameters, lower
 from mrm_codegen.symbolic.ir import Function
 
 _UNARY = {"exp": "exp", "tan": "tan", "atan": "atan", "tanh": "tanh", "sqrt": "sqrt", "sin": "sin",
@@ -245,3 +246,489 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
             raise RuntimeError(f"compilation failed: {' '.join(cmd)}\n{res.stdout}{res.stderr}")
         os.replace(tmp_lib, target)
     return target
+
+
+# ---------------------------------------------------------------------------------------------
+# the controller library: typed structs, status codes, flat API, CasADi ABI, build files
+
+#: status codes of the flat API (value, suffix, meaning); documented in the header
+STATUS_CODES: tuple[tuple[int, str, str], ...] = (
+    (0, "OK", "success: outputs written, state advanced"),
+    (1, "ERR_NULL", "a pointer argument is NULL (out, when not NULL, is zeroed)"),
+    (2, "ERR_PARAMS", "a parameter is not finite, or a parameter used as a divisor is not > 0"),
+    (3, "ERR_INPUT", "a measurement or reference element is not finite (NaN or +-inf)"),
+    (4, "ERR_STATE", "the controller state is not finite (re-initialise with ..._init)"),
+    (5, "ERR_RESULT", "a result overflowed to a non-finite value"),
+)
+
+
+def _wrap_comment(texts: Sequence[str], width: int = 104) -> list[str]:
+    out: list[str] = []
+    for t in texts:
+        out += textwrap.wrap(ascii_text(t), width, initial_indent=" * ", subsequent_indent=" *   ",
+                             break_on_hyphens=False)
+    return out
+
+
+def _chunks(items: Sequence[str], per_line: int, indent: str) -> list[str]:
+    return [indent + ", ".join(items[k:k + per_line]) + ("," if k + per_line < len(items) else "")
+            for k in range(0, len(items), per_line)]
+
+
+class _Lib:
+    """Text of one precision's header and source."""
+
+    def __init__(self, step: Function, init: Function, components: Sequence[Function],
+                 programs: Mapping[str, Program], default_params: Sequence[float], precision: str, prefix: str,
+                 basename: str, banner: Sequence[str]) -> None:
+        self.step, self.init, self.components = step, init, list(components)
+        self.functions = [init, step, *components]
+        self.programs = programs
+        self.default_params = list(default_params)
+        self.precision = precision
+        self.ct = "double" if precision == "double" else "float"
+        self.p = prefix
+        self.P = prefix.upper()
+        self.basename = basename
+        self.banner = list(banner)
+        self.pr = CPrinter(precision)
+        self.ports = {p.name: p for p in step.inputs}
+        if [p.name for p in step.inputs] != ["state", "meas", "ref", "params"]:
+            raise ValueError("step inputs must be (state, meas, ref, params)")
+        if [p.name for p in step.outputs] != ["u", "state_next", "diag"]:
+            raise ValueError("step outputs must be (u, state_next, diag)")
+        if [p.name for p in init.inputs] != ["meas", "ref", "params"] or init.outputs[0].size != step.inputs[0].size:
+            raise ValueError("init must be (meas, ref, params) -> state0")
+        self.positive = divisor_parameters(step, 3)
+        self.positive_init = divisor_parameters(init, 2)
+
+    # -- names
+    def t(self, what: str) -> str:
+        return f"{self.p}{what}"
+
+    def n(self, what: str) -> str:
+        return f"{self.P}N_{what.upper()}"
+
+    # -- header
+    def _union(self, tname: str, size_macro: str, signals: Sequence, doc: str) -> list[str]:
+        lines = [f"/* {ascii_text(doc)} */", f"typedef union {self.t(tname)} {{",
+                 f"    {self.ct} v[{size_macro}];  /* the vector the generated functions use */",
+                 "    struct {"]
+        for s in signals:
+            lines.append(f"        {self.ct} {s.name};  /* [{s.unit}] {ascii_text(s.meaning)} */")
+        lines += ["    } f;  /* the same elements by name */", f"}} {self.t(tname)};", ""]
+        return lines
+
+    def _abi_protos(self, fn: Function) -> list[str]:
+        s = self.t(fn.name)
+        r, i = self.ct, "long long int"
+        return [
+            f"/* {fn.name}: CasADi ABI (casadi_real = {r}, casadi_int = {i}); returns 0 */",
+            f"int {s}(const {r}** arg, {r}** res, {i}* iw, {r}* w, int mem);",
+            f"{i} {s}_n_in(void);",
+            f"{i} {s}_n_out(void);",
+            f"const char* {s}_name_in({i} i);",
+            f"const char* {s}_name_out({i} i);",
+            f"const {i}* {s}_sparsity_in({i} i);",
+            f"const {i}* {s}_sparsity_out({i} i);",
+            f"int {s}_work({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w);",
+            f"int {s}_work_bytes({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w);",
+            f"void {s}_incref(void);",
+            f"void {s}_decref(void);",
+            f"int {s}_checkout(void);",
+            f"void {s}_release(int mem);",
+        ]
+
+    def _eval_proto(self, fn: Function) -> str:
+        ins, outs = _port_arg_names(fn)
+        params = [f"const {self.ct}* {n}" for n in ins] + [f"{self.ct}* {n}" for n in outs]
+        return f"void {self.t(fn.name)}_eval({', '.join(params)})"
+
+    def params_initializer(self) -> list[str]:
+        lits = [self.pr.literal(v) for v in self.default_params]
+        return [f"#define {self.P}PARAMS_DEFAULT_INIT {{{{ \\"] + \
+            [ln + " \\" for ln in _chunks(lits, 6, "    ")] + ["}}"]
+
+    def header(self) -> str:
+        step, P, p, ct = self.step, self.P, self.p, self.ct
+        guard = f"{self.basename.upper()}_H"
+        n_out = step.outputs[0].size + step.outputs[2].size
+        sizes = [("joints", step.outputs[0].size), ("params", self.ports["params"].size),
+                 ("state", self.ports["state"].size), ("meas", self.ports["meas"].size),
+                 ("ref", self.ports["ref"].size), ("u", step.outputs[0].size), ("diag", step.outputs[2].size),
+                 ("output", n_out)]
+        pos_names = [self.ports["params"].signals[k].name for k in self.positive]
+        L: list[str] = ["/*", f" * {self.basename}.h: the decentralized ACI controller ({ct} precision).", " *"]
+        L += _wrap_comment(self.banner)
+        L += [
+            " *",
+            " * Flat API (firmware):",
+            f" *   {p}default_params(&params);                   the spec's values",
+            f" *   status = {p}aci_init(&params, &meas, &ref, &state);   at the first sample",
+            f" *   status = {p}aci_step(&params, &state, &meas, &ref, &out);   every T seconds",
+            " * All data lives in caller-owned structs (no heap, no mutable globals, no VLAs); every function",
+            " * is reentrant (one state struct per controller instance). Each struct is a union of the vector",
+            " * `v` the generated code uses and the same elements by name in `f` (e.g. out.f.j1_u).",
+            " *",
+            " * Status codes (all non-OK codes leave the state unchanged and set every element of out to 0,",
+            " * so u = 0):",
+        ]
+        for val, suffix, meaning in STATUS_CODES:
+            L.append(f" *   {P}{suffix} = {val}: {meaning}")
+        L += _wrap_comment(["Parameters used as divisors (must be > 0): " + ", ".join(pos_names) + "."])
+        L += [
+            " * Elsewhere the math is guarded in the generated code: the tan argument of (13) is clamped (E9),",
+            " * |u| <= u_max (71), the identifier weights are projected onto ||w|| <= W_bar (42, A6).",
+            " *",
+            " * CasADi ABI: every generated function f (init, step and the component laws) is also exported as",
+            f" * {p}<f>(arg, res, iw, w, mem) with {p}<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/",
+            " * _sparsity_out/_work (dense column vectors in CasADi's compressed-column format), for CasADi",
+            " * `external`, acados and S-function wrappers. NULL arg[i] reads zeros, NULL res[i] is skipped",
+            " * (written to w, so w needs sz_w elements). These do not check their inputs; the flat API does.",
+            f" * {p}<f>_eval(in..., out...) is the same code with one pointer per port.",
+            " */",
+            f"#ifndef {guard}",
+            f"#define {guard}",
+            "",
+            "#ifdef __cplusplus",
+            'extern "C" {',
+            "#endif",
+            "",
+        ]
+        for what, size in sizes:
+            L.append(f"#define {self.n(what)} {size}")
+        L.append("")
+        L.append("enum {")
+        for k, (val, suffix, meaning) in enumerate(STATUS_CODES):
+            comma = "," if k + 1 < len(STATUS_CODES) else ""
+            L.append(f"    {P}{suffix} = {val}{comma}  /* {meaning} */")
+        L += ["};", ""]
+        L += self._union("params", self.n("params"), self.ports["params"].signals,
+                         self.ports["params"].description + "; SI units")
+        L += self._union("state", self.n("state"), self.ports["state"].signals, self.ports["state"].description)
+        L += self._union("meas", self.n("meas"), self.ports["meas"].signals, self.ports["meas"].description)
+        L += self._union("ref", self.n("ref"), self.ports["ref"].signals, self.ports["ref"].description)
+        L += self._union("output", self.n("output"), [*step.outputs[0].signals, *step.outputs[2].signals],
+                         "step output: u (motor torque command, (71)) then the diagnostics")
+        L += ["/* brace initializer of a params struct with the spec's values */", *self.params_initializer(), ""]
+        L += [
+            "/* Fill params with the spec's values. */",
+            f"void {p}default_params({p}params* params);",
+            f"/* {P}OK, or {P}ERR_NULL / {P}ERR_PARAMS (non-finite, or a divisor parameter <= 0). */",
+            f"int {p}check_params(const {p}params* params);",
+            "/* Initial state from the first measurement and reference sample (notes 2.9 I2). */",
+            f"int {p}aci_init(const {p}params* params, const {p}meas* meas, const {p}ref* ref, {p}state* state);",
+            "/* One sample: writes out (u and diagnostics) and advances state; see the status codes. */",
+            f"int {p}aci_step(const {p}params* params, {p}state* state, const {p}meas* meas, const {p}ref* ref,",
+            f"    {p}output* out);",
+            "/* A short English text for a status code. */",
+            f"const char* {p}status_message(int status);",
+            "",
+        ]
+        for fn in self.functions:
+            L += ["/*", *function_doc(fn), " */", self._eval_proto(fn) + ";", *self._abi_protos(fn), ""]
+        L += ["#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
+        return "\n".join(L)
+
+    # -- source
+    def _finite_helpers(self) -> list[str]:
+        ct, p = self.ct, self.p
+        return [
+            "/* 1 when every element is finite (no NaN, no +-inf); no early exit, so the loop vectorises */",
+            f"static int {p}all_finite(const {ct}* v, int n)",
+            "{",
+            "    int ok = 1;",
+            "    int k;",
+            "    for (k = 0; k < n; ++k) {",
+            "        ok &= (isfinite(v[k]) != 0);",
+            "    }",
+            "    return ok;",
+            "}",
+            "",
+            f"static void {p}zero({ct}* v, int n)",
+            "{",
+            "    int k;",
+            "    for (k = 0; k < n; ++k) {",
+            f"        v[k] = {self.pr.literal(0)};",
+            "    }",
+            "}",
+            "",
+        ]
+
+    def _sparsity_tables(self) -> tuple[list[str], dict[int, str]]:
+        sizes = sorted({p.size for fn in self.functions for p in (*fn.inputs, *fn.outputs)})
+        L, names = [], {}
+        for n in sizes:
+            name = f"{self.p}sp_{n}"
+            names[n] = name
+            vals = [str(n), "1", "0", str(n), *[str(k) for k in range(n)]]
+            L.append(f"/* dense {n}x1 column: nrow, ncol, colind[0..ncol], row[0..nnz-1] */")
+            L.append(f"static const long long int {name}[{len(vals)}] = {{")
+            L += _chunks(vals, 16, "    ")
+            L += ["};", ""]
+        return L, names
+
+    def _abi(self, fn: Function, sp_names: Mapping[int, str]) -> list[str]:
+        s, r, i = self.t(fn.name), self.ct, "long long int"
+        ins, outs = fn.inputs, fn.outputs
+        L = [f"int {s}(const {r}** arg, {r}** res, {i}* iw, {r}* w, int mem)", "{", "    (void)iw;", "    (void)mem;"]
+        args = [f"arg[{k}] ? arg[{k}] : {self.p}zeros" for k in range(len(ins))]
+        off = 0
+        for k, port in enumerate(outs):
+            args.append(f"res[{k}] ? res[{k}] : w + {off}")
+            off += port.size
+        L.append(f"    {s}_eval(" + ", ".join(args) + ");")
+        L += ["    return 0;", "}", ""]
+        L += [f"{i} {s}_n_in(void) {{ return {len(ins)}; }}", f"{i} {s}_n_out(void) {{ return {len(outs)}; }}", ""]
+        for kind, ports in (("in", ins), ("out", outs)):
+            L += [f"const char* {s}_name_{kind}({i} i)", "{", "    switch (i) {"]
+            L += [f'    case {k}: return "{p.name}";' for k, p in enumerate(ports)]
+            L += ["    default: return 0;", "    }", "}", ""]
+            L += [f"const {i}* {s}_sparsity_{kind}({i} i)", "{", "    switch (i) {"]
+            L += [f"    case {k}: return {sp_names[p.size]};" for k, p in enumerate(ports)]
+            L += ["    default: return 0;", "    }", "}", ""]
+        sz_w = sum(p.size for p in outs)
+        for suffix, scale in (("work", ""), ("work_bytes", f" * (long long int)sizeof({r})")):
+            L += [f"int {s}_{suffix}({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w)", "{",
+                  f"    if (sz_arg) *sz_arg = {len(ins)};", f"    if (sz_res) *sz_res = {len(outs)};",
+                  "    if (sz_iw) *sz_iw = 0;",
+                  f"    if (sz_w) *sz_w = {sz_w}{scale if suffix == 'work_bytes' else ''};",
+                  "    return 0;", "}", ""]
+        L += [f"void {s}_incref(void) {{}}", f"void {s}_decref(void) {{}}",
+              f"int {s}_checkout(void) {{ return 0; }}", f"void {s}_release(int mem) {{ (void)mem; }}", ""]
+        return L
+
+    def _check_params(self) -> list[str]:
+        p, P = self.p, self.P
+        idx = [str(k) for k in self.positive] or ["0"]
+        zero = self.pr.literal(0)
+        return [
+            "/* params elements used as divisors: each must be > 0 */",
+            f"static const int {p}divisor_params[{len(idx)}] = {{",
+            *_chunks(idx, 16, "    "),
+            "};",
+            "",
+            f"int {p}check_params(const {p}params* params)",
+            "{",
+            "    int k;",
+            "    int ok;",
+            "    if (params == 0) {",
+            f"        return {P}ERR_NULL;",
+            "    }",
+            f"    ok = {p}all_finite(params->v, {self.n('params')});",
+            f"    for (k = 0; k < {len(self.positive)}; ++k) {{",
+            f"        ok &= (params->v[{p}divisor_params[k]] > {zero});",
+            "    }",
+            f"    return ok ? {P}OK : {P}ERR_PARAMS;",
+            "}",
+            "",
+        ]
+
+    def _flat_api(self) -> list[str]:
+        p, P = self.p, self.P
+        msgs = [f"    case {P}{suffix}: return \"{meaning}\";" for _, suffix, meaning in STATUS_CODES]
+        return [
+            f"void {p}default_params({p}params* params)",
+            "{",
+            f"    static const {p}params defaults = {P}PARAMS_DEFAULT_INIT;",
+            "    if (params != 0) {",
+            "        *params = defaults;",
+            "    }",
+            "}",
+            "",
+            f"const char* {p}status_message(int status)",
+            "{",
+            "    switch (status) {",
+            *msgs,
+            '    default: return "unknown status";',
+            "    }",
+            "}",
+            "",
+            f"int {p}aci_init(const {p}params* params, const {p}meas* meas, const {p}ref* ref, {p}state* state)",
+            "{",
+            f"    {p}state next;",
+            "    int status;",
+            "    if (params == 0 || meas == 0 || ref == 0 || state == 0) {",
+            f"        return {P}ERR_NULL;",
+            "    }",
+            f"    status = {p}check_params(params);",
+            f"    if (status == {P}OK && !({p}all_finite(meas->v, {self.n('meas')}) && "
+            f"{p}all_finite(ref->v, {self.n('ref')}))) {{",
+            f"        status = {P}ERR_INPUT;",
+            "    }",
+            f"    if (status != {P}OK) {{",
+            "        return status;",
+            "    }",
+            f"    {p}init_eval(meas->v, ref->v, params->v, next.v);",
+            f"    if (!{p}all_finite(next.v, {self.n('state')})) {{",
+            f"        return {P}ERR_RESULT;",
+            "    }",
+            "    *state = next;",
+            f"    return {P}OK;",
+            "}",
+            "",
+            f"int {p}aci_step(const {p}params* params, {p}state* state, const {p}meas* meas, const {p}ref* ref,",
+            f"    {p}output* out)",
+            "{",
+            f"    {p}state next;",
+            "    int status;",
+            "    if (out == 0) {",
+            f"        return {P}ERR_NULL;",
+            "    }",
+            "    if (params == 0 || state == 0 || meas == 0 || ref == 0) {",
+            f"        {p}zero(out->v, {self.n('output')});",
+            f"        return {P}ERR_NULL;",
+            "    }",
+            f"    status = {p}check_params(params);",
+            f"    if (status == {P}OK && !({p}all_finite(meas->v, {self.n('meas')}) && "
+            f"{p}all_finite(ref->v, {self.n('ref')}))) {{",
+            f"        status = {P}ERR_INPUT;",
+            "    }",
+            f"    if (status == {P}OK && !{p}all_finite(state->v, {self.n('state')})) {{",
+            f"        status = {P}ERR_STATE;",
+            "    }",
+            f"    if (status == {P}OK) {{",
+            f"        {p}step_eval(state->v, meas->v, ref->v, params->v, out->v, next.v, out->v + {self.n('u')});",
+            f"        if (!({p}all_finite(out->v, {self.n('output')}) && {p}all_finite(next.v, {self.n('state')}))) {{",
+            f"            status = {P}ERR_RESULT;",
+            "        }",
+            "    }",
+            f"    if (status != {P}OK) {{",
+            f"        {p}zero(out->v, {self.n('output')});",
+            "        return status;",
+            "    }",
+            "    *state = next;",
+            f"    return {P}OK;",
+            "}",
+            "",
+        ]
+
+    def source(self) -> str:
+        p, ct = self.p, self.ct
+        L = ["/*", f" * {self.basename}.c: generated; see {self.basename}.h. Do not edit; regenerate.", " *"]
+        L += _wrap_comment(self.banner)
+        L += [" */", "#include <math.h>", "", f'#include "{self.basename}.h"', ""]
+        L.append("/* compile-time layout checks: the named fields alias the vectors exactly */")
+        for tname, size in (("params", "params"), ("state", "state"), ("meas", "meas"), ("ref", "ref"),
+                            ("output", "output")):
+            L.append(f"typedef char {p}layout_check_{tname}[(sizeof((({p}{tname}*)0)->f) == "
+                     f"sizeof({ct}) * {self.n(size)}) ? 1 : -1];")
+        L.append("")
+        max_in = max(port.size for fn in self.functions for port in fn.inputs)
+        L += ["/* read by the CasADi entry points for a NULL input (CasADi: missing input = 0) */",
+              f"static const {ct} {p}zeros[{max_in}] = {{{self.pr.literal(0)}}};", ""]
+        sp_lines, sp_names = self._sparsity_tables()
+        L += sp_lines
+        L += self._finite_helpers()
+        for fn in self.functions:
+            prog = self.programs[fn.name]
+            ins, outs = _port_arg_names(fn)
+            L += ["/*", *function_doc(fn), " */", self._eval_proto(fn), "{",
+                  *emit_function_body(prog, self.precision, ins, outs), "}", ""]
+            L += self._abi(fn, sp_names)
+        L += self._check_params()
+        L += self._flat_api()
+        return "\n".join(L)
+
+
+def emit_library(step: Function, init: Function, components: Sequence[Function], default_params: Sequence[float],
+                 *, precision: str, prefix: str, basename: str, banner: Sequence[str] = (),
+                 programs: Mapping[str, Program] | None = None) -> dict[str, str]:
+    """Header and source of the controller library in one precision: ``{basename}.h``, ``{basename}.c``."""
+    fns = [init, step, *components]
+    progs = dict(programs or {})
+    for fn in fns:
+        if fn.name not in progs:
+            progs[fn.name] = lower(fn)
+    lib = _Lib(step, init, components, progs, default_params, precision, prefix, basename, banner)
+    return {f"{basename}.h": lib.header(), f"{basename}.c": lib.source()}
+
+
+def emit_main(step: Function, *, prefix: str, basename: str, amplitude: Sequence[float], offset: Sequence[float],
+              period: float, n_steps: int = 8) -> str:
+    """``main.c``: run the spec's reference trajectory through init + step for ``n_steps`` samples.
+
+    The "plant" is ideal tracking (q_link = q_d, no torsion, tau_motor = the last command); the example
+    shows the calling sequence, not closed-loop behaviour (that is ``mrm-codegen simulate``).
+    """
+    p, P = prefix, prefix.upper()
+    n = step.outputs[0].size
+    lit = CPrinter("double").literal
+    L = ["/* main.c: example use of the generated controller (see " + basename + ".h); generated. */",
+         "#include <math.h>", "#include <stdio.h>", "", f'#include "{basename}.h"', "",
+         "/* the spec's reference (E23): q_d = offset + amplitude sin(2 pi t / period) */",
+         f"static const double amplitude[{P}N_JOINTS] = {{{', '.join(lit(a) for a in amplitude)}}};",
+         f"static const double offset[{P}N_JOINTS] = {{{', '.join(lit(o) for o in offset)}}};",
+         f"static const double period = {lit(period)};", "",
+         "static void reference(double t, double q[], double qd[], double qdd[])", "{",
+         f"    const double w = {lit(2 * sp.pi)} / period;", "    int i;",
+         f"    for (i = 0; i < {P}N_JOINTS; ++i) {{",
+         "        q[i] = offset[i] + amplitude[i] * sin(w * t);",
+         "        qd[i] = amplitude[i] * w * cos(w * t);",
+         "        qdd[i] = -amplitude[i] * w * w * sin(w * t);",
+         "    }", "}", "",
+         "int main(void)", "{",
+         f"    {p}params params;", f"    {p}state state;", f"    {p}meas meas;", f"    {p}ref ref;",
+         f"    {p}output out;",
+         f"    double q[{P}N_JOINTS], qd[{P}N_JOINTS], qdd[{P}N_JOINTS];",
+         f"    double u_last[{P}N_JOINTS] = {{0.0}};",
+         "    int k;", "    int status;", "",
+         f"    {p}default_params(&params);",
+         f"    for (k = 0; k < {n_steps}; ++k) {{",
+         "        const double t = k * params.f.T;",
+         "        reference(t, q, qd, qdd);"]
+    for i in range(n):
+        j = f"j{i + 1}_"
+        L += [f"        ref.f.{j}q_d = q[{i}];", f"        ref.f.{j}qd_d = qd[{i}];",
+              f"        ref.f.{j}qdd_d = qdd[{i}];", f"        meas.f.{j}q_link = q[{i}];",
+              f"        meas.f.{j}theta_motor = params.f.{j}gear * q[{i}];",
+              f"        meas.f.{j}tau_motor = u_last[{i}];"]
+    L += ["        if (k == 0) {",
+          f"            status = {p}aci_init(&params, &meas, &ref, &state);",
+          f"            if (status != {P}OK) {{",
+          f'                printf("init: %s\\n", {p}status_message(status));',
+          "                return 1;", "            }", "        }",
+          f"        status = {p}aci_step(&params, &state, &meas, &ref, &out);",
+          f"        if (status != {P}OK) {{",
+          f'            printf("step %d: %s\\n", k, {p}status_message(status));',
+          "            return 1;", "        }",
+          '        printf("t = %.6f s", t);']
+    for i in range(n):
+        L += [f"        u_last[{i}] = out.f.j{i + 1}_u;",
+              f'        printf("  u{i + 1} = %+.6e Nm", out.f.j{i + 1}_u);']
+    L += ['        printf("\\n");', "    }", "    return 0;", "}", ""]
+    return "\n".join(L)
+
+
+def emit_makefile(basenames: Sequence[str], single: str | None) -> str:
+    """GNU make: ``make`` builds ``lib<first>.a`` (all precisions) and the example ``main``."""
+    lib = f"lib{basenames[0]}.a"
+    objs = " ".join(f"{b}.o" for b in basenames)
+    L = ["# generated by mrm-codegen: static library of the ACI controller and the example program",
+         "CC ?= cc", "AR ?= ar", "CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Wpedantic", "",
+         ".PHONY: all clean", "", f"all: {lib} main", "",
+         f"{lib}: {objs}", "\t$(AR) rcs $@ $^", ""]
+    for b in basenames:
+        extra = " -Wdouble-promotion" if b == single else ""
+        L += [f"{b}.o: {b}.c {b}.h", f"\t$(CC) $(CFLAGS){extra} -c {b}.c -o $@", ""]
+    L += [f"main: main.c {lib} {basenames[0]}.h", f"\t$(CC) $(CFLAGS) main.c {lib} -lm -o $@", "",
+          "clean:", f"\trm -f {objs} {lib} main", ""]
+    return "\n".join(L)
+
+
+def emit_cmake(basenames: Sequence[str], single: str | None) -> str:
+    name = basenames[0]
+    srcs = " ".join(f"{b}.c" for b in basenames)
+    L = ["# generated by mrm-codegen: static library of the ACI controller and the example program",
+         "cmake_minimum_required(VERSION 3.10)", f"project({name} C)", "",
+         "set(CMAKE_C_STANDARD 99)", "set(CMAKE_C_STANDARD_REQUIRED ON)", "set(CMAKE_C_EXTENSIONS OFF)", "",
+         f"add_library({name} STATIC {srcs})",
+         f"target_include_directories({name} PUBLIC ${{CMAKE_CURRENT_SOURCE_DIR}})",
+         "if(CMAKE_C_COMPILER_ID MATCHES \"GNU|Clang\")",
+         f"  target_compile_options({name} PRIVATE -Wall -Wextra -Wpedantic)"]
+    if single:
+        L.append(f"  set_source_files_properties({single}.c PROPERTIES COMPILE_OPTIONS -Wdouble-promotion)")
+    L += ["endif()", "find_library(MATH_LIBRARY m)", "if(MATH_LIBRARY)",
+          f"  target_link_libraries({name} PUBLIC ${{MATH_LIBRARY}})", "endif()", "",
+          f"add_executable({name}_example main.c)", f"target_link_libraries({name}_example PRIVATE {name})", ""]
+    return "\n".join(L)

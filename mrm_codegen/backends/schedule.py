@@ -208,3 +208,38 @@ def _equation_of(meaning: str) -> str:
     """The last "(NN)" equation tag in a signal meaning, for output steps' comments."""
     tags = re.findall(r"\((\d+[a-z]?)\)", meaning)
     return f"({tags[-1]})" if tags else ""
+
+
+def divisor_parameters(fn: Function, port: int) -> list[int]:
+    """Indices of ``fn.inputs[port]`` elements that appear in a denominator (the wrapper requires > 0).
+
+    A denominator's parameters are its direct parameter symbols plus those of any parameter-only IR
+    intermediate in it (e.g. B_i = 1/(I_im γ_i) in 1/B_i). Parameters inside state-dependent
+    intermediates are not followed (a centre may be negative); those denominators are bounded away
+    from 0 by construction (W̄ in max(‖w‖, W̄) is a direct symbol, ψᵀψ + 1 ≥ 1).
+    """
+    params = {s: k for k, s in enumerate(fn.inputs[port].values)}
+    param_only: dict[sp.Symbol, set[sp.Symbol]] = {}
+    for a in fn.body:
+        deps: set[sp.Symbol] = set()
+        ok = True
+        for s in a.expr.free_symbols:
+            if s in params:
+                deps.add(s)
+            elif s in param_only:
+                deps |= param_only[s]
+            else:
+                ok = False
+        if ok and deps:
+            param_only[a.target] = deps
+    flagged: set[sp.Symbol] = set()
+    exprs = [a.expr for a in fn.body] + [sp.sympify(v) for p in fn.outputs for v in p.values]
+    for e in exprs:
+        for node in sp.preorder_traversal(e):
+            if isinstance(node, sp.Pow) and node.exp.is_negative:
+                for s in node.base.free_symbols:
+                    if s in params:
+                        flagged.add(s)
+                    elif s in param_only:
+                        flagged |= param_only[s]
+    return sorted(params[s] for s in flagged)

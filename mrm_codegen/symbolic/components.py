@@ -1,0 +1,276 @@
+"""The component laws of the controller as separate IR functions (issue 3), one joint each.
+
+Each function is wired from the equation functions only (no equation is written here), with a
+joint-independent layout: the per-joint parameter block ``jparams`` = [T, the scalars of
+``JOINT_PARAMS``] is an input port, signals carry no ``j<i>_`` prefix, and the NN sizes N_h, N_c are
+the same for every joint. So one generated function serves every joint; the caller passes joint i's
+slice of the parameters.
+
+| function | equations | inputs → outputs |
+|---|---|---|
+| ``torque_estimate`` | (2), (11), (13), (14) | meas → tau_F_hat |
+| ``u1`` | (16), (21), (24), (32) | velocity (x2, tau_F_hat), ref → u1 |
+| ``u2`` | (21), (50) | w_iv, sigma_iv, rise (e_iv, xi_lin, xi_sgn) → u2 |
+| ``u3`` | (21), (51), (52), (64) | error (l), w_c → u3 |
+| ``p_hat`` | (51), (52), (65) | error (l), w_c → p_hat |
+| ``grad_sigma_c`` | (51), (52) | error (l) → grad_sigma_c |
+| ``w_iv_update`` | (42) + A6 projection | w_iv, dsigma_iv, ident (xhat_dot, e_iv) → w_iv_next |
+| ``w_c_update`` | (26), (51), (52), (57) | w_c, critic (l, ldot, u_U, p_U) → w_c_next |
+| ``w_a_update`` | (51), (52), (61), (64), (66), (67) | w_a, w_c, error (l) → w_a_next |
+| ``w_p_update`` | (51), (52), (62), (65), (66), (68) | w_p, w_c, error (l) → w_p_next |
+
+The update laws return the forward-Euler next value at T, exactly as ``step`` does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import sympy as sp
+
+from mrm_codegen.symbolic import basis, compliance, control_law, critic, identifier, joint_model
+from mrm_codegen.symbolic.ir import Builder, Function, Port, PortBuilder, real
+from mrm_codegen.symbolic.layout import JOINT_PARAMS, MEAS, REF, Structure
+
+Expr = sp.Expr
+
+
+def _jparams() -> tuple[Port, dict[str, Expr]]:
+    pb = PortBuilder("jparams", "one joint's parameter block: T, then the per-joint scalars of the step's params")
+    s = {"T": pb.add("T", "s", "controller sampling period T (A14, I3)")}
+    for name, unit, meaning in JOINT_PARAMS:
+        s[name] = pb.add(name, unit, meaning)
+    return pb.freeze(), s
+
+
+def _port(name: str, desc: str, fields: list[tuple[str, str, str]]) -> tuple[Port, dict[str, Expr]]:
+    pb = PortBuilder(name, desc)
+    vals = {f: pb.add(f, unit, meaning) for f, unit, meaning in fields}
+    return pb.freeze(), vals
+
+
+def _vector(name: str, desc: str, size: int, unit: str, meaning: str) -> tuple[Port, list[Expr]]:
+    pb = PortBuilder(name, desc)
+    vals = pb.add_vector(name, size, unit, meaning)
+    return pb.freeze(), vals
+
+
+def _start(jp: Port) -> Builder:
+    b = Builder()
+    b.parameters(jp)
+    return b
+
+
+def _out(name: str, desc: str, signal: str, unit: str, meaning: str, value: Expr) -> Port:
+    pb = PortBuilder(name, desc)
+    pb.add(signal, unit, meaning, value)
+    return pb.freeze()
+
+
+def _out_vector(name: str, desc: str, size: int, unit: str, meaning: str, values: list[Expr]) -> Port:
+    pb = PortBuilder(name, desc)
+    pb.add_vector(name, size, unit, meaning, values)
+    return pb.freeze()
+
+
+def _input_gain(b: Builder, P: dict[str, Expr]) -> Expr:
+    return b.let("B", joint_model.input_gain(P["motor_inertia"], P["gear"]), "(21)", "input gain B_i")
+
+
+def _critic_features(b: Builder, st: Structure, P: dict[str, Expr], l: Expr) -> tuple[list[Expr], list[Expr]]:
+    """σ_ic(l) (A13) and ∇σ_ic(l) by differentiation of the basis, sharing the Gaussians."""
+    ls = real("_l")
+    sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P["critic_scale"], P["critic_width"])
+    grad = basis.gradient(sig, ls)
+    sig = [e.subs(ls, l) for e in sig]
+    grad = [e.subs(ls, l) for e in grad]
+    b.hoist_calls("g_c", sig, "(51)", "critic Gaussian (shared by the basis and its gradient)")
+    sigma = b.let_vector("sigma_c", sig, "(51)", "critic basis (A13)")
+    nabla = b.let_vector("grad_sigma_c", grad, "(52)", "nabla sigma_c, by differentiation")
+    return sigma, nabla
+
+
+def _error_port() -> tuple[Port, Expr]:
+    port, v = _port("error", "filtered error of this joint", [("l", "rad/s", "filtered error l_i (24)")])
+    return port, v["l"]
+
+
+def _critic_port(st: Structure) -> tuple[Port, list[Expr]]:
+    return _vector("w_c", "critic weights of this joint", st.n_hidden_c, "1", "critic weights (57)")
+
+
+def torque_estimate(st: Structure) -> Function:
+    jp, P = _jparams()
+    meas, m = _port("meas", "this joint's measurements", list(MEAS))
+    b = _start(jp)
+    delta = b.let("delta", compliance.total_torsion(m["q_link"], m["theta_motor"], P["gear"], st.torsion_sign),
+                  "(2)", f"total torsion, E7 sign '{st.torsion_sign}'")
+    tau_W = compliance.wave_generator_torque(m["tau_motor"])
+    limit = b.let("tan_limit", compliance.tan_clamp_limit(P["c_F"], P["tau_clamp"]), "(13)", "E9 clamp")
+    tau_F = b.let("tau_F", compliance.joint_torque_estimate(delta, tau_W, P["gear"], P["c_F"], P["e_F10"],
+                                                            P["c_W"], P["e_W10"], limit),
+                  "(13)", "joint torque estimate (E5, E9)")
+    out = _out("torque", "joint torque estimate", "tau_F_hat", "Nm", "joint torque estimate (13)", tau_F)
+    return b.function("torque_estimate", "joint torque estimate from the two encoders and the motor torque (13)",
+                      ("(2)", "(11)", "(13)", "(14)"), (meas, jp), (out,))
+
+
+def u1(st: Structure) -> Function:
+    jp, P = _jparams()
+    vel, v = _port("velocity", "this joint's velocity estimate and joint torque estimate",
+                   [("x2", "rad/s", "velocity estimate x_i2 (notes 3.6)"),
+                    ("tau_F_hat", "Nm", "joint torque estimate (13)")])
+    ref, r = _port("ref", "this joint's reference sample", list(REF))
+    b = _start(jp)
+    B = _input_gain(b, P)
+    edot = b.let("edot", control_law.tracking_error(v["x2"], r["qd_d"]), "(24)", "velocity error")
+    smoothing = P["friction_eps"] if st.friction_smoothing else None
+    F_hat = b.let("F_hat", joint_model.nominal_friction(v["x2"], P["fb"], P["fc"], P["fs"], P["ftau"], smoothing),
+                  "(16)", "nominal friction at x_i2")
+    u = b.let("u_i1", control_law.model_compensation(F_hat, v["tau_F_hat"], P["gear"], B, r["qdd_d"], edot,
+                                                     P["alpha_e"]), "(32)", "model compensation u_i1")
+    out = _out("u1", "model compensation", "u1", "Nm", "model compensation u_i1 (32)", u)
+    return b.function("u1", "model compensation u_i1 (32)", ("(16)", "(21)", "(24)", "(32)"), (vel, ref, jp), (out,))
+
+
+def u2(st: Structure) -> Function:
+    jp, P = _jparams()
+    w, wv = _vector("w_iv", "identifier weights of this joint", st.n_hidden_id, "rad/s^2", "identifier weights (42)")
+    s, sv = _vector("sigma_iv", "identifier activations sigma_iv (34)", st.n_hidden_id, "1",
+                    "identifier Gaussian activation (34)")
+    rise, rv = _port("rise", "identifier error and RISE integrals",
+                     [("e_iv", "rad/s", "identifier error (37)"),
+                      ("xi_lin", "rad/s^2", "RISE integral, linear part (38)"),
+                      ("xi_sgn", "rad/s^2", "RISE integral, sgn part (38)")])
+    b = _start(jp)
+    B = _input_gain(b, P)
+    nn = b.let("nn_iv", identifier.nn_output(wv, sv), "(36)", "identifier NN output")
+    u = b.let("u_i2", control_law.learning_compensation(nn, rv["e_iv"], rv["xi_lin"], rv["xi_sgn"], P["alpha_iv"],
+                                                        B, st.u2_sgn),
+              "(50)", f"learning compensation u_i2 (E4 u2_sgn={st.u2_sgn})")
+    out = _out("u2", "learning compensation", "u2", "Nm", "learning compensation u_i2 (50)", u)
+    return b.function("u2", "learning compensation u_i2 (50)", ("(21)", "(36)", "(50)"), (w, s, rise, jp), (out,))
+
+
+def _value_gradient(b: Builder, st: Structure, P: dict[str, Expr], l: Expr, wc: list[Expr]) -> Expr:
+    _, nabla = _critic_features(b, st, P, l)
+    return b.let("grad_J", critic.value_gradient(wc, nabla), "(64)", "dJ/dl (A8)")
+
+
+def u3(st: Structure) -> Function:
+    jp, P = _jparams()
+    err, l = _error_port()
+    wcp, wc = _critic_port(st)
+    b = _start(jp)
+    B = _input_gain(b, P)
+    gJ = _value_gradient(b, st, P, l, wc)
+    u = b.let("u_i3", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "zero-sum control")
+    out = _out("u3", "zero-sum control", "u3", "Nm", "zero-sum control u_i3 (64)", u)
+    return b.function("u3", "zero-sum control u_i3 (64) from the critic", ("(21)", "(51)", "(52)", "(64)"),
+                      (err, wcp, jp), (out,))
+
+
+def p_hat(st: Structure) -> Function:
+    jp, P = _jparams()
+    err, l = _error_port()
+    wcp, wc = _critic_port(st)
+    b = _start(jp)
+    gJ = _value_gradient(b, st, P, l, wc)
+    p = b.let("p_i", control_law.worst_case_disturbance(gJ, P["gamma_p"]), "(65)", "worst-case p")
+    out = _out("p_hat", "worst-case disturbance", "p_hat", "rad/s^2", "worst-case disturbance p_i (65)", p)
+    return b.function("p_hat", "worst-case disturbance p_i (65) from the critic", ("(51)", "(52)", "(65)"),
+                      (err, wcp, jp), (out,))
+
+
+def grad_sigma_c(st: Structure) -> Function:
+    jp, P = _jparams()
+    err, l = _error_port()
+    b = _start(jp)
+    _, nabla = _critic_features(b, st, P, l)
+    out = _out_vector("grad_sigma_c", "gradient of the critic basis at l", st.n_hidden_c, "s/rad",
+                      "nabla sigma_c(l) (52)", nabla)
+    return b.function("grad_sigma_c", "gradient of the critic basis, by differentiation of (51)", ("(51)", "(52)"),
+                      (err, jp), (out,))
+
+
+def w_iv_update(st: Structure) -> Function:
+    jp, P = _jparams()
+    w, wv = _vector("w_iv", "identifier weights of this joint", st.n_hidden_id, "rad/s^2", "identifier weights (42)")
+    d, dv = _vector("dsigma_iv", "sigma'_iv = d sigma_iv / d xhat_iv", st.n_hidden_id, "s/rad",
+                    "derivative of the identifier activation (42)")
+    ident, iv = _port("ident", "identifier rate and error",
+                      [("xhat_dot", "rad/s^2", "identifier rate (36)"), ("e_iv", "rad/s", "identifier error (37)")])
+    b = _start(jp)
+    rate = identifier.identifier_weight_rate(P["P_v"], dv, iv["xhat_dot"], iv["e_iv"])
+    euler = [control_law.forward_euler(x, xd, P["T"]) for x, xd in zip(wv, rate, strict=True)]
+    step = b.let_vector("w_iv_euler", euler, "(42)", "identifier weight Euler step")
+    nxt = identifier.ball_projection(step, P["W_bar"])
+    out = _out_vector("w_iv_next", "identifier weights at the next sample", st.n_hidden_id, "rad/s^2",
+                      "identifier weights (42)", nxt)
+    return b.function("w_iv_update", "identifier weight update (42), Euler step and ball projection (A6)", ("(42)",),
+                      (w, d, ident, jp), (out,))
+
+
+def w_c_update(st: Structure) -> Function:
+    jp, P = _jparams()
+    wcp, wc = _critic_port(st)
+    crit, cv = _port("critic", "filtered error, its rate, and the u, p of the utility (26)",
+                     [("l", "rad/s", "filtered error l_i (24)"),
+                      ("ldot", "rad/s^2", "l-dot in the critic regressor (A9)"),
+                      ("u_U", "Nm", "torque in the utility (26) (A10)"),
+                      ("p_U", "rad/s^2", "disturbance in the utility (26) (A11)")])
+    b = _start(jp)
+    _, nabla = _critic_features(b, st, P, cv["l"])
+    psi = b.let_vector("psi_c", critic.critic_regressor(nabla, cv["ldot"]), "(57)", "critic regressor p_ic")
+    U = b.let("U", critic.utility(cv["l"], cv["u_U"], cv["p_U"], P["Q"], P["R"], P["gamma_p"]), "(26)", "utility")
+    rate = critic.critic_weight_rate(psi, wc, U, P["alpha_c"])
+    nxt = [control_law.forward_euler(x, xd, P["T"]) for x, xd in zip(wc, rate, strict=True)]
+    out = _out_vector("w_c_next", "critic weights at the next sample", st.n_hidden_c, "1", "critic weights (57)", nxt)
+    return b.function("w_c_update", "critic weight update (57), Euler step", ("(26)", "(51)", "(52)", "(57)"),
+                      (wcp, crit, jp), (out,))
+
+
+def _actor_update(st: Structure, name: str, which: str) -> Function:
+    jp, P = _jparams()
+    unit = "Nm" if which == "u" else "rad/s^2"
+    eq = "(67)" if which == "u" else "(68)"
+    wap, wa = _vector(f"w_{which if which == 'p' else 'a'}", f"{which}-actor weights of this joint", st.n_hidden_c,
+                      unit, f"{which}-actor weights {eq}")
+    wcp, wc = _critic_port(st)
+    err, l = _error_port()
+    b = _start(jp)
+    sigma, nabla = _critic_features(b, st, P, l)
+    gJ = b.let("grad_J", critic.value_gradient(wc, nabla), "(64)", "dJ/dl (A8)")
+    if which == "u":
+        B = _input_gain(b, P)
+        target = b.let("u3_critic", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "zero-sum control")
+        e = b.let("e_a", critic.actor_u_error(wa, sigma, target), "(66)", "u-actor error")
+        rate = critic.actor_weight_rate(sigma, e, P["alpha_a"])
+        eqs: tuple[str, ...] = ("(21)", "(51)", "(52)", "(61)", "(64)", "(66)", "(67)")
+    else:
+        target = b.let("p_critic", control_law.worst_case_disturbance(gJ, P["gamma_p"]), "(65)", "worst-case p")
+        e = b.let("e_p", critic.actor_p_error(wa, sigma, target), "(66)", "p-actor error")
+        rate = critic.actor_weight_rate(sigma, e, P["alpha_p"])
+        eqs = ("(51)", "(52)", "(62)", "(65)", "(66)", "(68)")
+    nxt = [control_law.forward_euler(x, xd, P["T"]) for x, xd in zip(wa, rate, strict=True)]
+    out = _out_vector(f"{wap.name}_next", f"{which}-actor weights at the next sample", st.n_hidden_c, unit,
+                      f"{which}-actor weights {eq}", nxt)
+    return b.function(name, f"{which}-actor weight update {eq}, Euler step", eqs, (wap, wcp, err, jp), (out,))
+
+
+def w_a_update(st: Structure) -> Function:
+    return _actor_update(st, "w_a_update", "u")
+
+
+def w_p_update(st: Structure) -> Function:
+    return _actor_update(st, "w_p_update", "p")
+
+
+#: the component builders in the order they are generated and listed in the manifest
+COMPONENTS: tuple[Callable[[Structure], Function], ...] = (
+    torque_estimate, u1, u2, u3, p_hat, grad_sigma_c, w_iv_update, w_c_update, w_a_update, w_p_update,
+)
+
+
+def build_components(st: Structure) -> list[Function]:
+    return [make(st) for make in COMPONENTS]
