@@ -77,3 +77,21 @@ def test_step_float64_matches_mpmath(reference_structure, reference_params):
             w = np.array([float(v) for v in w])
             bad = np.abs(g - w) > 1e-10 * np.abs(w) + 1e-300
             assert not bad.any(), [port.signals[k].name for k in np.flatnonzero(bad)]
+
+
+def test_step_casadi_matches_mpmath(reference_structure, reference_params):
+    """The derived CasADi representation (automatic translation) agrees with the 50-digit evaluation
+    of the SymPy source to the same relative 1e-10 (same operations, same conditioning argument)."""
+    from mrm_codegen.symbolic.to_casadi import to_casadi
+
+    fn = build_step(reference_structure)
+    cf = to_casadi(fn)
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        x, meas, ref = _random_inputs(rng, reference_structure, reference_params)
+        got = [np.asarray(v).ravel() for v in cf(x, meas, ref, reference_params)]
+        want = mp_evaluate(fn, [x, meas, ref, reference_params])
+        for g, w, port in zip(got, want, fn.outputs, strict=True):
+            w = np.array([float(v) for v in w])
+            bad = np.abs(g - w) > 1e-10 * np.abs(w) + 1e-300
+            assert not bad.any(), [port.signals[k].name for k in np.flatnonzero(bad)]
