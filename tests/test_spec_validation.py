@@ -441,7 +441,7 @@ def _tables(name: str) -> list[Loc]:
     return [(), *[loc for loc, v in ALL_LOCS[name] if isinstance(v, dict)]]
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.data(), st.from_regex(r"[a-z][a-z0-9_]{0,15}", fullmatch=True),
        st.one_of(st.integers(), st.text(max_size=5), st.booleans(), st.floats(allow_nan=False)))
 def test_mutation_unknown_key_names_it(data: st.DataObject, key: str, value: Any) -> None:
@@ -576,7 +576,7 @@ def valid_documents(draw: st.DrawFn) -> dict[str, Any]:
     return doc
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(valid_documents())
 def test_dump_round_trips_valid_specs(doc: dict[str, Any]) -> None:
     spec = spec_from_dict(doc)

@@ -1,3 +1,4 @@
+# ruff: noqa: E501  (one case per line: the table reads better unwrapped)
 """Regenerate the malformed-spec corpus from ``specs/reference.toml`` (one defect per file).
 
     python tests/malformed_specs/make_corpus.py
