@@ -51,6 +51,7 @@ CLI_CASES: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("--spec with a newline", ("spec", "--spec", "{dir}/a\nb.toml"), "a\\nb.toml"),
     ("generate, malformed --spec", ("generate", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
     ("simulate, malformed --spec", ("simulate", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
+    ("verify, malformed --spec", ("verify", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
 )
 #: The malformed spec substituted for ``{bad}``.
 BAD_SPEC = "nan_gain.toml"

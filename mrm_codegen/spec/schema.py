@@ -6,14 +6,14 @@ line naming the field.  Field metadata:
 
 ``dim``      unit dimension (see ``units.UNITS``), for numbers;
 ``check``    ``"pos"`` (> 0), ``"nonneg"`` (>= 0), ``"any"`` (finite), ``"prob"`` (0 < x < 1);
-``params``   (set by :data:`CONTROLLER_SECTIONS`) the field enters the generated controller's parameter
-             struct, so it must be a normal IEEE single as well (the generator offers a float32 build);
 ``per_joint`` a scalar broadcast to all joints, or a list of exactly ``n_joints`` values;
 ``length``   a fixed list length (``"n"`` for n_joints);
 ``choices``  allowed string values;
 ``ref``      the equation / erratum / ambiguity id the field belongs to (traceability).
 
-After loading, per-joint fields are ``tuple[float, ...]`` of length n, everything in SI.
+After loading, per-joint fields are ``tuple[float, ...]`` of length n, everything in SI. Numbers in the
+sections of :data:`CONTROLLER_SECTIONS` reach the generated parameter struct, so the loader also holds
+them to the normal float32 range (the generator emits a float32 build).
 """
 
 from __future__ import annotations
