@@ -1,0 +1,296 @@
+"""``report.json``, ``report.md`` and the figures of ``mrm-codegen verify``, written atomically.
+
+The output folder is staged in a temporary folder next to it and swapped in with renames, so a reader
+never sees a half-written report. Nested reports (e.g. ``verify/paper/``) are carried over.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mrm_codegen import __version__
+from mrm_codegen.errors import UserError
+from mrm_codegen.verify.verdict import Condition, Verdict
+
+GENERATOR = "mrm-codegen verify"
+FIGURES = ("b4_b5_bounds.png", "pe_level.png", "loop_eigenvalues.png")
+
+
+# --------------------------------------------------------------------------------------------------
+# figures
+
+
+def _decimate(t: np.ndarray, y: np.ndarray, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the minimum of each bucket (the bounds' zeros must stay visible)."""
+    if len(t) <= n:
+        return t, y
+    k = len(t) // n
+    m = (len(t) // k) * k
+    return t[:m:k], y[:m].reshape(-1, k).min(axis=1)
+
+
+def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    if traj is not None and traj.b4:
+        fig, axes = plt.subplots(len(traj.b4), 1, figsize=(8, 2.6 * len(traj.b4)), sharex=True, squeeze=False)
+        for i, ax in enumerate(axes[:, 0]):
+            for series, label in ((traj.b4[i], "(B4) bound on z_ia"), (traj.b5[i], "(B5) bound on z_ip")):
+                t, y = _decimate(traj.t, series)
+                ax.semilogy(t, np.maximum(y, 1e-300), lw=0.6, label=label)
+            ax.set_ylim(1e-30, None)
+            ax.set_ylabel(f"joint {i + 1}")
+            ax.legend(loc="upper right", fontsize=7)
+            ax.grid(True, which="both", lw=0.2)
+        axes[-1, 0].set_xlabel("t [s] (bucket minima; 0 drawn at 1e-300)")
+        fig.suptitle("(B4)-(B5) as printed, pointwise: the bounds vanish wherever l-dot = 0", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(folder / FIGURES[0], dpi=110)
+        plt.close(fig)
+        written.append(FIGURES[0])
+    if traj is not None and traj.pe_level and traj.pe_t is not None:
+        fig, ax = plt.subplots(figsize=(8, 3))
+        for i, lam in enumerate(traj.pe_level):
+            ax.plot(traj.pe_t, lam, lw=0.8, label=f"joint {i + 1}")
+        ax.set_yscale("symlog", linthresh=1e-18)
+        ax.set_xlabel("t [s] (end of the window)")
+        ax.set_ylabel("lambda_min(G)")
+        ax.set_title("PE level of the critic regressor over sliding windows", fontsize=9)
+        ax.legend(fontsize=7)
+        ax.grid(True, lw=0.2)
+        fig.tight_layout()
+        fig.savefig(folder / FIGURES[1], dpi=110)
+        plt.close(fig)
+        written.append(FIGURES[1])
+    if loop is not None:
+        fig, axes = plt.subplots(1, 3, figsize=(12, 4))
+        th = np.linspace(0, 2 * np.pi, 400)
+        for ax, zoom in ((axes[0], None), (axes[1], 0.03)):
+            ax.plot(np.cos(th), np.sin(th), "k-", lw=0.5)
+            for i, b in enumerate(loop.blocks):
+                ev = np.linalg.eigvals(loop.A[np.ix_(b, b)])
+                ax.plot(ev.real, ev.imag, "x", ms=6, label=f"joint {i + 1}")
+            ax.set_aspect("equal")
+            ax.grid(True, lw=0.2)
+            if zoom:
+                ax.set_xlim(1 - 2 * zoom, 1 + zoom / 2)
+                ax.set_ylim(-1.2 * zoom, 1.2 * zoom)
+                ax.set_title("zoom near z = 1", fontsize=9)
+            else:
+                ax.set_title(f"eigenvalues of the linearised loop, T = {loop.loop.T:g} s", fontsize=9)
+                ax.legend(fontsize=7)
+        if loop.sweep:
+            T, r = np.array(loop.sweep).T
+            axes[2].semilogx(T * 1e3, r, "o-", ms=3, lw=0.8)
+            axes[2].axhline(1.0, color="k", lw=0.5)
+            axes[2].axvline(loop.loop.T * 1e3, color="r", lw=0.5, ls="--", label="spec T")
+            axes[2].set_xlabel("T [ms]")
+            axes[2].set_ylabel("spectral radius (max over joints)")
+            axes[2].set_title("radius vs sampling period (float eigenvalues)", fontsize=9)
+            axes[2].legend(fontsize=7)
+            axes[2].grid(True, which="both", lw=0.2)
+        fig.tight_layout()
+        fig.savefig(folder / FIGURES[2], dpi=110)
+        plt.close(fig)
+        written.append(FIGURES[2])
+    return written
+
+
+# --------------------------------------------------------------------------------------------------
+# JSON and Markdown
+
+
+def report_json(header: dict[str, Any], conditions: list[Condition], summary: dict[str, Any]) -> str:
+    doc = {**header, "conditions": [c.to_json() for c in conditions], "summary": summary}
+    return json.dumps(_clean(doc), indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def _clean(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def _fmt(x: float | None) -> str:
+    if x is None:
+        return "—"
+    if not math.isfinite(x):
+        return "∞" if x > 0 else "−∞"
+    return f"{x:.4g}"
+
+
+def _cell(s: str) -> str:
+    return s.replace("|", "\\|").replace("\n", " ")
+
+
+SECTIONS = (
+    ("Theorem 1 (identifier), certified", ("T1a", "T1b")),
+    ("Sampled-data loop stability (notes I3, 5.3)", ("rho",)),
+    ("Game feasibility and Theorem 3 (C4)", ("game", "C4-")),
+    ("Theorem 2 (B4)-(B5) as printed and the PE replacement", ("B4", "B5", "PE")),
+    ("(48) corrected", ("48",)),
+    ("Plant Properties 1-3", ("P1", "P2", "P3")),
+)
+
+
+def report_md(header: dict[str, Any], conditions: list[Condition], summary: dict[str, Any],
+              figures: list[str]) -> str:
+    spec, gen, sim = header["spec"], header["generated"], header.get("simulation")
+    lines = [
+        f"# Verification report: spec `{spec['name']}`",
+        "",
+        f"- spec file `{spec['file']}`, sha256 `{spec['sha256']}`",
+        "- generated code: " + (f"`{gen['manifest']}` (sha256 `{gen['manifest_sha256']}`), "
+                                f"{len(gen['files'])} files, for this spec" if gen.get("files") is not None else
+                                f"not covered ({gen.get('note', 'no manifest')})"),
+        "- simulation: " + (sim["description"] if sim else "none"),
+        f"- tool: {header['tool']['name']} {header['tool']['version']}",
+        "",
+        "Verdicts: **PROVED** exact rationals or ball arithmetic over the stated domain (assumptions listed in "
+        "`report.json`); **SAMPLED** held at the samples of the named run (evidence, not proof); "
+        "**DISPROVED** counterexample or certified violation; **UNKNOWN** undecided. Only PROVED counts as a "
+        "pass for a required condition. Margins are signed, >= 0 holds (for strict conditions 0 is the "
+        "boundary); their meaning per condition is in the statement.",
+        "",
+        f"## Summary: {'PASS' if summary['pass'] else 'NOT PASSED'}",
+        "",
+        f"{summary['required_proved']} of {summary['required']} required conditions PROVED; counts: "
+        + ", ".join(f"{k} {v}" for k, v in summary["counts"].items()) + ".",
+    ]
+    if summary["required_not_proved"]:
+        lines += ["", "Required but not proved: " + ", ".join(f"`{c}`" for c in summary["required_not_proved"])
+                  + "."]
+    lines += ["", "| id | equations | verdict | margin | required | method | what would make it hold |",
+              "|---|---|---|---|---|---|---|"]
+    for c in conditions:
+        lines.append(f"| `{c.id}` | {_cell(', '.join(c.equations))} | **{c.verdict.value}** | {_fmt(c.margin)} | "
+                     f"{'yes' if c.required else 'no'} | {_cell(c.method)} | {_cell(c.remedy or '')} |")
+    for title, prefixes in SECTIONS:
+        group = [c for c in conditions if c.id.startswith(prefixes)]
+        if not group:
+            continue
+        lines += ["", f"## {title}", ""]
+        for c in group:
+            lines += [f"### `{c.id}`: {c.verdict.value}", "", c.statement, ""]
+            lines += [f"- {a}" for a in c.assumptions]
+            keys = _key_details(c)
+            if keys:
+                lines += ["", "| quantity | value |", "|---|---|"]
+                lines += [f"| {k} | {_cell(v)} |" for k, v in keys]
+            if c.remedy:
+                lines += ["", f"What would make it hold: {c.remedy}"]
+            lines.append("")
+    if figures:
+        lines += ["## Figures", ""]
+        captions = {FIGURES[0]: "(B4)-(B5) bounds over time", FIGURES[1]: "PE level of the critic regressor",
+                    FIGURES[2]: "eigenvalues of the linearised sampled-data loop, and radius vs T"}
+        lines += [f"![{captions[f]}](figures/{f})" for f in figures]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _key_details(c: Condition) -> list[tuple[str, str]]:
+    d = c.details
+    out: list[tuple[str, str]] = []
+    for k, v in d.items():
+        if k in ("eigenvalues", "states", "rows", "lines", "omegas_exact"):
+            continue
+        if isinstance(v, float):
+            out.append((k, _fmt(v)))
+        elif isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v) and len(v) <= 4:
+            out.append((k, "[" + ", ".join(_fmt(float(x)) for x in v) + "]"))
+        elif isinstance(v, (str, int, bool)) or v is None:
+            out.append((k, str(v)))
+        elif isinstance(v, dict) and all(isinstance(x, (int, float)) for x in v.values()):
+            out.append((k, ", ".join(f"{a} = {_fmt(float(b))}" for a, b in v.items())))
+    for key in ("rows", "lines"):
+        for r in d.get(key, []):
+            out.append((str(r.get("term", r.get("line"))), ", ".join(f"{a} = {_fmt(b) if isinstance(b, float) else b}"
+                                                                   for a, b in r.items()
+                                                                   if a not in ("term", "line"))))
+    if "eigenvalues" in d:
+        ev = d["eigenvalues"][:4]
+        out.append(("largest eigenvalues", "; ".join(f"{re:.6f}{im:+.6f}j" for re, im in ev)))
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# atomic output
+
+
+def _is_our_output(folder: Path) -> bool:
+    try:
+        doc = json.loads((folder / "report.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("tool", {}).get("name") == GENERATOR
+
+
+def check_out(out: Path, shown: str) -> None:
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {shown}: exists and is not a folder")
+    cwd = Path.cwd().resolve()
+    if out.exists() and (out.resolve() == cwd or out.resolve() in cwd.parents):
+        raise UserError(f"--out {shown}: must not be the current folder or one of its parents")
+    if out.is_dir() and any(out.iterdir()) and not _is_our_output(out):
+        raise UserError(f"--out {shown}: folder exists and is not an mrm-codegen verify report (no report.json); "
+                        "refusing to replace it")
+
+
+def write_report(out: Path, shown: str, files: dict[str, bytes], figures_from: Path | None) -> None:
+    out = Path(os.path.abspath(out))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    except OSError as exc:
+        raise UserError(f"--out {shown}: cannot write there ({exc.strerror or exc})") from None
+    old: Path | None = None
+    try:
+        for name, data in files.items():
+            (stage / name).write_bytes(data)
+        if figures_from is not None and any(figures_from.iterdir()):
+            shutil.copytree(figures_from, stage / "figures")
+            (stage / "figures").chmod(0o755)
+        stage.chmod(0o755)
+        if out.exists():
+            for sub in out.iterdir():  # nested reports (e.g. verify/paper/) are kept
+                if sub.is_dir() and _is_our_output(sub):
+                    shutil.move(str(sub), str(stage / sub.name))
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, old)
+        os.replace(stage, out)
+    except OSError as exc:
+        if old is not None and not out.exists():
+            os.replace(old, out)
+        shutil.rmtree(stage, ignore_errors=True)
+        raise UserError(f"--out {shown}: cannot write there ({exc.strerror or exc})") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def tool_header() -> dict[str, str]:
+    return {"name": GENERATOR, "version": __version__}
+
+
+def verdict_line(conditions: list[Condition]) -> str:
+    return ", ".join(f"{v.value} {sum(c.verdict is v for c in conditions)}" for v in Verdict)

@@ -1,0 +1,150 @@
+"""Orchestration of ``mrm-codegen verify``: every condition, then the report."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mrm_codegen.errors import UserError
+from mrm_codegen.spec import load_spec
+from mrm_codegen.spec.loader import shipped_spec_path, spec_sha256
+from mrm_codegen.spec.schema import Spec
+from mrm_codegen.verify import constants, report, sampled_loop, theorem1, trajectory
+from mrm_codegen.verify.model import ControllerModel
+from mrm_codegen.verify.verdict import Condition, summarize
+
+#: the simulated run the sampled conditions use: the spec's experiment, cut to this length [s]
+VERIFY_DURATION = 20.0
+CHECKS = ("theorem1", "constants", "loop", "trajectory")
+MANIFEST = Path("generated") / "manifest.json"
+
+
+@dataclass
+class VerifyResult:
+    conditions: list[Condition]
+    summary: dict[str, Any]
+    header: dict[str, Any]
+    trajectory: trajectory.TrajectoryData | None = None
+    loop: sampled_loop.LoopAnalysis | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def exit_code(self) -> int:
+        return exit_code(self.summary)
+
+    def condition(self, cid: str) -> Condition:
+        for c in self.conditions:
+            if c.id == cid:
+                return c
+        raise KeyError(cid)
+
+
+def exit_code(summary: dict[str, Any]) -> int:
+    """0 when every required condition is PROVED, 1 otherwise."""
+    return 0 if summary["pass"] else 1
+
+
+def generated_files(spec_sha: str, manifest: Path = MANIFEST) -> dict[str, Any]:
+    """The generated files this report speaks for: those of ``generated/manifest.json`` if it was made from
+    the same spec (same sha256), else none."""
+    try:
+        raw = manifest.read_bytes()
+        doc = json.loads(raw)
+    except (OSError, ValueError):
+        return {"manifest": None, "manifest_sha256": None, "files": None, "note": f"no {manifest}"}
+    made_for = (doc.get("spec") or {}).get("sha256") if isinstance(doc, dict) else None
+    if made_for != spec_sha:
+        return {"manifest": str(manifest), "manifest_sha256": hashlib.sha256(raw).hexdigest(), "files": None,
+                "note": f"{manifest} was generated from another spec (sha256 {made_for})"}
+    return {"manifest": str(manifest), "manifest_sha256": hashlib.sha256(raw).hexdigest(),
+            "files": doc.get("files"), "note": "generated from this spec"}
+
+
+def _simulate(spec: Spec, duration: float) -> Any:
+    from mrm_codegen.simulate import run_closed_loop
+
+    return run_closed_loop(spec, method="proposed", duration=duration, controller_impl="c")
+
+
+def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, log: Any | None = None,
+                duration: float | None = None, rel_tol: float = 1e-6) -> VerifyResult:
+    """Evaluate the selected groups of conditions (all by default). ``log`` replaces the simulation."""
+    unknown = set(checks) - set(CHECKS)
+    if unknown:
+        raise ValueError(f"unknown checks {sorted(unknown)}")
+    model = ControllerModel(spec)
+    conds: list[Condition] = []
+    timings: dict[str, float] = {}
+    traj_data = loop = None
+    sim_header = None
+    t0 = time.perf_counter()
+    if "theorem1" in checks:
+        bounds = [theorem1.identifier_derivative_bound(model, i, rel_tol=rel_tol) for i in range(spec.n)]
+        conds += theorem1.theorem1_conditions(model, bounds)
+        timings["theorem1"] = time.perf_counter() - t0
+    if "loop" in checks:
+        t = time.perf_counter()
+        c, loop = sampled_loop.loop_conditions(model)
+        conds += c
+        timings["loop"] = time.perf_counter() - t
+    if "constants" in checks:
+        conds += constants.game_feasibility(spec) + constants.c4_conditions(spec)
+        conds += constants.property_conditions(spec)
+    if "trajectory" in checks:
+        t = time.perf_counter()
+        if log is None:
+            dur = min(spec.reference.duration, VERIFY_DURATION) if duration is None else duration
+            try:
+                log = _simulate(spec, dur)
+            except (ImportError, RuntimeError, OSError) as exc:
+                log = None
+                conds += trajectory.unavailable(model, f"simulation unavailable: {exc}")
+        if log is not None:
+            c, traj_data = trajectory.trajectory_conditions(model, log)
+            conds += c
+            sim_header = {"description": trajectory.run_description(log), "settings": log.settings}
+        timings["trajectory"] = time.perf_counter() - t
+    sha = spec_sha256(spec_file)
+    header = {
+        "tool": report.tool_header(),
+        "spec": {"name": spec.meta.name, "file": str(spec_file), "sha256": sha},
+        "generated": generated_files(sha),
+        "simulation": sim_header,
+        "checks": list(checks),
+    }
+    return VerifyResult(conds, summarize(conds), header, traj_data, loop, timings)
+
+
+def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = CHECKS,
+               duration: float | None = None, quiet: bool = False) -> int:
+    """The ``verify`` command: exit 0 when every required condition is PROVED, 1 otherwise; user errors
+    (bad spec, unwritable output) raise :class:`~mrm_codegen.errors.UserError` (exit 2)."""
+    out = Path(out_dir)
+    report.check_out(out, out_dir)
+    spec = load_spec(spec_path)
+    spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
+    try:
+        result = verify_spec(spec, spec_file, checks=checks, duration=duration)
+    except ValueError as exc:
+        raise UserError(f"verify: {exc}") from None
+    with tempfile.TemporaryDirectory() as tmp:
+        figs = Path(tmp)
+        figures = report.write_figures(figs, result.trajectory, result.loop)
+        files = {
+            "report.json": report.report_json(result.header, result.conditions, result.summary).encode("utf-8"),
+            "report.md": report.report_md(result.header, result.conditions, result.summary, figures).encode("utf-8"),
+        }
+        report.write_report(out, out_dir, files, figs)
+    if not quiet:
+        s = result.summary
+        print(f"verify {spec.meta.name}: {'PASS' if s['pass'] else 'NOT PASSED'} — "
+              f"{s['required_proved']}/{s['required']} required PROVED; {report.verdict_line(result.conditions)}"
+              f" -> {out}/report.md", file=sys.stdout)
+    return result.exit_code
