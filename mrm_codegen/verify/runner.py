@@ -74,7 +74,7 @@ def _simulate(spec: Spec, duration: float) -> Any:
 
 
 def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, log: Any | None = None,
-                duration: float | None = None, rel_tol: float = 1e-6) -> VerifyResult:
+                duration: float | None = None, rel_tol: float = 1e-10) -> VerifyResult:
     """Evaluate the selected groups of conditions (all by default). ``log`` replaces the simulation."""
     unknown = set(checks) - set(CHECKS)
     if unknown:

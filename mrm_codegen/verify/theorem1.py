@@ -141,7 +141,7 @@ class _Objective:
         return up, fm, weights
 
 
-def identifier_derivative_bound(model: ControllerModel, i: int, rel_tol: float = 1e-6,
+def identifier_derivative_bound(model: ControllerModel, i: int, rel_tol: float = 1e-10,
                                 max_boxes: int = 40000) -> DerivativeBound:
     """Enclose S'² for joint ``i`` (0-based) to a relative width ``rel_tol`` (or ``max_boxes`` boxes)."""
     with precision(PREC):
