@@ -53,6 +53,18 @@ def mp_evaluate(fn: Function, inputs: Sequence[Sequence[float]], dps: int = 50) 
         return [[_mp(sp.sympify(v), env, {}) for v in p.values] for p in fn.outputs]
 
 
+def mp_intermediates(fn: Function, inputs: Sequence[Sequence[float]], dps: int = 50) -> dict[str, mpmath.mpf]:
+    """Every input and IR intermediate of ``fn`` by name, for one sample, at ``dps`` digits."""
+    with mpmath.workdps(dps):
+        env: dict[sp.Symbol, mpmath.mpf] = {}
+        for port, vals in zip(fn.inputs, inputs, strict=True):
+            for sym, v in zip(port.values, vals, strict=True):
+                env[sym] = mpmath.mpf(float(v))
+        for a in fn.body:
+            env[a.target] = _mp(a.expr, env, {})
+        return {str(k): v for k, v in env.items()}
+
+
 def _mp(e: sp.Expr, env: dict, memo: dict):
     if e in memo:
         return memo[e]
