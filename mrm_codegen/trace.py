@@ -120,10 +120,7 @@ ROLES: dict[str, str] = {
 #: Executed equations with no implementation yet, and why; a stale entry (one that is implemented
 #: by now) fails tests/test_traceability.py, so this list can only shrink.
 PENDING: dict[str, str] = {
-    "(1)": "the plant builds its compliance from (4), (8) and (11) directly (notes §3.1); the definitions "
-           "of the individual torsions are not a separate function",
     "(18)": "only the bounds (20) use the split U_iz + V_iz; the plant computes h_i by (17) directly",
-    "(30)": "realised by `control_law.applied_torque` (71), whose docstring does not cite (30)",
 }
 
 #: Errata, ambiguities and structural items of the notes (§2); E26–E28 do not exist in the notes.

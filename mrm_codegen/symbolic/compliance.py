@@ -31,7 +31,7 @@ def total_torsion(q_link: Expr, theta_motor: Expr, gear: Expr, torsion_sign: str
 
 
 def series_torsion(dq_F: Expr, dq_W: Expr, gear: Expr) -> Expr:
-    """(4) Δq_i = Δq_iF + Δq_iW/γ_i (flexspline and wave generator in series)."""
+    """(4) Δq_i = Δq_iF + Δq_iW/γ_i: the flexspline and wave-generator torsions of (1) in series."""
     return dq_F + dq_W / gear
 
 

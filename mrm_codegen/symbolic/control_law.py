@@ -47,7 +47,8 @@ def worst_case_disturbance(grad_J: Expr, gamma_p: Expr) -> Expr:
 
 
 def applied_torque(u1: Expr, u2: Expr, u3: Expr, u_max: Expr) -> Expr:
-    """(71) u_i = u_i1 + u_i2 + û_i3, saturated at ±u_max (the saturated value feeds u_iv, A1)."""
+    """(71) u_i = u_i1 + u_i2 + û_i3 — the split (30) of u_i* — saturated at ±u_max (the saturated
+    value feeds u_iv, A1)."""
     return sp.Min(sp.Max(u1 + u2 + u3, -u_max), u_max)
 
 
