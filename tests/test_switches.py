@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 import sympy as sp
+from tests_paths import SPECS
 
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.schema import Interpretation
@@ -15,7 +16,6 @@ from mrm_codegen.symbolic.controller import build_init, build_step
 from mrm_codegen.symbolic.evaluate import Evaluator
 from mrm_codegen.symbolic.layout import DIAG, Structure
 from mrm_codegen.symbolic.parameters import param_values
-from tests_paths import SPECS
 
 BASE = load_spec(SPECS / "reference.toml")
 
