@@ -19,6 +19,7 @@ import numpy as np
 from mrm_codegen.backends.c import compile_shared, emit_c_core
 from mrm_codegen.plant import PlantStructure, build_outputs, build_rk4, build_sensors
 from mrm_codegen.plant.model import TRUTH_FIELDS
+from mrm_codegen.simulate.generated import controller_c
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.python_loop import assemble_log
 from mrm_codegen.simulate.reference import build_reference
@@ -27,7 +28,8 @@ from mrm_codegen.symbolic.layout import Structure
 
 LOOP_TEMPLATE = r"""
 /* Zero-order-hold closed loop (notes 3.7), samples k0 <= k < k1. Returns -1 on success, else the first
- * sample k at which the plant or controller state stopped being finite. In/out: x, tau_J, u_held, c. */
+ * sample k at which the controller reported an error status or the plant or controller state stopped
+ * being finite. In/out: x, tau_J, u_held, c. */
 long mrm_sim_run(long k0, long k1, long n_sub, double T, double h,
                  const double* cparams, const double* pparams, const double* rparams,
                  const double* pulse_table, const long* pulse_index, const double* noise,
@@ -42,8 +44,8 @@ long mrm_sim_run(long k0, long k1, long n_sub, double T, double h,
         plant_sensors(x, tau_J, u_held, noise ? noise + k * N : zero_noise, pparams, meas);
         tt[0] = tk;
         reference(tt, rparams, ref);
-        if (k == 0) ctrl_init(meas, ref, cparams, c);
-        ctrl_step(c, meas, ref, cparams, u, cn, diag);
+        if (k == 0 && ctrl_init(meas, ref, cparams, c) != 0) return k;
+        if (ctrl_step(c, meas, ref, cparams, u, cn, diag) != 0) return k;
         if (k % log_every == 0) {
             const long j = k / log_every;
             memcpy(log_u + j * N, u, sizeof u);
@@ -75,10 +77,10 @@ long mrm_sim_run(long k0, long k1, long n_sub, double T, double h,
 """
 
 
-def loop_source(st: Structure, ps: PlantStructure, method: str) -> str:
+def loop_sources(st: Structure, ps: PlantStructure, method: str, default_params: tuple[float, ...]) -> dict[str, str]:
     init, step = controller_functions(st, method)
     fns = {"plant_rk4": build_rk4(ps), "plant_outputs": build_outputs(ps), "plant_sensors": build_sensors(ps),
-           "reference": build_reference(ps.n), "ctrl_init": init, "ctrl_step": step}
+           "reference": build_reference(ps.n)}
     sizes = {"N": ps.n, "N_MEAS": step.inputs[1].size, "N_REF": step.inputs[2].size, "N_C": step.inputs[0].size,
              "N_DIAG": step.outputs[2].size, "N_X": len(ps.state_names()), "N_TRUTH": len(TRUTH_FIELDS) * ps.n,
              "N_TRUTH_FIELDS": len(TRUTH_FIELDS), "N_PULSE": 2 + 2 * ps.n}
@@ -87,7 +89,8 @@ def loop_source(st: Structure, ps: PlantStructure, method: str) -> str:
             "#include <math.h>", "#include <string.h>", ""]
     head += [f"#define {k} {v}" for k, v in sizes.items()]
     body = [emit_c_core(fn, sym, "double", static=True) for sym, fn in fns.items()]
-    return "\n".join(head) + "\n\n" + "\n".join(body) + LOOP_TEMPLATE
+    extra, ctrl = controller_c(st, method, default_params)
+    return {**extra, "sim.c": "\n".join(head) + "\n\n" + "\n".join(body) + ctrl + LOOP_TEMPLATE}
 
 
 _D = ctypes.POINTER(ctypes.c_double)
@@ -95,9 +98,9 @@ _L = ctypes.POINTER(ctypes.c_long)
 
 
 @cache
-def compiled_loop(st: Structure, ps: PlantStructure, method: str) -> Callable:
+def compiled_loop(st: Structure, ps: PlantStructure, method: str, default_params: tuple[float, ...]) -> Callable:
     tag = f"mrm_sim_{method}_{ps.level}"
-    lib = ctypes.CDLL(str(compile_shared({"sim.c": loop_source(st, ps, method)}, tag)))
+    lib = ctypes.CDLL(str(compile_shared(loop_sources(st, ps, method, default_params), tag)))
     f = lib.mrm_sim_run
     f.restype = ctypes.c_long
     f.argtypes = [ctypes.c_long] * 3 + [ctypes.c_double] * 2 + [_D] * 4 + [_L] + [_D] * 6 + [ctypes.c_long] + [_D] * 6
@@ -118,7 +121,7 @@ class SimulationDiverged(RuntimeError):
 def run_c(s: Scenario, log_every: int = 1, chunk: int | None = None,
           progress: Callable[[int], None] | None = None) -> SimulationLog:
     """One scenario through the compiled loop; ``chunk`` samples per call (progress granularity)."""
-    f = compiled_loop(s.st, s.ps, s.method)
+    f = compiled_loop(s.st, s.ps, s.method, tuple(s.ctrl_params))
     init, step = controller_functions(s.st, s.method)
     n, K = s.st.n, s.K
     n_log = (K + log_every - 1) // log_every
@@ -142,7 +145,7 @@ def run_c(s: Scenario, log_every: int = 1, chunk: int | None = None,
                 _p(u_held), _p(c), _p(truth), log_every, *(_p(logs[k]) for k in ("u", "diag", "state", "x", "ref",
                                                                                    "truth")))
         if bad >= 0:
-            raise SimulationDiverged(f"{s.method}: state not finite at t = {bad * s.T:.6g} s")
+            raise SimulationDiverged(f"{s.method}: controller error or non-finite state at t = {bad * s.T:.6g} s")
         if progress is not None:
             progress(k1 - k0)
     tr = logs.pop("truth")

@@ -20,7 +20,6 @@ from mrm_codegen.simulate.reference import build_reference
 from mrm_codegen.simulate.scenario import Scenario, controller_functions
 from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
 from mrm_codegen.symbolic.evaluate import Evaluator
-from mrm_codegen.symbolic.ir import Function
 from mrm_codegen.symbolic.layout import Structure
 
 
@@ -30,22 +29,15 @@ def plant_python(ps: PlantStructure):
             compile_python(build_reference(ps.n)))
 
 
-def _numpy_callable(fn: Function) -> Callable:
-    """The generated NumPy module of ``fn`` (backends.numpy), else the same straight-line printing here."""
-    try:
-        from mrm_codegen.backends.numpy import compile_numpy  # type: ignore[attr-defined]
-    except ImportError:
-        return compile_python(fn)
-    return compile_numpy(fn)
-
-
 @cache
 def controller_python(st: Structure, method: str, impl: str):
     init, step = controller_functions(st, method)
     if impl == "symbolic":
         return Evaluator(init), Evaluator(step)
     if impl == "numpy":
-        return _numpy_callable(init), _numpy_callable(step)
+        from mrm_codegen.simulate.generated import controller_numpy
+
+        return controller_numpy(st, method)
     raise ValueError(impl)
 
 
@@ -128,6 +120,7 @@ def settings_of(s: Scenario, impl: str, log_every: int) -> dict:
         "controller_period_s": s.T, "plant_dt_s": s.h, "plant_integrator": "RK4 (fixed step)",
         "zero_order_hold": True, "plant_level": s.ps.level, "quantised_sensors": s.ps.quantised,
         "collision_mode": c.mode, "seed": s.seed, "n_collisions": len(s.pulses), "log_every": log_every,
+        "B": [1.0 / (s.spec.model.motor_inertia[i] * s.spec.model.gear[i]) for i in range(s.st.n)],
         "baseline_k_r_Nm": None if s.baseline_gains is None else list(s.baseline_gains),
         "baseline_phi_b_rad_s": None if s.method != "baseline" else BOUNDARY_LAYER,
     }

@@ -24,10 +24,11 @@ from mrm_codegen.symbolic.layout import JOINT_PARAMS, MEAS, REF, Structure
 
 Expr = sp.Expr
 
-#: φ_b [rad/s], the boundary layer of sat(l/φ_b): 1e-2 rad/s, five times the mean velocity-error level
-#: that quantised encoders leave in |l| (notes §6.2: mean |ė| ≈ 2e-3 rad/s), so the term switches on
-#: genuine errors and acts as a saturated linear gain k_r/φ_b inside the layer [PROP].
-BOUNDARY_LAYER = 1e-2
+#: φ_b [rad/s], the boundary layer of sat(l/φ_b) [PROP]. 0.1 rad/s: on the reference spec, of the grid
+#: φ_b ∈ {0.003, 0.01, 0.03, 0.1, 0.3} rad/s this width gives the baseline its lowest mean |e| at the Table 2
+#: torque ratio (docs/simulation.md); narrower layers make the sampled switching chatter (mean |u| grows
+#: faster than accuracy improves), wider ones leave a large steady filtered error.
+BOUNDARY_LAYER = 0.1
 
 #: the controller parameters the baseline uses (a subset of JOINT_PARAMS) plus its own two
 _USED = ("gear", "motor_inertia", "fb", "fc", "fs", "ftau", "c_F", "e_F10", "c_W", "e_W10", "tau_clamp", "u_max",

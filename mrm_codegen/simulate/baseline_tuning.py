@@ -1,0 +1,88 @@
+"""Tuning of the baseline's switching gain k_r (notes §4 B1).
+
+The notes: "Tune k_r so that the baseline's mean |u| is about 1.12× the proposed method's (the Table 2
+ratio)". Per joint, the target is the Table 2 ratio of that joint (95.65/85.27 = 1.122 and
+64.72/57.36 = 1.128) times the proposed method's mean |u| on the same run (duration, seed). k_r is
+searched on a geometric grid and refined by bisection in log k_r, both joints from the same runs
+(the joints are only weakly coupled). If a joint's target is out of reach, the grid value closest to
+it is kept and ``matched`` is False.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+
+from mrm_codegen.simulate.scenario import make_scenario
+from mrm_codegen.spec.schema import Spec
+
+#: Table 2 mean |u| [mNm]: (existing, proposed) per joint
+TABLE2_U = ((95.65, 85.27), (64.72, 57.36))
+GRID = 9
+BISECTIONS = 10
+K_MIN = 1e-3
+
+
+def target_ratio(joint: int) -> float:
+    ex, pr = TABLE2_U[min(joint, len(TABLE2_U) - 1)]
+    return ex / pr
+
+
+@dataclass(frozen=True)
+class Tuning:
+    gains: tuple[float, ...]
+    target_mean_abs_u: tuple[float, ...]
+    achieved_mean_abs_u: tuple[float, ...]
+    proposed_mean_abs_u: tuple[float, ...]
+    matched: tuple[bool, ...]
+    runs: int
+
+
+def _mean_abs_u(spec: Spec, duration: float | None, seed: int | None, gains_list: list[np.ndarray]) -> np.ndarray:
+    from mrm_codegen.simulate.closed_loop import run_many
+
+    scens = [make_scenario(spec, "baseline", duration, (), seed, tuple(float(k) for k in g)) for g in gains_list]
+    logs = run_many(scens, "c", log_every=4)
+    return np.array([np.abs(lg.u).mean(axis=0) for lg in logs])
+
+
+@cache
+def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = None) -> Tuning:
+    from mrm_codegen.simulate.closed_loop import run_scenario
+
+    n = spec.n
+    prop = run_scenario(make_scenario(spec, "proposed", duration, (), seed), "c", log_every=4)
+    u_prop = np.abs(prop.u).mean(axis=0)
+    target = np.array([target_ratio(i) * u_prop[i] for i in range(n)])
+    u_max = np.array(spec.model.u_max)
+    grid = np.exp(np.linspace(np.full(n, np.log(K_MIN)), np.log(u_max), GRID))  # (GRID, n)
+    f = _mean_abs_u(spec, duration, seed, list(grid))
+    runs = GRID + 1
+    lo, hi = np.zeros(n), np.zeros(n)
+    matched = np.zeros(n, dtype=bool)
+    best = np.zeros(n)
+    for i in range(n):
+        best[i] = grid[int(np.argmin(np.abs(f[:, i] - target[i]))), i]
+        # the largest grid interval whose ends bracket the target (mean |u| rises with k_r once k_r
+        # dominates; below that the run drifts and |u| is not monotonic)
+        for g in range(GRID - 2, -1, -1):
+            if f[g, i] <= target[i] <= f[g + 1, i]:
+                lo[i], hi[i], matched[i] = np.log(grid[g, i]), np.log(grid[g + 1, i]), True
+                break
+    k = best.copy()
+    achieved = f[[int(np.argmin(np.abs(f[:, i] - target[i]))) for i in range(n)], range(n)]
+    if matched.any():
+        for _ in range(BISECTIONS):
+            mid = np.where(matched, np.exp((lo + hi) / 2), best)
+            fm = _mean_abs_u(spec, duration, seed, [mid])[0]
+            runs += 1
+            for i in np.flatnonzero(matched):
+                if fm[i] < target[i]:
+                    lo[i] = np.log(mid[i])
+                else:
+                    hi[i] = np.log(mid[i])
+            k, achieved = mid, fm
+    return Tuning(tuple(float(x) for x in k), tuple(float(x) for x in target), tuple(float(x) for x in achieved),
+                  tuple(float(x) for x in u_prop), tuple(bool(m) for m in matched), runs)

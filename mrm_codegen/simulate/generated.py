@@ -1,0 +1,98 @@
+"""The generated controllers, as the simulation uses them.
+
+The proposed controller is built exactly as ``mrm-codegen generate`` builds it — the C library by
+:func:`mrm_codegen.backends.c.emit_library` (called through its flat API ``mrm_aci_init`` /
+``mrm_aci_step``, status codes checked) and the NumPy module by
+:func:`mrm_codegen.backends.numpy_backend.emit_module` — but in memory, for the structure at hand
+(ablations, other specs). For the shipped reference spec the text equals ``generated/`` apart from the
+banner (``tests/test_closed_loop_generated.py`` checks it). The baseline (not a generated product)
+goes through the same printers, function by function.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import cache
+
+from mrm_codegen.backends import c, numpy_backend
+from mrm_codegen.backends.schedule import lower
+from mrm_codegen.simulate.scenario import controller_functions
+from mrm_codegen.symbolic.components import build_components
+from mrm_codegen.symbolic.layout import Structure
+
+BASENAME = "mrm_aci"
+PREFIX = "mrm_"
+BANNER = ("Built in memory by mrm-codegen simulate with the generate pipeline.",)
+
+#: glue giving the loop template ctrl_init/ctrl_step over the generated flat API
+FLAT_GLUE = r"""
+#include "mrm_aci.h"
+static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
+{
+    return mrm_aci_init((const mrm_params*)params, (const mrm_meas*)meas, (const mrm_ref*)ref, (mrm_state*)state);
+}
+static int ctrl_step(const double* state, const double* meas, const double* ref, const double* params,
+                     double* u, double* state_next, double* diag)
+{
+    mrm_state s;
+    mrm_output out;
+    memcpy(s.v, state, sizeof s.v);
+    const int status = mrm_aci_step((const mrm_params*)params, &s, (const mrm_meas*)meas, (const mrm_ref*)ref,
+                                    &out);
+    memcpy(state_next, s.v, sizeof s.v);
+    memcpy(u, out.v, sizeof(double) * N);
+    memcpy(diag, out.v + N, sizeof(double) * N_DIAG);
+    return status;
+}
+"""
+
+#: glue for functions printed one by one (the baseline): they cannot fail
+CORE_GLUE = r"""
+static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
+{
+    ctrl_init_core(meas, ref, params, state);
+    return 0;
+}
+static int ctrl_step(const double* state, const double* meas, const double* ref, const double* params,
+                     double* u, double* state_next, double* diag)
+{
+    ctrl_step_core(state, meas, ref, params, u, state_next, diag);
+    return 0;
+}
+"""
+
+
+@cache
+def proposed_library(st: Structure, default_params: tuple[float, ...]) -> dict[str, str]:
+    """``mrm_aci.h`` / ``mrm_aci.c`` in double precision, as ``generate`` writes them."""
+    init, step = controller_functions(st, "proposed")
+    comps = build_components(st)
+    programs = {fn.name: lower(fn) for fn in (init, step, *comps)}
+    return c.emit_library(step, init, comps, list(default_params), precision="double", prefix=PREFIX,
+                          basename=BASENAME, banner=BANNER, programs=programs)
+
+
+def controller_c(st: Structure, method: str, default_params: tuple[float, ...]) -> tuple[dict[str, str], str]:
+    """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop."""
+    if method == "proposed":
+        return proposed_library(st, default_params), FLAT_GLUE
+    init, step = controller_functions(st, method)
+    text = c.emit_c_core(init, "ctrl_init_core", static=True) + "\n" + c.emit_c_core(step, "ctrl_step_core",
+                                                                                       static=True)
+    return {}, text + CORE_GLUE
+
+
+@cache
+def controller_numpy(st: Structure, method: str) -> tuple[Callable, Callable]:
+    """(init, step) of the NumPy printing of the method (the generated module's functions for "proposed")."""
+    init, step = controller_functions(st, method)
+    if method == "proposed":
+        fns = [init, step, *build_components(st)]
+        text = numpy_backend.emit_module(fns, PREFIX, BANNER, [0.0] * step.inputs[3].size)
+    else:
+        text = "import numpy as np\n\n" + numpy_backend.emit_function(init, PREFIX + init.name) + "\n" \
+            + numpy_backend.emit_function(step, PREFIX + step.name)
+        text += "\n\ndef _port(x, size, name, dtype):\n    return np.asarray(x, dtype=dtype)\n"
+    env: dict = {}
+    exec(compile(text, f"<generated numpy: {method}>", "exec"), env)  # noqa: S102 - our generated module
+    return env[PREFIX + init.name], env[PREFIX + step.name]
