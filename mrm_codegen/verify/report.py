@@ -140,6 +140,13 @@ def _fmt(x: float | None) -> str:
     return f"{x:.4g}"
 
 
+def _fmt_detail(x: float | None) -> str:
+    """Detail values: 6 digits, 12 near 1 (spectral radii and ratios must show their distance to 1)."""
+    if x is None or not math.isfinite(x):
+        return _fmt(x)
+    return f"{x:.12g}" if 0.9 < abs(x) < 1.1 else f"{x:.6g}"
+
+
 def _cell(s: str) -> str:
     return s.replace("|", "\\|").replace("\n", " ")
 
@@ -216,18 +223,18 @@ def _key_details(c: Condition) -> list[tuple[str, str]]:
         if k in ("eigenvalues", "states", "rows", "lines", "omegas_exact"):
             continue
         if isinstance(v, float):
-            out.append((k, _fmt(v)))
+            out.append((k, _fmt_detail(v)))
         elif isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v) and len(v) <= 4:
-            out.append((k, "[" + ", ".join(_fmt(float(x)) for x in v) + "]"))
+            out.append((k, "[" + ", ".join(_fmt_detail(float(x)) for x in v) + "]"))
         elif isinstance(v, (str, int, bool)) or v is None:
             out.append((k, str(v)))
         elif isinstance(v, dict) and all(isinstance(x, (int, float)) for x in v.values()):
-            out.append((k, ", ".join(f"{a} = {_fmt(float(b))}" for a, b in v.items())))
+            out.append((k, ", ".join(f"{a} = {_fmt_detail(float(b))}" for a, b in v.items())))
     for key in ("rows", "lines"):
         for r in d.get(key, []):
-            out.append((str(r.get("term", r.get("line"))), ", ".join(f"{a} = {_fmt(b) if isinstance(b, float) else b}"
-                                                                   for a, b in r.items()
-                                                                   if a not in ("term", "line"))))
+            vals = ", ".join(f"{a} = {_fmt_detail(b) if isinstance(b, float) else b}" for a, b in r.items()
+                             if a not in ("term", "line"))
+            out.append((str(r.get("term", r.get("line"))), vals))
     if "eigenvalues" in d:
         ev = d["eigenvalues"][:4]
         out.append(("largest eigenvalues", "; ".join(f"{re:.6f}{im:+.6f}j" for re, im in ev)))

@@ -95,8 +95,10 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
         conds += c
         timings["loop"] = time.perf_counter() - t
     if "constants" in checks:
+        t = time.perf_counter()
         conds += constants.game_feasibility(spec) + constants.c4_conditions(spec)
         conds += constants.property_conditions(spec)
+        timings["constants"] = time.perf_counter() - t
     if "trajectory" in checks:
         t = time.perf_counter()
         if log is None:
@@ -106,6 +108,8 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
             except (ImportError, RuntimeError, OSError) as exc:
                 log = None
                 conds += trajectory.unavailable(model, f"simulation unavailable: {exc}")
+        timings["simulation"] = time.perf_counter() - t
+        t = time.perf_counter()
         if log is not None:
             c, traj_data = trajectory.trajectory_conditions(model, log)
             conds += c
@@ -114,7 +118,7 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
     sha = spec_sha256(spec_file)
     header = {
         "tool": report.tool_header(),
-        "spec": {"name": spec.meta.name, "file": str(spec_file), "sha256": sha},
+        "spec": {"name": spec.meta.name, "file": _shown_path(spec_file), "sha256": sha},
         "generated": generated_files(sha),
         "simulation": sim_header,
         "checks": list(checks),
@@ -122,8 +126,16 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
     return VerifyResult(conds, summarize(conds), header, traj_data, loop, timings)
 
 
+def _shown_path(p: Path) -> str:
+    """The spec path as a reader can use it: relative to the working folder when inside it."""
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
+
+
 def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = CHECKS,
-               duration: float | None = None, quiet: bool = False) -> int:
+               duration: float | None = None, quiet: bool = False, timings: dict[str, float] | None = None) -> int:
     """The ``verify`` command: exit 0 when every required condition is PROVED, 1 otherwise; user errors
     (bad spec, unwritable output) raise :class:`~mrm_codegen.errors.UserError` (exit 2)."""
     out = Path(out_dir)
@@ -134,6 +146,7 @@ def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = C
         result = verify_spec(spec, spec_file, checks=checks, duration=duration)
     except ValueError as exc:
         raise UserError(f"verify: {exc}") from None
+    t_report = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         figs = Path(tmp)
         figures = report.write_figures(figs, result.trajectory, result.loop)
@@ -142,6 +155,8 @@ def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = C
             "report.md": report.report_md(result.header, result.conditions, result.summary, figures).encode("utf-8"),
         }
         report.write_report(out, out_dir, files, figs)
+    if timings is not None:
+        timings.update(result.timings, report=time.perf_counter() - t_report)
     if not quiet:
         s = result.summary
         print(f"verify {spec.meta.name}: {'PASS' if s['pass'] else 'NOT PASSED'} — "
