@@ -183,15 +183,20 @@ def test_step_ok_equals_eval_and_advances_state(flat, fns):
     assert np.array_equal(state, nxt)
 
 
-def test_eval_outputs_may_alias_inputs(flat, fns):
-    """Documented: all values are computed before the first store, so state_next may be state."""
-    params = flat.default_params()
-    state, meas, ref = _physical(flat, fns)
-    u, nxt, diag = flat.gen("step", state.copy(), meas, ref, params)
-    f = getattr(flat.lib, flat.p + "step_eval")
-    s = state.copy()
+def test_emit_c_core_outputs_may_alias_inputs(fns, tmp_path):
+    """emit_c_core's default (alias_safe): all values before the first store, so out may be in (the
+    plant's rk4(x, u, ..., x)); the library's _eval stores early and must not be called in place."""
+    fn = fns["step"]
+    lib = compile_shared({"s.c": emit_c_core(fn, "core_step")}, "core_step", flags=[*WARN, "-O2"],
+                         cache_dir=tmp_path)
+    gen = GeneratedC(lib, [fn], prefix="core_", suffix="")
+    x = [np.ascontiguousarray(a[0]) for a in acc.physical_inputs(fn, load_spec(None),
+                                                                 np.random.default_rng(5).random((1, 227)))]
+    u, nxt, diag = gen("step", *x)
+    D = ctypes.POINTER(ctypes.c_double)
+    s = x[0].copy()
     u2, d2 = np.zeros_like(u), np.zeros_like(diag)
-    f(*map(flat.ptr, (s, meas, ref, params, u2, s, d2)))
+    gen.lib.core_step(*[a.ctypes.data_as(D) for a in (s, x[1], x[2], x[3], u2, s, d2)])
     assert np.array_equal(s, nxt) and np.array_equal(u2, u) and np.array_equal(d2, diag)
 
 

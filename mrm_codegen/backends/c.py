@@ -135,8 +135,11 @@ def _comment(text: str) -> str:
 
 
 def emit_function_body(prog: Program, precision: str, in_names: Sequence[str], out_names: Sequence[str],
-                       indent: str = "    ") -> list[str]:
-    """Statements of the function: loads, ``const`` steps with equation comments, stores."""
+                       indent: str = "    ", alias_safe: bool = True) -> list[str]:
+    """Statements of the function: loads, ``const`` steps with equation comments, stores.
+
+    ``alias_safe``: every store after the last computation (outputs may alias inputs); otherwise each
+    output is stored as soon as it is computed (fewer live values, outputs must not alias inputs)."""
     pr = CPrinter(precision)
     ct = pr.ctype
     fn = prog.fn
@@ -145,14 +148,39 @@ def emit_function_body(prog: Program, precision: str, in_names: Sequence[str], o
     for k, name in enumerate(in_names):
         if k not in used_in:
             lines.append(f"{indent}(void){name};  /* not needed by this function */")
-    for ld in prog.loads:
-        sig = fn.inputs[ld.port].signals[ld.index]
-        lines.append(f"{indent}const {ct} {ld.name} = {in_names[ld.port]}[{ld.index}];  "
-                     f"{_comment(f'{sig.unit}: {sig.meaning}')}")
+    # each input is read right before its first use (short live ranges: fewer spills across libm calls)
+    pending = {ld.name: ld for ld in prog.loads}
+
+    def load(names) -> None:
+        for name in sorted(names, key=lambda n: (pending[n].port, pending[n].index)):
+            ld = pending.pop(name)
+            sig = fn.inputs[ld.port].signals[ld.index]
+            lines.append(f"{indent}const {ct} {ld.name} = {in_names[ld.port]}[{ld.index}];  "
+                         f"{_comment(f'{sig.unit}: {sig.meaning}')}")
+
+    def uses(e: sp.Expr) -> list[str]:
+        return [str(x) for x in e.free_symbols if str(x) in pending]
+    late = list(prog.stores)
+    early: dict[str, list] = {}
+    if not alias_safe:
+        step_names = {s.name for s in prog.steps}
+        late = []
+        for st in prog.stores:
+            name = str(st.value) if st.value.is_Symbol else ""
+            if name in step_names:
+                early.setdefault(name, []).append(st)
+            else:
+                load(uses(st.value))
+                lines.append(f"{indent}{out_names[st.port]}[{st.index}] = {pr.doprint(st.value)};")
     for s in prog.steps:
+        load(uses(s.expr))
         tag = " ".join(t for t in (s.equation, s.note) if t)
         lines.append(f"{indent}const {ct} {s.name} = {pr.doprint(s.expr)};  {_comment(tag)}")
-    for st in prog.stores:
+        for st in early.get(s.name, ()):
+            lines.append(f"{indent}{out_names[st.port]}[{st.index}] = {s.name};")
+    for st in late:
+        load(uses(st.value))
+    for st in late:
         lines.append(f"{indent}{out_names[st.port]}[{st.index}] = {pr.doprint(st.value)};")
     return [ln.rstrip() for ln in lines]
 
@@ -166,13 +194,15 @@ def function_doc(fn: Function, prefix: str = " * ") -> list[str]:
 
 
 def emit_c_core(fn: Function, symbol: str, precision: str = "double", *, static: bool = False,
-                program: Program | None = None) -> str:
+                program: Program | None = None, alias_safe: bool = True) -> str:
     """A self-contained C99 function for ``fn`` needing only ``math.h``.
 
     Signature ``void <symbol>(const double* in0, …, double* out0, …)``: one pointer per port in port
     order (parameter names are the port names when unambiguous), ``float`` for ``precision="single"``.
     Element ``k`` of a port is ``port.signals[k]`` (names, units and meanings in the IR/manifest).
-    Every output is computed before the first store, so outputs may alias inputs. The function is
+    With ``alias_safe`` (default) every output is computed before the first store, so outputs may
+    alias inputs (``rk4(x, u, x)``); ``alias_safe=False`` stores each output as soon as it is known
+    (about 3 % fewer instructions; outputs must then not overlap inputs). The function is
     reentrant: no globals, no heap, only ``const`` locals. Inputs are not checked (that is the job of
     the controller's ``…_step`` wrapper); with finite inputs and positive divisor parameters every
     operation is defined.
@@ -183,7 +213,7 @@ def emit_c_core(fn: Function, symbol: str, precision: str = "double", *, static:
     params = [f"const {ct}* {n}" for n in ins] + [f"{ct}* {n}" for n in outs]
     head = ["/*", *function_doc(fn), " */",
             f"{'static ' if static else ''}void {symbol}({', '.join(params)})", "{"]
-    body = emit_function_body(prog, precision, ins, outs)
+    body = emit_function_body(prog, precision, ins, outs, alias_safe=alias_safe)
     text = "\n".join([*head, *body, "}"]) + "\n"
     if not static:
         text = "#include <math.h>\n\n" + text
@@ -385,7 +415,9 @@ class _Lib:
             " * _sparsity_out/_work (dense column vectors in CasADi's compressed-column format), for CasADi",
             " * `external`, acados and S-function wrappers. NULL arg[i] reads zeros, NULL res[i] is skipped",
             " * (written to w, so w needs sz_w elements). These do not check their inputs; the flat API does.",
-            f" * {p}<f>_eval(in..., out...) is the same code with one pointer per port.",
+            f" * {p}<f>_eval(in..., out...) is the same code with one pointer per port. In both, outputs must",
+            " * not overlap inputs (each output is stored as soon as it is computed); the flat API takes care",
+            " * of the in-place state update.",
             " */",
             f"#ifndef {guard}",
             f"#define {guard}",
@@ -433,16 +465,25 @@ class _Lib:
     # -- source
     def _finite_helpers(self) -> list[str]:
         ct, p = self.ct, self.p
+        z = self.pr.literal(0)
         return [
-            "/* 1 when every element is finite (no NaN, no +-inf); no early exit, so the loop vectorises */",
+            "/* 1 when every element is finite. x*0 is 0 for finite x and NaN for NaN and +-inf, so the sum",
+            " * is 0 exactly when all are finite; four partial sums keep the adds independent (branch-free,",
+            " * about 2 instructions per element instead of ~6 for isfinite). */",
             f"static int {p}all_finite(const {ct}* v, int n)",
             "{",
-            "    int ok = 1;",
-            "    int k;",
-            "    for (k = 0; k < n; ++k) {",
-            "        ok &= (isfinite(v[k]) != 0);",
+            f"    {ct} s0 = {z}, s1 = {z}, s2 = {z}, s3 = {z};",
+            "    int k = 0;",
+            "    for (; k + 4 <= n; k += 4) {",
+            f"        s0 += v[k] * {z};",
+            f"        s1 += v[k + 1] * {z};",
+            f"        s2 += v[k + 2] * {z};",
+            f"        s3 += v[k + 3] * {z};",
             "    }",
-            "    return ok;",
+            "    for (; k < n; ++k) {",
+            f"        s0 += v[k] * {z};",
+            "    }",
+            f"    return (s0 + s1) + (s2 + s3) == {z};",
             "}",
             "",
             f"static void {p}zero({ct}* v, int n)",
@@ -607,7 +648,18 @@ class _Lib:
         p, ct = self.p, self.ct
         L = ["/*", f" * {self.basename}.c: generated; see {self.basename}.h. Do not edit; regenerate.", " *"]
         L += _wrap_comment(self.banner)
-        L += [" */", "#include <math.h>", "", f'#include "{self.basename}.h"', ""]
+        L += [" */", "#include <math.h>", "", f'#include "{self.basename}.h"', "",
+              "/* The input checks rely on IEEE NaN/inf semantics, which these options remove. */",
+              "#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__",
+              '#error "compile without -ffast-math / -ffinite-math-only: the NaN/inf guards need IEEE semantics"',
+              "#endif",
+              "/* gcc -march=native on AVX-512 hosts vectorises into ymm16-31, which vzeroupper does not clean:",
+              " * every call into glibc's SSE-encoded exp wrapper then stalls (8-12x slower steps, see",
+              " * docs/benchmarks.md). Without AVX-512 code here the step runs at its -O2 speed. */",
+              "#if defined(__GNUC__) && !defined(__clang__) && (defined(__x86_64__) || defined(__i386__))",
+              '#pragma GCC target("no-avx512f")',
+              "#endif",
+              ""]
         L.append("/* compile-time layout checks: the named fields alias the vectors exactly */")
         for tname, size in (("params", "params"), ("state", "state"), ("meas", "meas"), ("ref", "ref"),
                             ("output", "output")):
@@ -624,7 +676,7 @@ class _Lib:
             prog = self.programs[fn.name]
             ins, outs = _port_arg_names(fn)
             L += ["/*", *function_doc(fn), " */", self._eval_proto(fn), "{",
-                  *emit_function_body(prog, self.precision, ins, outs), "}", ""]
+                  *emit_function_body(prog, self.precision, ins, outs, alias_safe=False), "}", ""]
             L += self._abi(fn, sp_names)
         L += self._check_params()
         L += self._flat_api()

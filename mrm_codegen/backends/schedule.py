@@ -5,8 +5,9 @@ Every backend (C, NumPy) prints the same :class:`Program`, so they evaluate the 
 1. *loads*: the input elements the function actually uses, bound to their signal names;
 2. *steps*: straight-line ``const`` assignments in dependency order. IR assignments keep their name,
    equation and note (traceability); ``sympy.cse`` over all live expressions adds shared
-   subexpressions (``cseN``), each placed right before its first consumer and tagged with that
-   consumer's equation; compound output values become named steps too;
+   subexpressions (``cseN``), tagged with their first consumer's equation; compound output values
+   become named steps too. Stored values keep the IR order, every other value is computed right
+   before its first use (short live ranges, fewer spills around libm calls);
 3. *stores*: output element ← a step name, an input name or a constant.
 
 All values are computed before the first store, so an output may alias an input (in-place state
@@ -188,7 +189,43 @@ def lower(fn: Function) -> Program:
     for (name, _, equation, note, kind), red in zip(items, reduced, strict=True):
         need(red, equation)
         steps.append(Step(name, name_pow_bases(red, equation), equation, note, kind))
-    return Program(fn, tuple(loads), tuple(steps), tuple(stores))
+    return Program(fn, tuple(loads), tuple(_demand_order(steps, stores)), tuple(stores))
+
+
+def _demand_order(steps: list[Step], stores: list[Store]) -> list[Step]:
+    """Reorder so that each value is computed right before it is first needed.
+
+    Stored values keep their order; everything else is emitted on demand, just before its first
+    consumer (depth first, dependencies in their original order). Short live ranges matter: every libm
+    call clobbers all floating-point registers, so a value live across a call is spilled to the stack.
+    """
+    by_name = {s.name: s for s in steps}
+    index = {s.name: k for k, s in enumerate(steps)}
+    stored = {str(st.value) for st in stores if st.value.is_Symbol}
+    done: set[str] = set()
+    out: list[Step] = []
+
+    def emit(s: Step) -> None:
+        stack = [(s, False)]
+        while stack:
+            node, expanded = stack.pop()
+            if node.name in done:
+                continue
+            if expanded:
+                done.add(node.name)
+                out.append(node)
+                continue
+            stack.append((node, True))
+            deps = sorted((str(x) for x in node.expr.free_symbols if str(x) in by_name and str(x) not in done),
+                          key=index.__getitem__, reverse=True)
+            stack += [(by_name[d], False) for d in deps]
+
+    for s in steps:
+        if s.name in stored:
+            emit(s)
+    for s in steps:
+        emit(s)
+    return out
 
 
 def _inline_negations(repl: list, reduced: list) -> tuple[list, list]:

@@ -1,0 +1,298 @@
+"""Benchmark of the generated controller step (issue 3, Performance). Not a test; writes docs/benchmarks.md.
+
+Side by side, in one run, for the default 2-joint spec:
+
+- the generated C step: ``mrm_step_eval`` (the code), ``mrm_step`` (CasADi ABI), ``mrm_aci_step`` (flat
+  API with its input/parameter/result checks): ns/step over >= 1e6 calls and callgrind instructions/step;
+- CasADi's own ``CodeGenerator`` output of the same symbolic step (``to_casadi`` of the same IR), with
+  default options, and with the SX function's ``cse`` option on;
+- the floor: a loop doing only the step's exp/tan/atan calls (counts from the schedule);
+- one NumPy call of the generated module per step (and per controller in a batch of 1000);
+- generation time and C size for n = 2, 4, 7, 16 joints.
+
+Usage: ``python bench/bench_step.py [--calls N] [--out docs/benchmarks.md] [--skip-scaling]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mrm_codegen.backends import accuracy as acc  # noqa: E402
+from mrm_codegen.generate import build_files, build_functions, spec_with_joints  # noqa: E402
+from mrm_codegen.spec import load_spec  # noqa: E402
+
+CFLAGS = ["-std=c99", "-O2"]
+
+
+def _c_array(name: str, values: np.ndarray) -> str:
+    return f"static double {name}[{len(values)}] = {{{', '.join(repr(float(v)) for v in values)}}};"
+
+
+def harness(step, x: list[np.ndarray], calls_by_name: dict[str, int]) -> str:
+    """bench.c: every variant on the same inputs; meas[0] moves by 1e-9 rad each call (no hoisting)."""
+    state, meas, ref, params = x
+    n_out = [p.size for p in step.outputs]
+    lines = ['#define _POSIX_C_SOURCE 199309L', '#include <math.h>', '#include <stdio.h>', '#include <stdlib.h>', '#include <string.h>',
+             '#include <time.h>', '#include "mrm_aci.h"', "",
+             "int casadi_step(const double** arg, double** res, long long int* iw, double* w, int mem);",
+             "int casadi_step_cse(const double** arg, double** res, long long int* iw, double* w, int mem);",
+             "int casadi_step_work(long long int*, long long int*, long long int*, long long int*);",
+             "int casadi_step_cse_work(long long int*, long long int*, long long int*, long long int*);", "",
+             _c_array("state0", state), _c_array("meas0", meas), _c_array("ref0", ref), _c_array("params0", params),
+             f"static double u[{n_out[0]}], nxt[{n_out[1]}], diag[{n_out[2]}];",
+             "static double wbuf[100000];", "static long long int iwbuf[1000];", "volatile double sink;", ""]
+    # the floor: the step's elementary-function calls on representative arguments
+    floor = ["__attribute__((noinline)) static double floor_once(double d)", "{", "    double s = 0.0;"]
+    for k in range(calls_by_name.get("exp", 0)):
+        floor.append(f"    s += exp(-{0.05 + 0.07 * k:.3f} - d);")
+    for k in range(calls_by_name.get("tan", 0)):
+        floor.append(f"    s += tan({0.3 + 0.1 * k:.2f} + d);")
+    for k in range(calls_by_name.get("atan", 0)):
+        floor.append(f"    s += atan({2.0 + 0.5 * k:.2f} + d);")
+    floor += ["    return s;", "}", ""]
+    lines += floor
+    lines += [
+        "int main(int argc, char** argv)",
+        "{",
+        "    const char* mode = argv[1];",
+        "    long n = atol(argv[2]);",
+        "    long k;",
+        "    struct timespec t0, t1;",
+        "    mrm_params P; mrm_state S; mrm_meas M; mrm_ref R; mrm_output O;",
+        "    double m0;",
+        "    const double* arg[4];",
+        "    double* res[3];",
+        "    double acc = 0.0;",
+        "    (void)argc;",
+        "    memcpy(P.v, params0, sizeof params0); memcpy(S.v, state0, sizeof state0);",
+        "    memcpy(M.v, meas0, sizeof meas0); memcpy(R.v, ref0, sizeof ref0);",
+        "    arg[0] = state0; arg[1] = meas0; arg[2] = ref0; arg[3] = params0;",
+        "    res[0] = u; res[1] = nxt; res[2] = diag;",
+        "    m0 = meas0[0];",
+        "    clock_gettime(CLOCK_MONOTONIC, &t0);",
+        "    for (k = 0; k < n; ++k) {",
+        "        const double d = (double)(k & 1023) * 1e-9;",
+        "        meas0[0] = m0 + d;",
+        "        M.v[0] = m0 + d;",
+        '        if (mode[0] == \'e\') { mrm_step_eval(state0, meas0, ref0, params0, u, nxt, diag); acc += u[0]; }',
+        '        else if (mode[0] == \'a\') { mrm_step(arg, res, iwbuf, wbuf, 0); acc += u[0]; }',
+        '        else if (mode[0] == \'f\') { (void)mrm_aci_step(&P, &S, &M, &R, &O); acc += O.v[0]; '
+        'memcpy(S.v, state0, sizeof state0); }',
+        '        else if (mode[0] == \'c\') { casadi_step(arg, res, iwbuf, wbuf, 0); acc += u[0]; }',
+        '        else if (mode[0] == \'C\') { casadi_step_cse(arg, res, iwbuf, wbuf, 0); acc += u[0]; }',
+        '        else { acc += floor_once(d); }',
+        "    }",
+        "    clock_gettime(CLOCK_MONOTONIC, &t1);",
+        "    sink = acc;",
+        '    printf("%.3f\\n", ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / (double)n);',
+        "    return 0;",
+        "}",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# mode letter -> (label, function whose inclusive cost callgrind counts)
+MODES = {
+    "e": ("generated C, mrm_step_eval", "mrm_step_eval"),
+    "a": ("generated C, CasADi ABI mrm_step", "mrm_step"),
+    "f": ("generated C, flat API mrm_aci_step (checks + state copy)", "mrm_aci_step"),
+    "c": ("CasADi CodeGenerator, default options", "casadi_step"),
+    "C": ("CasADi CodeGenerator, SX option cse=True", "casadi_step_cse"),
+    "x": ("floor: the step's exp/tan/atan calls only", "floor_once"),
+}
+
+
+def build(work: Path, step, x, calls: dict[str, int], flags: list[str], tag: str) -> Path:
+    import casadi as ca
+
+    from mrm_codegen.symbolic.to_casadi import to_casadi
+
+    if not (work / "casadi_step.c").exists():
+        f = to_casadi(step)
+        f_named = ca.Function("casadi_step", f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
+        f_cse = ca.Function("casadi_step_cse", f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(),
+                            {"cse": True})
+        for fun in (f_named, f_cse):
+            cg = ca.CodeGenerator(f"{fun.name()}.c")  # default options
+            cg.add(fun)
+            cg.generate(str(work) + os.sep)
+        (work / "bench.c").write_text(harness(step, x, calls))
+    exe = work / f"bench_{tag}"
+    srcs = [work / "bench.c", work / "mrm_aci.c", work / "casadi_step.c", work / "casadi_step_cse.c"]
+    subprocess.run(["gcc", *flags, f"-I{work}", *map(str, srcs), "-o", str(exe), "-lm"], check=True)
+    return exe
+
+
+def ns_per_step(exe: Path, mode: str, calls: int, repeats: int = 3) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        out = subprocess.run([str(exe), mode, str(calls)], capture_output=True, text=True, check=True)
+        best = min(best, float(out.stdout.strip()))
+    return best
+
+
+def ir_per_step(exe: Path, mode: str, fn: str, calls: int = 2000) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "cg.out"
+        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", f"--toggle-collect={fn}",
+                        str(exe), mode, str(calls)], capture_output=True, text=True, check=True)
+        m = re.search(r"^summary:\s*(\d+)", out.read_text(), re.M)
+        return int(m.group(1)) / calls
+
+
+def numpy_timing(x: list[np.ndarray]) -> tuple[float, float]:
+    mod = types.ModuleType("mrm_aci_np")
+    p = ROOT / "generated" / "numpy" / "mrm_aci.py"
+    exec(compile(p.read_text(), str(p), "exec"), mod.__dict__)
+    f = mod.mrm_step
+    n = 2000
+    f(*x)
+    t = time.perf_counter()
+    for _ in range(n):
+        f(*x)
+    single = (time.perf_counter() - t) / n
+    xb = [np.broadcast_to(a, (1000, a.size)).copy() for a in x]
+    f(*xb)
+    t = time.perf_counter()
+    for _ in range(20):
+        f(*xb)
+    batch = (time.perf_counter() - t) / 20 / 1000
+    return single, batch
+
+
+def scaling(ns: list[int]) -> list[dict]:
+    """Generation time (IR build / lowering + printing + budgets, in-process) and C size per n."""
+    import mrm_codegen.generate as g
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in ns:
+            path = Path(tmp) / f"n{n}.toml"
+            path.write_text(spec_with_joints(n))
+            spec = load_spec(path)
+            t0 = time.perf_counter()
+            step, init, comps = build_functions(spec)
+            t_ir = time.perf_counter() - t0
+            orig = g.build_functions
+            g.build_functions = lambda _s, _r=(step, init, comps): _r  # time the rest without rebuilding the IR
+            try:
+                t1 = time.perf_counter()
+                files = build_files(spec, path, "both", shipped=False)
+                t_rest = time.perf_counter() - t1
+            finally:
+                g.build_functions = orig
+            c = files["c/mrm_aci.c"]
+            body = c.decode()
+            a = body.index("void mrm_step_eval(")
+            stmts = body[a:body.index("\n}\n", a)].count(";")
+            rows.append({"n": n, "ir_s": t_ir, "rest_s": t_rest, "total_s": t_ir + t_rest, "c_bytes": len(c),
+                         "c_lines": body.count("\n"), "step_statements": stmts, "ir_assignments": len(step.body)})
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=1_000_000)
+    ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"))
+    ap.add_argument("--skip-scaling", action="store_true")
+    args = ap.parse_args()
+
+    spec = load_spec(None)
+    step, init, comps = build_functions(spec)
+    manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
+    calls = next(f for f in manifest["functions"] if f["name"] == "step")["transcendental_calls"]
+    rng = np.random.default_rng(1)
+    x = [a[0] for a in acc.physical_inputs(step, spec, rng.random((1, acc.n_draws(step))))]
+    results: dict[str, dict] = {}
+    with tempfile.TemporaryDirectory(prefix="mrm-bench-") as tmp:
+        work = Path(tmp)
+        for f in ("mrm_aci.c", "mrm_aci.h"):
+            shutil.copy(ROOT / "generated" / "c" / f, work / f)
+        variants = {"O2": CFLAGS, "O3-native": ["-std=c99", "-O3", "-march=native"]}
+        for tag, flags in variants.items():
+            exe = build(work, step, x, calls, flags, tag)
+            for mode, (label, fn) in MODES.items():
+                r = results.setdefault(mode, {"label": label})
+                r[f"ns_{tag}"] = ns_per_step(exe, mode, args.calls)
+                if tag == "O2":
+                    r["ir"] = ir_per_step(exe, mode, fn)
+                print(f"{tag:10s} {label:60s} {r[f'ns_{tag}']:9.1f} ns  {r.get('ir', float('nan')):8.0f} Ir",
+                      flush=True)
+    np_single, np_batch = numpy_timing(x)
+    print(f"NumPy: {np_single * 1e6:.1f} us per call, {np_batch * 1e9:.0f} ns per controller in a batch of 1000")
+    rows = [] if args.skip_scaling else scaling([2, 4, 7, 16])
+    for r in rows:
+        print(r)
+    write_report(Path(args.out), results, calls, np_single, np_batch, rows, args.calls)
+    return 0
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch: float, rows: list[dict],
+                 n_calls: int) -> None:
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    ours, cas, cas_cse, floor = res["e"], res["c"], res["C"], res["x"]
+    L = ["# Benchmarks: the generated controller step", "",
+         "Written by `python bench/bench_step.py` (not a timed test). Machine: "
+         f"{_cpu()}, {os.cpu_count()} cores shared with other jobs; {gcc}; glibc libm.",
+         f"Spec: the default `specs/reference.toml` (n = 2, N_h = 9, N_c = 5). Timings: best of 3 runs of "
+         f"{n_calls:,} calls each, one input element changing every call; instructions: `valgrind "
+         "--tool=callgrind --toggle-collect=<function>` (inclusive: libm calls counted), 2,000 calls.",
+         "", "## One 2-joint step", "",
+         "| variant | ns/step (-O2) | ns/step (-O3 -march=native) | instructions/step (-O2) |",
+         "|---|---:|---:|---:|"]
+    for r in res.values():
+        L.append(f"| {r['label']} | {r['ns_O2']:.1f} | {r['ns_O3-native']:.1f} | {r['ir']:,.0f} |")
+    L += [f"| NumPy `mrm_step`, one call per step | {np_single * 1e9:,.0f} | | |",
+          f"| NumPy `mrm_step`, per controller in a batch of 1000 | {np_batch * 1e9:,.0f} | | |", ""]
+    calls_txt = ", ".join(f"{v} {k}" for k, v in calls.items())
+    L += ["Ratios (instructions, -O2): generated / CasADi default = "
+          f"{ours['ir'] / cas['ir']:.2f}, generated / CasADi cse = {ours['ir'] / cas_cse['ir']:.2f}, "
+          f"generated / floor = {ours['ir'] / floor['ir']:.2f}. Time: generated / CasADi default = "
+          f"{ours['ns_O2'] / cas['ns_O2']:.2f}, generated / floor = {ours['ns_O2'] / floor['ns_O2']:.2f}.", "",
+          f"The floor is a loop doing only the step's elementary-function calls ({calls_txt}; the "
+          "schedule's count, which `tests/test_codegen_c.py` pins to the number of distinct calls in the "
+          "IR) on representative arguments.", ""]
+    if rows:
+        L += ["## Generation time and C size vs number of joints", "",
+              "In-process `build_files` (both precisions, NumPy, manifest with error budgets). \"IR\" is "
+              "building the symbolic step/init/components (`mrm_codegen.symbolic`), \"rest\" is lowering, CSE, "
+              "printing and the error budgets (`mrm_codegen.backends`, `generate`).", "",
+              "| n | IR (s) | rest (s) | total (s) | IR assignments (step) | statements in `mrm_step_eval` | "
+              "mrm_aci.c bytes | lines |",
+              "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in rows:
+            L.append(f"| {r['n']} | {r['ir_s']:.1f} | {r['rest_s']:.1f} | {r['total_s']:.1f} | "
+                     f"{r['ir_assignments']:,} | {r['step_statements']:,} | {r['c_bytes']:,} | {r['c_lines']:,} |")
+        L.append("")
+    path.write_text("\n".join(L) + "\n")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
