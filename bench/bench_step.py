@@ -48,7 +48,8 @@ def harness(step, x: list[np.ndarray], calls_by_name: dict[str, int]) -> str:
     """bench.c: every variant on the same inputs; meas[0] moves by 1e-9 rad each call (no hoisting)."""
     state, meas, ref, params = x
     n_out = [p.size for p in step.outputs]
-    lines = ['#define _POSIX_C_SOURCE 199309L', '#include <math.h>', '#include <stdio.h>', '#include <stdlib.h>', '#include <string.h>',
+    lines = ['#define _POSIX_C_SOURCE 199309L', '#include <math.h>', '#include <stdio.h>', '#include <stdlib.h>',
+             '#include <string.h>',
              '#include <time.h>', '#include "mrm_aci.h"', "",
              "int casadi_step(const double** arg, double** res, long long int* iw, double* w, int mem);",
              "int casadi_step_cse(const double** arg, double** res, long long int* iw, double* w, int mem);",
