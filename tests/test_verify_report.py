@@ -116,3 +116,21 @@ def test_output_is_replaced_atomically_and_nested_reports_survive(tmp_path):
     assert (out / "report.md").read_text() != "stale"
     assert _report(out / "paper")["spec"]["name"] == "paper"
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp folders left
+
+
+def test_game_infeasible_spec_exits_1(tmp_path):
+    """gamma_p <= sqrt(R)/B with the paper's zero critic init (the loader rejects it for the 'game' init)."""
+    spec = write_spec(tmp_path, cost__R="1e7", interpretation__critic_init='"zero"')
+    out = tmp_path / "out"
+    assert run_verify(str(spec), str(out), checks=("constants",), quiet=True) == 1
+    doc = _report(out)
+    game = [c for c in doc["conditions"] if c["id"].startswith("game[")]
+    assert [c["verdict"] for c in game] == ["DISPROVED", "DISPROVED"]
+    assert "gamma_ip >" in game[0]["remedy"]
+
+
+def test_unknown_check_is_a_user_error(tmp_path):
+    from mrm_codegen.errors import UserError
+
+    with pytest.raises(UserError, match="unknown checks"):
+        run_verify(None, str(tmp_path / "o"), checks=("nope",))

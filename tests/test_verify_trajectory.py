@@ -129,3 +129,15 @@ def test_property2_idc(model):
     assert c.verdict is Verdict.SAMPLED
     assert c.details["rows"][0]["max"] == pytest.approx(1.2e-5 * math.cos(0.01) * 100, rel=1e-9)
     assert get(big).verdict is Verdict.DISPROVED
+
+
+def test_diverged_run_is_unknown_not_a_verdict(model):
+    """NaN compares False both ways: a diverged run must give UNKNOWN, never SAMPLED."""
+    from mrm_codegen.verify.trajectory import trajectory_conditions
+
+    t = _t(0.5)
+    qdd = np.zeros((len(t), 2))
+    qdd[1000:] = np.nan
+    conds, _ = trajectory_conditions(model, synthetic_log(model, t, qdd=qdd))
+    assert conds and all(c.verdict is Verdict.UNKNOWN for c in conds)
+    assert "non-finite" in conds[0].assumptions[0]

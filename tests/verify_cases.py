@@ -34,7 +34,7 @@ def spec_text(base: str = "reference", **changes: str) -> str:
     for key, literal in changes.items():
         section, name = key.rsplit("__", 1)
         header = "[" + section.replace("_", ".", 1) + "]" if section.startswith("plant_") else f"[{section}]"
-        start = text.index(header)
+        start = re.search(rf"(?m)^{re.escape(header)}", text).start()
         end = text.find("\n[", start + 1)
         end = len(text) if end < 0 else end
         block = text[start:end]

@@ -12,13 +12,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mrm_codegen.errors import UserError
+from mrm_codegen.errors import SpecError, UserError
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.loader import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.verify import constants, report, sampled_loop, theorem1, trajectory
 from mrm_codegen.verify.model import ControllerModel
-from mrm_codegen.verify.verdict import Condition, summarize
+from mrm_codegen.verify.verdict import Condition, Verdict, summarize
 
 #: the simulated run the sampled conditions use: the spec's experiment, cut to this length [s]
 VERIFY_DURATION = 20.0
@@ -80,6 +80,14 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
     if unknown:
         raise ValueError(f"unknown checks {sorted(unknown)}")
     model = ControllerModel(spec)
+    try:
+        model.params  # noqa: B018 - the parameter vector (game fit, centres) may be impossible for this spec
+    except SpecError as exc:
+        # only the exact parameter conditions can be evaluated; they say why (e.g. game infeasible)
+        checks = [c for c in checks if c == "constants"]
+        blocked = f"the controller's parameters cannot be built: {exc}"
+    else:
+        blocked = None
     conds: list[Condition] = []
     timings: dict[str, float] = {}
     traj_data = loop = None
@@ -105,9 +113,9 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
             dur = min(spec.reference.duration, VERIFY_DURATION) if duration is None else duration
             try:
                 log = _simulate(spec, dur)
-            except (ImportError, RuntimeError, OSError) as exc:
+            except Exception as exc:  # noqa: BLE001 - any failure of the run leaves these conditions UNKNOWN
                 log = None
-                conds += trajectory.unavailable(model, f"simulation unavailable: {exc}")
+                conds += trajectory.unavailable(model, f"simulation failed: {type(exc).__name__}: {exc}")
         timings["simulation"] = time.perf_counter() - t
         t = time.perf_counter()
         if log is not None:
@@ -115,6 +123,8 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
             conds += c
             sim_header = {"description": trajectory.run_description(log), "settings": log.settings}
         timings["trajectory"] = time.perf_counter() - t
+    if blocked is not None:
+        conds += _blocked(spec, blocked)
     sha = spec_sha256(spec_file)
     header = {
         "tool": report.tool_header(),
@@ -124,6 +134,17 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
         "checks": list(checks),
     }
     return VerifyResult(conds, summarize(conds), header, traj_data, loop, timings)
+
+
+def _blocked(spec: Spec, why: str) -> list[Condition]:
+    """UNKNOWN rows for the model-dependent required conditions when the model cannot be built."""
+    out = []
+    for i in range(spec.n):
+        for cid, eqs in (("T1a", ["Theorem 1"]), ("T1b", ["Theorem 1"]), ("rho", ["I3"])):
+            out.append(Condition(id=f"{cid}[j{i + 1}]", equations=eqs, statement="needs the controller model",
+                                 verdict=Verdict.UNKNOWN, method="not evaluated", margin=None, assumptions=[why],
+                                 required=True, joint=i + 1))
+    return out
 
 
 def _shown_path(p: Path) -> str:
@@ -140,12 +161,12 @@ def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = C
     (bad spec, unwritable output) raise :class:`~mrm_codegen.errors.UserError` (exit 2)."""
     out = Path(out_dir)
     report.check_out(out, out_dir)
+    unknown = set(checks) - set(CHECKS)
+    if unknown:
+        raise UserError(f"verify: unknown checks {sorted(unknown)} (expected some of {', '.join(CHECKS)})")
     spec = load_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    try:
-        result = verify_spec(spec, spec_file, checks=checks, duration=duration)
-    except ValueError as exc:
-        raise UserError(f"verify: {exc}") from None
+    result = verify_spec(spec, spec_file, checks=checks, duration=duration)
     t_report = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         figs = Path(tmp)

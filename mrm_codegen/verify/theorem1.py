@@ -32,7 +32,6 @@ from mrm_codegen.verify.verdict import (
     Condition,
     Verdict,
     decide_ball,
-    interval,
     lower,
     relative_margin,
     upper,
@@ -221,7 +220,7 @@ def theorem1_conditions(model: ControllerModel, bounds: list[DerivativeBound]) -
             v_a, v_g = decide_ball(alpha, m6, ">"), decide_ball(gamma, m5_over_beta, ">")
         common = _assumptions(model, b)
         details = {
-            "S_prime": interval(b.lower) if False else [lower(S_lo), upper(S_hi)],
+            "S_prime": [lower(S_lo), upper(S_hi)],
             "W_tilde": float(W_tilde),
             "argmax_phase_rad": b.argmax[0], "argmax_xhat_iv": b.argmax[1],
             "x_hat_box": list(b.z_box), "tail_bound_sq": upper(b.tail_sq_upper),

@@ -124,8 +124,8 @@ def condition_48(model: ControllerModel, log: Any, data: TrajectoryData) -> list
                                               "sup_p_ddot": collision["sup_N_ddot_lower"]},
                      "samples": int(N.size)},
             remedy=(f"eta_iv1 > {est['bound_lower']:.4g} rad/s^3 at least (this run's lower bound, dominated by "
-                    "the sample-to-sample jumps of the sampled-data signals); the smooth collision term "
-                    f"p = -B d_c alone needs eta_iv1 > {collision['bound_lower']:.4g} (notes 5.1, E21)")
+                    "the sample-to-sample jumps of the sampled-data signals); the collision term p = -B d_c "
+                    f"alone has sup|p'| + sup|p''|/beta_iv >= {collision['bound_lower']:.4g} (notes 5.1, E21)")
             if violated else None,
         ))
     return out
@@ -286,8 +286,26 @@ def property_sampled(model: ControllerModel, log: Any) -> list[Condition]:
     return out
 
 
+def first_non_finite(log: Any) -> float | None:
+    """Time of the first sample with a NaN/inf in any channel the conditions read (None: all finite)."""
+    arrays = [log.u, log.diag, log.state, log.q, log.qd, log.qdd, log.tau_J, log.d_c]
+    bad = np.zeros(len(log.t), dtype=bool)
+    for a in arrays:
+        a = np.asarray(a, dtype=float).reshape(len(log.t), -1)
+        bad |= ~np.all(np.isfinite(a), axis=1)
+    k = np.flatnonzero(bad)
+    return float(log.t[k[0]]) if k.size else None
+
+
 def trajectory_conditions(model: ControllerModel, log: Any) -> tuple[list[Condition], TrajectoryData]:
+    """Every sampled condition on ``log``; a run with non-finite samples gives UNKNOWN throughout (a NaN
+    comparison is False in both directions and must not turn into a verdict)."""
     data = TrajectoryData(t=np.asarray(log.t))
+    t_bad = first_non_finite(log)
+    if t_bad is not None or len(log.t) < 3:
+        why = (f"the simulated run has non-finite values from t = {t_bad:.6g} s (diverged)" if t_bad is not None
+               else "the simulated run has fewer than 3 samples")
+        return unavailable(model, why), data
     conds = condition_48(model, log, data) + conditions_b4_b5(model, log, data) + condition_pe(model, log, data)
     conds += property_sampled(model, log)
     return conds, data
