@@ -2382,11 +2382,11 @@ void mrm_f32_w_p_update_decref(void) {}
 int mrm_f32_w_p_update_checkout(void) { return 0; }
 void mrm_f32_w_p_update_release(int mem) { (void)mem; }
 
-/* params elements used as divisors: each must be > 0 */
-static const int mrm_f32_divisor_params[33] = {
-    0, 1, 2, 7, 9, 10, 19, 23, 25, 27, 28, 29, 30, 32, 33, 34,
-    67, 68, 73, 75, 76, 85, 89, 91, 93, 94, 95, 96, 98, 99, 100, 101,
-    102
+/* params elements used as divisors or guards (u_max, tau_clamp): each must be > 0 */
+static const int mrm_f32_divisor_params[37] = {
+    0, 1, 2, 7, 9, 10, 11, 12, 19, 23, 25, 27, 28, 29, 30, 32,
+    33, 34, 67, 68, 73, 75, 76, 77, 78, 85, 89, 91, 93, 94, 95, 96,
+    98, 99, 100, 101, 102
 };
 
 int mrm_f32_check_params(const mrm_f32_params* params)
@@ -2397,7 +2397,7 @@ int mrm_f32_check_params(const mrm_f32_params* params)
         return MRM_F32_ERR_NULL;
     }
     ok = mrm_f32_all_finite(params->v, MRM_F32_N_PARAMS);
-    for (k = 0; k < 33; ++k) {
+    for (k = 0; k < 37; ++k) {
         ok &= (params->v[mrm_f32_divisor_params[k]] > 0.0F);
     }
     return ok ? MRM_F32_OK : MRM_F32_ERR_PARAMS;
@@ -2416,7 +2416,7 @@ const char* mrm_f32_status_message(int status)
     switch (status) {
     case MRM_F32_OK: return "success: outputs written, state advanced";
     case MRM_F32_ERR_NULL: return "a pointer argument is NULL (out, when not NULL, is zeroed)";
-    case MRM_F32_ERR_PARAMS: return "a parameter is not finite, or a parameter used as a divisor is not > 0";
+    case MRM_F32_ERR_PARAMS: return "a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is not > 0";
     case MRM_F32_ERR_INPUT: return "a measurement or reference element is not finite (NaN or +-inf)";
     case MRM_F32_ERR_STATE: return "the controller state is not finite (re-initialise with ..._init)";
     case MRM_F32_ERR_RESULT: return "a result overflowed to a non-finite value";

@@ -16,17 +16,40 @@
  * so u = 0):
  *   MRM_F32_OK = 0: success: outputs written, state advanced
  *   MRM_F32_ERR_NULL = 1: a pointer argument is NULL (out, when not NULL, is zeroed)
- *   MRM_F32_ERR_PARAMS = 2: a parameter is not finite, or a parameter used as a divisor is not > 0
+ *   MRM_F32_ERR_PARAMS = 2: a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is not > 0
  *   MRM_F32_ERR_INPUT = 3: a measurement or reference element is not finite (NaN or +-inf)
  *   MRM_F32_ERR_STATE = 4: the controller state is not finite (re-initialise with ..._init)
  *   MRM_F32_ERR_RESULT = 5: a result overflowed to a non-finite value
- * Parameters used as divisors (must be > 0): T, j1_gear, j1_motor_inertia, j1_c_F, j1_c_W, j1_e_W10,
- *   j1_W_bar, j1_gamma_p, j1_R, j1_critic_width, j1_id_width, j1_velocity_filter_hz, j1_ldot_filter_hz,
- *   j1_id_scale_0, j1_id_scale_1, j1_id_scale_2, j2_gear, j2_motor_inertia, j2_c_F, j2_c_W, j2_e_W10,
- *   j2_W_bar, j2_gamma_p, j2_R, j2_critic_width, j2_id_width, j2_velocity_filter_hz, j2_ldot_filter_hz,
- *   j2_id_scale_0, j2_id_scale_1, j2_id_scale_2, j2_id_scale_3, j2_id_scale_4.
+ * Parameters that must be > 0 (divisors, and the guards u_max, tau_clamp): T, j1_gear,
+ *   j1_motor_inertia, j1_c_F, j1_c_W, j1_e_W10, j1_tau_clamp, j1_u_max, j1_W_bar, j1_gamma_p, j1_R,
+ *   j1_critic_width, j1_id_width, j1_velocity_filter_hz, j1_ldot_filter_hz, j1_id_scale_0,
+ *   j1_id_scale_1, j1_id_scale_2, j2_gear, j2_motor_inertia, j2_c_F, j2_c_W, j2_e_W10, j2_tau_clamp,
+ *   j2_u_max, j2_W_bar, j2_gamma_p, j2_R, j2_critic_width, j2_id_width, j2_velocity_filter_hz,
+ *   j2_ldot_filter_hz, j2_id_scale_0, j2_id_scale_1, j2_id_scale_2, j2_id_scale_3, j2_id_scale_4.
  * Elsewhere the math is guarded in the generated code: the tan argument of (13) is clamped (E9),
  * |u| <= u_max (71), the identifier weights are projected onto ||w|| <= W_bar (42, A6).
+ *
+ * Input contract (per joint i, SI; tests/test_reliability_contract.py and fuzz/ check it;
+ * docs/reliability.md has the details and the measured results):
+ *   input              physical range                    this spec
+ *   meas.q_link        |q_link| <= 2 pi                  |x| <= 6.283 rad
+ *   meas.theta_motor   |theta_motor| <= gear (2 pi + 1)  |x| <= 728.3 rad
+ *   meas.tau_motor     |tau_motor| <= 2 u_max            |x| <= 2 Nm
+ *   ref.q_d            |q_d| <= 2 pi                     |x| <= 6.283 rad
+ *   ref.qd_d           |qd_d| <= 10 rad/s                |x| <= 10 rad/s
+ *   ref.qdd_d          |qdd_d| <= 1000 rad/s^2           |x| <= 1000 rad/s^2
+ *   state              any finite values (what init and step wrote)
+ *   params             finite; divisors and the guards u_max, tau_clamp > 0; the spec
+ *                      validation's ranges (mrm-codegen spec) for the guarantees below
+ * In range, with the spec's parameters, from mrm_f32_aci_init, over sequences of samples (tested
+ * up to 10^5 steps of random in-range samples):
+ *   MRM_F32_OK, every output and the next state finite, |u_i| <= u_max_i (u = saturated u_unsat).
+ * NaN or +-inf: in meas/ref MRM_F32_ERR_INPUT, in state MRM_F32_ERR_STATE, in params MRM_F32_ERR_PARAMS.
+ * Finite but outside the range (huge values included): no range check, used as is; the guards
+ *   still hold (tan clamp (13), saturation (71), projection (42)); MRM_F32_OK as above or MRM_F32_ERR_RESULT.
+ *   Subnormal values are ordinary finite values.
+ * Every non-OK status: state bitwise unchanged (held at the last good sample), out zeroed (u = 0),
+ *   so the state never holds NaN or inf: a step commits it only when all of it and out are finite.
  *
  * CasADi ABI: every generated function f (init, step and the component laws) is also exported as
  * mrm_f32_<f>(arg, res, iw, w, mem) with mrm_f32_<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/
@@ -56,7 +79,7 @@ extern "C" {
 enum {
     MRM_F32_OK = 0,  /* success: outputs written, state advanced */
     MRM_F32_ERR_NULL = 1,  /* a pointer argument is NULL (out, when not NULL, is zeroed) */
-    MRM_F32_ERR_PARAMS = 2,  /* a parameter is not finite, or a parameter used as a divisor is not > 0 */
+    MRM_F32_ERR_PARAMS = 2,  /* a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is not > 0 */
     MRM_F32_ERR_INPUT = 3,  /* a measurement or reference element is not finite (NaN or +-inf) */
     MRM_F32_ERR_STATE = 4,  /* the controller state is not finite (re-initialise with ..._init) */
     MRM_F32_ERR_RESULT = 5  /* a result overflowed to a non-finite value */
@@ -392,7 +415,7 @@ typedef union mrm_f32_output {
 
 /* Fill params with the spec's values. */
 void mrm_f32_default_params(mrm_f32_params* params);
-/* MRM_F32_OK, or MRM_F32_ERR_NULL / MRM_F32_ERR_PARAMS (non-finite, or a divisor parameter <= 0). */
+/* MRM_F32_OK, or MRM_F32_ERR_NULL / MRM_F32_ERR_PARAMS (non-finite, or a divisor/guard parameter <= 0). */
 int mrm_f32_check_params(const mrm_f32_params* params);
 /* Initial state from the first measurement and reference sample (notes 2.9 I2). */
 int mrm_f32_aci_init(const mrm_f32_params* params, const mrm_f32_meas* meas, const mrm_f32_ref* ref, mrm_f32_state* state);

@@ -26,6 +26,7 @@ from collections.abc import Mapping, Sequence
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
+from mrm_codegen.backends import contract
 from mrm_codegen.backends.printing import ArithmeticMixin, format_literal
 from mrm_codegen.backends.schedule import Program, divisor_parameters, lower
 from mrm_codegen.symbolic.ir import Function
@@ -285,7 +286,7 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
 STATUS_CODES: tuple[tuple[int, str, str], ...] = (
     (0, "OK", "success: outputs written, state advanced"),
     (1, "ERR_NULL", "a pointer argument is NULL (out, when not NULL, is zeroed)"),
-    (2, "ERR_PARAMS", "a parameter is not finite, or a parameter used as a divisor is not > 0"),
+    (2, "ERR_PARAMS", "a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is not > 0"),
     (3, "ERR_INPUT", "a measurement or reference element is not finite (NaN or +-inf)"),
     (4, "ERR_STATE", "the controller state is not finite (re-initialise with ..._init)"),
     (5, "ERR_RESULT", "a result overflowed to a non-finite value"),
@@ -329,7 +330,9 @@ class _Lib:
             raise ValueError("step outputs must be (u, state_next, diag)")
         if [p.name for p in init.inputs] != ["meas", "ref", "params"] or init.outputs[0].size != step.inputs[0].size:
             raise ValueError("init must be (meas, ref, params) -> state0")
-        self.positive = divisor_parameters(step, 3)
+        # divisors, and the guards whose sign the saturation (71) and the tan clamp (13) rely on
+        self.positive = sorted(set(divisor_parameters(step, 3))
+                               | set(contract.guard_indices([s.name for s in step.inputs[3].signals])))
         self.positive_init = divisor_parameters(init, 2)
 
     # -- names
@@ -405,10 +408,14 @@ class _Lib:
         ]
         for val, suffix, meaning in STATUS_CODES:
             L.append(f" *   {P}{suffix} = {val}: {meaning}")
-        L += _wrap_comment(["Parameters used as divisors (must be > 0): " + ", ".join(pos_names) + "."])
+        L += _wrap_comment(["Parameters that must be > 0 (divisors, and the guards u_max, tau_clamp): "
+                            + ", ".join(pos_names) + "."])
         L += [
             " * Elsewhere the math is guarded in the generated code: the tan argument of (13) is clamped (E9),",
             " * |u| <= u_max (71), the identifier weights are projected onto ||w|| <= W_bar (42, A6).",
+            " *",
+            *contract.header_lines([s.name for s in self.ports["params"].signals], self.default_params,
+                                   step.outputs[0].size, p),
             " *",
             " * CasADi ABI: every generated function f (init, step and the component laws) is also exported as",
             f" * {p}<f>(arg, res, iw, w, mem) with {p}<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/",
@@ -446,7 +453,7 @@ class _Lib:
         L += [
             "/* Fill params with the spec's values. */",
             f"void {p}default_params({p}params* params);",
-            f"/* {P}OK, or {P}ERR_NULL / {P}ERR_PARAMS (non-finite, or a divisor parameter <= 0). */",
+            f"/* {P}OK, or {P}ERR_NULL / {P}ERR_PARAMS (non-finite, or a divisor/guard parameter <= 0). */",
             f"int {p}check_params(const {p}params* params);",
             "/* Initial state from the first measurement and reference sample (notes 2.9 I2). */",
             f"int {p}aci_init(const {p}params* params, const {p}meas* meas, const {p}ref* ref, {p}state* state);",
@@ -544,7 +551,7 @@ class _Lib:
         idx = [str(k) for k in self.positive] or ["0"]
         zero = self.pr.literal(0)
         return [
-            "/* params elements used as divisors: each must be > 0 */",
+            "/* params elements used as divisors or guards (u_max, tau_clamp): each must be > 0 */",
             f"static const int {p}divisor_params[{len(idx)}] = {{",
             *_chunks(idx, 16, "    "),
             "};",

@@ -107,14 +107,14 @@ def header_lines(names: Sequence[str], values: Sequence[float], n_joints: int, p
     L = [
         " * Input contract (per joint i, SI; tests/test_reliability_contract.py and fuzz/ check it;",
         " * docs/reliability.md has the details and the measured results):",
-        " *   input              physical range                  this spec",
+        " *   input              physical range                    this spec",
     ]
     for r in INPUTS:
         vals = []
         for i in range(n_joints):
             vals.append(_num(r.bound(joint_params(names, values, i))))
         spec_vals = vals[0] if len(set(vals)) == 1 else ", ".join(f"j{i + 1}: {v}" for i, v in enumerate(vals))
-        L.append(f" *   {r.port + '.' + r.field:<18} {r.range_text:<31} |x| <= {spec_vals} {r.unit}")
+        L.append(f" *   {r.port + '.' + r.field:<18} {r.range_text:<33} |x| <= {spec_vals} {r.unit}")
     L += [
         " *   state              any finite values (what init and step wrote)",
         " *   params             finite; divisors and the guards u_max, tau_clamp > 0; the spec",
