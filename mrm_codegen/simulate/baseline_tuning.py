@@ -37,6 +37,8 @@ class Tuning:
     achieved_mean_abs_u: tuple[float, ...]
     proposed_mean_abs_u: tuple[float, ...]
     matched: tuple[bool, ...]
+    #: per joint (k_lo, k_hi): the final bisection bracket (mean |u| below / above the target)
+    bracket: tuple[tuple[float, float], ...]
     runs: int
 
 
@@ -50,6 +52,11 @@ def _mean_abs_u(spec: Spec, duration: float | None, seed: int | None, gains_list
 
 @cache
 def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = None) -> Tuning:
+    """k_r per joint such that the baseline's mean |u| is the Table 2 ratio times the proposed method's.
+
+    mean |u| can jump with k_r (the onset of chattering of the sampled switching term), so the target may
+    fall into a gap of the achievable values; the bisection then ends on the jump (bracket narrower than
+    0.1 % in k_r) and the side closer to the target is kept."""
     from mrm_codegen.simulate.closed_loop import run_scenario
 
     n = spec.n
@@ -60,29 +67,32 @@ def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = 
     grid = np.exp(np.linspace(np.full(n, np.log(K_MIN)), np.log(u_max), GRID))  # (GRID, n)
     f = _mean_abs_u(spec, duration, seed, list(grid))
     runs = GRID + 1
-    lo, hi = np.zeros(n), np.zeros(n)
+    lo, hi = grid[0].copy(), grid[-1].copy()
+    f_lo, f_hi = f[0].copy(), f[-1].copy()
     matched = np.zeros(n, dtype=bool)
-    best = np.zeros(n)
     for i in range(n):
-        best[i] = grid[int(np.argmin(np.abs(f[:, i] - target[i]))), i]
         # the largest grid interval whose ends bracket the target (mean |u| rises with k_r once k_r
         # dominates; below that the run drifts and |u| is not monotonic)
         for g in range(GRID - 2, -1, -1):
             if f[g, i] <= target[i] <= f[g + 1, i]:
-                lo[i], hi[i], matched[i] = np.log(grid[g, i]), np.log(grid[g + 1, i]), True
+                lo[i], hi[i], f_lo[i], f_hi[i], matched[i] = grid[g, i], grid[g + 1, i], f[g, i], f[g + 1, i], True
                 break
-    k = best.copy()
-    achieved = f[[int(np.argmin(np.abs(f[:, i] - target[i]))) for i in range(n)], range(n)]
-    if matched.any():
-        for _ in range(BISECTIONS):
-            mid = np.where(matched, np.exp((lo + hi) / 2), best)
-            fm = _mean_abs_u(spec, duration, seed, [mid])[0]
-            runs += 1
-            for i in np.flatnonzero(matched):
-                if fm[i] < target[i]:
-                    lo[i] = np.log(mid[i])
-                else:
-                    hi[i] = np.log(mid[i])
-            k, achieved = mid, fm
+        if not matched[i]:  # out of reach: keep the grid value closest to the target
+            g = int(np.argmin(np.abs(f[:, i] - target[i])))
+            lo[i] = hi[i] = grid[g, i]
+            f_lo[i] = f_hi[i] = f[g, i]
+    for _ in range(BISECTIONS if matched.any() else 0):
+        mid = np.where(matched, np.sqrt(lo * hi), lo)
+        fm = _mean_abs_u(spec, duration, seed, [mid])[0]
+        runs += 1
+        for i in np.flatnonzero(matched):
+            if fm[i] < target[i]:
+                lo[i], f_lo[i] = mid[i], fm[i]
+            else:
+                hi[i], f_hi[i] = mid[i], fm[i]
+    k = np.where(np.abs(f_lo - target) <= np.abs(f_hi - target), lo, hi)
+    achieved = _mean_abs_u(spec, duration, seed, [k])[0]
+    runs += 1
     return Tuning(tuple(float(x) for x in k), tuple(float(x) for x in target), tuple(float(x) for x in achieved),
-                  tuple(float(x) for x in u_prop), tuple(bool(m) for m in matched), runs)
+                  tuple(float(x) for x in u_prop), tuple(bool(m) for m in matched),
+                  tuple((float(a), float(b)) for a, b in zip(lo, hi, strict=True)), runs)

@@ -108,6 +108,12 @@ def compiled_loop(st: Structure, ps: PlantStructure, method: str, default_params
     return f
 
 
+def library_defaults(s: Scenario) -> tuple[float, ...]:
+    """The parameter values printed into the generated library's initializer (proposed method only; the
+    run itself passes its parameters at run time, so other methods compile once per structure)."""
+    return tuple(float(v) for v in s.ctrl_params) if s.method == "proposed" else ()
+
+
 def _p(a: np.ndarray | None):
     if a is None:
         return None
@@ -121,7 +127,7 @@ class SimulationDiverged(RuntimeError):
 def run_c(s: Scenario, log_every: int = 1, chunk: int | None = None,
           progress: Callable[[int], None] | None = None) -> SimulationLog:
     """One scenario through the compiled loop; ``chunk`` samples per call (progress granularity)."""
-    f = compiled_loop(s.st, s.ps, s.method, tuple(s.ctrl_params))
+    f = compiled_loop(s.st, s.ps, s.method, library_defaults(s))
     init, step = controller_functions(s.st, s.method)
     n, K = s.st.n, s.K
     n_log = (K + log_every - 1) // log_every

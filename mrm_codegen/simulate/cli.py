@@ -85,9 +85,11 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         if m == "baseline":
             tuning = tune_baseline(spec, duration, None)
             gains = tuning.gains
+        # the collision-free twin of the proposed run gives the Fig. 5 analogue
         scen[name] = (make_scenario(spec, m, duration, abl, None, gains),
-                      make_scenario(collision_free(spec), m, duration, abl, None, gains))
-    total = sum(a.K + b.K for a, b in scen.values())
+                      make_scenario(collision_free(spec), m, duration, abl, None, gains) if name == "proposed"
+                      else None)
+    total = sum(a.K + (b.K if b is not None else 0) for a, b in scen.values())
     from tqdm import tqdm
 
     logs, clean = {}, {}
@@ -95,10 +97,11 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         for name, (s, s_free) in scen.items():
             bar.set_postfix_str(name)
             logs[name] = run_scenario(s, "c", LOG_EVERY, bar.update)
-            clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update)
+            if s_free is not None:
+                clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update)
     results, checks = {}, {}
     for name in scen:
-        results[name], checks[name] = mx.joint_metrics(logs[name], clean[name])
+        results[name], checks[name] = mx.joint_metrics(logs[name])
     first = next(iter(scen.values()))[0]
     path = Path(spec_path) if spec_path is not None else shipped_spec_path()
     settings = {
@@ -109,7 +112,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         "n_collisions": len(first.pulses), "controller_impl": "c", "log_rate_hz": 1.0 / (first.T * LOG_EVERY),
         "errors": "true plant errors e = q - q_d, edot = qd - qd_d", "steady_start_s": mx.STEADY_START_S,
         "collision_window_post_s": mx.POST_S, "recovery_dwell_s": mx.DWELL_S,
-        "recovery_band": "steady maxima of |e|, |edot| of the collision-free run of the same method",
+        "recovery": "time after the pulse end until |e|, |edot| stay inside the steady band for the dwell",
         "collisions": [list(c) for c in logs[runs[0][0]].collisions],
     }
     if tuning is not None:

@@ -68,9 +68,9 @@ def run_many(scenarios: Sequence[Scenario], controller_impl: str = "c", log_ever
 
         return run_python(list(scenarios), controller_impl, log_every=log_every)
     if scenarios:  # compile once before the threads start
-        from mrm_codegen.simulate.c_loop import compiled_loop
+        from mrm_codegen.simulate.c_loop import compiled_loop, library_defaults
 
         for s in scenarios:
-            compiled_loop(s.st, s.ps, s.method, tuple(s.ctrl_params))
+            compiled_loop(s.st, s.ps, s.method, library_defaults(s))
     with ThreadPoolExecutor(max_workers=workers) as pool:
         return list(pool.map(lambda s: run_scenario(s, "c", log_every), scenarios))

@@ -4,10 +4,12 @@ Definitions (docs/simulation.md):
 * e = q − q_d and ė = q̇ − q̇_d are the *true* errors (plant state), not the quantised measurements;
 * means are over the whole run (Table 2 gives no window; notes §4);
 * "steady": t ≥ :data:`STEADY_START_S` and outside every collision window [t0, t0 + D + :data:`POST_S`];
+  the steady band of a joint is (steady max |e|, steady max |ė|);
 * recovery after a pulse: the time from the pulse's end until |e| and |ė| of the joint are inside the
-  steady band of the *collision-free* run of the same method (its steady maxima) and stay there for
-  :data:`DWELL_S`; a pulse whose errors do not settle before the next pulse (or the run's end) counts
-  with the time available (censored, reported in ``checks``);
+  steady band and stay inside for :data:`DWELL_S` (settling time with a dwell, so that an isolated later
+  sample at the band's edge does not count as "not recovered"). If that does not happen before the window
+  closes the value is :data:`POST_S` (flagged in ``checks``: the errors were still out of the band, and
+  the tail after the window then counts as steady and inflates the band);
 * torque-estimate error: RMS of τ̂_F − τ_J over the run (τ_J = the joint torque sensor, ground truth).
 """
 
@@ -21,7 +23,7 @@ from mrm_codegen.simulate.log import SimulationLog
 
 STEADY_START_S = 5.0  # notes §6.2: "max is taken after 5 s"
 POST_S = 1.0  # collision window after the pulse end (gaps are >= 3 s, so >= 2 s of each gap stays steady)
-DWELL_S = 0.5
+DWELL_S = 0.1  # recovery: inside the band for this long (400 controller samples)
 
 
 def collision_mask(log: SimulationLog, post: float = POST_S) -> np.ndarray:
@@ -31,51 +33,48 @@ def collision_mask(log: SimulationLog, post: float = POST_S) -> np.ndarray:
     return m
 
 
-def steady_mask(log: SimulationLog) -> np.ndarray:
-    return (log.t >= STEADY_START_S) & ~collision_mask(log)
+def steady_mask(log: SimulationLog, start: float = STEADY_START_S) -> np.ndarray:
+    return (log.t >= start) & ~collision_mask(log)
 
 
-def _max(x: np.ndarray) -> float | None:
-    return float(np.max(np.abs(x))) if x.size else None
+def steady_band(log: SimulationLog, start: float = STEADY_START_S) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint steady maxima of |e| and |ė| (NaN when no steady sample exists)."""
+    m = steady_mask(log, start)
+    if not m.any():
+        n = log.q.shape[1]
+        return np.full(n, np.nan), np.full(n, np.nan)
+    return np.abs(log.e[m]).max(axis=0), np.abs(log.edot[m]).max(axis=0)
 
 
-def steady_band(clean: SimulationLog) -> tuple[np.ndarray, np.ndarray]:
-    """Per-joint steady maxima of |e| and |ė| of a collision-free run."""
-    m = clean.t >= STEADY_START_S
-    return np.abs(clean.e[m]).max(axis=0), np.abs(clean.edot[m]).max(axis=0)
-
-
-def recovery_times(log: SimulationLog, band_e: np.ndarray, band_ed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(times (n_pulses, n), censored (n_pulses, n)) after every pulse, for every joint."""
+def recovery_times(log: SimulationLog, band_e: np.ndarray, band_ed: np.ndarray,
+                   post: float = POST_S, dwell: float = DWELL_S) -> np.ndarray:
+    """(n_pulses, n): settling time after each pulse's end into the band (|e| ≤ band_e and |ė| ≤ band_ed
+    for ``dwell`` seconds), ``post`` when that does not happen within the collision window."""
     n = log.q.shape[1]
-    P = len(log.collisions)
     dt = log.t[1] - log.t[0] if len(log.t) > 1 else 1.0
-    dwell = max(1, int(round(DWELL_S / dt)))
-    out, cens = np.zeros((P, n)), np.zeros((P, n), dtype=bool)
-    starts = [c[0] for c in log.collisions] + [log.t[-1] + dt]
+    m = max(1, int(round(dwell / dt)))
+    out = np.full((len(log.collisions), n), post)
     for k, (t0, dur, _, _) in enumerate(log.collisions):
-        t_end, t_next = t0 + dur, starts[k + 1]
-        w = (log.t >= t_end) & (log.t < t_next)
-        idx = np.flatnonzero(w)
+        t_end = t0 + dur
+        w = np.flatnonzero((log.t >= t_end) & (log.t <= t_end + post + dwell))
         for j in range(n):
-            inside = (np.abs(log.e[idx, j]) <= band_e[j]) & (np.abs(log.edot[idx, j]) <= band_ed[j])
-            # first sample from which `dwell` consecutive samples are inside
-            run = np.convolve(inside.astype(int), np.ones(dwell, dtype=int), "valid")
-            ok = np.flatnonzero(run == dwell)
-            if ok.size:
-                out[k, j] = max(0.0, log.t[idx[ok[0]]] - t_end)
-            else:
-                out[k, j], cens[k, j] = t_next - t_end, True
-    return out, cens
+            inside = ((np.abs(log.e[w, j]) <= band_e[j]) & (np.abs(log.edot[w, j]) <= band_ed[j])).astype(int)
+            runs = np.convolve(inside, np.ones(m, dtype=int), "valid")  # runs[i]: samples i..i+m-1 inside
+            ok = np.flatnonzero(runs == m)
+            if ok.size and log.t[w[ok[0]]] - t_end < post:
+                out[k, j] = max(0.0, log.t[w[ok[0]]] - t_end)
+    return out
 
 
-def joint_metrics(log: SimulationLog, clean: SimulationLog | None) -> tuple[dict[str, dict[str, Any]], dict]:
+def _none_if_nan(x: float) -> float | None:
+    return None if not np.isfinite(x) else float(x)
+
+
+def joint_metrics(log: SimulationLog) -> tuple[dict[str, dict[str, Any]], dict]:
     """Per-joint metrics (exact keys of issue 4) and method-level checks."""
     n = log.q.shape[1]
-    steady = steady_mask(log)
-    rec = cens = None
-    if clean is not None and log.collisions:
-        rec, cens = recovery_times(log, *steady_band(clean))
+    band_e, band_ed = steady_band(log)
+    rec = recovery_times(log, band_e, band_ed) if log.collisions and np.all(np.isfinite(band_e)) else None
     has_tau = "j1_tau_F_hat" in log.diag_names and "tauF" not in log.settings.get("ablations", [])
     out: dict[str, dict[str, Any]] = {}
     for j in range(n):
@@ -86,18 +85,21 @@ def joint_metrics(log: SimulationLog, clean: SimulationLog | None) -> tuple[dict
             "mean_abs_e": float(np.mean(np.abs(log.e[:, j]))),
             "mean_abs_edot": float(np.mean(np.abs(log.edot[:, j]))),
             "mean_abs_u_mNm": float(1e3 * np.mean(np.abs(log.u[:, j]))),
-            "steady_max_abs_e": _max(log.e[steady, j]),
-            "steady_max_abs_edot": _max(log.edot[steady, j]),
+            "steady_max_abs_e": _none_if_nan(band_e[j]),
+            "steady_max_abs_edot": _none_if_nan(band_ed[j]),
             "collision_recovery_s": None if rec is None else float(rec[:, j].max()),
             "torque_estimate_rms_Nm": tau_err,
         }
     checks: dict[str, Any] = {"n_collisions": len(log.collisions)}
     if rec is not None:
-        checks["recovery_censored"] = [int(c) for c in cens.sum(axis=0)]
+        checks["recovery_reached_window_end"] = [int(np.sum(rec[:, j] >= POST_S - 1e-9)) for j in range(n)]
         checks["recovery_median_s"] = [float(np.median(rec[:, j])) for j in range(n)]
-    u = log.u
-    checks["u_total_variation_Nm_per_s"] = [float(np.abs(np.diff(u[:, j])).sum() / max(log.t[-1], 1e-12))
+    checks["u_total_variation_Nm_per_s"] = [float(np.abs(np.diff(log.u[:, j])).sum() / max(log.t[-1], 1e-12))
                                              for j in range(n)]
+    peak = collision_mask(log, post=0.0)
+    if peak.any():
+        checks["max_abs_e_in_pulses"] = [float(np.abs(log.e[peak, j]).max()) for j in range(n)]
+        checks["max_abs_u_in_pulses_mNm"] = [float(1e3 * np.abs(log.u[peak, j]).max()) for j in range(n)]
     return out, checks
 
 

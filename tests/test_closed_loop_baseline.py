@@ -1,0 +1,54 @@
+"""The "existing method" baseline of notes §4 B1 and its k_r tuning."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import sympy as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from plant_cases import reference
+
+from mrm_codegen.simulate.baseline_tuning import target_ratio, tune_baseline
+from mrm_codegen.simulate.closed_loop import run_closed_loop
+from mrm_codegen.symbolic import baseline
+from mrm_codegen.symbolic.layout import Structure
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-1.0, 1.0), st.floats(1e-3, 1.0), st.floats(1e-4, 1.0))
+def test_robust_term_is_saturated_linear(l, k_r, phi):
+    v = float(baseline.robust_switching_term(sp.Float(l), sp.Float(k_r), sp.Float(phi)))
+    expect = -k_r * max(-1.0, min(1.0, l / phi))
+    assert math.isclose(v, expect, rel_tol=1e-12, abs_tol=1e-15)
+    assert abs(v) <= k_r * (1 + 1e-12)
+
+
+def test_baseline_has_no_identifier_and_no_p_player():
+    st_ = Structure.from_spec(reference())
+    step = baseline.build_baseline_step(st_)
+    names = {a.target.name for a in step.body}
+    assert not any("sigma_iv" in n or "e_iv" in n or "xi" in n or "p_critic" in n for n in names)
+    assert {"(13)", "(32)", "(57)", "(64)", "notes 4 B1"} <= set(step.equations)
+    # the critic's initial weights are the no-p-player HJB fit: its gradient at small l is 2 P l, P = √(QR)/B
+    pv = baseline.baseline_param_values(reference(), [0.1, 0.1])
+    assert len(pv) == step.inputs[3].size
+
+
+def test_tuning_hits_the_table2_torque_ratio():
+    """Short run: the tuned k_r gives mean |u| = Table 2 ratio × proposed mean |u| within 5 % per joint, or
+    the target lies in a jump of mean |u| (onset of chattering): then the bisection bracket is < 0.1 %
+    wide in k_r and the achieved value is the side closer to the target."""
+    spec = reference()
+    t = tune_baseline(spec, 3.0, None)
+    assert all(t.matched)
+    for i in range(2):
+        assert math.isclose(t.target_mean_abs_u[i], target_ratio(i) * t.proposed_mean_abs_u[i], rel_tol=1e-12)
+        lo, hi = t.bracket[i]
+        close = math.isclose(t.achieved_mean_abs_u[i], t.target_mean_abs_u[i], rel_tol=0.05)
+        assert close or hi / lo - 1 < 1e-3, (t, i)
+        assert lo <= t.gains[i] <= hi
+    log = run_closed_loop(spec, "baseline", duration=3.0, baseline_gains=t.gains, log_every=4)
+    np.testing.assert_allclose(np.abs(log.u).mean(axis=0), t.achieved_mean_abs_u, rtol=1e-12)
+    assert np.all(np.isfinite(log.q))

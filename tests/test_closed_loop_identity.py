@@ -1,0 +1,71 @@
+"""The controller identity I1 (notes §2.9) along simulated closed-loop runs (compiled path, generated C).
+
+With forward Euler the per-sample identity is exact algebra (u unsaturated, u2 with the sgn integral):
+    c[k] := l[k] − e_iv[k] − Σ_{j<k} T B û3[j]
+    c[k] − c[0] = [Σ_{j<k} T q̈_d[j] − (q̇_d[k] − q̇_d[0])] + α_e (e[k] − e[0] − Σ_{j<k} T ė[j]).
+The second bracket is the only plant-dependent part; for the first-order velocity filter it telescopes
+to α_e T (x2[k] − x2[0])/a, a = ωT/(1 + ωT), so |c[k] − c[0]| ≤ α_e (1/ω + T) max|x2| + O(T) reference term:
+a bound from the filter, not from the data. (The e term telescopes because Σ T v_raw = q_L[k] − q_L[0].)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from closed_loop_cases import with_collisions, without_saturation
+from plant_cases import reference
+
+from mrm_codegen.simulate.closed_loop import run_closed_loop
+from mrm_codegen.simulate.metrics import identity_drift
+
+
+@pytest.fixture(scope="module")
+def run():
+    spec = without_saturation(with_collisions(start=0.3, gap=(0.4, 0.8)))
+    return spec, run_closed_loop(spec, duration=3.0, log_every=1)
+
+
+@pytest.mark.parametrize("joint", [0, 1])
+def test_identity_exact_along_run(run, joint):
+    spec, log = run
+    T = spec.controller.sample_period
+    a = spec.gains.alpha_e[joint]
+    A, w = spec.reference.amplitude[joint], 2 * math.pi / spec.reference.period
+    qdd_d = -A * w * w * np.sin(w * log.t)
+    e, ed = log.diag_of("e", joint), log.diag_of("edot", joint)
+    drift = identity_drift(log, joint)
+    cum = np.concatenate([[0.0], np.cumsum(T * qdd_d[:-1])])
+    cum_ed = np.concatenate([[0.0], np.cumsum(T * ed[:-1])])
+    predicted = (cum - (log.qd_d[:, joint] - log.qd_d[0, joint])) + a * (e - e[0] - cum_ed)
+    assert len(log.collisions) >= 3
+    assert np.max(np.abs(log.diag_of("u_unsat", joint) - log.u[:, joint])) == 0.0  # unsaturated
+    # rounding of a 12000-term running sum of O(1e-3) terms: ~1e-13; 1e-10 leaves a margin
+    np.testing.assert_allclose(drift, predicted, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("joint", [0, 1])
+def test_identity_drift_bounded_by_filter_lag(run, joint):
+    spec, log = run
+    T = spec.controller.sample_period
+    a = spec.gains.alpha_e[joint]
+    omega = 2 * math.pi * spec.controller.velocity_filter_hz
+    A, w = spec.reference.amplitude[joint], 2 * math.pi / spec.reference.period
+    # forward-Euler sums of the reference: Σ T q̈_d vs q̇_d and Σ T q̇_d vs q_d, each ≤ t T max|derivative|
+    ref_term = log.t[-1] * T * abs(A) * (w**3 + a * w**2)
+    x2 = log.diag_of("x2", joint)
+    bound = a * (1 / omega + T) * np.max(np.abs(x2 - x2[0])) + ref_term
+    assert np.max(np.abs(identity_drift(log, joint))) <= bound
+    assert bound < 3e-4  # notes §2.9: the prototype's drift stayed below 1.3e-4 rad/s
+
+
+def test_identity_with_saturation_is_broken():
+    """Sanity of the oracle: when u saturates, u_iv uses the applied u and I1 must show a jump."""
+    spec = with_collisions(reference(), start=0.2, gap=(0.3, 0.4), amplitude=(0.9, 1.0))
+    log = run_closed_loop(spec, duration=1.5, log_every=1)
+    sat = np.abs(log.diag_of("u_unsat", 0) - log.u[:, 0]) > 0
+    if not sat.any() and not (np.abs(log.diag_of("u_unsat", 1) - log.u[:, 1]) > 0).any():
+        pytest.skip("no saturation in this run")
+    j = 0 if sat.any() else 1
+    assert np.max(np.abs(identity_drift(log, j))) > 1e-3

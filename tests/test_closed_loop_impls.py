@@ -1,0 +1,74 @@
+"""Closed-loop trajectories with the generated C (flat API) and NumPy controllers against the symbolic
+reference (the controller evaluated from its SymPy expressions), over seeds, collision schedules and
+friction mismatch within ρ (Hypothesis).
+
+Tolerances:
+* ideal sensors — the three loops evaluate the same operations up to rounding; the closed loop is
+  smooth except for sgn(e_iv) in (38) and sgn(x2) in (16), where a differently rounded decision moves u2
+  by at most 2 η_iv1 T/B = 6e-8 Nm for one sample. Observed differences: ≤ 1e-12 Nm in u, 1e-15 rad in q
+  over 0.2-0.4 s with collisions. Bounds: 1e-6 Nm and 1e-9 rad (any modelling difference, e.g. a missing
+  term, shows up above 1e-5);
+* quantised encoders — the first differently rounded floor() moves a reading by one count, after which
+  the loops see different quantisation noise: agreement then is at the level of the closed loop's
+  response to encoder noise. Observed: ≤ 6e-5 rad (5 link counts). Bound: 2.5e-4 rad (≈ 20 counts,
+  a quarter of the steady |e| bound 1e-3 rad of the run), and mean |e| within 25 %.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from closed_loop_cases import with_collisions, with_friction_mismatch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from plant_cases import reference
+
+from mrm_codegen.simulate.c_loop import run_c
+from mrm_codegen.simulate.python_loop import run_python
+from mrm_codegen.simulate.scenario import make_scenario
+
+DURATION = 0.2
+
+
+def _scenarios(draws, quantised: bool):
+    out = []
+    for seed, start, gap, fr in draws:
+        spec = with_friction_mismatch(with_collisions(start=start, gap=(gap, 2 * gap), seed=seed), fr)
+        out.append(make_scenario(spec, "proposed", DURATION, quantised=quantised))
+    return out
+
+
+draw = st.tuples(st.integers(0, 10_000), st.floats(0.0, 0.1), st.floats(0.02, 0.08),
+                 st.tuples(*[st.floats(-1.0, 1.0)] * 4))
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(draw, min_size=3, max_size=3))
+def test_generated_controllers_match_symbolic_ideal_sensors(draws):
+    scens = _scenarios(draws, quantised=False)
+    ref = run_python(scens, "symbolic")
+    npy = run_python(scens, "numpy")
+    for s, r, n in zip(scens, ref, npy, strict=True):
+        c = run_c(s)
+        for other in (n, c):
+            assert np.max(np.abs(other.u - r.u)) <= 1e-6
+            assert np.max(np.abs(other.q - r.q)) <= 1e-9
+            assert np.max(np.abs(other.state - r.state) / (1 + np.abs(r.state))) <= 1e-6
+        assert np.max(np.abs(r.d_c)) > 0 or not s.pulses  # collisions really happened
+
+
+def test_generated_controllers_match_symbolic_quantised():
+    draws = [(1, 0.02, 0.05, (0.5, 0.5, 0.5, 0.5)), (7, 0.05, 0.03, (-0.3, 1.0, -1.0, 0.2))]
+    scens = _scenarios(draws, quantised=True)
+    ref = run_python(scens, "symbolic")
+    npy = run_python(scens, "numpy")
+    for s, r, n in zip(scens, ref, npy, strict=True):
+        for other in (n, run_c(s)):
+            assert np.max(np.abs(other.q - r.q)) <= 2.5e-4
+            m_r, m_o = np.mean(np.abs(r.e), axis=0), np.mean(np.abs(other.e), axis=0)
+            np.testing.assert_allclose(m_o, m_r, rtol=0.25)
+
+
+def test_reference_is_shipped_spec_structure():
+    """The comparisons run the shipped reference structure (the one `generate` writes)."""
+    s = make_scenario(reference(), "proposed", DURATION)
+    assert s.st.ablations == () and s.ps.level == reference().plant.level

@@ -1,0 +1,105 @@
+"""``mrm-codegen simulate`` end to end: outputs (metrics.json with the exact keys, Table 2 in Markdown,
+figures), atomic replacement, and one-line errors with exit code 2 on bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from tests_paths import SPECS
+
+from mrm_codegen.cli import main
+
+KEYS = {"mean_abs_e", "mean_abs_edot", "mean_abs_u_mNm", "steady_max_abs_e", "steady_max_abs_edot",
+        "collision_recovery_s", "torque_estimate_rms_Nm"}
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def sim_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim") / "out"
+    out.mkdir()
+    (out / "stale.txt").write_text("from an earlier run")
+    # 6 s: the spec's first pulse is at 2 s, the steady window starts at 5 s
+    assert main(["simulate", "--out", str(out), "--method", "all", "--duration", "6", "--quiet"]) == 0
+    return out
+
+
+def test_metrics_json_keys_and_settings(sim_out):
+    doc = json.loads((sim_out / "metrics.json").read_text())
+    assert set(doc["methods"]) == {"proposed", "baseline", "proposed_u3_off", "proposed_u2_off",
+                                   "proposed_tauF_off"}
+    for m in doc["methods"].values():
+        assert set(m) == {"joint1", "joint2"}
+        for j in m.values():
+            assert set(j) == KEYS
+    s = doc["settings"]
+    assert len(s["spec_sha256"]) == 64 and s["duration_s"] == 6.0 and s["controller_rate_hz"] == 4000.0
+    assert abs(s["plant_dt_s"] - 5e-5) < 1e-15 and s["seed"] == 1 and s["n_collisions"] >= 1
+    assert s["baseline"]["phi_b_rad_s"] > 0 and len(s["baseline"]["k_r_Nm"]) == 2
+    assert doc["methods"]["proposed_tauF_off"]["joint1"]["torque_estimate_rms_Nm"] is None
+
+
+def test_table2_has_paper_numbers_beside_ours(sim_out):
+    text = (sim_out / "table2.md").read_text()
+    for paper in ("0.00132", "0.00074", "95.65", "85.27", "-43.9 %", "-51.2 %", "-10.9 %"):
+        assert paper in text
+    assert "Relative change, proposed vs baseline" in text and "proposed_u2_off" in text
+
+
+def test_figures_written_and_stale_files_gone(sim_out):
+    names = sorted(p.name for p in sim_out.glob("*.png"))
+    assert len(names) == 11 and names[0].startswith("fig05") and names[-1].startswith("fig15")
+    for n in names:
+        assert (sim_out / n).read_bytes()[:8] == PNG
+    assert not (sim_out / "stale.txt").exists()  # the folder was replaced as a whole
+    assert not list(sim_out.parent.glob(".out.*"))  # no temporary folders left behind
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mrm_codegen", "simulate", *args], capture_output=True, text=True)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (("--method", "best"), "--method"),
+    (("--duration", "-1"), "duration"),
+    (("--duration", "nan"), "duration"),
+    (("--spec", str(SPECS / "does-not-exist.toml")), "does-not-exist"),
+])
+def test_bad_input_is_one_line_exit_2(tmp_path, args, needle):
+    r = _cli("--out", str(tmp_path / "o"), "--quiet", *args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_malformed_spec_is_exit_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((SPECS / "reference.toml").read_text().replace('dt = "50 us"', 'dt = "70 us"'))
+    r = _cli("--spec", str(bad), "--out", str(tmp_path / "o"), "--quiet", "--duration", "0.1")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "plant.dt" in r.stderr
+
+
+def test_unwritable_output_is_exit_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = _cli("--out", str(blocker / "sub"), "--quiet", "--duration", "0.1", "--method", "proposed")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_failed_run_leaves_previous_output(tmp_path):
+    out = tmp_path / "keep"
+    out.mkdir()
+    (out / "metrics.json").write_text("{}")
+    r = _cli("--out", str(out), "--quiet", "--duration", "-5")
+    assert r.returncode == 2 and (out / "metrics.json").read_text() == "{}"
+
+
+def test_progress_bar_unless_quiet(tmp_path):
+    r = _cli("--out", str(tmp_path / "p"), "--duration", "0.5", "--method", "proposed")
+    assert r.returncode == 0 and "simulate" in r.stderr and "sample" in r.stderr
+    assert Path(tmp_path / "p" / "metrics.json").exists()
