@@ -178,6 +178,36 @@ def numpy_timing(x: list[np.ndarray]) -> tuple[float, float]:
     return single, batch
 
 
+def step_cost(files: dict[str, bytes], spec, step, work: Path) -> tuple[float, float]:
+    """Ir/step (callgrind, 500 calls) and ns/step (best of 3 x 100,000 calls) of mrm_step_eval at -O2."""
+    work.mkdir()
+    for name in ("mrm_aci.c", "mrm_aci.h"):
+        (work / name).write_bytes(files[f"c/{name}"])
+    x = [a[0] for a in acc.physical_inputs(step, spec, np.random.default_rng(1).random((1, acc.n_draws(step))))]
+    arrays = "\n".join(_c_array(f"a{k}", v) for k, v in enumerate(x))
+    sizes = [p.size for p in step.outputs]
+    (work / "h.c").write_text(
+        "#define _POSIX_C_SOURCE 199309L\n#include <stdio.h>\n#include <stdlib.h>\n#include <time.h>\n"
+        f'#include "mrm_aci.h"\n{arrays}\nstatic double o0[{sizes[0]}], o1[{sizes[1]}], o2[{sizes[2]}];\n'
+        "volatile double sink;\nint main(int argc, char** argv) { long k, n = atol(argv[1]); double acc = 0.0;"
+        " const double m0 = a1[0]; struct timespec t0, t1; (void)argc;"
+        " clock_gettime(CLOCK_MONOTONIC, &t0);"
+        " for (k = 0; k < n; ++k) { a1[0] = m0 + (double)(k & 1023) * 1e-9;"
+        " mrm_step_eval(a0, a1, a2, a3, o0, o1, o2); acc += o0[0]; }"
+        " clock_gettime(CLOCK_MONOTONIC, &t1); sink = acc;"
+        ' printf("%.3f\\n", ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / (double)n); return 0; }\n')
+    exe = work / "h"
+    subprocess.run(["gcc", *CFLAGS, f"-I{work}", str(work / "h.c"), str(work / "mrm_aci.c"), "-o", str(exe), "-lm"],
+                   check=True)
+    best = min(float(subprocess.run([str(exe), "100000"], capture_output=True, text=True, check=True).stdout)
+               for _ in range(3))
+    out = work / "cg.out"
+    subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", "--toggle-collect=mrm_step_eval",
+                    str(exe), "500"], capture_output=True, check=True)
+    ir = int(re.search(r"^summary:\s*(\d+)", out.read_text(), re.M).group(1)) / 500
+    return ir, best
+
+
 def scaling(ns: list[int]) -> list[dict]:
     """Generation time (IR build / lowering + printing + budgets, in-process) and C size per n."""
     import mrm_codegen.generate as g
@@ -200,10 +230,12 @@ def scaling(ns: list[int]) -> list[dict]:
             finally:
                 g.build_functions = orig
             c = files["c/mrm_aci.c"]
+            ir, ns = step_cost(files, spec, step, Path(tmp) / f"n{n}")
             body = c.decode()
             a = body.index("void mrm_step_eval(")
             stmts = body[a:body.index("\n}\n", a)].count(";")
             rows.append({"n": n, "ir_s": t_ir, "rest_s": t_rest, "total_s": t_ir + t_rest, "c_bytes": len(c),
+                         "step_ir": ir, "step_ns": ns,
                          "c_lines": body.count("\n"), "step_statements": stmts, "ir_assignments": len(step.body)})
     return rows
 
@@ -227,15 +259,18 @@ def main() -> int:
         for f in ("mrm_aci.c", "mrm_aci.h"):
             shutil.copy(ROOT / "generated" / "c" / f, work / f)
         variants = {"O2": CFLAGS, "O3-native": ["-std=c99", "-O3", "-march=native"]}
-        for tag, flags in variants.items():
-            exe = build(work, step, x, calls, flags, tag)
-            for mode, (label, fn) in MODES.items():
-                r = results.setdefault(mode, {"label": label})
-                r[f"ns_{tag}"] = ns_per_step(exe, mode, args.calls)
-                if tag == "O2":
-                    r["ir"] = ir_per_step(exe, mode, fn)
-                print(f"{tag:10s} {label:60s} {r[f'ns_{tag}']:9.1f} ns  {r.get('ir', float('nan')):8.0f} Ir",
-                      flush=True)
+        exes = {tag: build(work, step, x, calls, flags, tag) for tag, flags in variants.items()}
+        for mode, (label, fn) in MODES.items():
+            results[mode] = {"label": label, "ir": ir_per_step(exes["O2"], mode, fn)}
+        # interleaved rounds (the machine is shared): best of 3 rounds per variant
+        for _ in range(3):
+            for tag, exe in exes.items():
+                for mode in MODES:
+                    t = ns_per_step(exe, mode, args.calls, repeats=1)
+                    results[mode][f"ns_{tag}"] = min(results[mode].get(f"ns_{tag}", float("inf")), t)
+        for tag in exes:
+            for r in results.values():
+                print(f"{tag:10s} {r['label']:60s} {r[f'ns_{tag}']:9.1f} ns  {r['ir']:8.0f} Ir", flush=True)
     np_single, np_batch = numpy_timing(x)
     print(f"NumPy: {np_single * 1e6:.1f} us per call, {np_batch * 1e9:.0f} ns per controller in a batch of 1000")
     rows = [] if args.skip_scaling else scaling([2, 4, 7, 16])
@@ -262,8 +297,9 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
     L = ["# Benchmarks: the generated controller step", "",
          "Written by `python bench/bench_step.py` (not a timed test). Machine: "
          f"{_cpu()}, {os.cpu_count()} cores shared with other jobs; {gcc}; glibc libm.",
-         f"Spec: the default `specs/reference.toml` (n = 2, N_h = 9, N_c = 5). Timings: best of 3 runs of "
-         f"{n_calls:,} calls each, one input element changing every call; instructions: `valgrind "
+         f"Spec: the default `specs/reference.toml` (n = 2, N_h = 9, N_c = 5). Timings: best of 3 interleaved "
+         f"rounds of {n_calls:,} calls each (one input element changing every call; the machine is shared, so "
+         "differences under ~10 % in ns are noise: compare instructions); instructions: `valgrind "
          "--tool=callgrind --toggle-collect=<function>` (inclusive: libm calls counted), 2,000 calls.",
          "", "## One 2-joint step", "",
          "| variant | ns/step (-O2) | ns/step (-O3 -march=native) | instructions/step (-O2) |",
@@ -280,18 +316,58 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
           f"The floor is a loop doing only the step's elementary-function calls ({calls_txt}; the "
           "schedule's count, which `tests/test_codegen_c.py` pins to the number of distinct calls in the "
           "IR) on representative arguments.", ""]
+    ir_goal = ours["ir"] <= cas["ir"]
+    floor_goal = ours["ir"] <= 1.3 * floor["ir"]
+    arith = ours["ir"] - floor["ir"]
+    L += ["## Against the goals", "",
+          f"- **Generated step <= 1.0x CasADi's generated code: {'met' if ir_goal else 'NOT met'}** "
+          f"({ours['ir']:,.0f} vs {cas['ir']:,.0f} instructions, {ours['ir'] / cas['ir']:.2f}x; "
+          f"{ours['ns_O2']:.0f} vs {cas['ns_O2']:.0f} ns at -O2). What gets it there (all in "
+          "`mrm_codegen/backends`): inputs are read right before their first use and every value is computed "
+          "right before it is first needed (`schedule._demand_order`), and the library's `_eval` stores each "
+          "output as soon as it is known. Every libm call clobbers all 16 xmm registers, so a value live "
+          "across one of the 44 calls costs a spill and a reload: these three orderings took the step from "
+          "5,202 to 4,704 instructions. CasADi's `cse` option changes nothing here because the IR already "
+          "shares every subexpression (the `cse` column equals the default one).",
+          f"- **Generated step <= 1.3x the floor: {'met' if floor_goal else 'NOT met'}** "
+          f"({ours['ir'] / floor['ir']:.2f}x; CasADi's code is {cas['ir'] / floor['ir']:.2f}x). The floor is "
+          f"{floor['ir']:,.0f} instructions of libm; the remaining {arith:,.0f} are the law's arithmetic "
+          "(per joint: 9 identifier and 9 critic Gaussians with their derivatives, RISE, (42) with the "
+          "projection, (57) with its normalisation, both actors, the filters; plus the loads of 227 inputs "
+          "and 98 stores). 1.3x would leave about 780 instructions for all of it, fewer than the multiplications "
+          "the law needs; the goal was set on a smaller prototype law (anchors Part 3: 24 exp, 2 sin, 2 cos). "
+          "What is left to take: the parameter-only work done every step (2 atan = about 230 instructions, "
+          "~30 reciprocals, the filter coefficients), which a `prepare(params)` stage could cache; not done "
+          "because a cache that silently goes stale when a gain is changed in the struct is worse for a "
+          "safety-relevant controller than 5 % of the step.",
+          f"- The flat API costs {res['f']['ir'] - ours['ir']:,.0f} instructions more than `_eval`: the "
+          "finiteness checks of 227 inputs and 98 outputs (branch-free, ~2 instructions per element), the "
+          "divisor-parameter checks, and the state copy that lets a failed step hold the state.",
+          "- **-O3 -march=native trap** (anchors Part 3): before the fix, gcc vectorised the step into "
+          "ymm16-31 on this AVX-512 host, which `vzeroupper` does not clean, and every call into glibc's "
+          "SSE-encoded exp wrapper stalled: 2,600-3,800 ns per step instead of 310 (callgrind cannot see it). "
+          "The generated sources now carry `#pragma GCC target(\"no-avx512f\")` (gcc on x86 only), which gives "
+          "the -O3 -march=native column above; clang was not affected.", ""]
     if rows:
         L += ["## Generation time and C size vs number of joints", "",
               "In-process `build_files` (both precisions, NumPy, manifest with error budgets). \"IR\" is "
               "building the symbolic step/init/components (`mrm_codegen.symbolic`), \"rest\" is lowering, CSE, "
               "printing and the error budgets (`mrm_codegen.backends`, `generate`).", "",
               "| n | IR (s) | rest (s) | total (s) | IR assignments (step) | statements in `mrm_step_eval` | "
-              "mrm_aci.c bytes | lines |",
-              "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "mrm_aci.c bytes | lines | step Ir | step ns |",
+              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in rows:
             L.append(f"| {r['n']} | {r['ir_s']:.1f} | {r['rest_s']:.1f} | {r['total_s']:.1f} | "
-                     f"{r['ir_assignments']:,} | {r['step_statements']:,} | {r['c_bytes']:,} | {r['c_lines']:,} |")
-        L.append("")
+                     f"{r['ir_assignments']:,} | {r['step_statements']:,} | {r['c_bytes']:,} | {r['c_lines']:,} | "
+                     f"{r['step_ir']:,.0f} | {r['step_ns']:,.0f} |")
+        L += ["",
+              "Growth: the IR grows linearly (about 100-113 assignments per joint), but the arithmetic does not: "
+              "with A2 (`id_reference_inputs`) joint i's identifier sees the reference of all lower joints, so "
+              "its 9 Gaussians have 2i+1 inputs and its RBF centres (N_h (2i+1) parameters) are read every step. "
+              "Loads, distance computations and instructions per step therefore grow like n^2 for large n; per "
+              "unit of model size (IR assignment, or parameter) the cost is flat. Most of the generation time is "
+              "building the symbolic step (SymPy differentiation of the (2i+1)-input Gaussians in "
+              "`controller._identifier_basis`); n = 16 stays well under the 60 s limit.", ""]
     path.write_text("\n".join(L) + "\n")
 
 

@@ -66,7 +66,7 @@ def build_functions(spec: Spec) -> tuple[Function, Function, list[Function]]:
 
 
 def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Spec, module: types.ModuleType,
-                  single: bool) -> dict[str, dict]:
+                  single: bool, params: list[float] | None = None) -> dict[str, dict]:
     """Per function and output signal: rounding-error bounds (double, single) and the single-precision
     error measured by running the generated NumPy code in float32 against float64, over
     ``BUDGET_SAMPLES`` physical inputs (:func:`accuracy.physical_inputs`, fixed seed)."""
@@ -74,7 +74,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
     out: dict[str, dict] = {}
     for fn in fns:
         draws = rng.random((BUDGET_SAMPLES, accuracy.n_draws(fn)))
-        ins = accuracy.physical_inputs(fn, spec, draws)
+        ins = accuracy.physical_inputs(fn, spec, draws, params=params)
         _, b64 = accuracy.error_bound(fn, ins, accuracy.U_DOUBLE)
         entry: dict[str, list] = {"double_bound": [[_sig2(float(v)) for v in np.max(b, axis=0)] for b in b64]}
         if single:
@@ -147,7 +147,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
 
     module = types.ModuleType(f"_{BASENAME}_budget")
     exec(compile(np_text, f"numpy/{BASENAME}.py", "exec"), module.__dict__)  # noqa: S102 - our own output
-    budgets = error_budgets(fns, programs, spec, module, "single" in precs)
+    budgets = error_budgets(fns, programs, spec, module, "single" in precs, defaults)
 
     data = {name: text.encode("utf-8") for name, text in files.items()}
     manifest = {

@@ -266,17 +266,19 @@ class _Joint:
         self.w_c = 3 * max(max((abs(x) for x in w_c0), default=0.0), 1e-6)
 
 
-def physical_inputs(fn: Function, spec: Spec, draws: np.ndarray, joint: int = 0) -> list[np.ndarray]:
+def physical_inputs(fn: Function, spec: Spec, draws: np.ndarray, joint: int = 0,
+                    params: Sequence[float] | None = None) -> list[np.ndarray]:
     """Inputs of ``fn`` (arrays (batch, size) per port) from uniform ``draws`` (batch, n_draws(fn)).
 
     Signals of the step/init are matched by name (``j<i>_<field>``); component signals (no joint
     prefix) use joint ``joint``'s scales and parameters. Each element uses its own draw d ∈ [0, 1]
-    (d = 0.5 maps to the centre of its range, e.g. exactly 0 for symmetric ranges).
+    (d = 0.5 maps to the centre of its range, e.g. exactly 0 for symmetric ranges). ``params`` is
+    ``param_values(spec)`` when the caller has it already (it is slow to recompute).
     """
     d = np.atleast_2d(np.asarray(draws, dtype=np.float64))
     if d.shape[1] != n_draws(fn):
         raise ValueError(f"{fn.name}: {d.shape[1]} draws, expected {n_draws(fn)}")
-    pv = param_values(spec)
+    pv = list(params) if params is not None else param_values(spec)
     n_c = spec.critic.n_hidden
     w_c0_of = _w_c0_blocks(spec, pv, n_c)
     joints = [_Joint(spec, i, w_c0_of[i]) for i in range(spec.n)]

@@ -64,7 +64,7 @@ class CPrinter(ArithmeticMixin, C99CodePrinter):
     def __init__(self, precision: str = "double") -> None:
         if precision not in ("double", "single"):
             raise ValueError(precision)
-        super().__init__({"strict": False})
+        super().__init__({"strict": False, "order": "none"})  # args in SymPy's canonical order: no re-sorting
         self.precision = precision
         self.ctype = "double" if precision == "double" else "float"
 

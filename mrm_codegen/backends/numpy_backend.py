@@ -26,7 +26,7 @@ _NP = {"exp": "np.exp", "tan": "np.tan", "atan": "np.arctan", "tanh": "np.tanh",
 
 class NumpyPrinter(ArithmeticMixin, NumPyPrinter):
     def __init__(self) -> None:
-        super().__init__({"fully_qualified_modules": False})
+        super().__init__({"fully_qualified_modules": False, "order": "none"})
 
     def literal(self, value: sp.Expr | float) -> str:
         return format_literal(value, "double")

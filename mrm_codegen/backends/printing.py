@@ -74,7 +74,7 @@ class ArithmeticMixin:
 
     def _print_Mul(self, expr: sp.Mul) -> str:
         numeric = [a for a in expr.args if a.is_number]
-        others = [a for a in expr.as_ordered_factors() if not a.is_number]
+        others = [a for a in expr.args if not a.is_number]  # SymPy's canonical (hash-free) order
         c = sp.Mul(*numeric) if numeric else sp.Integer(1)
         sign = ""
         if c.is_negative:
