@@ -2,6 +2,7 @@
 #   make fuzz FUZZ_SECONDS=60     libFuzzer (clang) session over generated/c, fails on a finding
 #   make driver                   gcc sanitizer build of the same harness with a small main
 #   make check                    driver on the seed corpus + bounded random inputs + a long run
+#   make merge                    add the last session's new-coverage inputs to corpus/
 GEN ?= ../generated/c
 BUILD ?= build
 CLANG ?= clang
@@ -13,7 +14,7 @@ HARNESS = harness_f64.c harness_f32.c mrm_fuzz_one.c
 GENERATED = $(GEN)/mrm_aci.c $(GEN)/mrm_aci_f32.c
 DEPS = $(HARNESS) harness_body.h harness_common.h mrm_fuzz_tables.h $(GENERATED) $(GEN)/mrm_aci.h $(GEN)/mrm_aci_f32.h
 
-.PHONY: all fuzz driver check clean
+.PHONY: all fuzz driver merge check clean
 
 all: $(BUILD)/mrm_fuzz_libfuzzer $(BUILD)/mrm_fuzz_driver
 
@@ -35,6 +36,10 @@ fuzz: $(BUILD)/mrm_fuzz_libfuzzer
 	$(BUILD)/mrm_fuzz_libfuzzer -max_total_time=$(FUZZ_SECONDS) -max_len=4096 -timeout=10 -rss_limit_mb=2048 \
 		-print_final_stats=1 -artifact_prefix=$(BUILD)/artifacts/ \
 		$(BUILD)/corpus corpus
+
+# fold the inputs of the last session that add coverage into the committed seed corpus
+merge: $(BUILD)/mrm_fuzz_libfuzzer
+	$(BUILD)/mrm_fuzz_libfuzzer -merge=1 corpus $(BUILD)/corpus
 
 check: $(BUILD)/mrm_fuzz_driver
 	$(BUILD)/mrm_fuzz_driver --random 2000 --seed 1 --long 100000 corpus
