@@ -134,3 +134,17 @@ def test_unknown_check_is_a_user_error(tmp_path):
 
     with pytest.raises(UserError, match="unknown checks"):
         run_verify(None, str(tmp_path / "o"), checks=("nope",))
+
+
+def test_committed_reports_speak_for_the_committed_specs_and_generated_code():
+    """verify/ must be regenerated (`mrm-codegen verify`) when a shipped spec or generated/ changes."""
+    from tests_paths import ROOT
+
+    for folder, spec in (("verify", "reference.toml"), ("verify/paper", "paper.toml")):
+        doc = _report(ROOT / folder)
+        assert doc["spec"]["sha256"] == hashlib.sha256((ROOT / "specs" / spec).read_bytes()).hexdigest(), folder
+    manifest = ROOT / "generated" / "manifest.json"
+    if manifest.exists():
+        gen = _report(ROOT / "verify")["generated"]
+        assert gen["manifest_sha256"] == hashlib.sha256(manifest.read_bytes()).hexdigest(), \
+            "verify/report.json speaks for an older generated/: run `mrm-codegen verify` and commit verify/"
