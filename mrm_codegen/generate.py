@@ -183,6 +183,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
                       "(a correctly rounded libm), so it does not depend on the machine.",
             "samples": BUDGET_SAMPLES, "seed": BUDGET_SEED,
             "inputs": "mrm_codegen.backends.accuracy.physical_inputs (joint 1 for the component laws)",
+            "summary": {},
         },
         "functions": [],
         "files": {},
@@ -200,6 +201,11 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
             "outputs": [_port_json(p, b, k) for k, p in enumerate(fn.outputs)],
             "transcendental_calls": programs[fn.name].transcendental_calls(),
         })
+    manifest["error_budget"]["summary"] = {
+        fn.name: {port.name: {key: max(vals) for key, vals in
+                              ((k, budgets[fn.name][k][j]) for k in budgets[fn.name])}
+                  for j, port in enumerate(fn.outputs)}
+        for fn in (step, init)}
     manifest["files"] = {name: hashlib.sha256(data[name]).hexdigest() for name in sorted(data)}
     data["manifest.json"] = (json.dumps(manifest, indent=2, ensure_ascii=False) + "\n").encode("utf-8")
     return data
