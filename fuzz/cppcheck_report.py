@@ -103,7 +103,7 @@ def run(gen: Path = GEN, exe: str = "cppcheck", *, misra: bool = True,
                                capture_output=True, text=True, timeout=900)
             if "internal error" in m.stderr or "Traceback" in m.stderr:
                 raise RuntimeError(f"cppcheck misra addon failed on {Path(f).name}:\n{m.stderr[-2000:]}")
-            res.misra += _parse(m.stderr)
+            res.misra += [r for r in _parse(m.stderr) if r not in res.misra]  # a header once, not per includer
         res.seconds_misra = time.perf_counter() - t0
     return res
 
@@ -152,8 +152,8 @@ def markdown(res: Result) -> str:
         "## MISRA C:2012 (cppcheck addon)",
         "",
         f"`cppcheck --std=c99 --addon=misra <file>` per source: **{total} findings, {len(by_rule)} rules** "
-        f"({res.seconds_misra:.1f} s). Findings in the headers are reported through each source that includes "
-        "them. The rule texts are not shipped with cppcheck (they are licensed by MISRA), so the topic is our "
+        f"({res.seconds_misra:.1f} s), each location once (a header's findings are not repeated per source that "
+        "includes it). The rule texts are not shipped with cppcheck (they are licensed by MISRA), so the topic is our "
         "paraphrase. The generated code is not MISRA-compliant as emitted; the dispositions are the input for a "
         "deviation record, none is a defect found by the general checks, the sanitizers or the fuzzer.",
         "",
@@ -172,11 +172,12 @@ def markdown(res: Result) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help=f"write {REPORT.relative_to(ROOT)}")
+    ap.add_argument("--gen", type=Path, default=GEN, help="folder of the generated C (default generated/c)")
     args = ap.parse_args(argv)
     if shutil.which("cppcheck") is None:
         print("cppcheck not found", file=sys.stderr)
         return 2
-    res = run()
+    res = run(args.gen)
     text = markdown(res)
     if args.write:
         REPORT.write_text(text, encoding="utf-8")

@@ -232,8 +232,8 @@ static void check_ok_outputs(const mrmf_ctx* c, const char* what)
         R unsat = c->O.v[mrmf_out_u_unsat[j]];
         double tau = (double)c->O.v[mrmf_out_tau_F_hat[j]];
         double clampv = param(c, mrmf_p_tau_clamp[j]);
-        MRMF_CHECK(fabs((double)u) <= frac * (double)umax, "%s: |u_%d| = %g > u_max = %g", what, j + 1,
-                   (double)u, (double)umax);
+        MRMF_CHECK(fabs((double)u) <= frac * (double)umax, "%s: |u_%d| = |%g| > %su_max = %g", what, j + 1,
+                   (double)u, frac < 1.0 ? "(self-test) 0.5 " : "", frac * (double)umax);
         MRMF_CHECK(u == FMIN(umax, FMAX(unsat, -umax)), "%s: u_%d = %g is not the saturation of u_unsat = %g",
                    what, j + 1, (double)u, (double)unsat);
         if (c->spec_valid && (!IS_F32 || param(c, mrmf_p_c_F[j]) * clampv <= MRMF_KNOWN_F32_TAN_PRODUCT)) {

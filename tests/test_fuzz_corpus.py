@@ -111,7 +111,7 @@ def test_harness_fails_on_a_violated_property(driver):
     """Self-test: |u| <= u_max / 2 must be violated by in-contract samples (u saturates)."""
     res = _run(driver, "--random", "300", "--seed", "5", env={"MRM_FUZZ_SELFTEST": "saturation"})
     assert res.returncode != 0
-    assert "property violated" in res.stderr and "> u_max" in res.stderr
+    assert "property violated" in res.stderr and "> (self-test) 0.5 u_max" in res.stderr
 
 
 def test_sanitizer_catches_a_division_by_zero(driver):
@@ -139,4 +139,4 @@ def test_harness_catches_a_broken_saturation(driver, tmp_path):
     broken = build_driver(gen)
     res = _run(broken, "--random", "500", "--seed", "11")
     assert res.returncode != 0
-    assert "|u_1|" in res.stderr and "> u_max" in res.stderr
+    assert "|u_1|" in res.stderr and "> u_max =" in res.stderr
