@@ -327,7 +327,8 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
           "right before it is first needed (`schedule._demand_order`), and the library's `_eval` stores each "
           "output as soon as it is known. Every libm call clobbers all 16 xmm registers, so a value live "
           "across one of the 44 calls costs a spill and a reload: these three orderings took the step from "
-          "5,202 to 4,704 instructions. CasADi's `cse` option changes nothing here because the IR already "
+          "5,202 instructions (IR order, all loads first, all stores last) to the figure above. "
+          "CasADi's `cse` option changes nothing here because the IR already "
           "shares every subexpression (the `cse` column equals the default one).",
           f"- **Generated step <= 1.3x the floor: {'met' if floor_goal else 'NOT met'}** "
           f"({ours['ir'] / floor['ir']:.2f}x; CasADi's code is {cas['ir'] / floor['ir']:.2f}x). The floor is "
