@@ -369,7 +369,22 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
               "unit of model size (IR assignment, or parameter) the cost is flat. Most of the generation time is "
               "building the symbolic step (SymPy differentiation of the (2i+1)-input Gaussians in "
               "`controller._identifier_basis`); n = 16 stays well under the 60 s limit.", ""]
-    path.write_text("\n".join(L) + "\n")
+    _replace_block(path, "\n".join(L) + "\n")
+
+
+BEGIN = "<!-- bench/bench_step.py: begin (this block is rewritten by the script; other sections are kept) -->\n"
+END = "<!-- bench/bench_step.py: end -->\n"
+
+
+def _replace_block(path: Path, text: str) -> None:
+    """Rewrite this script's block of ``path`` only (other benchmarks write their own sections)."""
+    old = path.read_text() if path.exists() else ""
+    block = BEGIN + text + END
+    if BEGIN in old and END in old:
+        new = old[:old.index(BEGIN)] + block + old[old.index(END) + len(END):]
+    else:
+        new = block + ("\n" + old if old else "")
+    path.write_text(new)
 
 
 if __name__ == "__main__":
