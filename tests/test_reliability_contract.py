@@ -372,3 +372,46 @@ def test_torque_estimate_clamp_sign_float32_large_product(tmp_path_factory):
     lib = Lib("single", tmp_path_factory.mktemp("cc32"))
     tau = _torque_estimate(lib, 1e3, 20.0, 1e8 / 20.0)
     assert tau > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# known finding (docs/reliability.md): check_params is weaker than the parameter-only divisors
+
+FE_DIVBYZERO, FE_ALL_EXCEPT = 0x04, 0x3D  # x86-64 glibc <fenv.h>
+
+
+def _raises_divbyzero(lib: Lib, params: np.ndarray) -> tuple[int, bool]:
+    libm = ctypes.CDLL("libm.so.6")
+    run = Run(lib, params)
+    m, r = lib.vec(np.zeros(lib.sizes["meas"])), lib.vec(np.zeros(lib.sizes["ref"]))
+    libm.feclearexcept(FE_ALL_EXCEPT)
+    status = run.init(m, r)
+    if status == OK:
+        status = run.step(m, r)
+    return status, bool(libm.fetestexcept(FE_DIVBYZERO))
+
+
+@pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64", reason="x86-64 glibc fenv values")
+def test_spec_parameters_raise_no_division_by_zero(lib):
+    """The spec's parameters never raise the divide-by-zero flag, and the flag does work (log(0) sets it)."""
+    status, raised = _raises_divbyzero(lib, lib.defaults.copy())
+    assert status == OK and not raised
+    libm = ctypes.CDLL("libm.so.6")
+    libm.log.restype, libm.log.argtypes = ctypes.c_double, [ctypes.c_double]
+    libm.feclearexcept(FE_ALL_EXCEPT)
+    assert libm.log(0.0) == -math.inf
+    assert libm.fetestexcept(FE_DIVBYZERO)
+
+
+@pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64", reason="x86-64 glibc fenv values")
+@pytest.mark.xfail(strict=True, reason="known finding: check_params accepts gear = I_m = huge (each > 0, finite), "
+                   "then 1/B_i with B_i = (1/gear)(1/I_m) underflowed to 0 divides by zero (ERR_RESULT, state "
+                   "held; traps where FP exceptions are enabled); the spec validation's product check is missing")
+def test_check_params_rejects_underflowing_divisors(lib):
+    params = lib.defaults.copy()
+    big = 3.4e38 if lib.precision == "single" else 1e200
+    for joint in range(lib.n):
+        params[lib.idx[f"j{joint + 1}_gear"]] = big
+        params[lib.idx[f"j{joint + 1}_motor_inertia"]] = big
+    status, raised = _raises_divbyzero(lib, params)
+    assert status == ERR_PARAMS or not raised, f"status {status}, FE_DIVBYZERO raised"

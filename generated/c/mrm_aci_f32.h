@@ -39,8 +39,11 @@
  *   ref.qd_d           |qd_d| <= 10 rad/s                |x| <= 10 rad/s
  *   ref.qdd_d          |qdd_d| <= 1000 rad/s^2           |x| <= 1000 rad/s^2
  *   state              any finite values (what init and step wrote)
- *   params             finite; divisors and the guards u_max, tau_clamp > 0; the spec
- *                      validation's ranges (mrm-codegen spec) for the guarantees below
+ *   params             finite; divisors and the guards u_max, tau_clamp > 0 (else ERR_PARAMS);
+ *                      the guarantees below need the spec validation's ranges (mrm-codegen spec),
+ *                      its products too (I_m gear, c_F e_F10, c_W e_W10, 2 gamma_p^2 within the
+ *                      float range), which check_params does not test: outside them a parameter-only
+ *                      divisor can underflow to 0 (ERR_RESULT after a floating-point divide-by-zero)
  * In range, with the spec's parameters, from mrm_f32_aci_init, over sequences of samples (tested
  * up to 10^5 steps of random in-range samples):
  *   MRM_F32_OK, every output and the next state finite, |u_i| <= u_max_i (u = saturated u_unsat).
@@ -50,6 +53,8 @@
  *   Subnormal values are ordinary finite values.
  * Every non-OK status: state bitwise unchanged (held at the last good sample), out zeroed (u = 0),
  *   so the state never holds NaN or inf: a step commits it only when all of it and out are finite.
+ * Float build: keep c_F tau_clamp <= 1e6; above about 4e7 atanf rounds the E9 clamp up to pi/2 and
+ *   tau_F_hat (13) has the wrong sign (known finding, docs/reliability.md).
  *
  * CasADi ABI: every generated function f (init, step and the component laws) is also exported as
  * mrm_f32_<f>(arg, res, iw, w, mem) with mrm_f32_<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/
