@@ -126,9 +126,9 @@ def _joint(b: Builder, st: Structure, i: int, T: Expr, P: dict, m: dict, r: dict
     ls = real("_l")
     sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P["critic_scale"], P["critic_width"])
     grad = basis.gradient(sig, ls)
-    b.hoist_calls(J + "g_c", [s.subs(ls, l) for s in sig], "(51)", "critic Gaussian")
-    sig_c = b.let_vector(J + "sigma_c", [s.subs(ls, l) for s in sig], "(51)", "critic basis")
-    grad_c = b.let_vector(J + "grad_sigma_c", [g.subs(ls, l) for g in grad], "(52)", "critic basis gradient")
+    b.hoist_calls(J + "g_c", [s.xreplace({ls: l}) for s in sig], "(51)", "critic Gaussian")
+    sig_c = b.let_vector(J + "sigma_c", [s.xreplace({ls: l}) for s in sig], "(51)", "critic basis")
+    grad_c = b.let_vector(J + "grad_sigma_c", [g.xreplace({ls: l}) for g in grad], "(52)", "critic basis gradient")
     w_c = x["w_c"]
     gJ = b.let(J + "grad_J", critic.value_gradient(w_c, grad_c), "(64)", "dJ/dl")
     u_hjb = b.let(J + "u_hjb", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "HJB term, no p-player")

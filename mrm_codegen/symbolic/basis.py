@@ -13,10 +13,19 @@ import sympy as sp
 Expr = sp.Expr
 
 
+def squared_distance(x: Sequence[Expr], centre: Sequence[Expr]) -> Expr:
+    """‖x − γ_v‖², the argument of (34); may be split over groups of components and summed."""
+    return sum(((xi - ci) ** 2 for xi, ci in zip(x, centre, strict=True)), sp.Integer(0))
+
+
+def gaussian_of_distance(r2: Expr, width: Expr) -> Expr:
+    """(34) σ = exp(−r²/β_v) as a function of the squared distance r² = ‖x − γ_v‖²."""
+    return sp.exp(-r2 / width)
+
+
 def gaussian_rbf(x: Sequence[Expr], centre: Sequence[Expr], width: Expr) -> Expr:
     """(34) σ(x) = exp(−‖x − γ_v‖²/β_v) for one hidden neuron."""
-    r2 = sum(((xi - ci) ** 2 for xi, ci in zip(x, centre, strict=True)), sp.Integer(0))
-    return sp.exp(-r2 / width)
+    return gaussian_of_distance(squared_distance(x, centre), width)
 
 
 def critic_centre_multiples(kind: str, n_hidden: int) -> list[int]:

@@ -82,8 +82,8 @@ def _critic_features(b: Builder, st: Structure, P: dict[str, Expr], l: Expr) -> 
     ls = real("_l")
     sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P["critic_scale"], P["critic_width"])
     grad = basis.gradient(sig, ls)
-    sig = [e.subs(ls, l) for e in sig]
-    grad = [e.subs(ls, l) for e in grad]
+    sig = [e.xreplace({ls: l}) for e in sig]
+    grad = [e.xreplace({ls: l}) for e in grad]
     b.hoist_calls("g_c", sig, "(51)", "critic Gaussian (shared by the basis and its gradient)")
     sigma = b.let_vector("sigma_c", sig, "(51)", "critic basis (A13)")
     nabla = b.let_vector("grad_sigma_c", grad, "(52)", "nabla sigma_c, by differentiation")

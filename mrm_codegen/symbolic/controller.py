@@ -77,17 +77,26 @@ def _lowpass_omega(f_hz: Expr) -> Expr:
 
 def _identifier_basis(b: Builder, st: Structure, i: int, P: JointParams, refs: list[dict], x_id: Expr,
                       tag: str) -> tuple[list[Expr], list[Expr]]:
-    """σ_iv and σ'_iv = ∂σ_iv/∂x̂_iv (A4) at identifier state value ``x_id`` (A3)."""
+    """σ_iv and σ'_iv = ∂σ_iv/∂x̂_iv (A4) at identifier state value ``x_id`` (A3).
+
+    The squared distance of (34) is split into the reference part (named once per neuron; it does
+    not depend on x̂_iv) and the identifier-state part, so differentiating with respect to x̂_iv only
+    touches the small part and generation stays fast for many joints.
+    """
     comps: list[Expr] = []
     for j in st.id_reference_joints(i):
         comps += [refs[j]["q_d"], refs[j]["qd_d"]]
     xs = real(f"_xid_{tag}{i}")  # differentiation variable for the identifier-state component
     xv = [c / sc for c, sc in zip([*comps, xs], P.id_scale, strict=True)]
-    sig_exprs = [basis.gaussian_rbf(xv, c, P.id_width) for c in P.id_centres]
+    sig_exprs = []
+    for k, c in enumerate(P.id_centres):
+        r_ref = b.let(f"j{i + 1}_r2_ref{tag}_{k}", basis.squared_distance(xv[:-1], c[:-1]), "(34)",
+                      "reference part of the squared distance")
+        sig_exprs.append(basis.gaussian_of_distance(r_ref + basis.squared_distance(xv[-1:], c[-1:]), P.id_width))
     dsig_exprs = basis.gradient(sig_exprs, xs)
-    sigma = b.let_vector(f"j{i + 1}_sigma_iv{tag}", [e.subs(xs, x_id) for e in sig_exprs], "(34)",
+    sigma = b.let_vector(f"j{i + 1}_sigma_iv{tag}", [e.xreplace({xs: x_id}) for e in sig_exprs], "(34)",
                          "identifier Gaussian activation")
-    dsigma = b.let_vector(f"j{i + 1}_dsigma_iv{tag}", [e.subs(xs, x_id) for e in dsig_exprs], "(42)",
+    dsigma = b.let_vector(f"j{i + 1}_dsigma_iv{tag}", [e.xreplace({xs: x_id}) for e in dsig_exprs], "(42)",
                           "sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34)")
     return sigma, dsigma
 
@@ -96,7 +105,7 @@ def _critic_basis(st: Structure, P: JointParams, l: Expr) -> tuple[list[Expr], l
     ls = real("_l")
     sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P.critic_scale, P.critic_width)
     grad = basis.gradient(sig, ls)
-    return [e.subs(ls, l) for e in sig], [e.subs(ls, l) for e in grad]
+    return [e.xreplace({ls: l}) for e in sig], [e.xreplace({ls: l}) for e in grad]
 
 
 def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: dict, refs: list[dict],
