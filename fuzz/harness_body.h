@@ -5,7 +5,8 @@
  *   API(name)    the generated function/type name (mrm_##name, mrm_f32_##name)
  *   K(name)      the generated macro/enum name (MRM_##name, MRM_F32_##name)
  *   HNAME        the entry point (mrm_fuzz_f64, mrm_fuzz_f32), HLONG the long-run entry
- *   R_MAX, R_MIN the largest finite and the smallest normal value; R_SUBNORMAL_BITS mantissa bits
+ *   R_MAX, R_MIN the largest finite and the smallest normal value; R_SUBNORMAL_BITS mantissa bits;
+ *                R_EPS the machine epsilon
  *   R_MAX_EXP10  the largest power of ten below R_MAX
  *   FMIN, FMAX   fmin/fmax of R; IS_F32 1 for the float build
  *
@@ -111,16 +112,18 @@ static double bound(const mrmf_ctx* c, const double* scale, const int* per, int 
     return scale[k] * (per[k] < 0 ? 1.0 : fabs(param(c, per[k])));
 }
 
+/* |x| <= bound, allowing the rounding of a value at the bound to the precision R */
 static int in_range(const mrmf_ctx* c)
 {
+    const double tol = 1.0 + 4.0 * (double)R_EPS;
     int k;
     for (k = 0; k < MRMF_N_MEAS; ++k) {
-        if (!(fabs((double)c->M.v[k]) <= bound(c, mrmf_meas_scale, mrmf_meas_per, k))) {
+        if (!(fabs((double)c->M.v[k]) <= tol * bound(c, mrmf_meas_scale, mrmf_meas_per, k))) {
             return 0;
         }
     }
     for (k = 0; k < MRMF_N_REF; ++k) {
-        if (!(fabs((double)c->Rf.v[k]) <= bound(c, mrmf_ref_scale, mrmf_ref_per, k))) {
+        if (!(fabs((double)c->Rf.v[k]) <= tol * bound(c, mrmf_ref_scale, mrmf_ref_per, k))) {
             return 0;
         }
     }
@@ -692,8 +695,16 @@ static int run(const uint8_t* data, size_t size, unsigned max_steps, int long_ru
             default: (void)checked_init(&c, in_range(&c)); break;
             }
         }
-        if (checked_step(&c, "step", in_range(&c)) != K(OK) && saved_k >= 0 && !isfinite(c.S.v[saved_k])) {
-            c.S.v[saved_k] = saved; /* the rejected state is held; restore the element and go on */
+        {
+            int rng_ok = in_range(&c);
+            int status = checked_step(&c, "step", rng_ok);
+            if (long_run) {
+                MRMF_CHECK(status == K(OK) && rng_ok && c.clean, "long run: step %u: status %d, in range %d",
+                           k, status, rng_ok);
+            }
+            if (status != K(OK) && saved_k >= 0 && !isfinite(c.S.v[saved_k])) {
+                c.S.v[saved_k] = saved; /* the rejected state is held; restore the element and go on */
+            }
         }
     }
     return 0;

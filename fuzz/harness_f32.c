@@ -14,6 +14,7 @@
 #define R_MAX_EXP10 38
 #define FMIN fminf
 #define FMAX fmaxf
+#define R_EPS FLT_EPSILON
 #define IS_F32 1
 
 #include "harness_body.h"

@@ -14,6 +14,7 @@
 #define R_MAX_EXP10 308
 #define FMIN fmin
 #define FMAX fmax
+#define R_EPS DBL_EPSILON
 #define IS_F32 0
 
 #include "harness_body.h"
