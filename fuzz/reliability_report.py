@@ -114,8 +114,10 @@ def section() -> str:
          "- **Every non-OK status** leaves the state bitwise unchanged (held at the last good sample) and zeroes "
          "`out` (u = 0); the step after it behaves exactly as if the rejected sample had never arrived. The "
          "state therefore never holds NaN or inf.",
-         "- **Parameters** anywhere in the spec validation's single-field bounds (float32 range, sign class) keep "
-         "these rules (`MRM_OK` with the guarantees, or `MRM_ERR_RESULT` with the state held).",
+         "- **Parameters** the spec validation accepts (single-field bounds: float32 range and sign class, and "
+         "its products) keep these rules (`MRM_OK` with the guarantees, or `MRM_ERR_RESULT` with the state "
+         "held). Parameters that pass `check_params` but not the products can divide by zero inside the step "
+         "(then `MRM_ERR_RESULT`, state held; Findings 3).",
          "",
          "Measured: status of one step (from a settled in-range state) with one element of joint 1 at ±10^k, "
          "both signs (`OK/RESULT`: the two signs differ). In float, values above 3.4e38 become inf when the "

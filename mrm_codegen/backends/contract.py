@@ -141,14 +141,18 @@ def markdown_table(names: Sequence[str], values: Sequence[float], n_joints: int)
     """The contract table for docs/reliability.md."""
     L = ["| input (per joint) | unit | physical range | this spec | why | finite value outside the range |",
          "|---|---|---|---|---|---|"]
+    def cell(text: str) -> str:  # a pipe would end the table cell, even inside a code span
+        return text.replace("|", "\\|")
+
     for r in INPUTS:
         vals = sorted({_num(r.bound(joint_params(names, values, i))) for i in range(n_joints)})
-        L.append(f"| `{r.port}.{r.field}` | {r.unit} | `{r.range_text}` | {' / '.join(vals)} | {r.meaning} | "
-                 f"{r.outside}; `OK` or `ERR_RESULT` |")
+        L.append(f"| `{r.port}.{r.field}` | {r.unit} | `{cell(r.range_text)}` | {' / '.join(vals)} | {r.meaning} | "
+                 f"{cell(r.outside)}; `OK` or `ERR_RESULT` |")
     L += [
         "| `state` (62 values) | mixed | any finite values | – | what `init`/`step` wrote | "
         "non-finite: `ERR_STATE` |",
         "| `params` (153 values) | SI | finite; divisors and `u_max`, `tau_clamp` > 0 | `mrm_default_params` | "
-        "the spec validation's ranges give the guarantees | otherwise `ERR_PARAMS` |",
+        "the spec validation's ranges, products included, give the guarantees (Findings 3) | "
+        "otherwise `ERR_PARAMS` |",
     ]
     return L
