@@ -27,22 +27,25 @@ def run():
     return spec, run_closed_loop(spec, duration=3.0, log_every=1)
 
 
-@pytest.mark.parametrize("joint", [0, 1])
-def test_identity_exact_along_run(run, joint):
-    spec, log = run
+def _predicted_drift(spec, log, joint):
+    """The right-hand side of the discrete identity in the module docstring, from the logged signals."""
     T = spec.controller.sample_period
     a = spec.gains.alpha_e[joint]
     A, w = spec.reference.amplitude[joint], 2 * math.pi / spec.reference.period
     qdd_d = -A * w * w * np.sin(w * log.t)
     e, ed = log.diag_of("e", joint), log.diag_of("edot", joint)
-    drift = identity_drift(log, joint)
     cum = np.concatenate([[0.0], np.cumsum(T * qdd_d[:-1])])
     cum_ed = np.concatenate([[0.0], np.cumsum(T * ed[:-1])])
-    predicted = (cum - (log.qd_d[:, joint] - log.qd_d[0, joint])) + a * (e - e[0] - cum_ed)
+    return (cum - (log.qd_d[:, joint] - log.qd_d[0, joint])) + a * (e - e[0] - cum_ed)
+
+
+@pytest.mark.parametrize("joint", [0, 1])
+def test_identity_exact_along_run(run, joint):
+    spec, log = run
     assert len(log.collisions) >= 3
     assert np.max(np.abs(log.diag_of("u_unsat", joint) - log.u[:, joint])) == 0.0  # unsaturated
     # rounding of a 12000-term running sum of O(1e-3) terms: ~1e-13; 1e-10 leaves a margin
-    np.testing.assert_allclose(drift, predicted, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(identity_drift(log, joint), _predicted_drift(spec, log, joint), rtol=0, atol=1e-10)
 
 
 @pytest.mark.parametrize("joint", [0, 1])
@@ -61,11 +64,21 @@ def test_identity_drift_bounded_by_filter_lag(run, joint):
 
 
 def test_identity_with_saturation_is_broken():
-    """Sanity of the oracle: when u saturates, u_iv uses the applied u and I1 must show a jump."""
+    """Sanity of the oracle: when u saturates, u_iv uses the applied u, so x̂_iv gains
+    Σ T B (u − u_unsat) and the unsaturated identity must fail by exactly that amount."""
     spec = with_collisions(reference(), start=0.2, gap=(0.3, 0.4), amplitude=(0.9, 1.0))
     log = run_closed_loop(spec, duration=1.5, log_every=1)
-    sat = np.abs(log.diag_of("u_unsat", 0) - log.u[:, 0]) > 0
-    if not sat.any() and not (np.abs(log.diag_of("u_unsat", 1) - log.u[:, 1]) > 0).any():
+    T = spec.controller.sample_period
+    checked = 0
+    for j in range(spec.n):
+        excess = log.u[:, j] - log.diag_of("u_unsat", j)
+        if not (np.abs(excess) > 0).any():
+            continue
+        B = 1.0 / (spec.model.motor_inertia[j] * spec.model.gear[j])
+        sat_term = np.concatenate([[0.0], np.cumsum(T * B * excess[:-1])])
+        drift, predicted = identity_drift(log, j), _predicted_drift(spec, log, j)
+        np.testing.assert_allclose(drift, predicted + sat_term, rtol=0, atol=1e-10)
+        assert np.max(np.abs(drift - predicted)) > 1e4 * 1e-10  # the unsaturated identity fails
+        checked += 1
+    if not checked:
         pytest.skip("no saturation in this run")
-    j = 0 if sat.any() else 1
-    assert np.max(np.abs(identity_drift(log, j))) > 1e-3
