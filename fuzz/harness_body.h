@@ -31,20 +31,20 @@ typedef char API(fuzz_sizes_match)[(K(N_PARAMS) == MRMF_N_PARAMS && K(N_STATE) =
                                     K(N_MEAS) == MRMF_N_MEAS && K(N_REF) == MRMF_N_REF &&
                                     K(N_U) == MRMF_N_U && K(N_OUTPUT) == MRMF_N_OUTPUT) ? 1 : -1];
 
-/* Known finding (docs/reliability.md, "Findings"): in float, atanf(c_F tau_clamp) rounds up to
- * fl(pi/2) > pi/2 once c_F tau_clamp is above about 4e7, and tanf of the clamp limit then flips sign,
- * so the torque estimate (13) has the wrong sign. The spec validation accepts such values. Until it
- * bounds the product, the float build's torque-estimate properties are checked below this product. */
-#ifndef MRMF_KNOWN_F32_TAN_PRODUCT /* -DMRMF_KNOWN_F32_TAN_PRODUCT=1e300 re-enables the finding */
-#define MRMF_KNOWN_F32_TAN_PRODUCT 1.0e6
+/* Fixed finding (docs/reliability.md, "Findings"): in float, atanf(c_F tau_clamp) rounded up to
+ * fl(pi/2) > pi/2 once c_F tau_clamp was above about 4e7, and the torque estimate (13) flipped sign. The
+ * clamp limit is now capped at pi/2 - 2^-13 (symbolic.compliance.TAN_ARG_MAX) and the spec validation
+ * bounds c_F tau_clamp <= 8000, so the torque-estimate properties are checked for every product; a
+ * smaller value here would exempt large products again. */
+#ifndef MRMF_KNOWN_F32_TAN_PRODUCT
+#define MRMF_KNOWN_F32_TAN_PRODUCT 1.0e300
 #endif
-/* Known finding (docs/reliability.md): check_params accepts parameters that pass the single-field
- * checks but not the spec validation's products (e.g. gear = I_m = FLT_MAX), and the step then divides
- * by a parameter-only denominator that underflowed to 0 (1/B_i with B_i = (1/gear)(1/I_m)); the status
- * is ERR_RESULT with the state held, but the division traps where FP exceptions are enabled. Until
- * check_params covers these, parameters at their bounds are kept spec-valid; 1 re-enables the finding. */
+/* Fixed finding (docs/reliability.md): check_params accepted divisor parameters whose products
+ * underflow (gear = I_m = FLT_MAX: 1/B_i with B_i = (1/gear)(1/I_m) = 0 divided by zero). check_params
+ * now requires every divisor and guard parameter in [2^-40, 2^40] (backends.contract.DIVISOR_RANGE), so
+ * parameters anywhere check_params accepts are fuzzed (1); 0 keeps them spec-valid. */
 #ifndef MRMF_API_ONLY_PARAMS
-#define MRMF_API_ONLY_PARAMS 0
+#define MRMF_API_ONLY_PARAMS 1
 #endif
 /* finite component inputs are drawn in [-MRMF_BROAD, MRMF_BROAD] (the component laws do not check) */
 #define MRMF_BROAD 1.0e3
@@ -574,8 +574,22 @@ static void step_abi(mrmf_ctx* c, mrmf_reader* rd)
     }
 }
 
+/* 1 when params element k is a divisor or guard parameter (check_params holds it to [2^-40, 2^40]) */
+static int is_divisor(int k)
+{
+    int n;
+    for (n = 0; n < MRMF_N_POSITIVE; ++n) {
+        if (mrmf_positive[n] == k) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
 static void set_params(mrmf_ctx* c, mrmf_reader* rd, unsigned mode)
 {
+    /* the run-time contract of check_params (backends.contract.DIVISOR_RANGE) */
+    static const double bounds_div[] = {9.094947017729282e-13, 1.099511627776e+12};
     static const double bounds_pos[] = {1.17549435e-38, 3.40282347e+38};
     static const double bounds_nonneg[] = {0.0, 1.17549435e-38, 3.40282347e+38};
     static const double bounds_any[] = {-3.40282347e+38, -1.17549435e-38, 0.0, 1.17549435e-38, 3.40282347e+38};
@@ -590,13 +604,15 @@ static void set_params(mrmf_ctx* c, mrmf_reader* rd, unsigned mode)
             int k = (int)(mrmf_u16(rd) % (unsigned)MRMF_N_PARAMS);
             c->P.v[k] = (R)((double)c->P.v[k] * pow(2.0, 4.0 * mrmf_unit(rd) - 2.0));
         }
-    } else if (mode == 2u) { /* single-field bounds of the spec validation (float32 range) */
+    } else if (mode == 2u) { /* bounds: divisors/guards at check_params' range, others at the spec
+                                 validation's single-field bounds (float32 range) */
         count = 1u + mrmf_u8(rd) % 4u;
         for (n = 0; n < count; ++n) {
             int k = (int)(mrmf_u16(rd) % (unsigned)MRMF_N_PARAMS);
             unsigned b = mrmf_u8(rd);
             R old = c->P.v[k];
-            switch (mrmf_param_kind[k]) {
+            switch (is_divisor(k) ? 3u : mrmf_param_kind[k]) {
+            case 3u: c->P.v[k] = (R)bounds_div[b % 2u]; break;
             case 2u: c->P.v[k] = (R)bounds_pos[b % 2u]; break;
             case 1u: c->P.v[k] = (R)bounds_nonneg[b % 3u]; break;
             default: c->P.v[k] = (R)bounds_any[b % 5u]; break;

@@ -121,3 +121,15 @@ def test_torsion_sign_switch_E7():
     a = C.total_torsion(qL, th, g, "motor_minus_link")
     b = C.total_torsion(qL, th, g, "link_minus_motor")
     assert sp.simplify(a + b) == 0 and sp.simplify(b - (qL - th / g)) == 0
+
+
+def test_13_tan_cap_is_consistent_with_the_loader_limit():
+    """E9: for every valid spec (c_F τ_clamp ≤ TAN_PRODUCT_MAX) the cap is inactive, and the cap itself is
+    a float32 number below π/2 with a positive float32 tan (atanf of a huge product is not)."""
+    from mrm_codegen.spec.loader import TAN_PRODUCT_MAX
+
+    cap = float(C.TAN_ARG_MAX)
+    assert math.atan(TAN_PRODUCT_MAX) < cap < math.pi / 2
+    cap32 = np.float32(cap)
+    assert float(cap32) < math.pi / 2 and np.tan(cap32) > 0
+    assert float(np.float32(math.pi / 2)) > math.pi / 2  # why the cap is needed: fl32(π/2) is above π/2

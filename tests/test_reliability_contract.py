@@ -307,7 +307,24 @@ def test_guard_parameters_must_be_positive(lib, name, value):
         assert np.all(state == 5)
 
 
-def _bound_values(kind: int) -> list[float]:
+def _divisor_names() -> set[str]:
+    """Divisor and guard parameters: check_params holds them to contract.DIVISOR_RANGE."""
+    from mrm_codegen.backends.schedule import divisor_parameters
+    from mrm_codegen.spec import load_spec
+    from mrm_codegen.symbolic.controller import build_step
+    from mrm_codegen.symbolic.layout import Structure
+
+    step = build_step(Structure.from_spec(load_spec()))
+    names = [s.name for s in step.inputs[3].signals]
+    return {names[k] for k in set(divisor_parameters(step, 3)) | set(contract.guard_indices(names))}
+
+
+DIVISORS = _divisor_names()
+
+
+def _bound_values(kind: int, name: str = "") -> list[float]:
+    if name in DIVISORS:
+        return list(contract.DIVISOR_RANGE)
     if kind == KIND["pos"]:
         return [FLT_MIN, FLT_MAX]
     if kind == KIND["nonneg"]:
@@ -318,13 +335,14 @@ def _bound_values(kind: int) -> list[float]:
 @SETTINGS
 @given(data=st.data(), seed=st.integers(0, 2**32 - 1), steps=st.integers(1, 30))
 def test_parameters_at_their_validated_bounds(lib, data, seed, steps):
-    """Up to 3 parameters at the spec validation's single-field bounds (float32 range, sign class):
+    """Up to 3 parameters at their bounds (divisors and guards: contract.DIVISOR_RANGE; the others: the
+    spec validation's single-field bounds, float32 range and sign class):
     check_params accepts them, and every step is OK with the guarantees or ERR_RESULT with the state
     held; the state never becomes non-finite."""
     params = lib.defaults.copy()
     picks = data.draw(st.lists(st.integers(0, len(lib.names) - 1), min_size=1, max_size=3, unique=True))
     for k in picks:
-        params[k] = data.draw(st.sampled_from(_bound_values(param_kind(lib.names[k]))))
+        params[k] = data.draw(st.sampled_from(_bound_values(param_kind(lib.names[k]), lib.names[k])))
     assert lib.check(params) == OK
     samples = in_range_samples(lib, np.random.default_rng(seed), steps + 1, params=params)
     run = Run(lib, params)
@@ -345,7 +363,7 @@ def test_parameters_at_their_validated_bounds(lib, data, seed, steps):
 
 
 # ---------------------------------------------------------------------------------------------
-# known finding (docs/reliability.md): float32 tan clamp of (13)
+# fixed finding (docs/reliability.md): float32 tan clamp of (13)
 
 
 def _torque_estimate(lib: Lib, theta: float, c_F: float, tau_clamp: float) -> float:
@@ -366,16 +384,16 @@ def test_torque_estimate_clamp_keeps_its_sign(lib, product):
     assert 0 < tau <= 2 * product / 20.0
 
 
-@pytest.mark.xfail(strict=True, reason="known finding: in float, atanf(c_F tau_clamp) rounds up to "
-                   "fl(pi/2) > pi/2 for c_F tau_clamp above ~4e7 (spec-valid), and the clamped tan flips sign")
 def test_torque_estimate_clamp_sign_float32_large_product(tmp_path_factory):
+    """Fixed finding: atanf(c_F tau_clamp) used to round up to fl(pi/2) > pi/2 for products above ~4e7
+    and the clamped tan flipped sign; the limit is now capped at pi/2 - 2^-13 (E9)."""
     lib = Lib("single", tmp_path_factory.mktemp("cc32"))
     tau = _torque_estimate(lib, 1e3, 20.0, 1e8 / 20.0)
     assert tau > 0
 
 
 # ---------------------------------------------------------------------------------------------
-# known finding (docs/reliability.md): check_params is weaker than the parameter-only divisors
+# fixed finding (docs/reliability.md): check_params was weaker than the parameter-only divisors
 
 FE_DIVBYZERO, FE_ALL_EXCEPT = 0x04, 0x3D  # x86-64 glibc <fenv.h>
 
@@ -404,10 +422,9 @@ def test_spec_parameters_raise_no_division_by_zero(lib):
 
 
 @pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64", reason="x86-64 glibc fenv values")
-@pytest.mark.xfail(strict=True, reason="known finding: check_params accepts gear = I_m = huge (each > 0, finite), "
-                   "then 1/B_i with B_i = (1/gear)(1/I_m) underflowed to 0 divides by zero (ERR_RESULT, state "
-                   "held; traps where FP exceptions are enabled); the spec validation's product check is missing")
 def test_check_params_rejects_underflowing_divisors(lib):
+    """Fixed finding: check_params accepted gear = I_m = huge (each > 0, finite) and 1/B_i with
+    B_i = (1/gear)(1/I_m) underflowed to 0 divided by zero; divisors must now lie in [2^-40, 2^40]."""
     params = lib.defaults.copy()
     big = 3.4e38 if lib.precision == "single" else 1e200
     for joint in range(lib.n):

@@ -26,7 +26,7 @@ from mrm_codegen.cli import main
 from mrm_codegen.errors import SpecError
 from mrm_codegen.spec import corpus, load_spec, parse_spec
 from mrm_codegen.spec.dump import dump_spec, toml_value
-from mrm_codegen.spec.loader import MAX_SPEC_BYTES, spec_from_dict
+from mrm_codegen.spec.loader import MAX_SPEC_BYTES, TAN_PRODUCT_MAX, spec_from_dict
 from mrm_codegen.spec.schema import field_at, iter_fields
 from mrm_codegen.spec.units import UNITS
 
@@ -564,6 +564,10 @@ def valid_documents(draw: st.DrawFn) -> dict[str, Any]:
             table[key] = draw(st.one_of(num, st.lists(num, min_size=n, max_size=n)))
         else:
             table[key] = draw(_number(path, meta["check"]))
+    # E9 cross-field limit: c_F * tau_clamp <= TAN_PRODUCT_MAX (the tan clamp of (13) in float32)
+    c_F = doc["model"]["c_F"]
+    c_F = c_F if isinstance(c_F, list) else [c_F] * n
+    doc["model"]["tau_clamp"] = [draw(st.floats(1e-6, 1.0)) * TAN_PRODUCT_MAX / c for c in c_F]
     T = draw(st.sampled_from([1e-4, 2.5e-4, 5e-4, 1e-3]))
     doc["controller"]["sample_period"] = T
     doc["plant"]["dt"] = T / draw(st.integers(1, 50))

@@ -16,11 +16,11 @@
  * so u = 0):
  *   MRM_OK = 0: success: outputs written, state advanced
  *   MRM_ERR_NULL = 1: a pointer argument is NULL (out, when not NULL, is zeroed)
- *   MRM_ERR_PARAMS = 2: a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is not > 0
+ *   MRM_ERR_PARAMS = 2: a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is outside [2^-40, 2^40]
  *   MRM_ERR_INPUT = 3: a measurement or reference element is not finite (NaN or +-inf)
  *   MRM_ERR_STATE = 4: the controller state is not finite (re-initialise with ..._init)
  *   MRM_ERR_RESULT = 5: a result overflowed to a non-finite value
- * Parameters that must be > 0 (divisors, and the guards u_max, tau_clamp): T, j1_gear,
+ * Parameters that must lie in [2^-40, 2^40] (divisors, and the guards u_max, tau_clamp): T, j1_gear,
  *   j1_motor_inertia, j1_c_F, j1_c_W, j1_e_W10, j1_tau_clamp, j1_u_max, j1_W_bar, j1_gamma_p, j1_R,
  *   j1_critic_width, j1_id_width, j1_velocity_filter_hz, j1_ldot_filter_hz, j1_id_scale_0,
  *   j1_id_scale_1, j1_id_scale_2, j2_gear, j2_motor_inertia, j2_c_F, j2_c_W, j2_e_W10, j2_tau_clamp,
@@ -39,11 +39,9 @@
  *   ref.qd_d           |qd_d| <= 10 rad/s                |x| <= 10 rad/s
  *   ref.qdd_d          |qdd_d| <= 1000 rad/s^2           |x| <= 1000 rad/s^2
  *   state              any finite values (what init and step wrote)
- *   params             finite; divisors and the guards u_max, tau_clamp > 0 (else ERR_PARAMS);
- *                      the guarantees below need the spec validation's ranges (mrm-codegen spec),
- *                      its products too (I_m gear, c_F e_F10, c_W e_W10, 2 gamma_p^2 within the
- *                      float range), which check_params does not test: outside them a parameter-only
- *                      divisor can underflow to 0 (ERR_RESULT after a floating-point divide-by-zero)
+ *   params             finite; divisors and the guards u_max, tau_clamp in [2^-40, 2^40] (else ERR_PARAMS);
+ *                      then every parameter-only denominator is a normal number (no division by 0);
+ *                      the guarantees below are tested with the spec validation's ranges
  * In range, with the spec's parameters, from mrm_aci_init, over sequences of samples (tested
  * up to 10^5 steps of random in-range samples):
  *   MRM_OK, every output and the next state finite, |u_i| <= u_max_i (u = saturated u_unsat).
@@ -53,8 +51,8 @@
  *   Subnormal values are ordinary finite values.
  * Every non-OK status: state bitwise unchanged (held at the last good sample), out zeroed (u = 0),
  *   so the state never holds NaN or inf: a step commits it only when all of it and out are finite.
- * Float build: keep c_F tau_clamp <= 1e6; above about 4e7 atanf rounds the E9 clamp up to pi/2 and
- *   tau_F_hat (13) has the wrong sign (known finding, docs/reliability.md).
+ * The E9 clamp of (13) is capped at pi/2 - 2^-13, so tau_F_hat has the torsion's sign for any
+ *   c_F tau_clamp (the spec validation keeps c_F tau_clamp <= 8000, where |tau_F_hat| <= tau_clamp).
  *
  * CasADi ABI: every generated function f (init, step and the component laws) is also exported as
  * mrm_<f>(arg, res, iw, w, mem) with mrm_<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/
@@ -84,7 +82,7 @@ extern "C" {
 enum {
     MRM_OK = 0,  /* success: outputs written, state advanced */
     MRM_ERR_NULL = 1,  /* a pointer argument is NULL (out, when not NULL, is zeroed) */
-    MRM_ERR_PARAMS = 2,  /* a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is not > 0 */
+    MRM_ERR_PARAMS = 2,  /* a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is outside [2^-40, 2^40] */
     MRM_ERR_INPUT = 3,  /* a measurement or reference element is not finite (NaN or +-inf) */
     MRM_ERR_STATE = 4,  /* the controller state is not finite (re-initialise with ..._init) */
     MRM_ERR_RESULT = 5  /* a result overflowed to a non-finite value */
@@ -420,7 +418,7 @@ typedef union mrm_output {
 
 /* Fill params with the spec's values. */
 void mrm_default_params(mrm_params* params);
-/* MRM_OK, or MRM_ERR_NULL / MRM_ERR_PARAMS (non-finite, or a divisor/guard parameter <= 0). */
+/* MRM_OK, or MRM_ERR_NULL / MRM_ERR_PARAMS (non-finite, or a divisor/guard parameter outside [2^-40, 2^40]). */
 int mrm_check_params(const mrm_params* params);
 /* Initial state from the first measurement and reference sample (notes 2.9 I2). */
 int mrm_aci_init(const mrm_params* params, const mrm_meas* meas, const mrm_ref* ref, mrm_state* state);

@@ -286,7 +286,8 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
 STATUS_CODES: tuple[tuple[int, str, str], ...] = (
     (0, "OK", "success: outputs written, state advanced"),
     (1, "ERR_NULL", "a pointer argument is NULL (out, when not NULL, is zeroed)"),
-    (2, "ERR_PARAMS", "a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is not > 0"),
+    (2, "ERR_PARAMS", "a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is outside "
+        "[2^-40, 2^40]"),
     (3, "ERR_INPUT", "a measurement or reference element is not finite (NaN or +-inf)"),
     (4, "ERR_STATE", "the controller state is not finite (re-initialise with ..._init)"),
     (5, "ERR_RESULT", "a result overflowed to a non-finite value"),
@@ -408,7 +409,7 @@ class _Lib:
         ]
         for val, suffix, meaning in STATUS_CODES:
             L.append(f" *   {P}{suffix} = {val}: {meaning}")
-        L += _wrap_comment(["Parameters that must be > 0 (divisors, and the guards u_max, tau_clamp): "
+        L += _wrap_comment(["Parameters that must lie in [2^-40, 2^40] (divisors, and the guards u_max, tau_clamp): "
                             + ", ".join(pos_names) + "."])
         L += [
             " * Elsewhere the math is guarded in the generated code: the tan argument of (13) is clamped (E9),",
@@ -453,7 +454,8 @@ class _Lib:
         L += [
             "/* Fill params with the spec's values. */",
             f"void {p}default_params({p}params* params);",
-            f"/* {P}OK, or {P}ERR_NULL / {P}ERR_PARAMS (non-finite, or a divisor/guard parameter <= 0). */",
+            f"/* {P}OK, or {P}ERR_NULL / {P}ERR_PARAMS (non-finite, or a divisor/guard parameter outside "
+            "[2^-40, 2^40]). */",
             f"int {p}check_params(const {p}params* params);",
             "/* Initial state from the first measurement and reference sample (notes 2.9 I2). */",
             f"int {p}aci_init(const {p}params* params, const {p}meas* meas, const {p}ref* ref, {p}state* state);",
@@ -549,9 +551,12 @@ class _Lib:
     def _check_params(self) -> list[str]:
         p, P = self.p, self.P
         idx = [str(k) for k in self.positive] or ["0"]
-        zero = self.pr.literal(0)
+        lo, hi = (self.pr.literal(sp.Float(v, 17)) for v in contract.DIVISOR_RANGE)
         return [
-            "/* params elements used as divisors or guards (u_max, tau_clamp): each must be > 0 */",
+            "/* params elements used as divisors or guards (u_max, tau_clamp): each must lie in [2^-40, 2^40],",
+            " * so that every parameter-only denominator (a product of at most three of them) stays a normal",
+            " * number and its reciprocal is finite (a check of > 0 alone lets I_m = gear = 1e200 underflow",
+            " * B_i = 1/(I_m gear) to 0). */",
             f"static const int {p}divisor_params[{len(idx)}] = {{",
             *_chunks(idx, 16, "    "),
             "};",
@@ -565,7 +570,7 @@ class _Lib:
             "    }",
             f"    ok = {p}all_finite(params->v, {self.n('params')});",
             f"    for (k = 0; k < {len(self.positive)}; ++k) {{",
-            f"        ok &= (params->v[{p}divisor_params[k]] > {zero});",
+            f"        ok &= (params->v[{p}divisor_params[k]] >= {lo}) && (params->v[{p}divisor_params[k]] <= {hi});",
             "    }",
             f"    return ok ? {P}OK : {P}ERR_PARAMS;",
             "}",

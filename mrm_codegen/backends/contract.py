@@ -12,7 +12,7 @@ the gear ratio, the measured motor torque with the saturation). The guarantees:
   steps of random in-range samples): ``OK``, every
   output and the next state finite, ``|u_i| <= u_max_i`` (u is the saturation (71) of ``u_unsat``);
 - NaN or +-inf anywhere in meas/ref: ``ERR_INPUT``; in the state: ``ERR_STATE``; a parameter not
-  finite, a divisor or a guard parameter (:data:`GUARD_PARAMS`) not > 0: ``ERR_PARAMS``;
+  finite, a divisor or a guard parameter (:data:`GUARD_PARAMS`) outside :data:`DIVISOR_RANGE`: ``ERR_PARAMS``;
 - finite but outside the range (huge values included): no range check, the value is used as is;
   the guards still hold, and the step returns ``OK`` with the guarantees above or ``ERR_RESULT``;
 - every non-OK status leaves the state bitwise unchanged (held at the last good sample) and zeroes
@@ -27,7 +27,7 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-#: joint parameters a wrapper guard relies on; the flat API rejects them unless > 0 (ERR_PARAMS):
+#: joint parameters a wrapper guard relies on; the flat API rejects them outside DIVISOR_RANGE (ERR_PARAMS):
 #: u_max bounds |u| (71), tau_clamp sets the tan clamp of (13) (E9)
 GUARD_PARAMS: tuple[str, ...] = ("u_max", "tau_clamp")
 
@@ -91,6 +91,14 @@ def bounds(names: Sequence[str], values: Sequence[float], port: str, n_joints: i
     return out
 
 
+#: Run-time range of every divisor and guard parameter, [2^-40, 2^40] (about 9.1e-13 .. 1.1e12).
+#: Every parameter-only denominator of the step is a product of at most three such parameters (or
+#: 1 + such a product), so it stays a normal float32 number and its reciprocal is finite
+#: (tests/test_parameter_guards.py checks this on the IR). Each parameter being merely > 0 is not
+#: enough: gear = I_m = 1e200 underflows B_i = 1/(I_m gear) to 0 and 1/B_i divides by zero.
+DIVISOR_RANGE = (2.0**-40, 2.0**40)
+
+
 def guard_indices(names: Sequence[str]) -> list[int]:
     """Indices of the guard parameters (:data:`GUARD_PARAMS`) of every joint in the params port."""
     pattern = re.compile(r"j[0-9]+_(" + "|".join(GUARD_PARAMS) + r")")
@@ -117,11 +125,9 @@ def header_lines(names: Sequence[str], values: Sequence[float], n_joints: int, p
         L.append(f" *   {r.port + '.' + r.field:<18} {r.range_text:<33} |x| <= {spec_vals} {r.unit}")
     L += [
         " *   state              any finite values (what init and step wrote)",
-        " *   params             finite; divisors and the guards u_max, tau_clamp > 0 (else ERR_PARAMS);",
-        " *                      the guarantees below need the spec validation's ranges (mrm-codegen spec),",
-        " *                      its products too (I_m gear, c_F e_F10, c_W e_W10, 2 gamma_p^2 within the",
-        " *                      float range), which check_params does not test: outside them a parameter-only",
-        " *                      divisor can underflow to 0 (ERR_RESULT after a floating-point divide-by-zero)",
+        " *   params             finite; divisors and the guards u_max, tau_clamp in [2^-40, 2^40] (else ERR_PARAMS);",
+        " *                      then every parameter-only denominator is a normal number (no division by 0);",
+        " *                      the guarantees below are tested with the spec validation's ranges",
         f" * In range, with the spec's parameters, from {prefix}aci_init, over sequences of samples (tested",
         " * up to 10^5 steps of random in-range samples):",
         f" *   {P}OK, every output and the next state finite, |u_i| <= u_max_i (u = saturated u_unsat).",
@@ -131,8 +137,8 @@ def header_lines(names: Sequence[str], values: Sequence[float], n_joints: int, p
         " *   Subnormal values are ordinary finite values.",
         " * Every non-OK status: state bitwise unchanged (held at the last good sample), out zeroed (u = 0),",
         " *   so the state never holds NaN or inf: a step commits it only when all of it and out are finite.",
-        " * Float build: keep c_F tau_clamp <= 1e6; above about 4e7 atanf rounds the E9 clamp up to pi/2 and",
-        " *   tau_F_hat (13) has the wrong sign (known finding, docs/reliability.md).",
+        " * The E9 clamp of (13) is capped at pi/2 - 2^-13, so tau_F_hat has the torsion's sign for any",
+        " *   c_F tau_clamp (the spec validation keeps c_F tau_clamp <= 8000, where |tau_F_hat| <= tau_clamp).",
     ]
     return L
 
@@ -151,7 +157,7 @@ def markdown_table(names: Sequence[str], values: Sequence[float], n_joints: int)
     L += [
         "| `state` (62 values) | mixed | any finite values | – | what `init`/`step` wrote | "
         "non-finite: `ERR_STATE` |",
-        "| `params` (153 values) | SI | finite; divisors and `u_max`, `tau_clamp` > 0 | `mrm_default_params` | "
+        "| `params` (153 values) | SI | finite; divisors and `u_max`, `tau_clamp` in [2^-40, 2^40] | `mrm_default_params` | "
         "the spec validation's ranges, products included, give the guarantees (Findings 3) | "
         "otherwise `ERR_PARAMS` |",
     ]

@@ -40,6 +40,10 @@ from typing import Any
 from mrm_codegen.errors import SpecError
 from mrm_codegen.spec import schema, units
 
+#: E9: largest c_F·τ_clamp; arctan of it stays below the tan-argument cap of (13)
+#: (``symbolic.compliance.TAN_ARG_MAX`` = π/2 − 2⁻¹³, tan ≈ 8192), which float32 resolves.
+TAN_PRODUCT_MAX = 8000.0
+
 DEFAULT_SPEC = "reference.toml"
 
 #: Shipped specs are ~5 KB; the cap keeps a wrong path (a log, an image, /dev/zero) from being parsed.
@@ -319,6 +323,11 @@ def _check_physics(spec: schema.Spec, data: dict[str, Any], source: str) -> None
                        "c_W*e_W10 ((11) divides by it)", source)
         _check_divisor(2.0 * spec.gains.gamma_p[i] ** 2, FLT_MIN, FLT_MAX, _joint_path(data, "gains.gamma_p", i),
                        "2*gamma_p^2 ((65) divides by it)", source)
+        # E9: the tan clamp of (13) must stay resolvable in float32 (compliance.TAN_PRODUCT_MAX).
+        if not m.c_F[i] * m.tau_clamp[i] <= TAN_PRODUCT_MAX:
+            raise SpecError(_joint_path(data, "model.tau_clamp", i), m.tau_clamp[i],
+                            f"c_F*tau_clamp <= {TAN_PRODUCT_MAX:g} (the tan argument of (13) stays below pi/2 "
+                            f"in float32, E9; here c_F = {m.c_F[i]:g} 1/Nm)", source=source)
         # The plant runs in double only.
         _check_divisor(tc.c_F[i] * tc.e_F10[i], 2.3e-308, 1.7e308, _joint_path(data, "plant.compliance.e_F10", i),
                        "c_F*e_F10 ((8) divides by it)", source)

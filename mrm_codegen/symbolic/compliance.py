@@ -60,13 +60,21 @@ def wave_generator_torque(tau_motor: Expr) -> Expr:
     return tau_motor
 
 
+#: Largest tan argument of (13): π/2 − 2⁻¹³ (tan ≈ 8192). Far enough below π/2 that float32 cannot
+#: round it past π/2 (where tan changes sign); the loader requires c_F τ_clamp ≤ 8000
+#: (``spec.loader.TAN_PRODUCT_MAX``), so for a valid spec the limit below is arctan(c_F τ_clamp) and
+#: this cap only guards run-time parameter edits.
+TAN_ARG_MAX = sp.pi / 2 - sp.Rational(1, 8192)
+
+
 def tan_clamp_limit(c_F: Expr, tau_clamp: Expr) -> Expr:
     """E9: the tan argument of (13) is clamped at ±(π/2 − ε), ε = arctan(1/(c_F τ_clamp)).
 
     π/2 − arctan(1/x) = arctan(x) for x > 0, so the limit is arctan(c_F τ_clamp) and the estimate
-    is bounded by |τ̂_F| ≤ τ_clamp exactly, whatever the encoders report.
+    is bounded by |τ̂_F| ≤ τ_clamp exactly, whatever the encoders report. The limit is capped at
+    :data:`TAN_ARG_MAX` (atanf of a huge product rounds up to fl(π/2) > π/2 in float32).
     """
-    return sp.atan(c_F * tau_clamp)
+    return sp.Min(sp.atan(c_F * tau_clamp), TAN_ARG_MAX)
 
 
 def joint_torque_estimate(delta: Expr, tau_W: Expr, gear: Expr, c_F: Expr, e_F10: Expr, c_W: Expr,

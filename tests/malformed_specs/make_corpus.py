@@ -149,11 +149,12 @@ CASES: list[tuple[str, str, str, Edit]] = [
     ("dt_not_dividing_T", "plant.dt", "", sub('dt = "50 us"', 'dt = "70 us"')),
     ("dt_larger_than_T", "plant.dt", "", sub('dt = "50 us"', 'dt = "1 ms"')),
     ("dt_too_many_substeps", "plant.dt", "", sub('dt = "50 us"', "dt = 2.5e-11")),
-    ("filter_above_nyquist", "controller.velocity_filter_hz", "", sub("velocity_filter_hz = 200", "velocity_filter_hz = 3000")),
+    ("filter_above_nyquist", "controller.velocity_filter_hz", "", sub("velocity_filter_hz = 400 ", "velocity_filter_hz = 3000 ")),
     ("duration_below_period", "reference.duration", "", sub('duration = "80 s"', 'duration = "0.1 ms"')),
     ("collision_range_reversed", "plant.collisions.duration", "",
      sub('duration = ["20 ms", "80 ms"]', 'duration = ["80 ms", "20 ms"]')),
     ("game_infeasible", "gains.gamma_p", "1.9", sub("R = 1.0", "R = 1e7")),
+    ("tan_clamp_product", "model.tau_clamp", "c_F*tau_clamp", sub('tau_clamp = "30 Nm"', 'tau_clamp = "1e6 Nm"')),
 ]
 
 
