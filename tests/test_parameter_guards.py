@@ -9,6 +9,7 @@ import itertools
 import mpmath as mp
 import pytest
 import sympy as sp
+from tests_paths import SPECS
 
 from mrm_codegen.backends import contract
 from mrm_codegen.backends.schedule import divisor_parameters
@@ -16,7 +17,6 @@ from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.controller import build_init, build_step
 from mrm_codegen.symbolic.guards import parameter_denominators
 from mrm_codegen.symbolic.layout import Structure
-from tests_paths import SPECS
 
 FLT_MIN_NORMAL = mp.mpf(2) ** -126
 FLT_MAX = (2 - mp.mpf(2) ** -23) * mp.mpf(2) ** 127

@@ -157,8 +157,8 @@ def markdown_table(names: Sequence[str], values: Sequence[float], n_joints: int)
     L += [
         "| `state` (62 values) | mixed | any finite values | – | what `init`/`step` wrote | "
         "non-finite: `ERR_STATE` |",
-        "| `params` (153 values) | SI | finite; divisors and `u_max`, `tau_clamp` in [2^-40, 2^40] | `mrm_default_params` | "
-        "the spec validation's ranges, products included, give the guarantees (Findings 3) | "
+        "| `params` (153 values) | SI | finite; divisors and `u_max`, `tau_clamp` in [2^-40, 2^40] | "
+        "`mrm_default_params` | parameter-only denominators stay normal numbers (Findings 3) | "
         "otherwise `ERR_PARAMS` |",
     ]
     return L

@@ -40,7 +40,8 @@ def parameter_denominators(fn: Function, port: int) -> Function:
             if value not in seen:
                 seen.add(value)
                 found.append((where, value))
-    signals = tuple(Signal(f"d{k}", "SI", f"parameter-only denominator in {where}") for k, (where, _) in enumerate(found))
+    signals = tuple(Signal(f"d{k}", "SI", f"parameter-only denominator in {where}")
+                    for k, (where, _) in enumerate(found))
     out = Port("denominators", "parameter-only denominators (must be normal numbers)", signals,
                tuple(v for _, v in found))
     return Function(f"{fn.name}_param_denominators", "parameter-only denominators of " + fn.name, fn.equations,
