@@ -183,14 +183,26 @@ def test_mutation_smoke(ctx):
     header = (GEN / "c" / "mrm_aci.h").read_text()
     rng = np.random.default_rng(7)
     x = acc.physical_inputs(fn, ctx.spec, rng.random((12, acc.n_draws(fn))))
-    refs = [_oracle(fn, [a[b] for a in x]) for b in range(12)]
+    # two more samples that exercise the run-time cap of the E9 clamp (c_F tau_clamp far above the spec
+    # limit, torsion at ±10 mrad so the clamp is active), or its literals could not be detected
+    names = {sig.name: (p, k) for p, port in enumerate(fn.inputs) for k, sig in enumerate(port.signals)}
+    x = [np.concatenate([a, a[:2]]) for a in x]
+    for b, sign in ((12, 1.0), (13, -1.0)):
+        for j in range(ctx.spec.n):
+            pp, kk = names[f"j{j + 1}_tau_clamp"]
+            x[pp][b, kk] = 1e6
+            pq, kq = names[f"j{j + 1}_q_link"]
+            pt, kt = names[f"j{j + 1}_theta_motor"]
+            x[pt][b, kt] = ctx.spec.model.gear[j] * (x[pq][b, kq] + sign * 0.01)
+    nb = 14
+    refs = [_oracle(fn, [a[b] for a in x]) for b in range(nb)]
     _, bounds = acc.error_bound(fn, x, acc.U_DOUBLE)
 
     def fails(src: str, tag: str) -> bool:
         lib = compile_shared({"mrm_aci.c": src, "mrm_aci.h": header}, f"mut_{tag}", flags=["-std=c99", "-O1"],
                              cache_dir=ctx.cache)
         got = GeneratedC(lib, [fn])("step", *x)
-        for b in range(12):
+        for b in range(nb):
             for k in range(3):
                 tol = acc.tolerance(bounds[k][b], refs[b][k], acc.U_DOUBLE)
                 if np.any(np.abs(got[k][b] - refs[b][k]) > tol):

@@ -27,9 +27,10 @@ def test_52_critic_gradient_matches_complex_step(kind, lv, s, n):
     g = sp.lambdify(l, grad, "numpy")
     cs = np.imag(np.asarray(f(lv + 1j * H), dtype=complex)) / H
     ref = np.asarray(g(lv), dtype=float)
-    # both are float64 evaluations of well-conditioned Gaussians: a few ulps of the largest term
-    scale = np.max(np.abs(np.asarray(f(lv), dtype=float))) / (s * s) + 1e-300
-    assert np.all(np.abs(cs - ref) <= 1e-13 * scale)
+    # both are float64 evaluations of well-conditioned Gaussians: a few ulps of the largest term; the
+    # complex step's imaginary part h f'(l) underflows once |f'| < ~1e-278 (h = 1e-30), hence the floor
+    scale = np.max(np.abs(np.asarray(f(lv), dtype=float))) / (s * s)
+    assert np.all(np.abs(cs - ref) <= 1e-13 * scale + 1e-270)
 
 
 @settings(max_examples=30, deadline=None)
