@@ -76,8 +76,16 @@ MISSING = _Shown("<missing>")
 
 
 def shipped_spec_path(name: str = DEFAULT_SPEC) -> Path:
-    """Path of a spec shipped inside the package (``mrm_codegen/specs`` mirrors top-level ``specs/``)."""
-    return Path(str(resources.files("mrm_codegen.specs") / name))
+    """Path of a spec shipped with the package.
+
+    Installed, the top-level ``specs/`` folder is the package data ``mrm_codegen.specs``; imported from a
+    source checkout (e.g. ``python -m pytest`` in the repository, which puts the checkout first on
+    sys.path), that subpackage does not exist and the checkout's ``specs/`` is used.
+    """
+    try:
+        return Path(str(resources.files("mrm_codegen.specs") / name))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parents[2] / "specs" / name
 
 
 def spec_sha256(path: Path) -> str:
