@@ -17,17 +17,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
 import sys
-import tempfile
 import types
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from mrm_codegen import __version__
+from mrm_codegen import __version__, output
 from mrm_codegen.backends import accuracy, c, numpy_backend
 from mrm_codegen.backends.schedule import Program, divisor_parameters, lower
 from mrm_codegen.errors import UserError
@@ -231,59 +228,17 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
 
 
 def _is_our_output(folder: Path) -> bool:
-    try:
-        m = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return False
-    return isinstance(m, dict) and m.get("generator", {}).get("name") == "mrm-codegen"
-
-
-def _check_out(out: Path, shown: str) -> None:
-    cwd = Path.cwd().resolve()
-    target = out.resolve() if out.exists() else out
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {shown}: exists and is not a folder")
-    if out.exists() and (target == cwd or target in cwd.parents):
-        raise UserError(f"--out {shown}: must not be the current folder or one of its parents")
-    if out.is_dir() and any(out.iterdir()) and not _is_our_output(out):
-        raise UserError(f"--out {shown}: folder exists and is not mrm-codegen output (no manifest.json); "
-                        "refusing to replace it")
+    return output.is_tool_output(folder, "manifest.json", ("generator", "name"), "mrm-codegen")
 
 
 def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:
-    out = Path(os.path.abspath(out))
-    parent = out.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
-    except OSError as exc:
-        raise UserError(f"--out {shown}: cannot write there ({exc.strerror or exc})") from None
-    old: Path | None = None
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
+    def fill(stage: Path) -> None:
         for name in sorted(files):
-            p = tmp / name
+            p = stage / name
             p.parent.mkdir(parents=True, exist_ok=True)
             p.write_bytes(files[name])
-        for d in [tmp, *sorted({(tmp / n).parent for n in files})]:
-            os.chmod(d, 0o777 & ~umask)
-        if out.exists():
-            old = parent / f".{out.name}.old-{os.getpid()}"
-            os.rename(out, old)
-        os.rename(tmp, out)
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and old.exists() and not out.exists():
-            os.rename(old, out)
-        raise UserError(f"--out {shown}: cannot write there ({exc.strerror or exc})") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and old.exists() and not out.exists():
-            os.rename(old, out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+
+    output.replace_folder(out, shown, fill)
 
 
 def run_generate(spec_path: str | None, out_dir: str, precision: str) -> int:
@@ -293,7 +248,7 @@ def run_generate(spec_path: str | None, out_dir: str, precision: str) -> int:
     spec = load_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
     out = Path(out_dir)
-    _check_out(out, out_dir)
+    output.check_out(out, out_dir, _is_our_output, "mrm-codegen output (no manifest.json)")
     files = build_files(spec, spec_file, precision, shipped=spec_path is None)
     write_atomic(out, files, out_dir)
     sys.stdout.write(f"mrm-codegen: wrote {len(files)} files to {out_dir} (spec '{spec.meta.name}', "

@@ -177,7 +177,7 @@ def test_interrupt_while_writing_keeps_previous_output(tmp_path, monkeypatch):
     assert main(["generate", "--out", str(out), "--precision", "double"]) == 0
     before = _tree(out)
 
-    real = os.rename
+    real = os.replace
     calls = {"n": 0}
 
     def boom(*a, **k):  # the second rename (new output into place) is interrupted
@@ -186,7 +186,7 @@ def test_interrupt_while_writing_keeps_previous_output(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(*a, **k)
 
-    monkeypatch.setattr(os, "rename", boom)
+    monkeypatch.setattr(os, "replace", boom)
     with pytest.raises(KeyboardInterrupt):
         generate.run_generate(None, str(out), "double")
     monkeypatch.undo()

@@ -23,6 +23,7 @@ def sim_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim") / "out"
     out.mkdir()
     (out / "stale.txt").write_text("from an earlier run")
+    (out / "metrics.json").write_text('{"settings": {"mrm_codegen_version": "0.0.0"}}')  # an earlier run's
     # 6 s: the spec's first pulse is at 2 s, the steady window starts at 5 s
     assert main(["simulate", "--out", str(out), "--method", "all", "--duration", "6", "--quiet"]) == 0
     return out
@@ -103,3 +104,14 @@ def test_progress_bar_unless_quiet(tmp_path):
     r = _cli("--out", str(tmp_path / "p"), "--duration", "0.5", "--method", "proposed")
     assert r.returncode == 0 and "simulate" in r.stderr and "sample" in r.stderr
     assert Path(tmp_path / "p" / "metrics.json").exists()
+
+
+def test_refuses_to_replace_a_foreign_folder(tmp_path, capsys):
+    """--out of a non-empty folder that is not simulation output: one line, exit 2, folder untouched."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    assert main(["simulate", "--out", str(out), "--method", "proposed", "--duration", "0.01", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not mrm-codegen simulation output" in err[0]
+    assert sorted(p.name for p in out.iterdir()) == ["thesis.tex"] and (out / "thesis.tex").read_text() == "precious"

@@ -10,12 +10,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
-from mrm_codegen import __version__
+from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
 from mrm_codegen.simulate import metrics as mx
 from mrm_codegen.simulate.closed_loop import run_scenario
@@ -35,35 +32,22 @@ def collision_free(spec: Spec) -> Spec:
         spec.plant, collisions=dataclasses.replace(spec.plant.collisions, mode="none")))
 
 
-def _check_out(out_dir: Path) -> Path:
-    out = out_dir.resolve()
-    parent = out.parent
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out_dir}: exists and is not a folder")
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise UserError(f"--out {out_dir}: parent folder {parent} is not a writable folder")
-    return out
-
-
-def _write_atomic(out: Path, files: dict[str, str], writer) -> None:
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+def _is_our_output(folder: Path) -> bool:
+    """A folder written by ``simulate``: metrics.json names mrm-codegen's version in its settings."""
     try:
+        doc = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+        return isinstance(doc["settings"]["mrm_codegen_version"], str)
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+def _write_atomic(out: Path, shown: str, files: dict[str, str], writer) -> None:
+    def fill(stage: Path) -> None:
         for name, text in files.items():
-            (tmp / name).write_text(text)
-        writer(tmp)
-        old = None
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.replace(out, old)
-        os.replace(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise UserError(f"--out {out}: cannot write ({exc.strerror})") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            (stage / name).write_text(text)
+        writer(stage)
+
+    output.replace_folder(out, shown, fill)
 
 
 def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", duration: float | None = None,
@@ -73,7 +57,8 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise UserError(f"--duration {duration!r}: expected a positive, finite number of seconds")
     spec = load_spec(spec_path)
-    out = _check_out(Path(out_dir))
+    out = Path(out_dir)
+    output.check_out(out, out_dir, _is_our_output, "mrm-codegen simulation output (no metrics.json)")
     runs = [r for r in RUNS if r[0] in SELECT[method]]
     from mrm_codegen.simulate.baseline_tuning import tune_baseline
     from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
@@ -125,7 +110,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from mrm_codegen.simulate.report import table2_markdown
 
     files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results)}
-    _write_atomic(out, files, lambda tmp: write_figures(tmp, logs, clean))
+    _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean))
     if not quiet:
         print(f"simulate: {', '.join(scen)} over {first.duration:g} s -> {out}")
     return 0

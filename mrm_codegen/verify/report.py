@@ -8,16 +8,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mrm_codegen import __version__
-from mrm_codegen.errors import UserError
+from mrm_codegen import __version__, output
 from mrm_codegen.verify.verdict import Condition, Verdict
 
 GENERATOR = "mrm-codegen verify"
@@ -246,53 +243,22 @@ def _key_details(c: Condition) -> list[tuple[str, str]]:
 
 
 def _is_our_output(folder: Path) -> bool:
-    try:
-        doc = json.loads((folder / "report.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return False
-    return isinstance(doc, dict) and doc.get("tool", {}).get("name") == GENERATOR
+    return output.is_tool_output(folder, "report.json", ("tool", "name"), GENERATOR)
 
 
 def check_out(out: Path, shown: str) -> None:
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {shown}: exists and is not a folder")
-    cwd = Path.cwd().resolve()
-    if out.exists() and (out.resolve() == cwd or out.resolve() in cwd.parents):
-        raise UserError(f"--out {shown}: must not be the current folder or one of its parents")
-    if out.is_dir() and any(out.iterdir()) and not _is_our_output(out):
-        raise UserError(f"--out {shown}: folder exists and is not an mrm-codegen verify report (no report.json); "
-                        "refusing to replace it")
+    output.check_out(out, shown, _is_our_output, "an mrm-codegen verify report (no report.json)")
 
 
 def write_report(out: Path, shown: str, files: dict[str, bytes], figures_from: Path | None) -> None:
-    out = Path(os.path.abspath(out))
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    except OSError as exc:
-        raise UserError(f"--out {shown}: cannot write there ({exc.strerror or exc})") from None
-    old: Path | None = None
-    try:
+    """Replace the report atomically; nested reports (e.g. verify/paper/) are kept."""
+    def fill(stage: Path) -> None:
         for name, data in files.items():
             (stage / name).write_bytes(data)
         if figures_from is not None and any(figures_from.iterdir()):
             shutil.copytree(figures_from, stage / "figures")
-            (stage / "figures").chmod(0o755)
-        stage.chmod(0o755)
-        if out.exists():
-            for sub in out.iterdir():  # nested reports (e.g. verify/paper/) are kept
-                if sub.is_dir() and _is_our_output(sub):
-                    shutil.move(str(sub), str(stage / sub.name))
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, old)
-        os.replace(stage, out)
-    except OSError as exc:
-        if old is not None and not out.exists():
-            os.replace(old, out)
-        shutil.rmtree(stage, ignore_errors=True)
-        raise UserError(f"--out {shown}: cannot write there ({exc.strerror or exc})") from None
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+
+    output.replace_folder(out, shown, fill, keep=_is_our_output)
 
 
 def tool_header() -> dict[str, str]:
