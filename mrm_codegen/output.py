@@ -18,6 +18,15 @@ from pathlib import Path
 from mrm_codegen.errors import UserError
 
 
+def shown_path(p: Path) -> str:
+    """A path as a report should record it: relative to the working folder when inside it (reports
+    stay the same on every machine), else as given."""
+    try:
+        return str(Path(p).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
+
+
 def is_tool_output(folder: Path, marker: str, key: tuple[str, ...], value: str) -> bool:
     """True when ``folder/marker`` is JSON whose nested ``key`` path holds ``value``."""
     try:

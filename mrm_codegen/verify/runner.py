@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mrm_codegen import output
 from mrm_codegen.errors import SpecError, UserError
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.loader import shipped_spec_path, spec_sha256
@@ -128,7 +129,7 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
     sha = spec_sha256(spec_file)
     header = {
         "tool": report.tool_header(),
-        "spec": {"name": spec.meta.name, "file": _shown_path(spec_file), "sha256": sha},
+        "spec": {"name": spec.meta.name, "file": output.shown_path(spec_file), "sha256": sha},
         "generated": generated_files(sha),
         "simulation": sim_header,
         "checks": list(checks),
@@ -145,14 +146,6 @@ def _blocked(spec: Spec, why: str) -> list[Condition]:
                                  verdict=Verdict.UNKNOWN, method="not evaluated", margin=None, assumptions=[why],
                                  required=True, joint=i + 1))
     return out
-
-
-def _shown_path(p: Path) -> str:
-    """The spec path as a reader can use it: relative to the working folder when inside it."""
-    try:
-        return str(p.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(p)
 
 
 def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = CHECKS,
