@@ -64,14 +64,12 @@ def robust_switching_term(l: Expr, k_r: Expr, phi_b: Expr) -> Expr:
     return -k_r * sp.Min(sp.Max(l / phi_b, -1), 1)
 
 
+#: the proposed law's state fields the baseline keeps (no identifier, no actors)
+_BASELINE_STATE = ("w_c", "pos_prev", "vel_filt", "l_prev", "ldot_filt")
+
+
 def state_fields(st: Structure) -> list[tuple[str, int, str, str]]:
-    return [
-        ("w_c", st.n_hidden_c, "1", "critic weights (57)"),
-        ("pos_prev", 1, "rad", "previous position sample of the velocity source"),
-        ("vel_filt", 1, "rad/s", "filtered velocity x_i2"),
-        ("l_prev", 1, "rad/s", "previous filtered error"),
-        ("ldot_filt", 1, "rad/s^2", "filtered l-dot (A9a)"),
-    ]
+    return [f for f in st.state_fields() if f[0] in _BASELINE_STATE]
 
 
 def _ports(st: Structure, with_state: bool):
