@@ -12,7 +12,7 @@ from plant_cases import reference
 
 from mrm_codegen.simulate.baseline_tuning import target_ratio, tune_baseline
 from mrm_codegen.simulate.closed_loop import run_closed_loop
-from mrm_codegen.symbolic import baseline
+from mrm_codegen.symbolic import baseline, basis
 from mrm_codegen.symbolic.layout import Structure
 
 
@@ -31,9 +31,25 @@ def test_baseline_has_no_identifier_and_no_p_player():
     names = {a.target.name for a in step.body}
     assert not any("sigma_iv" in n or "e_iv" in n or "xi" in n or "p_critic" in n for n in names)
     assert {"(13)", "(32)", "(57)", "(64)", "notes 4 B1"} <= set(step.equations)
-    # the critic's initial weights are the no-p-player HJB fit: its gradient at small l is 2 P l, P = √(QR)/B
-    pv = baseline.baseline_param_values(reference(), [0.1, 0.1])
+    # the critic's initial weights are the no-p-player HJB fit: its gradient is 2 P l, P = √(QR)/B
+    spec = reference()
+    pv = baseline.baseline_param_values(spec, [0.1, 0.1])
     assert len(pv) == step.inputs[3].size
+    names = [s.name for s in step.inputs[3].signals]
+    lsym = sp.Symbol("l", real=True)
+    c = spec.critic
+    grad = sp.lambdify(lsym, basis.gradient(basis.critic_basis(lsym, spec.interpretation.critic_basis,
+                                                               c.n_hidden, c.scale, c.width), lsym))
+    grid = np.linspace(-c.fit_range, c.fit_range, 41)
+    for j in range(spec.n):
+        w = np.array([pv[names.index(f"j{j + 1}_w_c0_{k}")] for k in range(c.n_hidden)])
+        B = 1.0 / (spec.model.motor_inertia[j] * spec.model.gear[j])
+        P = math.sqrt(spec.cost.Q[j] * spec.cost.R[j]) / B
+        fit = np.array([np.dot(w, np.array(grad(x), dtype=float)) for x in grid])
+        # a 5-neuron Gaussian fit of a line on |l| <= fit_range: within 5 % of its end value, and exactly
+        # odd (the even basis), so the sign of the slope is right everywhere
+        assert np.max(np.abs(fit - 2 * P * grid)) <= 0.05 * 2 * P * c.fit_range
+        assert np.all(np.sign(fit[grid != 0]) == np.sign(grid[grid != 0]))
 
 
 def test_tuning_hits_the_table2_torque_ratio():

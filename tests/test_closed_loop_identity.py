@@ -10,6 +10,7 @@ a bound from the filter, not from the data. (The e term telescopes because Σ T 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -67,6 +68,8 @@ def test_identity_with_saturation_is_broken():
     """Sanity of the oracle: when u saturates, u_iv uses the applied u, so x̂_iv gains
     Σ T B (u − u_unsat) and the unsaturated identity must fail by exactly that amount."""
     spec = with_collisions(reference(), start=0.2, gap=(0.3, 0.4), amplitude=(0.9, 1.0))
+    # u_max = 0.5 Nm below the 0.9-1.0 Nm pulses: the loop must saturate during every pulse
+    spec = dataclasses.replace(spec, model=dataclasses.replace(spec.model, u_max=(0.5,) * spec.n))
     log = run_closed_loop(spec, duration=1.5, log_every=1)
     T = spec.controller.sample_period
     checked = 0
@@ -80,5 +83,4 @@ def test_identity_with_saturation_is_broken():
         np.testing.assert_allclose(drift, predicted + sat_term, rtol=0, atol=1e-10)
         assert np.max(np.abs(drift - predicted)) > 1e4 * 1e-10  # the unsaturated identity fails
         checked += 1
-    if not checked:
-        pytest.skip("no saturation in this run")
+    assert checked > 0, "no joint saturated: the test would not check anything"

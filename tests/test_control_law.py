@@ -21,6 +21,13 @@ def test_32_cancels_22_for_any_state():
         assert sp.simplify(sp.expand(B * u1 + phi + ae * edot - qdd)) == 0
 
 
+def test_16_nominal_friction_is_the_printed_form():
+    """(16)/(32) as printed (E1: the Stribeck exponent in q̇², not q): f̂_b q̇ + (f̂_s e^{−f̂_τ q̇²} + f̂_c) sgn q̇."""
+    printed = fb * x2 + (fs * sp.exp(-ftau * x2**2) + fc) * sp.sign(x2)
+    assert sp.simplify(M.nominal_friction(x2, fb, fc, fs, ftau) - printed) == 0
+    assert sp.simplify(M.nominal_friction(x2, fb, fc, fs, ftau) - printed.subs(x2**2, x2)) != 0
+
+
 def test_16_regressor_is_the_parameter_gradient():
     """(16) Y(q̇) = ∂F/∂[f_b, f_c, f_s, f_τ] of the nominal friction (the Taylor expansion behind YF̃)."""
     F = M.nominal_friction(x2, fb, fc, fs, ftau)

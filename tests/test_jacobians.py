@@ -4,6 +4,7 @@ and the float64 evaluation of the whole step against a 50-digit mpmath evaluatio
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -96,3 +97,14 @@ def test_step_casadi_matches_mpmath(reference_structure, reference_params):
             w = np.array([float(v) for v in w])
             bad = np.abs(g - w) > 1e-10 * np.abs(w) + 1e-300
             assert not bad.any(), [port.signals[k].name for k in np.flatnonzero(bad)]
+
+
+@pytest.mark.parametrize("kind", ["even", "gauss"])
+@pytest.mark.parametrize("n", [1, 2, 4, 5, 6])
+def test_critic_basis_is_symmetric_in_l(kind, n):
+    """A13: the critic basis as a set is mirror-symmetric in l (even: each neuron is even; gauss: the
+    centres are symmetric about 0 for any N_c), so the least-squares fit of an odd ∇J* has ∇Ĵ(0) = 0."""
+    s = sp.Rational(1, 20)
+    sig = basis.critic_basis(l, kind, n, s, 2 * s * s)
+    mirrored = [e.xreplace({l: -l}) for e in sig]
+    assert sorted(map(sp.srepr, map(sp.expand, sig))) == sorted(map(sp.srepr, map(sp.expand, mirrored)))

@@ -1,5 +1,5 @@
-"""Every interpretation switch value builds a step whose evaluation is finite, and each switch
-changes the law where (and only where) its erratum/ambiguity says."""
+"""Every interpretation switch value builds a step whose evaluation is finite and changes the law
+(no dead switch); E7 and A12 are checked for the specific effect their item describes."""
 
 from __future__ import annotations
 

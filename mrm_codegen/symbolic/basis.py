@@ -28,15 +28,16 @@ def gaussian_rbf(x: Sequence[Expr], centre: Sequence[Expr], width: Expr) -> Expr
     return gaussian_of_distance(squared_distance(x, centre), width)
 
 
-def critic_centre_multiples(kind: str, n_hidden: int) -> list[int]:
+def critic_centre_multiples(kind: str, n_hidden: int) -> list[sp.Rational]:
     """Centres of the critic basis in units of the spacing s (A13).
 
-    ``even``: c_j ∈ {0, s, 2s, …}; ``gauss``: c_j ∈ {−k s, …, k s}, symmetric about 0.
+    ``even``: c_j ∈ {0, s, 2s, …}; ``gauss``: c_j = (j − (N_c − 1)/2) s, symmetric about 0 for every N_c
+    (half-integer multiples when N_c is even; an asymmetric set would tilt Ĵ across l = 0, A13).
     """
     if kind == "even":
-        return list(range(n_hidden))
+        return [sp.Integer(j) for j in range(n_hidden)]
     if kind == "gauss":
-        return [j - (n_hidden - 1) // 2 for j in range(n_hidden)]
+        return [sp.Rational(2 * j - (n_hidden - 1), 2) for j in range(n_hidden)]
     raise ValueError(kind)
 
 
