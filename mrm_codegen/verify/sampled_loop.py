@@ -502,6 +502,11 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
         else:
             verdict = Verdict.UNKNOWN
         order = np.argsort(-np.abs(ev))
+        # the slowest mode is the filtered-error pole 1 - alpha_e T of (24), which sets the margin; report
+        # the largest other modulus too, the one the RISE / tau_F / filter interaction of notes I3 moves
+        slow = 1.0 - spec.gains.alpha_e[i] * loop.T
+        others = [abs(v) for v in ev if abs(v - slow) > 10 * spec.gains.alpha_e[i] * loop.T]
+        fast = max(others) if others else float("nan")
         if verdict is Verdict.PROVED:
             remedy = None
         elif structural:
@@ -515,7 +520,10 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
                 "; or a higher velocity-filter cutoff / lower RISE gains (notes I3)"
         out.append(Condition(
             id=f"rho[j{i + 1}]", equations=["I3", "(24)", "(13)", "(32)", "(36)-(38)", "(50)", "(64)", "(71)"],
-            statement=f"spectral radius of the linearised sampled-data loop at T = {loop.T:g} s is < 1",
+            statement=f"spectral radius of the linearised sampled-data loop at T = {loop.T:g} s is < 1 (the "
+                      f"margin is the (24) pole 1 - alpha_e T = {slow:.6g}; largest other mode |lambda| = "
+                      f"{fast:.4g}); a smooth linearisation at rest: the Coulomb/Stribeck relay of (32) and the "
+                      "true Stribeck slope are not in it (docs/simulation.md: limit cycle at 200 Hz filters)",
             verdict=verdict,
             method="CasADi AD Jacobian of the step IR composed with a rigid linear joint (ZOH), run in ball "
                    "arithmetic; Stein certificates P > 0, P - A'PA > 0 (or the inertia form) checked by "
@@ -535,7 +543,7 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
             ],
             required=True, joint=i + 1,
             details={
-                "T_s": loop.T, "rho_numeric": e.numeric,
+                "T_s": loop.T, "rho_numeric": e.numeric, "largest_other_mode_modulus": fast,
                 "rho_certified_lower": e.lower, "rho_certified_upper": e.upper,
                 "eigenvalues": [[float(ev[k].real), float(ev[k].imag)] for k in order],
                 "states": [loop.names[k] for k in b], "link_inertia": loop.inertias[i],
