@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from mrm_codegen.symbolic import basis, compliance, control_law, critic, joint_model
-from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder, real
+from mrm_codegen.symbolic import control_law, critic
+from mrm_codegen.symbolic.controller import critic_features, front_end, measured_ldot
+from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder
 from mrm_codegen.symbolic.layout import JOINT_PARAMS, MEAS, REF, Structure
 
 Expr = sp.Expr
@@ -99,42 +100,16 @@ def _ports(st: Structure, with_state: bool):
 
 def _joint(b: Builder, st: Structure, i: int, T: Expr, P: dict, m: dict, r: dict, x: dict):
     J = f"j{i + 1}_"
-    lp = control_law.first_order_lowpass
-    B = b.let(J + "B", joint_model.input_gain(P["motor_inertia"], P["gear"]), "(21)", "input gain")
-    pos = m["q_link"] if st.velocity_source == "link" else b.let(J + "pos_motor", m["theta_motor"] / P["gear"],
-                                                                   "(2)", "motor angle, link side")
-    v_raw = b.let(J + "v_raw", (pos - x["pos_prev"][0]) / T, "notes 3.6", "differenced velocity")
-    x2 = b.let(J + "x2", lp(x["vel_filt"][0], v_raw, 2 * sp.pi * P["velocity_filter_hz"], T), "notes 3.6",
-               "filtered velocity")
-    e = b.let(J + "e", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "position error")
-    edot = b.let(J + "edot", control_law.tracking_error(x2, r["qd_d"]), "(24)", "velocity error")
-    l = b.let(J + "l", control_law.filtered_error(e, edot, P["alpha_e"]), "(24)", "filtered error")
-    delta = b.let(J + "delta", compliance.total_torsion(m["q_link"], m["theta_motor"], P["gear"], st.torsion_sign),
-                  "(2)", "total torsion (E7)")
-    limit = b.let(J + "tan_limit", compliance.tan_clamp_limit(P["c_F"], P["tau_clamp"]), "(13)", "E9 clamp")
-    tau_F = b.let(J + "tau_F_hat", compliance.joint_torque_estimate(
-        delta, compliance.wave_generator_torque(m["tau_motor"]), P["gear"], P["c_F"], P["e_F10"], P["c_W"],
-        P["e_W10"], limit), "(13)", "joint torque estimate")
-    smoothing = P["friction_eps"] if st.friction_smoothing else None
-    F_hat = b.let(J + "F_hat", joint_model.nominal_friction(x2, P["fb"], P["fc"], P["fs"], P["ftau"], smoothing),
-                  "(16)", "nominal friction")
-    u1 = b.let(J + "u1", control_law.model_compensation(F_hat, tau_F, P["gear"], B, r["qdd_d"], edot, P["alpha_e"]),
-               "(32)", "model compensation")
+    fe = front_end(b, st, i, T, P, m, r, x)  # §0 steps 1–4, shared with the proposed law
+    B, pos, x2, e, edot, l, tau_F, u1 = fe.B, fe.pos, fe.x2, fe.e, fe.edot, fe.l, fe.tau_F, fe.u1
     u_rob = b.let(J + "u_rob", robust_switching_term(l, P["k_r"], P["phi_b"]), "notes 4 B1", "robust term")
-    ls = real("_l")
-    sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P["critic_scale"], P["critic_width"])
-    grad = basis.gradient(sig, ls)
-    b.hoist_calls(J + "g_c", [s.xreplace({ls: l}) for s in sig], "(51)", "critic Gaussian")
-    sig_c = b.let_vector(J + "sigma_c", [s.xreplace({ls: l}) for s in sig], "(51)", "critic basis")
-    grad_c = b.let_vector(J + "grad_sigma_c", [g.xreplace({ls: l}) for g in grad], "(52)", "critic basis gradient")
+    sig_c, grad_c = critic_features(b, st, J, P, l)
     w_c = x["w_c"]
     gJ = b.let(J + "grad_J", critic.value_gradient(w_c, grad_c), "(64)", "dJ/dl")
     u_hjb = b.let(J + "u_hjb", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "HJB term, no p-player")
     u_unsat = b.let(J + "u_unsat", u1 + u_rob + u_hjb, "notes 4 B1", "sum before saturation")
     u = b.let(J + "u", control_law.applied_torque(u1, u_rob, u_hjb, P["u_max"]), "(71)", "applied torque")
-    ldot_raw = b.let(J + "ldot_raw", (l - x["l_prev"][0]) / T, "(57)", "differenced l")
-    ldot_f = b.let(J + "ldot_lp", lp(x["ldot_filt"][0], ldot_raw, 2 * sp.pi * P["ldot_filter_hz"], T), "(57)",
-                   "filtered l-dot (A9a)")
+    _, ldot_f = measured_ldot(b, J, l, x, P, T)
     ldot = ldot_f if st.ldot_source == "measured" else b.let(J + "ldot_model", B * u_hjb, "(57)",
                                                               "game model without p-player")
     psi = b.let_vector(J + "psi_c", critic.critic_regressor(grad_c, ldot), "(57)", "critic regressor")

@@ -8,7 +8,7 @@ the equation functions this module calls; no equation is written here, only wire
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import sympy as sp
@@ -101,11 +101,79 @@ def _identifier_basis(b: Builder, st: Structure, i: int, P: JointParams, refs: l
     return sigma, dsigma
 
 
-def _critic_basis(st: Structure, P: JointParams, l: Expr) -> tuple[list[Expr], list[Expr]]:
+@dataclass
+class FrontEnd:
+    """§0 steps 1–4 of one joint: what the proposed law and the baseline (notes §4 B1) share."""
+
+    B: Expr
+    pos: Expr
+    x2: Expr
+    e: Expr
+    edot: Expr
+    l: Expr
+    tau_F: Expr
+    F_hat: Expr
+    u1: Expr
+
+
+def front_end(b: Builder, st: Structure, i: int, T: Expr, P: Mapping[str, Expr], m: dict, r: dict,
+              x: dict[str, list[Expr]]) -> FrontEnd:
+    """Velocity estimate, (24), (2)/(11)/(13)/(14) with E5/E7/E9, (16) and (32) for joint ``i``."""
+    J = f"j{i + 1}_"
+    B = b.let(J + "B", joint_model.input_gain(P["motor_inertia"], P["gear"]), "(21)", "input gain B_i")
+    # 1. measurements and velocity estimate (notes 3.6)
+    if st.velocity_source == "link":
+        pos = m["q_link"]
+    else:
+        pos = b.let(J + "pos_motor", m["theta_motor"] / P["gear"], "(2)", "motor angle on the link side")
+    v_raw = b.let(J + "v_raw", (pos - x["pos_prev"][0]) / T, "notes 3.6", "differenced velocity")
+    x2 = b.let(J + "x2", control_law.first_order_lowpass(x["vel_filt"][0], v_raw,
+                                                         _lowpass_omega(P["velocity_filter_hz"]), T),
+               "notes 3.6", "filtered velocity x_i2")
+    # 2. filtered error (24)
+    e = b.let(J + "e", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "position error")
+    edot = b.let(J + "edot", control_law.tracking_error(x2, r["qd_d"]), "(24)", "velocity error")
+    l = b.let(J + "l", control_law.filtered_error(e, edot, P["alpha_e"]), "(24)", "filtered error")
+    # 3. joint torque estimate (2), (11), (13), (14)
+    delta = b.let(J + "delta", compliance.total_torsion(m["q_link"], m["theta_motor"], P["gear"], st.torsion_sign),
+                  "(2)", f"total torsion, E7 sign '{st.torsion_sign}'")
+    tau_W = compliance.wave_generator_torque(m["tau_motor"])
+    limit = b.let(J + "tan_limit", compliance.tan_clamp_limit(P["c_F"], P["tau_clamp"]), "(13)", "E9 clamp")
+    tau_F = b.let(J + "tau_F_hat", compliance.joint_torque_estimate(delta, tau_W, P["gear"], P["c_F"], P["e_F10"],
+                                                                    P["c_W"], P["e_W10"], limit),
+                  "(13)", "joint torque estimate (E5, E9)")
+    if "tauF" in st.ablations:  # notes §4 B2 (iii): no joint-torque feedback
+        tau_F = sp.Integer(0)
+    # 4. model compensation (32)
+    smoothing = P["friction_eps"] if st.friction_smoothing else None
+    F_hat = b.let(J + "F_hat", joint_model.nominal_friction(x2, P["fb"], P["fc"], P["fs"], P["ftau"], smoothing),
+                  "(16)", "nominal friction at x_i2")
+    u1 = b.let(J + "u1", control_law.model_compensation(F_hat, tau_F, P["gear"], B, r["qdd_d"], edot, P["alpha_e"]),
+               "(32)", "model compensation u_i1")
+    return FrontEnd(B, pos, x2, e, edot, l, tau_F, F_hat, u1)
+
+
+def critic_features(b: Builder, st: Structure, J: str, P: Mapping[str, Expr], l: Expr) -> tuple[list[Expr], list[Expr]]:
+    """Critic basis σ_ic(l) (A13) and ∇σ_ic(l) (52) by differentiation, sharing their exp calls."""
     ls = real("_l")
-    sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P.critic_scale, P.critic_width)
+    sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P["critic_scale"], P["critic_width"])
     grad = basis.gradient(sig, ls)
-    return [e.xreplace({ls: l}) for e in sig], [e.xreplace({ls: l}) for e in grad]
+    sig = [e.xreplace({ls: l}) for e in sig]
+    b.hoist_calls(J + "g_c", sig, "(51)", "critic Gaussian (shared by the basis and its gradient)")
+    sig_c = b.let_vector(J + "sigma_c", sig, "(51)", "critic basis (A13)")
+    grad_c = b.let_vector(J + "grad_sigma_c", [e.xreplace({ls: l}) for e in grad], "(52)",
+                          "nabla sigma_c, by differentiation")
+    return sig_c, grad_c
+
+
+def measured_ldot(b: Builder, J: str, l: Expr, x: dict[str, list[Expr]], P: Mapping[str, Expr],
+                  T: Expr) -> tuple[Expr, Expr]:
+    """A9 (a): differenced l through the first-order low-pass; returns (raw, filtered)."""
+    ldot_raw = b.let(J + "ldot_raw", (l - x["l_prev"][0]) / T, "(57)", "differenced l (A9a)")
+    ldot_filt = b.let(J + "ldot_lp", control_law.first_order_lowpass(x["ldot_filt"][0], ldot_raw,
+                                                                     _lowpass_omega(P["ldot_filter_hz"]), T),
+                      "(57)", "filtered l-dot (A9a)")
+    return ldot_raw, ldot_filt
 
 
 def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: dict, refs: list[dict],
@@ -113,37 +181,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     """One joint, one sample (notes §0 steps 1–9). Returns (u_i, diagnostics, next state)."""
     J = f"j{i + 1}_"
     r = refs[i]
-    B = b.let(J + "B", joint_model.input_gain(P.motor_inertia, P.gear), "(21)", "input gain B_i")
-
-    # 1. measurements and velocity estimate (notes 3.6)
-    if st.velocity_source == "link":
-        pos = m["q_link"]
-    else:
-        pos = b.let(J + "pos_motor", m["theta_motor"] / P.gear, "(2)", "motor angle on the link side")
-    v_raw = b.let(J + "v_raw", (pos - x["pos_prev"][0]) / T, "notes 3.6", "differenced velocity")
-    x2 = b.let(J + "x2", control_law.first_order_lowpass(x["vel_filt"][0], v_raw,
-                                                         _lowpass_omega(P.velocity_filter_hz), T),
-               "notes 3.6", "filtered velocity x_i2")
-    # 2. filtered error (24)
-    e = b.let(J + "e", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "position error")
-    edot = b.let(J + "edot", control_law.tracking_error(x2, r["qd_d"]), "(24)", "velocity error")
-    l = b.let(J + "l", control_law.filtered_error(e, edot, P.alpha_e), "(24)", "filtered error")
-    # 3. joint torque estimate (2), (11), (13), (14)
-    delta = b.let(J + "delta", compliance.total_torsion(m["q_link"], m["theta_motor"], P.gear, st.torsion_sign),
-                  "(2)", f"total torsion, E7 sign '{st.torsion_sign}'")
-    tau_W = compliance.wave_generator_torque(m["tau_motor"])
-    limit = b.let(J + "tan_limit", compliance.tan_clamp_limit(P.c_F, P.tau_clamp), "(13)", "E9 clamp")
-    tau_F = b.let(J + "tau_F_hat", compliance.joint_torque_estimate(delta, tau_W, P.gear, P.c_F, P.e_F10, P.c_W,
-                                                                    P.e_W10, limit),
-                  "(13)", "joint torque estimate (E5, E9)")
-    if "tauF" in st.ablations:  # notes §4 B2 (iii): no joint-torque feedback
-        tau_F = sp.Integer(0)
-    # 4. model compensation (32) and known dynamics (22)
-    smoothing = P.friction_eps if st.friction_smoothing else None
-    F_hat = b.let(J + "F_hat", joint_model.nominal_friction(x2, P.fb, P.fc, P.fs, P.ftau, smoothing),
-                  "(16)", "nominal friction at x_i2")
-    u1 = b.let(J + "u1", control_law.model_compensation(F_hat, tau_F, P.gear, B, r["qdd_d"], edot, P.alpha_e),
-               "(32)", "model compensation u_i1")
+    fe = front_end(b, st, i, T, P.s, m, r, x)
+    B, pos, x2, e, edot, l, tau_F, F_hat, u1 = fe.B, fe.pos, fe.x2, fe.e, fe.edot, fe.l, fe.tau_F, fe.F_hat, fe.u1
     phi = b.let(J + "phi", joint_model.known_dynamics(F_hat, tau_F, P.gear, B), "(22)", "known dynamics phi_i")
     # 5. identifier output (34), (36), (37)
     x_iv = x2 if st.identifier_state == "velocity" else l
@@ -162,10 +201,7 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     if "u2" in st.ablations:  # notes §4 B2 (ii): no identifier compensation
         u2 = sp.Integer(0)
     # 7. zero-sum part (64), (65); actors (61), (62)
-    sig_c, grad_c = _critic_basis(st, P, l)
-    b.hoist_calls(J + "g_c", sig_c, "(51)", "critic Gaussian (shared by the basis and its gradient)")
-    sig_c = b.let_vector(J + "sigma_c", sig_c, "(51)", "critic basis (A13)")
-    grad_c = b.let_vector(J + "grad_sigma_c", grad_c, "(52)", "nabla sigma_c, by differentiation")
+    sig_c, grad_c = critic_features(b, st, J, P.s, l)
     w_c, w_a, w_p = x["w_c"], x["w_a"], x["w_p"]
     gJ = b.let(J + "grad_J", critic.value_gradient(w_c, grad_c), "(64)", "dJ/dl (A8)")
     u3_c = b.let(J + "u3_critic", control_law.zero_sum_control(gJ, P.R, B), "(64)", "zero-sum control")
@@ -190,10 +226,7 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
                              "(42)", "identifier weight Euler step")
     w_iv_next = identifier.ball_projection(w_iv_step, P.W_bar)
     # critic regressor: l-dot source (A9)
-    ldot_raw = b.let(J + "ldot_raw", (l - x["l_prev"][0]) / T, "(57)", "differenced l (A9a)")
-    ldot_filt = b.let(J + "ldot_lp", control_law.first_order_lowpass(x["ldot_filt"][0], ldot_raw,
-                                                                       _lowpass_omega(P.ldot_filter_hz), T),
-                      "(57)", "filtered l-dot (A9a)")
+    _, ldot_filt = measured_ldot(b, J, l, x, P.s, T)
     if st.ldot_source == "measured":
         ldot = ldot_filt
     elif st.ldot_source == "model":  # A9b: l̇ ≈ x̂̇_iv − ẍ_id + α_ie ė_i (velocity state), x̂̇_iv (l state)
