@@ -19,7 +19,7 @@ from __future__ import annotations
 import sympy as sp
 
 from mrm_codegen.symbolic import control_law, critic
-from mrm_codegen.symbolic.controller import critic_features, front_end, measured_ldot
+from mrm_codegen.symbolic.controller import critic_features, front_end, initial_front_end, measured_ldot
 from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder
 from mrm_codegen.symbolic.layout import JOINT_PARAMS, MEAS, REF, Structure
 
@@ -152,10 +152,7 @@ def build_baseline_init(st: Structure) -> Function:
     out = PortBuilder("state0", "initial baseline state")
     for i in range(st.n):
         J = f"j{i + 1}_"
-        e0 = b.let(J + "e0", control_law.tracking_error(m[i]["q_link"], r[i]["q_d"]), "(24)", "initial error")
-        l0 = b.let(J + "l0", control_law.filtered_error(e0, -r[i]["qd_d"], P[i]["alpha_e"]), "(24)",
-                   "initial filtered error at rest")
-        pos = m[i]["q_link"] if st.velocity_source == "link" else m[i]["theta_motor"] / P[i]["gear"]
+        _, l0, pos = initial_front_end(b, st, J, P[i], m[i], r[i])
         init = {"w_c": list(P[i]["w_c0"]), "pos_prev": [pos], "vel_filt": [sp.Integer(0)], "l_prev": [l0],
                 "ldot_filt": [sp.Integer(0)]}
         for f, size, unit, meaning in state_fields(st):

@@ -295,6 +295,16 @@ def build_step(st: Structure) -> Function:
         (state, meas, ref, params), (u_out.freeze(), nxt_out.freeze(), diag_out.freeze()))
 
 
+def initial_front_end(b: Builder, st: Structure, J: str, P: Mapping[str, Expr], m: dict,
+                      r: dict) -> tuple[Expr, Expr, Expr]:
+    """First sample, robot at rest (x_i2 = 0): (24) e_i(0), l_i(0) and the velocity source's position."""
+    e0 = b.let(J + "e0", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "initial error")
+    l0 = b.let(J + "l0", control_law.filtered_error(e0, -r["qd_d"], P["alpha_e"]), "(24)",
+               "initial filtered error at rest")
+    pos = m["q_link"] if st.velocity_source == "link" else m["theta_motor"] / P["gear"]
+    return e0, l0, pos
+
+
 def build_init(st: Structure) -> Function:
     """Initial controller state from the first measurement and reference sample (notes §2.9 I2).
 
@@ -309,10 +319,7 @@ def build_init(st: Structure) -> Function:
     out = PortBuilder("state0", "initial controller state")
     for i in range(st.n):
         J = f"j{i + 1}_"
-        e0 = b.let(J + "e0", control_law.tracking_error(m[i]["q_link"], r[i]["q_d"]), "(24)", "initial error")
-        l0 = b.let(J + "l0", control_law.filtered_error(e0, -r[i]["qd_d"], P[i].alpha_e), "(24)",
-                   "initial filtered error at rest")
-        pos = m[i]["q_link"] if st.velocity_source == "link" else m[i]["theta_motor"] / P[i].gear
+        e0, l0, pos = initial_front_end(b, st, J, P[i].s, m[i], r[i])
         init = {
             "xhat_iv": [r[i]["qd_d"] - P[i].alpha_e * e0 if st.identifier_state == "velocity" else sp.Integer(0)],
             "xi_lin": [sp.Integer(0)], "xi_sgn": [sp.Integer(0)],
