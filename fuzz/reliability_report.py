@@ -5,7 +5,7 @@ the compiled generated controller for finite values beyond the physical range.
     python fuzz/reliability_report.py --write   # splice it into docs/reliability.md
 
 The section sits between its own markers, so the other generated sections of the page (the
-malformed-input section of ``python -m mrm_codegen.spec.corpus --write``) are left alone.
+malformed-input section of ``python tools/malformed_corpus.py --write``) are left alone.
 """
 
 from __future__ import annotations

@@ -21,17 +21,17 @@ from typing import Any
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from tests_paths import ROOT, SPECS, load_tool
 
 from mrm_codegen.cli import main
 from mrm_codegen.errors import SpecError
-from mrm_codegen.spec import corpus, load_spec, parse_spec
+from mrm_codegen.spec import load_spec, parse_spec
 from mrm_codegen.spec.dump import dump_spec, toml_value
 from mrm_codegen.spec.loader import MAX_SPEC_BYTES, TAN_PRODUCT_MAX, spec_from_dict
 from mrm_codegen.spec.schema import field_at, iter_fields
 from mrm_codegen.spec.units import UNITS
 
-ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "specs"
+corpus = load_tool("malformed_corpus")
 CASES = corpus.spec_cases(ROOT / "tests" / "malformed_specs")
 SHIPPED = {name: tomllib.loads((SPECS / name).read_text(encoding="utf-8")) for name in ("reference.toml", "paper.toml")}
 
@@ -134,8 +134,8 @@ def test_cli_rejects_malformed_arguments(name: str, argv: tuple[str, ...], needl
 
 
 def test_reliability_section_is_up_to_date() -> None:
-    """docs/reliability.md carries the corpus results; refresh with `python -m mrm_codegen.spec.corpus --write`."""
-    assert corpus.main(["--check"]) == 0, "run: python -m mrm_codegen.spec.corpus --write"
+    """docs/reliability.md carries the corpus results; refresh with `python tools/malformed_corpus.py --write`."""
+    assert corpus.main(["--check"]) == 0, "run: python tools/malformed_corpus.py --write"
 
 
 def test_reliability_report_counts_every_case_as_passing() -> None:

@@ -7,13 +7,13 @@ import re
 from pathlib import Path
 
 import pytest
+from tests_paths import ROOT, load_tool
 
-from mrm_codegen import trace
 from mrm_codegen.spec.schema import iter_fields
 
-ROOT = Path(__file__).resolve().parents[1]
+trace = load_tool("trace")
 NOTES = ROOT.parent / "shared" / "notes" / "paper-notes.md"
-REGENERATE = "docs/equations.md is stale: run `python -m mrm_codegen.trace` and commit the result"
+REGENERATE = "docs/equations.md is stale: run `python tools/trace.py` and commit the result"
 
 
 @pytest.fixture(scope="module")
