@@ -76,16 +76,9 @@ MISSING = _Shown("<missing>")
 
 
 def shipped_spec_path(name: str = DEFAULT_SPEC) -> Path:
-    """Path of a spec shipped with the package.
-
-    Installed, the top-level ``specs/`` folder is the package data ``mrm_codegen.specs``; imported from a
-    source checkout (e.g. ``python -m pytest`` in the repository, which puts the checkout first on
-    sys.path), that subpackage does not exist and the checkout's ``specs/`` is used.
-    """
-    try:
-        return Path(str(resources.files("mrm_codegen.specs") / name))
-    except ModuleNotFoundError:
-        return Path(__file__).resolve().parents[2] / "specs" / name
+    """Path of a spec shipped with the package: the package data ``mrm_codegen.specs``, the same lookup
+    for an installed copy and a source checkout (where its files link to the top-level ``specs/``)."""
+    return Path(str(resources.files("mrm_codegen.specs") / name))
 
 
 def spec_sha256(path: Path) -> str:

@@ -1,1 +1,0 @@
-"""Shipped specs (installed as the package data ``mrm_codegen.specs``)."""
