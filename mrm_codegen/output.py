@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from mrm_codegen.errors import UserError
+from mrm_codegen.spec.loader import DEFAULT_SPEC
 
 
 def shown_path(p: Path) -> str:
@@ -25,6 +26,15 @@ def shown_path(p: Path) -> str:
         return str(Path(p).resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
         return str(p)
+
+
+def shown_spec(spec_path: str | Path | None) -> str:
+    """The spec file as a report records it: a user's spec by :func:`shown_path`; the shipped default
+    (``spec_path`` None) by a fixed name, because its real path is wherever the package is installed
+    (site-packages or a checkout) and the committed reports must not depend on that."""
+    if spec_path is None:
+        return f"specs/{DEFAULT_SPEC} (shipped default)"
+    return shown_path(Path(spec_path))
 
 
 def is_tool_output(folder: Path, marker: str, key: tuple[str, ...], value: str) -> bool:

@@ -39,6 +39,8 @@ def test_metrics_json_keys_and_settings(sim_out):
             assert set(j) == KEYS
     s = doc["settings"]
     assert len(s["spec_sha256"]) == 64 and s["duration_s"] == 6.0 and s["controller_rate_hz"] == 4000.0
+    # the shipped default by a fixed name, not by where the package is installed
+    assert s["spec"] == "specs/reference.toml (shipped default)"
     assert abs(s["plant_dt_s"] - 5e-5) < 1e-15 and s["seed"] == 1 and s["n_collisions"] >= 1
     assert s["baseline"]["phi_b_rad_s"] > 0 and len(s["baseline"]["k_r_Nm"]) == 2
     assert doc["methods"]["proposed_tauF_off"]["joint1"]["torque_estimate_rms_Nm"] is None

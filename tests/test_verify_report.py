@@ -118,6 +118,33 @@ def test_output_is_replaced_atomically_and_nested_reports_survive(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp folders left
 
 
+#: how reports name the shipped default spec: the same text wherever the package is installed
+SHIPPED_DEFAULT = "specs/reference.toml (shipped default)"
+
+
+def test_report_names_the_spec_file_the_same_on_every_machine(tmp_path, monkeypatch):
+    """The shipped default by a fixed name, not by its location (site-packages or a checkout); a user's spec
+    relative to the working folder, so a report rewritten from another clone or venv is byte-identical."""
+    monkeypatch.chdir(tmp_path)
+    assert run_verify(None, "default", checks=("constants",), quiet=True) == 0
+    assert _report(tmp_path / "default")["spec"]["file"] == SHIPPED_DEFAULT
+    assert f"- spec file `{SHIPPED_DEFAULT}`, sha256" in (tmp_path / "default" / "report.md").read_text()
+    (tmp_path / "mine").mkdir()
+    mine = write_spec(tmp_path / "mine", base="paper")
+    assert run_verify(str(mine), "user", checks=("constants",), quiet=True) == 0  # given as an absolute path
+    assert _report(tmp_path / "user")["spec"]["file"] == "mine/case.toml"
+
+
+def test_committed_reports_record_the_spec_path_independently_of_the_install():
+    """`mrm-codegen verify` run from any clone, with the package installed anywhere, rewrites the committed
+    reports byte for byte only if they name the spec like this."""
+    from tests_paths import ROOT
+
+    for folder, shown in (("verify", SHIPPED_DEFAULT), ("verify/paper", "specs/paper.toml")):
+        assert _report(ROOT / folder)["spec"]["file"] == shown, folder
+        assert f"- spec file `{shown}`, sha256" in (ROOT / folder / "report.md").read_text(), folder
+
+
 def test_game_infeasible_spec_exits_1(tmp_path):
     """gamma_p <= sqrt(R)/B with the paper's zero critic init (the loader rejects it for the 'game' init)."""
     spec = write_spec(tmp_path, cost__R="1e7", interpretation__critic_init='"zero"')

@@ -75,8 +75,9 @@ def _simulate(spec: Spec, duration: float) -> Any:
 
 
 def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, log: Any | None = None,
-                duration: float | None = None, rel_tol: float = 1e-10) -> VerifyResult:
-    """Evaluate the selected groups of conditions (all by default). ``log`` replaces the simulation."""
+                duration: float | None = None, rel_tol: float = 1e-10, spec_shown: str | None = None) -> VerifyResult:
+    """Evaluate the selected groups of conditions (all by default). ``log`` replaces the simulation;
+    ``spec_shown`` is how the report names the spec file (default: ``spec_file`` as given)."""
     unknown = set(checks) - set(CHECKS)
     if unknown:
         raise ValueError(f"unknown checks {sorted(unknown)}")
@@ -129,7 +130,8 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
     sha = spec_sha256(spec_file)
     header = {
         "tool": report.tool_header(),
-        "spec": {"name": spec.meta.name, "file": output.shown_path(spec_file), "sha256": sha},
+        "spec": {"name": spec.meta.name, "file": spec_shown if spec_shown is not None else output.shown_path(spec_file),
+                 "sha256": sha},
         "generated": generated_files(sha),
         "simulation": sim_header,
         "checks": list(checks),
@@ -159,7 +161,7 @@ def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = C
         raise UserError(f"verify: unknown checks {sorted(unknown)} (expected some of {', '.join(CHECKS)})")
     spec = load_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    result = verify_spec(spec, spec_file, checks=checks, duration=duration)
+    result = verify_spec(spec, spec_file, checks=checks, duration=duration, spec_shown=output.shown_spec(spec_path))
     t_report = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         figs = Path(tmp)
