@@ -172,7 +172,11 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
                               "prefix": PREFIX[p], "real": "double" if p == "double" else "float"}
                           for p in precs},
             "build": {"make": "c/Makefile", "cmake": "c/CMakeLists.txt", "example": "c/main.c",
-                      "static_library": f"lib{bases[0]}.a"},
+                      "static_library": f"lib{bases[0]}.a", "shared_library": f"lib{bases[0]}.so",
+                      "cmake_package": bases[0],
+                      "cmake_targets": {"static": f"{bases[0]}::{bases[0]}",
+                                        "shared": f"{bases[0]}::{bases[0]}_shared"},
+                      "docs": "docs/embedded.md of mrm-codegen"},
             "flat_api": {"default_params": "<prefix>default_params", "check_params": "<prefix>check_params",
                          "init": "<prefix>aci_init", "step": "<prefix>aci_step",
                          "status_message": "<prefix>status_message",
