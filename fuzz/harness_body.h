@@ -356,7 +356,8 @@ static mrmf_int port_size(const mrmf_int* sp)
     return sp[0] * sp[1];
 }
 
-/* A CasADi-ABI function and its metadata. */
+/* A CasADi-ABI function and its metadata. casadi_real is double in both libraries (CasADi passes
+ * double); the float library rounds to float inside. */
 typedef struct {
     const char* name;
     mrmf_int (*n_in)(void);
@@ -365,29 +366,74 @@ typedef struct {
     const mrmf_int* (*sp_in)(mrmf_int);
     const mrmf_int* (*sp_out)(mrmf_int);
     int (*work)(mrmf_int*, mrmf_int*, mrmf_int*, mrmf_int*);
-    int (*fn)(const R**, R**, mrmf_int*, R*, int);
+    int (*fn)(const double**, double**, mrmf_int*, double*, int);
 } mrmf_abi;
 
 #define MRMF_MAX_PORTS 8
 
-static void abi_eval(const mrmf_abi* f, const R** arg, R** res, mrmf_int sz_w, mrmf_int sz_iw)
+static double* alloc_d(mrmf_int n)
 {
-    R* w = alloc_r(sz_w);
+    double* p = (double*)malloc((size_t)(n > 0 ? n : 1) * sizeof(double));
+    if (p == NULL) {
+        abort();
+    }
+    return p;
+}
+
+/* Calls f with the R arrays arg/res (NULL entries passed as NULL) copied into double heap blocks of
+ * exactly the port sizes, as CasADi passes them; the results are copied back to R, which must be exact
+ * (the float library returns float values widened to double). */
+static void abi_eval(const mrmf_abi* f, const R* const* arg, R* const* res, mrmf_int sz_w, mrmf_int sz_iw)
+{
+    double* w = alloc_d(sz_w);
     mrmf_int* iw = (mrmf_int*)malloc((size_t)(sz_iw > 0 ? sz_iw : 1) * sizeof(mrmf_int));
+    double* din[MRMF_MAX_PORTS];
+    double* dout[MRMF_MAX_PORTS];
+    const double* darg[MRMF_MAX_PORTS];
+    mrmf_int n_in = f->n_in(), n_out = f->n_out(), k, e;
     if (iw == NULL) {
         abort();
     }
+    for (k = 0; k < n_in; ++k) {
+        din[k] = NULL;
+        if (arg[k] != NULL) {
+            mrmf_int n = port_size(f->sp_in(k));
+            din[k] = alloc_d(n);
+            for (e = 0; e < n; ++e) {
+                din[k][e] = (double)arg[k][e];
+            }
+        }
+        darg[k] = din[k];
+    }
+    for (k = 0; k < n_out; ++k) {
+        dout[k] = (res[k] != NULL) ? alloc_d(port_size(f->sp_out(k))) : NULL;
+    }
     ++mrmf_stats.abi_calls;
-    MRMF_CHECK(f->fn(arg, res, iw, w, 0) == 0, "%s: CasADi entry returned non-zero", f->name);
+    MRMF_CHECK(f->fn(darg, dout, iw, w, 0) == 0, "%s: CasADi entry returned non-zero", f->name);
+    for (k = 0; k < n_out; ++k) {
+        if (res[k] != NULL) {
+            mrmf_int n = port_size(f->sp_out(k));
+            for (e = 0; e < n; ++e) {
+                double x = dout[k][e];
+                res[k][e] = (R)x;
+                MRMF_CHECK(x != x || (double)res[k][e] == x, "%s: result %lld[%lld] = %.17g is not a value of the "
+                           "library's precision", f->name, k, e, x);
+            }
+            free(dout[k]);
+        }
+    }
+    for (k = 0; k < n_in; ++k) {
+        free(din[k]);
+    }
     free(iw);
     free(w);
 }
 
 /* Calls a CasADi-ABI function on `in` into `out`, then again with the arguments and results selected
  * by null_mask (bit k: argument k, bit 4 + k: result k) passed as NULL: a NULL argument must read as
- * zeros (compared with a third call on explicit zeros), a NULL result must be written to w only, and
- * the other results must not change. w and iw are heap blocks of exactly the sizes _work reports, so
- * AddressSanitizer sees any overrun. */
+ * zeros (compared with a third call on explicit zeros), a NULL result must not be written (at most to
+ * w), and the other results must not change. w and iw are heap blocks of exactly the sizes _work
+ * reports, so AddressSanitizer sees any overrun. */
 static void abi_call_twice(const mrmf_abi* f, R* const* in, R* const* out, unsigned null_mask)
 {
     mrmf_int sz_arg, sz_res, sz_iw, sz_w, k;

@@ -184,7 +184,11 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
                                      "<prefix>output"]},
             "status_codes": [{"value": v, "name": f"<PREFIX>{s}", "meaning": m} for v, s, m in c.STATUS_CODES],
             "divisor_params": [step.inputs[3].signals[k].name for k in divisor_parameters(step, 3)],
-            "casadi_abi": {"casadi_real": {p: ("double" if p == "double" else "float") for p in precs},
+            "casadi_abi": {"casadi_real": {p: c.CASADI_REAL for p in precs},
+                           "computes_in": {p: ("double" if p == "double" else "float") for p in precs},
+                           "conversion": "where computes_in differs from casadi_real, each entry rounds its inputs "
+                                         "to computes_in in w and widens the results back (exactly), so it returns "
+                                         "that library's values; w holds those copies (sz_w from _work)",
                            "casadi_int": "long long int",
                            "functions": "<prefix><name> with _n_in, _n_out, _name_in, _name_out, _sparsity_in, "
                                         "_sparsity_out, _work, _work_bytes, _incref, _decref, _checkout, "

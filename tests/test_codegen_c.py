@@ -62,8 +62,14 @@ def test_header_is_cxx_and_c_clean(cc, tmp_path):
     assert res.returncode == 0, res.stderr
 
 
+def _functions(code: str) -> dict[str, str]:
+    """Top-level function definitions of a generated source (comments removed): name -> text."""
+    return {re.search(r"(\w+)\(", m.group(1)).group(1): m.group(0)
+            for m in re.finditer(r"^([^\s{}#][^\n]*\))\n\{\n.*?^\}\n", code, flags=re.M | re.S)}
+
+
 @pytest.mark.parametrize("prec", ["double", "single"])
-def test_c99_hygiene(prec):
+def test_c99_hygiene(prec, fns):
     base, prefix, _ = LIBS[prec]
     for name in (f"{base}.c", f"{base}.h"):
         text = (CDIR / name).read_text()
@@ -79,7 +85,16 @@ def test_c99_hygiene(prec):
         assert text.isascii()
     if prec == "single":
         code = re.sub(r"/\*.*?\*/", "", (CDIR / f"{base}.c").read_text(), flags=re.S)
-        assert "double" not in code
+        # double only at the CasADi boundary (casadi_real = double): the entries, their conversions and sizes
+        boundary = {f"{prefix}{n}{tail}" for n in fns for tail in ("", "_work", "_work_bytes")}
+        boundary |= {f"{prefix}narrow", f"{prefix}widen", f"{prefix}w_size"}
+        funcs = _functions(code)
+        assert {f"{prefix}{n}" for n in fns} <= set(funcs)
+        assert sorted(n for n, text in funcs.items() if "double" in text and n not in boundary) == []
+        rest = code
+        for text in funcs.values():
+            rest = rest.replace(text, "")
+        assert "double" not in rest
         lits = re.findall(r"(?<![\w.])\d+\.\d*(?:e[+-]?\d+)?F?", code)
         assert all(x.endswith("F") for x in lits), [x for x in lits if not x.endswith("F")][:5]
 
@@ -316,6 +331,116 @@ def test_casadi_abi_null_arguments(fns, cache):
     n = fn.inputs[1].size
     assert [p[k] for k in range(4 + n)] == [n, 1, 0, n, *range(n)]
     assert not sp_in(3)
+
+
+def _external_outputs(f, x: list[np.ndarray]) -> list[np.ndarray]:
+    """casadi.external on a batch: inputs (batch, size) -> outputs (batch, size), one map call."""
+    out = f.map(x[0].shape[0])(*[a.T for a in x])
+    out = [out] if f.n_out() == 1 else out
+    return [np.asarray(o).T.reshape(x[0].shape[0], -1) for o in out]
+
+
+def test_casadi_external_f32_is_the_float_library(fns, cache):
+    """casadi.external passes double to the float library's entries: they must return the float law's
+    values, bit for bit the flat API (init, step) and the _eval code (every function) on the inputs
+    rounded to float (both round to nearest and run the same float code; widening is exact)."""
+    casadi = pytest.importorskip("casadi")
+    base, prefix, extra = LIBS["single"]
+    lib = compile_shared(_sources(base), f"{base}_casadi", flags=[*WARN, *extra, "-O2"], cache_dir=cache)
+    flat = Flat(lib, "single", fns)
+    spec = load_spec(None)
+    rng = np.random.default_rng(17)
+    for name, fn in fns.items():
+        f = casadi.external(f"{prefix}{name}", str(lib))
+        assert [f.name_in(i) for i in range(f.n_in())] == [p.name for p in fn.inputs]
+        assert [f.name_out(i) for i in range(f.n_out())] == [p.name for p in fn.outputs]
+        x = acc.physical_inputs(fn, spec, rng.random((8, acc.n_draws(fn))))
+        got = _external_outputs(f, x)
+        ref = flat.gen(name, *x)  # float32 _eval on the inputs rounded to float
+        for g, r in zip(got, ref, strict=True):
+            assert r.dtype == np.float32 and np.array_equal(g, r.astype(np.float64)), name
+    state, meas, ref = _physical(flat, fns)
+    params = flat.default_params()
+    out = np.zeros(flat.n_out, np.float32)
+    s = state.copy()
+    assert flat.step(params, s, meas, ref, out) == 0
+    u, nxt, diag = (np.asarray(v).reshape(-1) for v in casadi.external(f"{prefix}step", str(lib))(
+        state.astype(np.float64), meas.astype(np.float64), ref.astype(np.float64), params.astype(np.float64)))
+    assert np.array_equal(np.concatenate([u, diag]), out.astype(np.float64)) and np.array_equal(nxt, s)
+    s0 = np.zeros_like(state)
+    assert flat.init(params, meas, ref, s0) == 0
+    st0 = casadi.external(f"{prefix}init", str(lib))(meas.astype(np.float64), ref.astype(np.float64),
+                                                       params.astype(np.float64))
+    assert np.array_equal(np.asarray(st0).reshape(-1), s0.astype(np.float64))
+
+
+def test_casadi_external_f32_within_the_single_budget(fns, cache):
+    """Through casadi.external, float library minus double library stays within the manifest's
+    single-precision budget of each output signal, on the budget's own samples (generate.error_budgets'
+    seed and order; 64 per component law)."""
+    casadi = pytest.importorskip("casadi")
+    import json
+
+    from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
+
+    libs = {prec: compile_shared(_sources(LIBS[prec][0]), f"{LIBS[prec][0]}_casadi",
+                                 flags=[*WARN, *LIBS[prec][2], "-O2"], cache_dir=cache) for prec in LIBS}
+    manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
+    assert set(manifest["c"]["casadi_abi"]["casadi_real"].values()) == {"double"}
+    assert manifest["c"]["casadi_abi"]["computes_in"] == {"double": "double", "single": "float"}
+    spec = load_spec(None)
+    rng = np.random.default_rng(BUDGET_SEED)
+    for entry in manifest["functions"]:
+        fn = fns[entry["name"]]
+        draws = rng.random((BUDGET_SAMPLES, acc.n_draws(fn)))
+        x = acc.physical_inputs(fn, spec, draws if fn.name in ("init", "step") else draws[:64])
+        f32, f64 = (_external_outputs(casadi.external(entry["c_symbol"][prec], str(libs[prec])), x)
+                    for prec in ("single", "double"))
+        for k, port in enumerate(entry["outputs"]):
+            budget = np.array([sig["error_budget"]["single_bound"] for sig in port["signals"]])
+            err = np.max(np.abs(f32[k] - f64[k]), axis=0)
+            assert np.all(err <= budget), (fn.name, port["name"], err, budget)
+            assert np.any(err > 0), (fn.name, port["name"])  # float really ran (double would give 0)
+
+
+@pytest.mark.parametrize("name", ["u3", "step"])
+def test_casadi_abi_f32_null_arguments_and_work_sizes(fns, cache, name):
+    """The float library's entries take double arrays; NULL arg[i] reads zeros, NULL res[i] is not
+    written, and w of exactly sz_w doubles holds the float copies (Σ port sizes floats)."""
+    base, prefix, extra = LIBS["single"]
+    lib = ctypes.CDLL(str(compile_shared(_sources(base), f"{base}_abi", flags=[*WARN, *extra, "-O2"],
+                                         cache_dir=cache)))
+    D = ctypes.POINTER(ctypes.c_double)
+    fn = fns[name]
+    sz = [ctypes.c_longlong() for _ in range(4)]
+    assert getattr(lib, f"{prefix}{name}_work")(*[ctypes.byref(v) for v in sz]) == 0
+    n_float = sum(p.size for p in (*fn.inputs, *fn.outputs))
+    assert [v.value for v in sz] == [len(fn.inputs), len(fn.outputs), 0, -(-n_float * 4 // 8)]
+    szb = [ctypes.c_longlong() for _ in range(4)]
+    assert getattr(lib, f"{prefix}{name}_work_bytes")(*[ctypes.byref(v) for v in szb]) == 0
+    ptr = ctypes.sizeof(ctypes.c_void_p)
+    assert [v.value for v in szb] == [len(fn.inputs) * ptr, len(fn.outputs) * ptr, 0, sz[3].value * 8]
+    x = [np.ascontiguousarray(a[0]) for a in
+         acc.physical_inputs(fn, load_spec(None), np.random.default_rng(3).random((1, acc.n_draws(fn))))]
+    x0 = [np.zeros_like(x[0]), *x[1:]]  # input 0 is never a parameter vector (NULL params divide by 0)
+    entry = getattr(lib, f"{prefix}{name}")
+
+    def call(args, want):
+        outs = [np.full(p.size, 7.0) for p in fn.outputs]
+        w = np.zeros(sz[3].value)
+        arg = (D * len(args))(*[None if a is None else a.ctypes.data_as(D) for a in args])
+        res = (D * len(outs))(*[o.ctypes.data_as(D) if k in want else None for k, o in enumerate(outs)])
+        assert entry(arg, res, None, w.ctypes.data_as(D), 0) == 0
+        return outs
+
+    every = range(len(fn.outputs))
+    explicit = call(x0, every)
+    with_null = call([None, *x[1:]], every)
+    assert all(np.array_equal(a, b) for a, b in zip(explicit, with_null, strict=True))
+    assert not any(np.all(o == 7.0) for o in explicit)
+    skipped = call(x0, [0])  # NULL results after the first: not written
+    assert np.array_equal(skipped[0], explicit[0])
+    assert all(np.all(o == 7.0) for o in skipped[1:])
 
 
 # ---------------------------------------------------------------------------------------------

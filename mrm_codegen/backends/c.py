@@ -284,6 +284,10 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
 # ---------------------------------------------------------------------------------------------
 # the controller library: typed structs, status codes, flat API, CasADi ABI, build files
 
+#: casadi_real of every CasADi entry point: CasADi (external, acados, S-functions) passes double, so the
+#: float library converts at this boundary instead of exporting a float ABI that CasADi would misread
+CASADI_REAL = "double"
+
 #: status codes of the flat API (value, suffix, meaning); documented in the header
 STATUS_CODES: tuple[tuple[int, str, str], ...] = (
     (0, "OK", "success: outputs written, state advanced"),
@@ -357,9 +361,10 @@ class _Lib:
 
     def _abi_protos(self, fn: Function) -> list[str]:
         s = self.t(fn.name)
-        r, i = self.ct, "long long int"
+        r, i = CASADI_REAL, "long long int"
+        inside = "" if self.ct == CASADI_REAL else f"; the law runs in {self.ct}"
         return [
-            f"/* {fn.name}: CasADi ABI (casadi_real = {r}, casadi_int = {i}); returns 0 */",
+            f"/* {fn.name}: CasADi ABI (casadi_real = {r}, casadi_int = {i}{inside}); returns 0 */",
             f"int {s}(const {r}** arg, {r}** res, {i}* iw, {r}* w, int mem);",
             f"{i} {s}_n_in(void);",
             f"{i} {s}_n_out(void);",
@@ -424,7 +429,8 @@ class _Lib:
             f" * {p}<f>(arg, res, iw, w, mem) with {p}<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/",
             " * _sparsity_out/_work (dense column vectors in CasADi's compressed-column format), for CasADi",
             " * `external`, acados and S-function wrappers. NULL arg[i] reads zeros, NULL res[i] is skipped",
-            " * (written to w, so w needs sz_w elements). These do not check their inputs; the flat API does.",
+            *self._abi_doc(),
+            " * These do not check their inputs; the flat API does.",
             f" * {p}<f>_eval(in..., out...) is the same code with one pointer per port. In both, outputs must",
             " * not overlap inputs (each output is stored as soon as it is computed); the flat API takes care",
             " * of the in-place state update.",
@@ -520,16 +526,80 @@ class _Lib:
             L += ["};", ""]
         return L, names
 
-    def _abi(self, fn: Function, sp_names: Mapping[int, str]) -> list[str]:
-        s, r, i = self.t(fn.name), self.ct, "long long int"
+    def _abi_doc(self) -> list[str]:
+        if self.ct == CASADI_REAL:
+            return [" * (written to w, so w needs sz_w elements)."]
+        text = (f"(w needs the sz_w elements of _work). casadi_real is {CASADI_REAL} here too, as CasADi passes it: "
+                f"each entry rounds its inputs to {self.ct} into w, runs the {self.ct} code of {self.p}<f>_eval and "
+                f"widens the results to {CASADI_REAL} (exactly), so it returns the {self.ct} law's values. w holds the "
+                f"{self.ct} copies: pass allocated memory (as CasADi and acados do), see docs/embedded.md.")
+        return textwrap.wrap(text, 100, initial_indent=" * ", subsequent_indent=" * ", break_on_hyphens=False)
+
+    def _boundary_helpers(self) -> list[str]:
+        """``narrow``/``widen`` of the float library's CasADi entries (none for the double library)."""
+        if self.ct == CASADI_REAL:
+            return []
+        p, ct, r = self.p, self.ct, CASADI_REAL
+        return [
+            f"/* CasADi entry points: casadi_real is {r} at the boundary, the law runs in {ct}. narrow rounds",
+            f" * n inputs to {ct} (a NULL input reads as zeros, CasADi's convention); widen converts n results",
+            f" * back ({ct} to {r} is exact; a NULL result is not wanted). */",
+            f"static void {p}narrow({ct}* dst, const {r}* src, int n)",
+            "{",
+            "    int k;",
+            "    for (k = 0; k < n; ++k) {",
+            f"        dst[k] = (src != 0) ? ({ct})src[k] : {self.pr.literal(0)};",
+            "    }",
+            "}",
+            "",
+            f"static void {p}widen({r}* dst, const {ct}* src, int n)",
+            "{",
+            "    int k;",
+            "    for (k = 0; (dst != 0) && (k < n); ++k) {",
+            f"        dst[k] = ({r})src[k];",
+            "    }",
+            "}",
+            "",
+            f"/* doubles of w that hold n {ct} values */",
+            f"static long long int {p}w_size(long long int n)",
+            "{",
+            f"    const long long int size_ct = (long long int)sizeof({ct});",
+            f"    const long long int size_r = (long long int)sizeof({r});",
+            "    return (n * size_ct + size_r - 1) / size_r;",
+            "}",
+            "",
+        ]
+
+    def _abi_call(self, fn: Function) -> tuple[list[str], str]:
+        """Body of the CasADi entry and the value of sz_w (a C expression)."""
+        s = self.t(fn.name)
         ins, outs = fn.inputs, fn.outputs
-        L = [f"int {s}(const {r}** arg, {r}** res, {i}* iw, {r}* w, int mem)", "{", "    (void)iw;", "    (void)mem;"]
-        args = [f"arg[{k}] ? arg[{k}] : {self.p}zeros" for k in range(len(ins))]
-        off = 0
-        for k, port in enumerate(outs):
-            args.append(f"res[{k}] ? res[{k}] : w + {off}")
+        if self.ct == CASADI_REAL:
+            args = [f"arg[{k}] ? arg[{k}] : {self.p}zeros" for k in range(len(ins))]
+            off = 0
+            for k, port in enumerate(outs):
+                args.append(f"res[{k}] ? res[{k}] : w + {off}")
+                off += port.size
+            return ["    (void)iw;", "    (void)mem;", f"    {s}_eval(" + ", ".join(args) + ");"], str(off)
+        # float copies of the inputs, then of the outputs, in w (CasADi allocates it as double, aligned
+        # for float too); NULL results need no scratch of their own
+        offs, off = [], 0
+        for port in (*ins, *outs):
+            offs.append(off)
             off += port.size
-        L.append(f"    {s}_eval(" + ", ".join(args) + ");")
+        L = [f"    {self.ct}* fw = ({self.ct}*)(void*)w;  /* {off} {self.ct} copies: inputs then outputs */",
+             "    (void)iw;", "    (void)mem;"]
+        at = [f"fw + {o}" if o else "fw" for o in offs]
+        L += [f"    {self.p}narrow({at[k]}, arg[{k}], {port.size});" for k, port in enumerate(ins)]
+        L.append(f"    {s}_eval(" + ", ".join(at) + ");")
+        L += [f"    {self.p}widen(res[{k}], {at[len(ins) + k]}, {port.size});" for k, port in enumerate(outs)]
+        return L, f"{self.p}w_size({off})"
+
+    def _abi(self, fn: Function, sp_names: Mapping[int, str]) -> list[str]:
+        s, r, i = self.t(fn.name), CASADI_REAL, "long long int"
+        ins, outs = fn.inputs, fn.outputs
+        body, sz_w = self._abi_call(fn)
+        L = [f"int {s}(const {r}** arg, {r}** res, {i}* iw, {r}* w, int mem)", "{", *body]
         L += ["    return 0;", "}", ""]
         L += [f"{i} {s}_n_in(void) {{ return {len(ins)}; }}", f"{i} {s}_n_out(void) {{ return {len(outs)}; }}", ""]
         for kind, ports in (("in", ins), ("out", outs)):
@@ -539,13 +609,17 @@ class _Lib:
             L += [f"const {i}* {s}_sparsity_{kind}({i} i)", "{", "    switch (i) {"]
             L += [f"    case {k}: return {sp_names[p.size]};" for k, p in enumerate(ports)]
             L += ["    default: return 0;", "    }", "}", ""]
-        sz_w = sum(p.size for p in outs)
-        for suffix, scale in (("work", ""), ("work_bytes", f" * (long long int)sizeof({r})")):
-            L += [f"int {s}_{suffix}({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w)", "{",
-                  f"    if (sz_arg) *sz_arg = {len(ins)};", f"    if (sz_res) *sz_res = {len(outs)};",
-                  "    if (sz_iw) *sz_iw = 0;",
-                  f"    if (sz_w) *sz_w = {sz_w}{scale if suffix == 'work_bytes' else ''};",
-                  "    return 0;", "}", ""]
+        L += [f"int {s}_work({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w)", "{",
+              f"    if (sz_arg) *sz_arg = {len(ins)};", f"    if (sz_res) *sz_res = {len(outs)};",
+              "    if (sz_iw) *sz_iw = 0;", f"    if (sz_w) *sz_w = {sz_w};", "    return 0;", "}", ""]
+        # the same sizes in bytes (CasADi's _work_bytes convention: each count times its element size)
+        def times(n: int) -> str:
+            return f"{n} * " if n != 1 else ""
+        L += [f"int {s}_work_bytes({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w)", "{",
+              f"    if (sz_arg) *sz_arg = {times(len(ins))}({i})sizeof(const {r}*);",
+              f"    if (sz_res) *sz_res = {times(len(outs))}({i})sizeof({r}*);",
+              "    if (sz_iw) *sz_iw = 0;", f"    if (sz_w) *sz_w = {sz_w} * ({i})sizeof({r});",
+              "    return 0;", "}", ""]
         L += [f"void {s}_incref(void) {{}}", f"void {s}_decref(void) {{}}",
               f"int {s}_checkout(void) {{ return 0; }}", f"void {s}_release(int mem) {{ (void)mem; }}", ""]
         return L
@@ -680,12 +754,14 @@ class _Lib:
             L.append(f"typedef char {p}layout_check_{tname}[(sizeof((({p}{tname}*)0)->f) == "
                      f"sizeof({ct}) * {self.n(size)}) ? 1 : -1];")
         L.append("")
-        max_in = max(port.size for fn in self.functions for port in fn.inputs)
-        L += ["/* read by the CasADi entry points for a NULL input (CasADi: missing input = 0) */",
-              f"static const {ct} {p}zeros[{max_in}] = {{{self.pr.literal(0)}}};", ""]
+        if ct == CASADI_REAL:
+            max_in = max(port.size for fn in self.functions for port in fn.inputs)
+            L += ["/* read by the CasADi entry points for a NULL input (CasADi: missing input = 0) */",
+                  f"static const {ct} {p}zeros[{max_in}] = {{{self.pr.literal(0)}}};", ""]
         sp_lines, sp_names = self._sparsity_tables()
         L += sp_lines
         L += self._finite_helpers()
+        L += self._boundary_helpers()
         for fn in self.functions:
             prog = self.programs[fn.name]
             ins, outs = _port_arg_names(fn)
