@@ -286,8 +286,8 @@ int mrm_init_work(long long int* sz_arg, long long int* sz_res, long long int* s
 
 int mrm_init_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 62 * (long long int)sizeof(double);
     return 0;
@@ -1112,8 +1112,8 @@ int mrm_step_work(long long int* sz_arg, long long int* sz_res, long long int* s
 
 int mrm_step_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 3;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = 3 * (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 98 * (long long int)sizeof(double);
     return 0;
@@ -1208,8 +1208,8 @@ int mrm_torque_estimate_work(long long int* sz_arg, long long int* sz_res, long 
 
 int mrm_torque_estimate_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 2;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 2 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 1 * (long long int)sizeof(double);
     return 0;
@@ -1309,8 +1309,8 @@ int mrm_u1_work(long long int* sz_arg, long long int* sz_res, long long int* sz_
 
 int mrm_u1_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 1 * (long long int)sizeof(double);
     return 0;
@@ -1425,8 +1425,8 @@ int mrm_u2_work(long long int* sz_arg, long long int* sz_res, long long int* sz_
 
 int mrm_u2_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 1 * (long long int)sizeof(double);
     return 0;
@@ -1555,8 +1555,8 @@ int mrm_u3_work(long long int* sz_arg, long long int* sz_res, long long int* sz_
 
 int mrm_u3_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 1 * (long long int)sizeof(double);
     return 0;
@@ -1680,8 +1680,8 @@ int mrm_p_hat_work(long long int* sz_arg, long long int* sz_res, long long int* 
 
 int mrm_p_hat_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 1 * (long long int)sizeof(double);
     return 0;
@@ -1797,8 +1797,8 @@ int mrm_grad_sigma_c_work(long long int* sz_arg, long long int* sz_res, long lon
 
 int mrm_grad_sigma_c_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 2;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 2 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 5 * (long long int)sizeof(double);
     return 0;
@@ -1934,8 +1934,8 @@ int mrm_w_iv_update_work(long long int* sz_arg, long long int* sz_res, long long
 
 int mrm_w_iv_update_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 9 * (long long int)sizeof(double);
     return 0;
@@ -2081,8 +2081,8 @@ int mrm_w_c_update_work(long long int* sz_arg, long long int* sz_res, long long 
 
 int mrm_w_c_update_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 5 * (long long int)sizeof(double);
     return 0;
@@ -2237,8 +2237,8 @@ int mrm_w_a_update_work(long long int* sz_arg, long long int* sz_res, long long 
 
 int mrm_w_a_update_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 5 * (long long int)sizeof(double);
     return 0;
@@ -2388,8 +2388,8 @@ int mrm_w_p_update_work(long long int* sz_arg, long long int* sz_res, long long 
 
 int mrm_w_p_update_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
     if (sz_w) *sz_w = 5 * (long long int)sizeof(double);
     return 0;

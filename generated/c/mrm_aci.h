@@ -58,7 +58,8 @@
  * mrm_<f>(arg, res, iw, w, mem) with mrm_<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/
  * _sparsity_out/_work (dense column vectors in CasADi's compressed-column format), for CasADi
  * `external`, acados and S-function wrappers. NULL arg[i] reads zeros, NULL res[i] is skipped
- * (written to w, so w needs sz_w elements). These do not check their inputs; the flat API does.
+ * (written to w, so w needs sz_w elements).
+ * These do not check their inputs; the flat API does.
  * mrm_<f>_eval(in..., out...) is the same code with one pointer per port. In both, outputs must
  * not overlap inputs (each output is stored as soon as it is computed); the flat API takes care
  * of the in-place state update.

@@ -26,9 +26,6 @@ typedef char mrm_f32_layout_check_meas[(sizeof(((mrm_f32_meas*)0)->f) == sizeof(
 typedef char mrm_f32_layout_check_ref[(sizeof(((mrm_f32_ref*)0)->f) == sizeof(float) * MRM_F32_N_REF) ? 1 : -1];
 typedef char mrm_f32_layout_check_output[(sizeof(((mrm_f32_output*)0)->f) == sizeof(float) * MRM_F32_N_OUTPUT) ? 1 : -1];
 
-/* read by the CasADi entry points for a NULL input (CasADi: missing input = 0) */
-static const float mrm_f32_zeros[153] = {0.0F};
-
 /* dense 1x1 column: nrow, ncol, colind[0..ncol], row[0..nnz-1] */
 static const long long int mrm_f32_sp_1[5] = {
     1, 1, 0, 1, 0
@@ -126,6 +123,33 @@ static void mrm_f32_zero(float* v, int n)
     for (k = 0; k < n; ++k) {
         v[k] = 0.0F;
     }
+}
+
+/* CasADi entry points: casadi_real is double at the boundary, the law runs in float. narrow rounds
+ * n inputs to float (a NULL input reads as zeros, CasADi's convention); widen converts n results
+ * back (float to double is exact; a NULL result is not wanted). */
+static void mrm_f32_narrow(float* dst, const double* src, int n)
+{
+    int k;
+    for (k = 0; k < n; ++k) {
+        dst[k] = (src != 0) ? (float)src[k] : 0.0F;
+    }
+}
+
+static void mrm_f32_widen(double* dst, const float* src, int n)
+{
+    int k;
+    for (k = 0; (dst != 0) && (k < n); ++k) {
+        dst[k] = (double)src[k];
+    }
+}
+
+/* doubles of w that hold n float values */
+static long long int mrm_f32_w_size(long long int n)
+{
+    const long long int size_ct = (long long int)sizeof(float);
+    const long long int size_r = (long long int)sizeof(double);
+    return (n * size_ct + size_r - 1) / size_r;
 }
 
 /*
@@ -228,11 +252,16 @@ void mrm_f32_init_eval(const float* meas, const float* ref, const float* params,
     state0[31] = state0_j2_xhat_iv;
 }
 
-int mrm_f32_init(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_init(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 227 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_init_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 6);
+    mrm_f32_narrow(fw + 6, arg[1], 6);
+    mrm_f32_narrow(fw + 12, arg[2], 153);
+    mrm_f32_init_eval(fw, fw + 6, fw + 12, fw + 165);
+    mrm_f32_widen(res[0], fw + 165, 62);
     return 0;
 }
 
@@ -280,16 +309,16 @@ int mrm_f32_init_work(long long int* sz_arg, long long int* sz_res, long long in
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 62;
+    if (sz_w) *sz_w = mrm_f32_w_size(227);
     return 0;
 }
 
 int mrm_f32_init_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 62 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(227) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1048,11 +1077,19 @@ void mrm_f32_step_eval(const float* state, const float* meas, const float* ref, 
     state_next[57] = state_next_j2_w_p_4;
 }
 
-int mrm_f32_step(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_step(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 325 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_step_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, arg[3] ? arg[3] : mrm_f32_zeros, res[0] ? res[0] : w + 0, res[1] ? res[1] : w + 2, res[2] ? res[2] : w + 64);
+    mrm_f32_narrow(fw, arg[0], 62);
+    mrm_f32_narrow(fw + 62, arg[1], 6);
+    mrm_f32_narrow(fw + 68, arg[2], 6);
+    mrm_f32_narrow(fw + 74, arg[3], 153);
+    mrm_f32_step_eval(fw, fw + 62, fw + 68, fw + 74, fw + 227, fw + 229, fw + 291);
+    mrm_f32_widen(res[0], fw + 227, 2);
+    mrm_f32_widen(res[1], fw + 229, 62);
+    mrm_f32_widen(res[2], fw + 291, 34);
     return 0;
 }
 
@@ -1106,16 +1143,16 @@ int mrm_f32_step_work(long long int* sz_arg, long long int* sz_res, long long in
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 3;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 98;
+    if (sz_w) *sz_w = mrm_f32_w_size(325);
     return 0;
 }
 
 int mrm_f32_step_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 3;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = 3 * (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 98 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(325) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1152,11 +1189,15 @@ void mrm_f32_torque_estimate_eval(const float* meas, const float* jparams, float
     torque[0] = tau_F;
 }
 
-int mrm_f32_torque_estimate(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_torque_estimate(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 36 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_torque_estimate_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 3);
+    mrm_f32_narrow(fw + 3, arg[1], 32);
+    mrm_f32_torque_estimate_eval(fw, fw + 3, fw + 35);
+    mrm_f32_widen(res[0], fw + 35, 1);
     return 0;
 }
 
@@ -1202,16 +1243,16 @@ int mrm_f32_torque_estimate_work(long long int* sz_arg, long long int* sz_res, l
     if (sz_arg) *sz_arg = 2;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1;
+    if (sz_w) *sz_w = mrm_f32_w_size(36);
     return 0;
 }
 
 int mrm_f32_torque_estimate_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 2;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 2 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(36) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1251,11 +1292,16 @@ void mrm_f32_u1_eval(const float* velocity, const float* ref, const float* jpara
     u1[0] = u_i1;
 }
 
-int mrm_f32_u1(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_u1(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 38 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_u1_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 2);
+    mrm_f32_narrow(fw + 2, arg[1], 3);
+    mrm_f32_narrow(fw + 5, arg[2], 32);
+    mrm_f32_u1_eval(fw, fw + 2, fw + 5, fw + 37);
+    mrm_f32_widen(res[0], fw + 37, 1);
     return 0;
 }
 
@@ -1303,16 +1349,16 @@ int mrm_f32_u1_work(long long int* sz_arg, long long int* sz_res, long long int*
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1;
+    if (sz_w) *sz_w = mrm_f32_w_size(38);
     return 0;
 }
 
 int mrm_f32_u1_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(38) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1365,11 +1411,17 @@ void mrm_f32_u2_eval(const float* w_iv, const float* sigma_iv, const float* rise
     u2[0] = u_i2;
 }
 
-int mrm_f32_u2(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_u2(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 54 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_u2_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, arg[3] ? arg[3] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 9);
+    mrm_f32_narrow(fw + 9, arg[1], 9);
+    mrm_f32_narrow(fw + 18, arg[2], 3);
+    mrm_f32_narrow(fw + 21, arg[3], 32);
+    mrm_f32_u2_eval(fw, fw + 9, fw + 18, fw + 21, fw + 53);
+    mrm_f32_widen(res[0], fw + 53, 1);
     return 0;
 }
 
@@ -1419,16 +1471,16 @@ int mrm_f32_u2_work(long long int* sz_arg, long long int* sz_res, long long int*
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1;
+    if (sz_w) *sz_w = mrm_f32_w_size(54);
     return 0;
 }
 
 int mrm_f32_u2_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(54) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1497,11 +1549,16 @@ void mrm_f32_u3_eval(const float* error, const float* w_c, const float* jparams,
     u3[0] = u_i3;
 }
 
-int mrm_f32_u3(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_u3(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 39 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_u3_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 1);
+    mrm_f32_narrow(fw + 1, arg[1], 5);
+    mrm_f32_narrow(fw + 6, arg[2], 32);
+    mrm_f32_u3_eval(fw, fw + 1, fw + 6, fw + 38);
+    mrm_f32_widen(res[0], fw + 38, 1);
     return 0;
 }
 
@@ -1549,16 +1606,16 @@ int mrm_f32_u3_work(long long int* sz_arg, long long int* sz_res, long long int*
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1;
+    if (sz_w) *sz_w = mrm_f32_w_size(39);
     return 0;
 }
 
 int mrm_f32_u3_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(39) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1622,11 +1679,16 @@ void mrm_f32_p_hat_eval(const float* error, const float* w_c, const float* jpara
     p_hat[0] = p_i;
 }
 
-int mrm_f32_p_hat(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_p_hat(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 39 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_p_hat_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 1);
+    mrm_f32_narrow(fw + 1, arg[1], 5);
+    mrm_f32_narrow(fw + 6, arg[2], 32);
+    mrm_f32_p_hat_eval(fw, fw + 1, fw + 6, fw + 38);
+    mrm_f32_widen(res[0], fw + 38, 1);
     return 0;
 }
 
@@ -1674,16 +1736,16 @@ int mrm_f32_p_hat_work(long long int* sz_arg, long long int* sz_res, long long i
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1;
+    if (sz_w) *sz_w = mrm_f32_w_size(39);
     return 0;
 }
 
 int mrm_f32_p_hat_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 1 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(39) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1741,11 +1803,15 @@ void mrm_f32_grad_sigma_c_eval(const float* error, const float* jparams, float* 
     grad_sigma_c[4] = grad_sigma_c_4;
 }
 
-int mrm_f32_grad_sigma_c(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_grad_sigma_c(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 38 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_grad_sigma_c_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 1);
+    mrm_f32_narrow(fw + 1, arg[1], 32);
+    mrm_f32_grad_sigma_c_eval(fw, fw + 1, fw + 33);
+    mrm_f32_widen(res[0], fw + 33, 5);
     return 0;
 }
 
@@ -1791,16 +1857,16 @@ int mrm_f32_grad_sigma_c_work(long long int* sz_arg, long long int* sz_res, long
     if (sz_arg) *sz_arg = 2;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 5;
+    if (sz_w) *sz_w = mrm_f32_w_size(38);
     return 0;
 }
 
 int mrm_f32_grad_sigma_c_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 2;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 2 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 5 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(38) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1874,11 +1940,17 @@ void mrm_f32_w_iv_update_eval(const float* w_iv, const float* dsigma_iv, const f
     w_iv_next[8] = w_iv_next_w_iv_next_8;
 }
 
-int mrm_f32_w_iv_update(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_w_iv_update(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 61 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_w_iv_update_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, arg[3] ? arg[3] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 9);
+    mrm_f32_narrow(fw + 9, arg[1], 9);
+    mrm_f32_narrow(fw + 18, arg[2], 2);
+    mrm_f32_narrow(fw + 20, arg[3], 32);
+    mrm_f32_w_iv_update_eval(fw, fw + 9, fw + 18, fw + 20, fw + 52);
+    mrm_f32_widen(res[0], fw + 52, 9);
     return 0;
 }
 
@@ -1928,16 +2000,16 @@ int mrm_f32_w_iv_update_work(long long int* sz_arg, long long int* sz_res, long 
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 9;
+    if (sz_w) *sz_w = mrm_f32_w_size(61);
     return 0;
 }
 
 int mrm_f32_w_iv_update_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 9 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(61) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -2023,11 +2095,16 @@ void mrm_f32_w_c_update_eval(const float* w_c, const float* critic, const float*
     w_c_next[4] = w_c_next_w_c_next_4;
 }
 
-int mrm_f32_w_c_update(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_w_c_update(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 46 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_w_c_update_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 5);
+    mrm_f32_narrow(fw + 5, arg[1], 4);
+    mrm_f32_narrow(fw + 9, arg[2], 32);
+    mrm_f32_w_c_update_eval(fw, fw + 5, fw + 9, fw + 41);
+    mrm_f32_widen(res[0], fw + 41, 5);
     return 0;
 }
 
@@ -2075,16 +2152,16 @@ int mrm_f32_w_c_update_work(long long int* sz_arg, long long int* sz_res, long l
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 5;
+    if (sz_w) *sz_w = mrm_f32_w_size(46);
     return 0;
 }
 
 int mrm_f32_w_c_update_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 3;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 5 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(46) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -2177,11 +2254,17 @@ void mrm_f32_w_a_update_eval(const float* w_a, const float* w_c, const float* er
     w_a_next[4] = w_a_next_w_a_next_4;
 }
 
-int mrm_f32_w_a_update(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_w_a_update(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 48 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_w_a_update_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, arg[3] ? arg[3] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 5);
+    mrm_f32_narrow(fw + 5, arg[1], 5);
+    mrm_f32_narrow(fw + 10, arg[2], 1);
+    mrm_f32_narrow(fw + 11, arg[3], 32);
+    mrm_f32_w_a_update_eval(fw, fw + 5, fw + 10, fw + 11, fw + 43);
+    mrm_f32_widen(res[0], fw + 43, 5);
     return 0;
 }
 
@@ -2231,16 +2314,16 @@ int mrm_f32_w_a_update_work(long long int* sz_arg, long long int* sz_res, long l
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 5;
+    if (sz_w) *sz_w = mrm_f32_w_size(48);
     return 0;
 }
 
 int mrm_f32_w_a_update_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 5 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(48) * (long long int)sizeof(double);
     return 0;
 }
 
@@ -2328,11 +2411,17 @@ void mrm_f32_w_p_update_eval(const float* w_p, const float* w_c, const float* er
     w_p_next[4] = w_p_next_w_p_next_4;
 }
 
-int mrm_f32_w_p_update(const float** arg, float** res, long long int* iw, float* w, int mem)
+int mrm_f32_w_p_update(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
+    float* fw = (float*)(void*)w;  /* 48 float copies: inputs then outputs */
     (void)iw;
     (void)mem;
-    mrm_f32_w_p_update_eval(arg[0] ? arg[0] : mrm_f32_zeros, arg[1] ? arg[1] : mrm_f32_zeros, arg[2] ? arg[2] : mrm_f32_zeros, arg[3] ? arg[3] : mrm_f32_zeros, res[0] ? res[0] : w + 0);
+    mrm_f32_narrow(fw, arg[0], 5);
+    mrm_f32_narrow(fw + 5, arg[1], 5);
+    mrm_f32_narrow(fw + 10, arg[2], 1);
+    mrm_f32_narrow(fw + 11, arg[3], 32);
+    mrm_f32_w_p_update_eval(fw, fw + 5, fw + 10, fw + 11, fw + 43);
+    mrm_f32_widen(res[0], fw + 43, 5);
     return 0;
 }
 
@@ -2382,16 +2471,16 @@ int mrm_f32_w_p_update_work(long long int* sz_arg, long long int* sz_res, long l
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 5;
+    if (sz_w) *sz_w = mrm_f32_w_size(48);
     return 0;
 }
 
 int mrm_f32_w_p_update_work_bytes(long long int* sz_arg, long long int* sz_res, long long int* sz_iw, long long int* sz_w)
 {
-    if (sz_arg) *sz_arg = 4;
-    if (sz_res) *sz_res = 1;
+    if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
+    if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = 5 * (long long int)sizeof(float);
+    if (sz_w) *sz_w = mrm_f32_w_size(48) * (long long int)sizeof(double);
     return 0;
 }
 

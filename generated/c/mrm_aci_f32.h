@@ -58,7 +58,11 @@
  * mrm_f32_<f>(arg, res, iw, w, mem) with mrm_f32_<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/
  * _sparsity_out/_work (dense column vectors in CasADi's compressed-column format), for CasADi
  * `external`, acados and S-function wrappers. NULL arg[i] reads zeros, NULL res[i] is skipped
- * (written to w, so w needs sz_w elements). These do not check their inputs; the flat API does.
+ * (w needs the sz_w elements of _work). casadi_real is double here too, as CasADi passes it: each
+ * entry rounds its inputs to float into w, runs the float code of mrm_f32_<f>_eval and widens the
+ * results to double (exactly), so it returns the float law's values. w holds the float copies: pass
+ * allocated memory (as CasADi and acados do), see docs/embedded.md.
+ * These do not check their inputs; the flat API does.
  * mrm_f32_<f>_eval(in..., out...) is the same code with one pointer per port. In both, outputs must
  * not overlap inputs (each output is stored as soon as it is computed); the flat API takes care
  * of the in-place state update.
@@ -437,8 +441,8 @@ const char* mrm_f32_status_message(int status);
  * out state0[62]: initial controller state
  */
 void mrm_f32_init_eval(const float* meas, const float* ref, const float* params, float* state0);
-/* init: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_init(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* init: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_init(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_init_n_in(void);
 long long int mrm_f32_init_n_out(void);
 const char* mrm_f32_init_name_in(long long int i);
@@ -464,8 +468,8 @@ void mrm_f32_init_release(int mem);
  * out diag[34]: diagnostics
  */
 void mrm_f32_step_eval(const float* state, const float* meas, const float* ref, const float* params, float* u, float* state_next, float* diag);
-/* step: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_step(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* step: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_step(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_step_n_in(void);
 long long int mrm_f32_step_n_out(void);
 const char* mrm_f32_step_name_in(long long int i);
@@ -487,8 +491,8 @@ void mrm_f32_step_release(int mem);
  * out torque[1]: joint torque estimate
  */
 void mrm_f32_torque_estimate_eval(const float* meas, const float* jparams, float* torque);
-/* torque_estimate: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_torque_estimate(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* torque_estimate: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_torque_estimate(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_torque_estimate_n_in(void);
 long long int mrm_f32_torque_estimate_n_out(void);
 const char* mrm_f32_torque_estimate_name_in(long long int i);
@@ -511,8 +515,8 @@ void mrm_f32_torque_estimate_release(int mem);
  * out u1[1]: model compensation
  */
 void mrm_f32_u1_eval(const float* velocity, const float* ref, const float* jparams, float* u1);
-/* u1: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_u1(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* u1: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_u1(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_u1_n_in(void);
 long long int mrm_f32_u1_n_out(void);
 const char* mrm_f32_u1_name_in(long long int i);
@@ -536,8 +540,8 @@ void mrm_f32_u1_release(int mem);
  * out u2[1]: learning compensation
  */
 void mrm_f32_u2_eval(const float* w_iv, const float* sigma_iv, const float* rise, const float* jparams, float* u2);
-/* u2: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_u2(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* u2: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_u2(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_u2_n_in(void);
 long long int mrm_f32_u2_n_out(void);
 const char* mrm_f32_u2_name_in(long long int i);
@@ -560,8 +564,8 @@ void mrm_f32_u2_release(int mem);
  * out u3[1]: zero-sum control
  */
 void mrm_f32_u3_eval(const float* error, const float* w_c, const float* jparams, float* u3);
-/* u3: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_u3(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* u3: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_u3(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_u3_n_in(void);
 long long int mrm_f32_u3_n_out(void);
 const char* mrm_f32_u3_name_in(long long int i);
@@ -584,8 +588,8 @@ void mrm_f32_u3_release(int mem);
  * out p_hat[1]: worst-case disturbance
  */
 void mrm_f32_p_hat_eval(const float* error, const float* w_c, const float* jparams, float* p_hat);
-/* p_hat: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_p_hat(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* p_hat: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_p_hat(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_p_hat_n_in(void);
 long long int mrm_f32_p_hat_n_out(void);
 const char* mrm_f32_p_hat_name_in(long long int i);
@@ -607,8 +611,8 @@ void mrm_f32_p_hat_release(int mem);
  * out grad_sigma_c[5]: gradient of the critic basis at l
  */
 void mrm_f32_grad_sigma_c_eval(const float* error, const float* jparams, float* grad_sigma_c);
-/* grad_sigma_c: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_grad_sigma_c(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* grad_sigma_c: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_grad_sigma_c(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_grad_sigma_c_n_in(void);
 long long int mrm_f32_grad_sigma_c_n_out(void);
 const char* mrm_f32_grad_sigma_c_name_in(long long int i);
@@ -632,8 +636,8 @@ void mrm_f32_grad_sigma_c_release(int mem);
  * out w_iv_next[9]: identifier weights at the next sample
  */
 void mrm_f32_w_iv_update_eval(const float* w_iv, const float* dsigma_iv, const float* ident, const float* jparams, float* w_iv_next);
-/* w_iv_update: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_w_iv_update(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* w_iv_update: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_w_iv_update(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_w_iv_update_n_in(void);
 long long int mrm_f32_w_iv_update_n_out(void);
 const char* mrm_f32_w_iv_update_name_in(long long int i);
@@ -656,8 +660,8 @@ void mrm_f32_w_iv_update_release(int mem);
  * out w_c_next[5]: critic weights at the next sample
  */
 void mrm_f32_w_c_update_eval(const float* w_c, const float* critic, const float* jparams, float* w_c_next);
-/* w_c_update: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_w_c_update(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* w_c_update: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_w_c_update(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_w_c_update_n_in(void);
 long long int mrm_f32_w_c_update_n_out(void);
 const char* mrm_f32_w_c_update_name_in(long long int i);
@@ -681,8 +685,8 @@ void mrm_f32_w_c_update_release(int mem);
  * out w_a_next[5]: u-actor weights at the next sample
  */
 void mrm_f32_w_a_update_eval(const float* w_a, const float* w_c, const float* error, const float* jparams, float* w_a_next);
-/* w_a_update: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_w_a_update(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* w_a_update: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_w_a_update(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_w_a_update_n_in(void);
 long long int mrm_f32_w_a_update_n_out(void);
 const char* mrm_f32_w_a_update_name_in(long long int i);
@@ -706,8 +710,8 @@ void mrm_f32_w_a_update_release(int mem);
  * out w_p_next[5]: p-actor weights at the next sample
  */
 void mrm_f32_w_p_update_eval(const float* w_p, const float* w_c, const float* error, const float* jparams, float* w_p_next);
-/* w_p_update: CasADi ABI (casadi_real = float, casadi_int = long long int); returns 0 */
-int mrm_f32_w_p_update(const float** arg, float** res, long long int* iw, float* w, int mem);
+/* w_p_update: CasADi ABI (casadi_real = double, casadi_int = long long int; the law runs in float); returns 0 */
+int mrm_f32_w_p_update(const double** arg, double** res, long long int* iw, double* w, int mem);
 long long int mrm_f32_w_p_update_n_in(void);
 long long int mrm_f32_w_p_update_n_out(void);
 const char* mrm_f32_w_p_update_name_in(long long int i);
