@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 from closed_loop_cases import with_collisions, with_friction_mismatch
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mrm_codegen.simulate import metrics
@@ -30,6 +30,7 @@ GAP = (2.5, 4.0)
 
 
 @settings(max_examples=8, deadline=None)
+@example(seed=0, amp_max=0.5, fr=(0.0, -1.0, -1.0, 0.0))  # its last pulse ends 0.76 s before the run does
 @given(st.integers(0, 2**31 - 1), st.floats(0.2, 0.5), st.tuples(*[st.floats(-1.0, 1.0)] * 4))
 def test_bounded_and_recovers(seed, amp_max, fr):
     spec = with_friction_mismatch(with_collisions(start=1.0, gap=GAP, amplitude=(0.2, amp_max), seed=seed), fr)
@@ -40,7 +41,10 @@ def test_bounded_and_recovers(seed, amp_max, fr):
     band_e, band_ed = metrics.steady_band(log, start=1.0)
     assert np.all(band_e < 2e-3), band_e
     rec_velocity = metrics.recovery_times(log, np.full(2, np.inf), band_ed)
-    assert np.all(rec_velocity < metrics.POST_S), rec_velocity
+    # a pulse ending less than POST_S + DWELL_S before the run ends cannot show its recovery (censored)
+    observed = np.array([t0 + dur + metrics.POST_S + metrics.DWELL_S <= log.t[-1] for t0, dur, _, _ in log.collisions])
+    assert observed.any()
+    assert np.all(rec_velocity[observed] < metrics.POST_S), rec_velocity
     starts = [c[0] for c in log.collisions[1:]] + [log.t[-1]]
     for (t0, dur, _, _), t_next in zip(log.collisions, starts, strict=True):
         w = (log.t >= t0) & (log.t <= t0 + dur + metrics.POST_S)
