@@ -48,9 +48,6 @@ RULES: dict[str, tuple[str, str]] = {
     "10.3": ("no assignment to a different essential type", "`ok &= (x > 0.0)`: a comparison into an int"),
     "10.4": ("operands of the same essential type", "mixed int/boolean in the finiteness accumulation"),
     "10.5": ("no casts to an inappropriate essential type", "the boolean comparisons of sgn cast to double"),
-    "11.5": ("no conversion from pointer to void into pointer to object",
-             "`(float*)(void*)w` in the float library's CasADi entries: CasADi passes the work area as "
-             "`double*`, the entries keep their float copies in it (docs/embedded.md)"),
     "11.9": ("NULL as the only null pointer constant", "pointer checks are written `p == 0`"),
     "12.1": ("explicit precedence in expressions", "printed arithmetic relies on C precedence (`a*b + c`)"),
     "12.3": ("no comma operator", "several declarators in one declaration (`double s0 = 0.0, s1 = 0.0`)"),

@@ -87,7 +87,7 @@ def test_c99_hygiene(prec, fns):
         code = re.sub(r"/\*.*?\*/", "", (CDIR / f"{base}.c").read_text(), flags=re.S)
         # double only at the CasADi boundary (casadi_real = double): the entries, their conversions and sizes
         boundary = {f"{prefix}{n}{tail}" for n in fns for tail in ("", "_work", "_work_bytes")}
-        boundary |= {f"{prefix}narrow", f"{prefix}widen", f"{prefix}w_size"}
+        boundary |= {f"{prefix}narrow", f"{prefix}widen"}
         funcs = _functions(code)
         assert {f"{prefix}{n}" for n in fns} <= set(funcs)
         assert sorted(n for n, text in funcs.items() if "double" in text and n not in boundary) == []
@@ -406,7 +406,8 @@ def test_casadi_external_f32_within_the_single_budget(fns, cache):
 @pytest.mark.parametrize("name", ["u3", "step"])
 def test_casadi_abi_f32_null_arguments_and_work_sizes(fns, cache, name):
     """The float library's entries take double arrays; NULL arg[i] reads zeros, NULL res[i] is not
-    written, and w of exactly sz_w doubles holds the float copies (Σ port sizes floats)."""
+    written, and the entry needs no work area (sz_w = 0; it is called with w = NULL): its float copies
+    live in a local array, since reading floats through the caller's double w would be undefined."""
     base, prefix, extra = LIBS["single"]
     lib = ctypes.CDLL(str(compile_shared(_sources(base), f"{base}_abi", flags=[*WARN, *extra, "-O2"],
                                          cache_dir=cache)))
@@ -414,12 +415,11 @@ def test_casadi_abi_f32_null_arguments_and_work_sizes(fns, cache, name):
     fn = fns[name]
     sz = [ctypes.c_longlong() for _ in range(4)]
     assert getattr(lib, f"{prefix}{name}_work")(*[ctypes.byref(v) for v in sz]) == 0
-    n_float = sum(p.size for p in (*fn.inputs, *fn.outputs))
-    assert [v.value for v in sz] == [len(fn.inputs), len(fn.outputs), 0, -(-n_float * 4 // 8)]
+    assert [v.value for v in sz] == [len(fn.inputs), len(fn.outputs), 0, 0]
     szb = [ctypes.c_longlong() for _ in range(4)]
     assert getattr(lib, f"{prefix}{name}_work_bytes")(*[ctypes.byref(v) for v in szb]) == 0
     ptr = ctypes.sizeof(ctypes.c_void_p)
-    assert [v.value for v in szb] == [len(fn.inputs) * ptr, len(fn.outputs) * ptr, 0, sz[3].value * 8]
+    assert [v.value for v in szb] == [len(fn.inputs) * ptr, len(fn.outputs) * ptr, 0, 0]
     x = [np.ascontiguousarray(a[0]) for a in
          acc.physical_inputs(fn, load_spec(None), np.random.default_rng(3).random((1, acc.n_draws(fn))))]
     x0 = [np.zeros_like(x[0]), *x[1:]]  # input 0 is never a parameter vector (NULL params divide by 0)
@@ -427,10 +427,9 @@ def test_casadi_abi_f32_null_arguments_and_work_sizes(fns, cache, name):
 
     def call(args, want):
         outs = [np.full(p.size, 7.0) for p in fn.outputs]
-        w = np.zeros(sz[3].value)
         arg = (D * len(args))(*[None if a is None else a.ctypes.data_as(D) for a in args])
         res = (D * len(outs))(*[o.ctypes.data_as(D) if k in want else None for k, o in enumerate(outs)])
-        assert entry(arg, res, None, w.ctypes.data_as(D), 0) == 0
+        assert entry(arg, res, None, None, 0) == 0
         return outs
 
     every = range(len(fn.outputs))

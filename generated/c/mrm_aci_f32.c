@@ -144,14 +144,6 @@ static void mrm_f32_widen(double* dst, const float* src, int n)
     }
 }
 
-/* doubles of w that hold n float values */
-static long long int mrm_f32_w_size(long long int n)
-{
-    const long long int size_ct = (long long int)sizeof(float);
-    const long long int size_r = (long long int)sizeof(double);
-    return (n * size_ct + size_r - 1) / size_r;
-}
-
 /*
  * initial controller state (notes 2.9 I2)
  * Implements (24), I2.
@@ -254,8 +246,9 @@ void mrm_f32_init_eval(const float* meas, const float* ref, const float* params,
 
 int mrm_f32_init(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 227 float copies: inputs then outputs */
+    float fw[227];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 6);
     mrm_f32_narrow(fw + 6, arg[1], 6);
@@ -309,7 +302,7 @@ int mrm_f32_init_work(long long int* sz_arg, long long int* sz_res, long long in
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(227);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -318,7 +311,7 @@ int mrm_f32_init_work_bytes(long long int* sz_arg, long long int* sz_res, long l
     if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(227) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1079,8 +1072,9 @@ void mrm_f32_step_eval(const float* state, const float* meas, const float* ref, 
 
 int mrm_f32_step(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 325 float copies: inputs then outputs */
+    float fw[325];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 62);
     mrm_f32_narrow(fw + 62, arg[1], 6);
@@ -1143,7 +1137,7 @@ int mrm_f32_step_work(long long int* sz_arg, long long int* sz_res, long long in
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 3;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(325);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -1152,7 +1146,7 @@ int mrm_f32_step_work_bytes(long long int* sz_arg, long long int* sz_res, long l
     if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = 3 * (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(325) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1191,8 +1185,9 @@ void mrm_f32_torque_estimate_eval(const float* meas, const float* jparams, float
 
 int mrm_f32_torque_estimate(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 36 float copies: inputs then outputs */
+    float fw[36];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 3);
     mrm_f32_narrow(fw + 3, arg[1], 32);
@@ -1243,7 +1238,7 @@ int mrm_f32_torque_estimate_work(long long int* sz_arg, long long int* sz_res, l
     if (sz_arg) *sz_arg = 2;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(36);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -1252,7 +1247,7 @@ int mrm_f32_torque_estimate_work_bytes(long long int* sz_arg, long long int* sz_
     if (sz_arg) *sz_arg = 2 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(36) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1294,8 +1289,9 @@ void mrm_f32_u1_eval(const float* velocity, const float* ref, const float* jpara
 
 int mrm_f32_u1(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 38 float copies: inputs then outputs */
+    float fw[38];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 2);
     mrm_f32_narrow(fw + 2, arg[1], 3);
@@ -1349,7 +1345,7 @@ int mrm_f32_u1_work(long long int* sz_arg, long long int* sz_res, long long int*
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(38);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -1358,7 +1354,7 @@ int mrm_f32_u1_work_bytes(long long int* sz_arg, long long int* sz_res, long lon
     if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(38) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1413,8 +1409,9 @@ void mrm_f32_u2_eval(const float* w_iv, const float* sigma_iv, const float* rise
 
 int mrm_f32_u2(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 54 float copies: inputs then outputs */
+    float fw[54];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 9);
     mrm_f32_narrow(fw + 9, arg[1], 9);
@@ -1471,7 +1468,7 @@ int mrm_f32_u2_work(long long int* sz_arg, long long int* sz_res, long long int*
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(54);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -1480,7 +1477,7 @@ int mrm_f32_u2_work_bytes(long long int* sz_arg, long long int* sz_res, long lon
     if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(54) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1551,8 +1548,9 @@ void mrm_f32_u3_eval(const float* error, const float* w_c, const float* jparams,
 
 int mrm_f32_u3(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 39 float copies: inputs then outputs */
+    float fw[39];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 1);
     mrm_f32_narrow(fw + 1, arg[1], 5);
@@ -1606,7 +1604,7 @@ int mrm_f32_u3_work(long long int* sz_arg, long long int* sz_res, long long int*
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(39);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -1615,7 +1613,7 @@ int mrm_f32_u3_work_bytes(long long int* sz_arg, long long int* sz_res, long lon
     if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(39) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1681,8 +1679,9 @@ void mrm_f32_p_hat_eval(const float* error, const float* w_c, const float* jpara
 
 int mrm_f32_p_hat(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 39 float copies: inputs then outputs */
+    float fw[39];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 1);
     mrm_f32_narrow(fw + 1, arg[1], 5);
@@ -1736,7 +1735,7 @@ int mrm_f32_p_hat_work(long long int* sz_arg, long long int* sz_res, long long i
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(39);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -1745,7 +1744,7 @@ int mrm_f32_p_hat_work_bytes(long long int* sz_arg, long long int* sz_res, long 
     if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(39) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1805,8 +1804,9 @@ void mrm_f32_grad_sigma_c_eval(const float* error, const float* jparams, float* 
 
 int mrm_f32_grad_sigma_c(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 38 float copies: inputs then outputs */
+    float fw[38];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 1);
     mrm_f32_narrow(fw + 1, arg[1], 32);
@@ -1857,7 +1857,7 @@ int mrm_f32_grad_sigma_c_work(long long int* sz_arg, long long int* sz_res, long
     if (sz_arg) *sz_arg = 2;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(38);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -1866,7 +1866,7 @@ int mrm_f32_grad_sigma_c_work_bytes(long long int* sz_arg, long long int* sz_res
     if (sz_arg) *sz_arg = 2 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(38) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -1942,8 +1942,9 @@ void mrm_f32_w_iv_update_eval(const float* w_iv, const float* dsigma_iv, const f
 
 int mrm_f32_w_iv_update(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 61 float copies: inputs then outputs */
+    float fw[61];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 9);
     mrm_f32_narrow(fw + 9, arg[1], 9);
@@ -2000,7 +2001,7 @@ int mrm_f32_w_iv_update_work(long long int* sz_arg, long long int* sz_res, long 
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(61);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -2009,7 +2010,7 @@ int mrm_f32_w_iv_update_work_bytes(long long int* sz_arg, long long int* sz_res,
     if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(61) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -2097,8 +2098,9 @@ void mrm_f32_w_c_update_eval(const float* w_c, const float* critic, const float*
 
 int mrm_f32_w_c_update(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 46 float copies: inputs then outputs */
+    float fw[46];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 5);
     mrm_f32_narrow(fw + 5, arg[1], 4);
@@ -2152,7 +2154,7 @@ int mrm_f32_w_c_update_work(long long int* sz_arg, long long int* sz_res, long l
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(46);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -2161,7 +2163,7 @@ int mrm_f32_w_c_update_work_bytes(long long int* sz_arg, long long int* sz_res, 
     if (sz_arg) *sz_arg = 3 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(46) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -2256,8 +2258,9 @@ void mrm_f32_w_a_update_eval(const float* w_a, const float* w_c, const float* er
 
 int mrm_f32_w_a_update(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 48 float copies: inputs then outputs */
+    float fw[48];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 5);
     mrm_f32_narrow(fw + 5, arg[1], 5);
@@ -2314,7 +2317,7 @@ int mrm_f32_w_a_update_work(long long int* sz_arg, long long int* sz_res, long l
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(48);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -2323,7 +2326,7 @@ int mrm_f32_w_a_update_work_bytes(long long int* sz_arg, long long int* sz_res, 
     if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(48) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 
@@ -2413,8 +2416,9 @@ void mrm_f32_w_p_update_eval(const float* w_p, const float* w_c, const float* er
 
 int mrm_f32_w_p_update(const double** arg, double** res, long long int* iw, double* w, int mem)
 {
-    float* fw = (float*)(void*)w;  /* 48 float copies: inputs then outputs */
+    float fw[48];  /* float copies: inputs then outputs */
     (void)iw;
+    (void)w;
     (void)mem;
     mrm_f32_narrow(fw, arg[0], 5);
     mrm_f32_narrow(fw + 5, arg[1], 5);
@@ -2471,7 +2475,7 @@ int mrm_f32_w_p_update_work(long long int* sz_arg, long long int* sz_res, long l
     if (sz_arg) *sz_arg = 4;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(48);
+    if (sz_w) *sz_w = 0;
     return 0;
 }
 
@@ -2480,7 +2484,7 @@ int mrm_f32_w_p_update_work_bytes(long long int* sz_arg, long long int* sz_res, 
     if (sz_arg) *sz_arg = 4 * (long long int)sizeof(const double*);
     if (sz_res) *sz_res = (long long int)sizeof(double*);
     if (sz_iw) *sz_iw = 0;
-    if (sz_w) *sz_w = mrm_f32_w_size(48) * (long long int)sizeof(double);
+    if (sz_w) *sz_w = 0 * (long long int)sizeof(double);
     return 0;
 }
 

@@ -58,10 +58,10 @@
  * mrm_f32_<f>(arg, res, iw, w, mem) with mrm_f32_<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/
  * _sparsity_out/_work (dense column vectors in CasADi's compressed-column format), for CasADi
  * `external`, acados and S-function wrappers. NULL arg[i] reads zeros, NULL res[i] is skipped
- * (w needs the sz_w elements of _work). casadi_real is double here too, as CasADi passes it: each
- * entry rounds its inputs to float into w, runs the float code of mrm_f32_<f>_eval and widens the
- * results to double (exactly), so it returns the float law's values. w holds the float copies: pass
- * allocated memory (as CasADi and acados do), see docs/embedded.md.
+ * (sz_w of _work is 0: w is not used). casadi_real is double here too, as CasADi passes it: each
+ * entry rounds its inputs to float into a local array (on the stack, its size fixed at generation),
+ * runs the float code of mrm_f32_<f>_eval and widens the results to double (exactly), so it returns
+ * the float law's values; see docs/embedded.md.
  * These do not check their inputs; the flat API does.
  * mrm_f32_<f>_eval(in..., out...) is the same code with one pointer per port. In both, outputs must
  * not overlap inputs (each output is stored as soon as it is computed); the flat API takes care

@@ -529,10 +529,10 @@ class _Lib:
     def _abi_doc(self) -> list[str]:
         if self.ct == CASADI_REAL:
             return [" * (written to w, so w needs sz_w elements)."]
-        text = (f"(w needs the sz_w elements of _work). casadi_real is {CASADI_REAL} here too, as CasADi passes it: "
-                f"each entry rounds its inputs to {self.ct} into w, runs the {self.ct} code of {self.p}<f>_eval and "
-                f"widens the results to {CASADI_REAL} (exactly), so it returns the {self.ct} law's values. w holds the "
-                f"{self.ct} copies: pass allocated memory (as CasADi and acados do), see docs/embedded.md.")
+        text = (f"(sz_w of _work is 0: w is not used). casadi_real is {CASADI_REAL} here too, as CasADi passes it: "
+                f"each entry rounds its inputs to {self.ct} into a local array (on the stack, its size fixed "
+                f"at generation), runs the {self.ct} code of {self.p}<f>_eval and widens the results to "
+                f"{CASADI_REAL} (exactly), so it returns the {self.ct} law's values; see docs/embedded.md.")
         return textwrap.wrap(text, 100, initial_indent=" * ", subsequent_indent=" * ", break_on_hyphens=False)
 
     def _boundary_helpers(self) -> list[str]:
@@ -560,14 +560,6 @@ class _Lib:
             "    }",
             "}",
             "",
-            f"/* doubles of w that hold n {ct} values */",
-            f"static long long int {p}w_size(long long int n)",
-            "{",
-            f"    const long long int size_ct = (long long int)sizeof({ct});",
-            f"    const long long int size_r = (long long int)sizeof({r});",
-            "    return (n * size_ct + size_r - 1) / size_r;",
-            "}",
-            "",
         ]
 
     def _abi_call(self, fn: Function) -> tuple[list[str], str]:
@@ -581,19 +573,19 @@ class _Lib:
                 args.append(f"res[{k}] ? res[{k}] : w + {off}")
                 off += port.size
             return ["    (void)iw;", "    (void)mem;", f"    {s}_eval(" + ", ".join(args) + ");"], str(off)
-        # float copies of the inputs, then of the outputs, in w (CasADi allocates it as double, aligned
-        # for float too); NULL results need no scratch of their own
+        # float copies of the inputs, then of the outputs, in a local array: w is declared double, and
+        # reading floats through it would break C's effective-type rule for a caller's double array
         offs, off = [], 0
         for port in (*ins, *outs):
             offs.append(off)
             off += port.size
-        L = [f"    {self.ct}* fw = ({self.ct}*)(void*)w;  /* {off} {self.ct} copies: inputs then outputs */",
-             "    (void)iw;", "    (void)mem;"]
+        L = [f"    {self.ct} fw[{off}];  /* {self.ct} copies: inputs then outputs */",
+             "    (void)iw;", "    (void)w;", "    (void)mem;"]
         at = [f"fw + {o}" if o else "fw" for o in offs]
         L += [f"    {self.p}narrow({at[k]}, arg[{k}], {port.size});" for k, port in enumerate(ins)]
         L.append(f"    {s}_eval(" + ", ".join(at) + ");")
         L += [f"    {self.p}widen(res[{k}], {at[len(ins) + k]}, {port.size});" for k, port in enumerate(outs)]
-        return L, f"{self.p}w_size({off})"
+        return L, "0"
 
     def _abi(self, fn: Function, sp_names: Mapping[int, str]) -> list[str]:
         s, r, i = self.t(fn.name), CASADI_REAL, "long long int"
