@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, c, numpy_backend
+from mrm_codegen.backends import accuracy, budget, c, numpy_backend
 from mrm_codegen.backends.schedule import Program, divisor_parameters, lower
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec import load_spec, shipped_spec_path, spec_sha256
@@ -63,29 +63,86 @@ def build_functions(spec: Spec) -> tuple[Function, Function, list[Function]]:
 
 
 def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Spec, module: types.ModuleType,
-                  single: bool, params: list[float] | None = None) -> dict[str, dict]:
-    """Per function and output signal: rounding-error bounds (double, single) and the single-precision
-    error measured by running the generated NumPy code in float32 against float64, over
-    ``BUDGET_SAMPLES`` physical inputs (:func:`accuracy.physical_inputs`, fixed seed)."""
+                  single: bool, params: list[float] | None = None) -> dict[str, list[list[dict]]]:
+    """Per function, output port and signal: the rounding-error budget of each precision and the
+    float32 error measured by running the generated NumPy code in float32 against float64.
+
+    A signal whose every input the contract declares (:func:`budget.declared_inputs`: meas/ref ranges,
+    the spec's parameters) gets ``double_bound``/``single_bound``, a bound over the whole contract
+    (:func:`budget.bound_over_box`). Any other signal (it depends on the state, which the contract
+    admits with any finite value, or on a component's internal inputs) gets ``double_sampled``/
+    ``single_sampled``: the largest bound at ``BUDGET_SAMPLES`` physical inputs (:func:`budget.sample_inputs`,
+    fixed seed) — an estimate, not a bound. Bounds and estimates are rounded up to two digits;
+    ``single_measured`` (to nearest) is measured at those samples and at the worst points of the bounds.
+    """
+    pv = list(params) if params is not None else param_values(spec)
     rng = np.random.default_rng(BUDGET_SEED)
-    out: dict[str, dict] = {}
+    precs = [("double", accuracy.U_DOUBLE)] + ([("single", accuracy.U_SINGLE)] if single else [])
+    out: dict[str, list[list[dict]]] = {}
     for fn in fns:
         draws = rng.random((BUDGET_SAMPLES, accuracy.n_draws(fn)))
-        ins = accuracy.physical_inputs(fn, spec, draws, params=params)
-        _, b64 = accuracy.error_bound(fn, ins, accuracy.U_DOUBLE)
-        entry: dict[str, list] = {"double_bound": [[_sig2(float(v)) for v in np.max(b, axis=0)] for b in b64]}
+        ins = budget.sample_inputs(fn, spec, draws, pv)
+        decl = budget.declared_inputs(fn, spec, pv)
+        sampled = {name: budget.point_bounds(fn, ins, u) for name, u in precs}
+        where = {sym: (p, k) for p, port in enumerate(fn.inputs) for k, sym in enumerate(port.values)}
+        worst: list[list[np.ndarray]] = []  # inputs at the worst points of the single bounds
+        ports = []
+        for k, port in enumerate(fn.outputs):
+            entries = []
+            for j, expr in enumerate(port.values):
+                e: dict[str, float] = {}
+                if budget.dependencies(fn, expr) <= set(decl):
+                    for name, u in precs:
+                        r = budget.bound_over_box(fn, expr, decl, u)
+                        e[f"{name}_bound"] = budget.round_up(r.bound)
+                        if name == "single" and r.best_point:
+                            x = [a[:1].copy() for a in ins]
+                            for sym, v in r.best_point.items():
+                                x[where[sym][0]][0, where[sym][1]] = v
+                            worst.append(x)
+                else:
+                    for name, _ in precs:
+                        e[f"{name}_sampled"] = budget.round_up(float(np.max(sampled[name][k][:, j])))
+                entries.append(e)
+            ports.append(entries)
         if single:
-            _, b32 = accuracy.error_bound(fn, ins, accuracy.U_SINGLE, input_rel=accuracy.U_SINGLE)
-            entry["single_bound"] = [[_sig2(float(v)) for v in np.max(b, axis=0)] for b in b32]
-            f = getattr(module, NUMPY_PREFIX + fn.name)
-            module.np = _Float64Libm()  # type: ignore[attr-defined]
-            with np.errstate(all="ignore"):
-                r64 = f(*ins)
-                r32 = f(*[a.astype(np.float32) for a in ins], dtype=np.float32)
-            entry["single_measured"] = [[_sig2(float(v)) for v in np.max(np.abs(x32.astype(np.float64) - x64), axis=0)]
-                                        for x32, x64 in zip(r32, r64, strict=True)]
-        out[fn.name] = entry
+            err = _float32_error(module, fn, ins)
+            err_worst = _float32_error(module, fn, [np.concatenate([w[p] for w in worst]) for p in range(len(ins))]
+                                       ) if worst else None
+            for k, entries in enumerate(ports):
+                for j, e in enumerate(entries):
+                    # the worst points put contract inputs next to sample 0's state: measured only where
+                    # the signal does not depend on the state
+                    both = err_worst is not None and "single_bound" in e
+                    e["single_measured"] = _sig2(max(err[k][j], err_worst[k][j]) if both else err[k][j])
+        out[fn.name] = ports
     return out
+
+
+def _float32_error(module: types.ModuleType, fn: Function, ins: list[np.ndarray]) -> list[list[float]]:
+    """max |generated NumPy in float32 - in float64| per output signal over a batch of inputs."""
+    f = getattr(module, NUMPY_PREFIX + fn.name)
+    module.np = _Float64Libm()  # type: ignore[attr-defined]
+    with np.errstate(all="ignore"):
+        r64 = f(*ins)
+        r32 = f(*[a.astype(np.float32) for a in ins], dtype=np.float32)
+    return [[float(v) for v in np.max(np.abs(x32.astype(np.float64) - x64), axis=0)]
+            for x32, x64 in zip(r32, r64, strict=True)]
+
+
+def _budget_summary(entries: list[dict]) -> dict[str, float]:
+    """Largest budget of a port's signals per key; a "_bound" only if every signal has one (a maximum
+    that includes an estimate is an estimate)."""
+    summary: dict[str, float] = {}
+    for name in ("double", "single"):
+        vals = [e.get(f"{name}_bound", e.get(f"{name}_sampled")) for e in entries]
+        if None in vals:
+            continue
+        kind = "bound" if all(f"{name}_bound" in e for e in entries) else "sampled"
+        summary[f"{name}_{kind}"] = max(vals)
+    if all("single_measured" in e for e in entries):
+        summary["single_measured"] = max(e["single_measured"] for e in entries)
+    return summary
 
 
 class _Float64Libm:
@@ -106,12 +163,12 @@ class _Float64Libm:
         return wrapped
 
 
-def _port_json(port, budgets: Mapping[str, list] | None = None, k: int = 0) -> dict:
+def _port_json(port, budgets: list[dict] | None = None) -> dict:
     signals = []
     for j, s in enumerate(port.signals):
         d = {"name": s.name, "unit": s.unit, "meaning": s.meaning}
         if budgets:
-            d["error_budget"] = {key: budgets[key][k][j] for key in budgets}
+            d["error_budget"] = budgets[j]
         signals.append(d)
     return {"name": port.name, "size": port.size, "description": port.description, "signals": signals}
 
@@ -188,13 +245,25 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
         },
         "numpy": {"module": f"numpy/{BASENAME}.py", "prefix": NUMPY_PREFIX, "default_params": "DEFAULT_PARAMS"},
         "error_budget": {
-            "method": "per output signal, max over samples of: *_bound = first-order rounding-error bound "
-                      "(mrm_codegen.backends.accuracy.error_bound; single includes rounding the inputs to "
-                      "float); single_measured = |generated NumPy in float32 - in float64|. Absolute, in "
-                      "the signal's unit. The float32 run rounds float64 elementary functions to float "
-                      "(a correctly rounded libm), so it does not depend on the machine.",
+            "method": "per output signal, absolute, in the signal's unit: a budget for the error "
+                      "|library(fl(x), fl(p)) - exact math(x, p)|, where x are the exact inputs, p the spec's "
+                      "parameters (the library's default_params) and fl the rounding to the library's "
+                      "precision: the float library is fed the float roundings of the exact values (that "
+                      "rounding is part of the budget), the double library takes its doubles exactly. "
+                      "*_bound: an upper bound over the whole input contract (mrm_codegen.backends.contract."
+                      "INPUTS for meas/ref), given only to signals that depend on nothing else; computed by "
+                      "mrm_codegen.backends.budget: interval rounding-error analysis in mean-value form "
+                      "(no term dropped) maximised by branch and bound over the contract box, assuming IEEE "
+                      "round to nearest and libm exp/tan/atan/tanh within 4 ulp. *_sampled: the largest "
+                      "such bound at the samples below: an estimate, NOT a bound over the inputs (the signal "
+                      "depends on the state, which the contract admits with any finite value, or on a "
+                      "component's internal inputs). Both rounded up to two digits. single_measured: "
+                      "|generated NumPy in float32 - in float64| at the samples and at the worst points of "
+                      "the bounds (float64 elementary functions rounded to float, so it does not depend on "
+                      "the machine). docs/accuracy.md explains it.",
             "samples": BUDGET_SAMPLES, "seed": BUDGET_SEED,
-            "inputs": "mrm_codegen.backends.accuracy.physical_inputs (joint 1 for the component laws)",
+            "inputs": "mrm_codegen.backends.budget.sample_inputs: physical_inputs at the spec's parameters "
+                      "(joint 1 for the component laws)",
             "summary": {},
         },
         "functions": [],
@@ -210,13 +279,11 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
             "c_eval": {p: PREFIX[p] + fn.name + "_eval" for p in precs},
             "numpy_name": NUMPY_PREFIX + fn.name,
             "inputs": [_port_json(p) for p in fn.inputs],
-            "outputs": [_port_json(p, b, k) for k, p in enumerate(fn.outputs)],
+            "outputs": [_port_json(p, b[k]) for k, p in enumerate(fn.outputs)],
             "transcendental_calls": programs[fn.name].transcendental_calls(),
         })
     manifest["error_budget"]["summary"] = {
-        fn.name: {port.name: {key: max(vals) for key, vals in
-                              ((k, budgets[fn.name][k][j]) for k in budgets[fn.name])}
-                  for j, port in enumerate(fn.outputs)}
+        fn.name: {port.name: _budget_summary(budgets[fn.name][k]) for k, port in enumerate(fn.outputs)}
         for fn in (step, init)}
     manifest["files"] = {name: hashlib.sha256(data[name]).hexdigest() for name in sorted(data)}
     data["manifest.json"] = (json.dumps(manifest, indent=2, ensure_ascii=False) + "\n").encode("utf-8")

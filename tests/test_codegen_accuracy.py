@@ -25,11 +25,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hst
 
 from mrm_codegen.backends import accuracy as acc
+from mrm_codegen.backends import budget
 from mrm_codegen.backends.c import compile_shared
 from mrm_codegen.backends.ctypes_loader import GeneratedC
 from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED, build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.evaluate import Evaluator
+from mrm_codegen.symbolic.parameters import param_values
 
 ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
@@ -135,28 +137,24 @@ def test_single_c_against_oracle(ctx, name):
 
 
 def test_float32_budget_in_manifest_holds_for_the_c_code(ctx):
-    """The manifest's single-precision budget (bounds over its fixed sample set) covers the float32 C
-    on the same samples; the measured C error is also reported for the record."""
+    """The manifest's budgets cover the float32 C on the manifest's own samples (the same stream as
+    generate.error_budgets): a bound over the contract covers them, and so does a sampled budget (the
+    largest bound at exactly these points). The double C stands in for the exact value, within its
+    own budget; no other allowance, since a budget claims to bound the error."""
     rng = np.random.default_rng(BUDGET_SEED)
-    worst_ratio = 0.0
+    params = param_values(ctx.spec)
     for entry in ctx.manifest["functions"]:
         fn = ctx.fns[entry["name"]]
         draws = rng.random((BUDGET_SAMPLES, acc.n_draws(fn)))  # same stream as generate.error_budgets
-        if entry["name"] not in ("step", "init"):
-            draws = draws[:64]  # the components are small; 64 samples are plenty here
-        x = acc.physical_inputs(fn, ctx.spec, draws)
+        x = budget.sample_inputs(fn, ctx.spec, draws, params)
         got = ctx.c["single"](fn.name, *x)
-        ref64 = ctx.c["double"](fn.name, *x)  # double C is within ~1e-12 relative of the oracle (test above)
+        ref64 = ctx.c["double"](fn.name, *x)
         for k, port in enumerate(entry["outputs"]):
-            budget = np.array([s["error_budget"]["single_bound"] for s in port["signals"]])
+            b = [s["error_budget"] for s in port["signals"]]
+            allowed = np.array([e.get("single_bound", e.get("single_sampled")) for e in b]) + np.array(
+                [e.get("double_bound", e.get("double_sampled")) for e in b])
             err = np.max(np.abs(got[k].astype(np.float64) - ref64[k]), axis=0)
-            scale = np.max(np.abs(ref64[k]), axis=0)
-            allowed = 2 * budget + 4 * acc.U_SINGLE * scale
-            assert np.all(err <= allowed), (entry["name"], port["name"], err, budget)
-            nz = budget > 0
-            if nz.any():
-                worst_ratio = max(worst_ratio, float(np.max(err[nz] / budget[nz])))
-    assert worst_ratio < 2.0
+            assert np.all(err <= allowed), (entry["name"], port["name"], err[err > allowed], allowed[err > allowed])
 
 
 def _step_body(text: str) -> tuple[int, int]:

@@ -77,8 +77,12 @@ def test_manifest_describes_every_file_and_function(fresh):
         for port in f["outputs"]:
             for s in port["signals"]:
                 b = s["error_budget"]
-                assert 0 <= b["double_bound"] <= b["single_bound"]
-                assert b["single_measured"] <= 2 * b["single_bound"] + 1e-30
+                kind = "bound" if "single_bound" in b else "sampled"  # a bound over the contract, or not
+                assert set(b) == {f"double_{kind}", f"single_{kind}", "single_measured"}
+                assert 0 <= b[f"double_{kind}"] <= b[f"single_{kind}"]
+                # measured against the float64 NumPy, itself within the double budget, at points the
+                # budget covers (the samples; for a bound also the contract's worst points)
+                assert b["single_measured"] <= b[f"single_{kind}"] + b[f"double_{kind}"]
     assert not any(str(ROOT) in files[n].decode("utf-8", "replace") for n in files)  # no absolute paths
 
 

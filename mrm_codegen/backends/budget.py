@@ -1,0 +1,495 @@
+"""Rounding-error bounds that hold over whole input boxes, and the error budget over the input contract.
+
+What is bounded (the manifest's ``error_budget``): for every input ``x`` of a box and the spec's
+parameters ``p``,
+
+    | generated code in precision u, fed fl(x) and fl(p)  −  the exact math at (x, p) |
+
+where ``fl`` rounds to the library's precision (round to nearest). The float library is fed the
+float roundings of the exact measurements (a caller converting double measurements, or a sensor
+value that is not a float number); a double library takes its double inputs and the spec's double
+parameters exactly. The conversion of a raw sensor reading (an encoder count times a scale) is the
+caller's computation and is not included.
+
+:func:`evaluate` is an interval form of the rounding-error analysis of
+:mod:`mrm_codegen.backends.accuracy`: every IR node gets ``(lo, hi, err)``, where ``[lo, hi]`` encloses
+the node's exact value over the box and ``err`` bounds |computed − exact| at every point of it. An
+operation's propagated error is its derivative's supremum over the *hull* ``[lo − err, hi + err]``
+(which holds both the exact and the computed operands) times the operands' errors — the mean-value
+theorem, so no second-order term is dropped — plus its own rounding: γ_k = k·u/(1 − k·u) for k
+roundings of a sum or product (in any order), ``LIB_U``·u for a libm call, u and the subnormal spacing
+for every input and literal. A degenerate box (lo = hi) gives the bound at one point.
+
+It is a bound under these assumptions: IEEE-754 arithmetic with round to nearest (no flush to zero),
+the libm's float/double exp, tan, atan, tanh within ``LIB_U``/2 ulp, and a printed expression that
+rounds no more often than the IR node it comes from (products and quotients are grouped, sums and
+products may be reassociated by the CSE; each is counted with as many roundings as the IR has, or more).
+Every endpoint computed here in double is widened outward and every error rounded up.
+
+:func:`bound_over_box` maximises it by branch and bound: sub-boxes are split along their relatively
+widest side, largest bound first; the result is the maximum over the final partition, an upper bound
+over the whole box however early the search stops (stopping early only makes it looser).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from decimal import ROUND_CEILING, Decimal
+
+import numpy as np
+import sympy as sp
+
+from mrm_codegen.backends import contract
+from mrm_codegen.backends.accuracy import LIB_U, U_DOUBLE, U_SINGLE, physical_inputs
+from mrm_codegen.spec.schema import Spec
+from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.parameters import joint_param_values
+
+#: relative outward widening of an enclosure endpoint after an arithmetic operation (numpy's double
+#: arithmetic is correctly rounded, 2^-53; the rest is slack) and after a libm call (a few ulp)
+_R_ARITH = 2.0**-50
+_R_LIBM = 2.0**-46
+_TINY = 2.0**-1000
+#: every error bound is rounded up by this factor (a node's formula is a few dozen double operations)
+_ERR_UP = 1.0 + 2.0**-40
+#: spacing of the subnormal numbers: the absolute error of one rounding near zero is at most half of it
+ETA = {U_DOUBLE: 2.0**-1074, U_SINGLE: 2.0**-149}
+
+Node = tuple[np.ndarray, np.ndarray, np.ndarray]  # (lo, hi, err), arrays over the boxes
+
+
+def _gamma(k: int, u: float) -> float:
+    return k * u / (1.0 - k * u) * _ERR_UP if k > 0 else 0.0
+
+
+def _mag(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    return np.maximum(np.abs(lo), np.abs(hi))
+
+
+def _mig(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    return np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(np.abs(lo), np.abs(hi)))
+
+
+def _widen(lo: np.ndarray, hi: np.ndarray, r: float = _R_ARITH) -> tuple[np.ndarray, np.ndarray]:
+    return lo - (np.abs(lo) * r + _TINY), hi + (np.abs(hi) * r + _TINY)
+
+
+def _up(err: np.ndarray) -> np.ndarray:
+    e = np.asarray(err, dtype=np.float64) * _ERR_UP
+    return np.where(np.isnan(e), np.inf, e)
+
+
+def literal(c: sp.Expr, u: float) -> tuple[float, float, float]:
+    """(lo, hi, err) of a literal: an enclosure of its exact value and the error of its rounding to
+    the precision of ``u`` (the printers round every folded literal once, :mod:`.printing`)."""
+    exact = sp.N(c, 40)
+    x = float(exact)
+    r = float(np.float32(x)) if u == U_SINGLE else x
+    err = abs(float(sp.N(c - sp.Rational(r), 30))) * _ERR_UP
+    lo, hi = _widen(np.float64(x), np.float64(x))
+    return float(lo), float(hi), err
+
+
+class _Evaluator:
+    def __init__(self, fn: Function, env: Mapping[sp.Symbol, Node], u: float) -> None:
+        self.defs = {a.target: a.expr for a in fn.body}
+        self.env = dict(env)
+        self.u = u
+        self.eta = ETA[u]
+        self.memo: dict[sp.Expr, Node] = {}
+        self.floors: dict[sp.Expr, float] = {}
+
+    def __call__(self, e: sp.Expr) -> Node:
+        if e in self.memo:
+            return self.memo[e]
+        if e.is_Symbol:
+            r = self.env[e] if e in self.env else self(self.defs[e])
+        elif e.is_number:
+            lo, hi, err = literal(e, self.u)
+            r = (np.asarray(lo), np.asarray(hi), np.asarray(err))
+        elif e.is_Add:
+            r = self._add([self(a) for a in e.args])
+        elif e.is_Mul:
+            r = self._mul(e)
+        elif e.is_Pow:
+            r = self._pow(e)
+        elif isinstance(e, sp.Abs):
+            lo, hi, err = self(e.args[0])
+            r = (_mig(lo, hi), _mag(lo, hi), err)
+        elif isinstance(e, sp.sign):
+            r = self._sign(self(e.args[0]))
+        elif isinstance(e, (sp.Min, sp.Max)):
+            parts = [self(a) for a in e.args]
+            r = parts[0]
+            for p in parts[1:]:
+                r = self._minmax(r, p, isinstance(e, sp.Min))
+        else:
+            r = self._libm(type(e).__name__, self(e.args[0]))
+        self.memo[e] = r
+        return r
+
+    def floor(self, e: sp.Expr) -> float:
+        """A lower bound of the *computed* value of ``e`` from its structure alone (-inf if none is
+        known): even powers, |x| and exp are >= 0 in floating point too, and rounding is monotone, so a
+        sum or product of such terms stays >= the rounded sum or product of their floors (a computed
+        1 + sum of squares is >= 1, however wrong the squares)."""
+        if e in self.floors:
+            return self.floors[e]
+        f = -math.inf
+        if e.is_Symbol:
+            f = self.floor(self.defs[e]) if e in self.defs else -math.inf
+        elif e.is_number:
+            f = max(float(literal(e, self.u)[0]) * (1 - self.u), 0.0) if e > 0 else -math.inf
+        elif (e.is_Pow and e.exp.is_Integer and int(e.exp) > 0 and int(e.exp) % 2 == 0) or isinstance(
+                e, (sp.Abs, sp.exp)):
+            f = 0.0
+        elif e.is_Add or e.is_Mul:
+            parts = [self.floor(a) for a in e.args]
+            if min(parts) >= 0:
+                total = sum(parts) if e.is_Add else math.prod(parts)
+                f = total * (1 - _gamma(len(parts) - 1, self.u))
+        self.floors[e] = f
+        return f
+
+    def _hull_lo(self, e: sp.Expr, lo: np.ndarray, err: np.ndarray) -> np.ndarray:
+        """Lower end of the hull of ``e`` (its exact and computed values), raised to its floor."""
+        return np.minimum(lo, np.maximum(lo - err, self.floor(e)))
+
+    def _add(self, terms: list[Node]) -> Node:
+        lo = sum(t[0] for t in terms)
+        hi = sum(t[1] for t in terms)
+        mag = sum(_mag(t[0], t[1]) for t in terms)
+        prop = sum(t[2] for t in terms)
+        computed = mag + prop  # bounds sum |computed term|
+        r = len(terms) * _R_ARITH * mag + _TINY
+        lo, hi = lo - r, hi + r
+        # sums of floats that underflow are exact: no subnormal term
+        return lo, hi, _up(prop + _gamma(len(terms) - 1, self.u) * computed)
+
+    def _mul(self, e: sp.Mul) -> Node:
+        numeric = sp.Mul(*[a for a in e.args if a.is_number])
+        factors = [self(a) for a in e.args if not a.is_number]
+        if abs(numeric) != 1:
+            lo, hi, err = literal(abs(numeric), self.u)
+            factors.append((np.asarray(lo), np.asarray(hi), np.asarray(err)))
+        lo, hi = factors[0][0], factors[0][1]
+        for flo, fhi, _ in factors[1:]:
+            cands = [lo * flo, lo * fhi, hi * flo, hi * fhi]
+            lo, hi = np.minimum.reduce(cands), np.maximum.reduce(cands)
+            lo, hi = _widen(lo, hi)
+        if numeric < 0:
+            lo, hi = -hi, -lo
+        mags = [_mag(f[0], f[1]) for f in factors]
+        errs = [f[2] for f in factors]
+        # prod(M + E) - prod(M) as a sum of non-negative terms (no cancellation)
+        prop = 0.0
+        for k in range(len(factors)):
+            term = errs[k]
+            for j in range(len(factors)):
+                if j != k:
+                    term = term * (mags[j] + errs[j] if j < k else mags[j])
+            prop = prop + term
+        computed = 1.0
+        big = 1.0
+        for m, er in zip(mags, errs, strict=True):
+            computed = computed * (m + er)
+            big = big * np.maximum(1.0, m + er)
+        n_round = len(factors) - 1
+        rounding = _gamma(n_round, self.u) * computed + n_round * self.eta * big * (1 + _gamma(n_round, self.u))
+        return lo, hi, _up(prop + rounding)
+
+    def _pow(self, e: sp.Pow) -> Node:
+        lo, hi, err = self(e.base)
+        x = e.exp
+        if x == sp.Rational(1, 2):
+            hlo = self._hull_lo(e.base, lo, err)
+            slo, shi = _widen(np.sqrt(np.maximum(lo, 0.0)), np.sqrt(np.maximum(hi, 0.0)))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                prop = np.where(hlo > 0, err / (2 * np.sqrt(np.where(hlo > 0, hlo, 1.0))), np.sqrt(err))
+            prop = np.where(hlo >= 0, prop, np.inf)  # a negative computed radicand: NaN in the C
+            return slo, shi, _up(prop + self.u * np.sqrt(np.maximum(hi + err, 0.0)) + self.eta)
+        if not x.is_Integer or int(x) == 0:
+            raise NotImplementedError(f"error bound of {e}")
+        n = int(x)
+        m = abs(n)
+        M, mig = _mag(lo, hi), _mig(lo, hi)
+        if m % 2 == 0:
+            plo, phi = mig**m, M**m
+        else:
+            plo, phi = lo**m, hi**m
+        plo, phi = _widen(plo, phi, m * _R_ARITH)
+        if n > 0:
+            # (M + E)^m - M^m = E * sum_k (M + E)^k M^(m-1-k)
+            prop = err * sum((M + err) ** k * M ** (m - 1 - k) for k in range(m))
+            computed = (M + err) ** m
+            rounding = _gamma(m - 1, self.u) * computed + (m - 1) * self.eta * np.maximum(1.0, M + err) ** m * 2
+            return plo, phi, _up(prop + rounding)
+        hull_mig = _mig(self._hull_lo(e.base, lo, err), hi + err)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rlo, rhi = _widen(np.minimum(1.0 / plo, 1.0 / phi), np.maximum(1.0 / plo, 1.0 / phi))
+            prop = m * err / hull_mig ** (m + 1)
+            computed = 1.0 / hull_mig**m
+        rounding = _gamma(m, self.u) * computed + m * self.eta * np.maximum(1.0, computed) * 2
+        bad = hull_mig <= 0  # the computed denominator may be 0
+        return (np.where(bad, -np.inf, rlo), np.where(bad, np.inf, rhi),
+                _up(np.where(bad, np.inf, prop + rounding)))
+
+    def _sign(self, a: Node) -> Node:
+        lo, hi, err = a
+        # the signs differ only where |exact argument| <= err: nowhere if err = 0 (an exact input)
+        certain = (lo - err > 0) | (hi + err < 0) | (err == 0)
+        return np.sign(lo), np.sign(hi), np.where(certain, 0.0, 2.0)
+
+    @staticmethod
+    def _minmax(a: Node, b: Node, is_min: bool) -> Node:
+        f = np.minimum if is_min else np.maximum
+        lo, hi = f(a[0], b[0]), f(a[1], b[1])
+        a_below = a[1] + a[2] < b[0] - b[2]  # the hulls are disjoint: the same operand wins in both
+        b_below = b[1] + b[2] < a[0] - a[2]
+        if is_min:
+            err = np.where(a_below, a[2], np.where(b_below, b[2], np.maximum(a[2], b[2])))
+        else:
+            err = np.where(a_below, b[2], np.where(b_below, a[2], np.maximum(a[2], b[2])))
+        return lo, hi, err
+
+    def _libm(self, name: str, a: Node) -> Node:
+        lo, hi, err = a
+        hlo, hhi = lo - err, hi + err
+        lib = LIB_U * self.u
+        with np.errstate(over="ignore", invalid="ignore"):
+            if name == "exp":
+                vlo, vhi = np.exp(lo), np.exp(hi)
+                top = np.exp(hhi)
+                prop, size = top * err, top
+            elif name == "tan":
+                hmag = _mag(hlo, hhi)
+                ok = hmag < 1.5707963  # below pi/2 (and below float's pi/2) with margin
+                vlo, vhi = np.tan(np.where(ok, lo, 0.0)), np.tan(np.where(ok, hi, 0.0))
+                t = np.abs(np.tan(np.where(ok, hmag, 0.0)))
+                prop = np.where(ok, (1 + t * t) * err, np.inf)
+                size = np.where(ok, t, np.inf)
+                vlo, vhi = np.where(ok, vlo, -np.inf), np.where(ok, vhi, np.inf)
+            elif name == "atan":
+                vlo, vhi = np.arctan(lo), np.arctan(hi)
+                m = _mig(hlo, hhi)
+                prop, size = err / (1 + m * m), np.abs(np.arctan(_mag(hlo, hhi)))
+            elif name == "tanh":
+                vlo, vhi = np.tanh(lo), np.tanh(hi)
+                t = np.tanh(_mig(hlo, hhi))
+                prop, size = (1 - t * t) * err, np.abs(np.tanh(_mag(hlo, hhi)))
+            else:
+                raise NotImplementedError(f"error bound of {name}")
+        vlo, vhi = _widen(vlo, vhi, _R_LIBM)
+        return vlo, vhi, _up(prop + lib * size + self.eta)
+
+
+def evaluate(fn: Function, env: Mapping[sp.Symbol, Node], exprs: Sequence[sp.Expr], u: float) -> list[Node]:
+    """(lo, hi, err) of each expression of ``fn`` over boxes; ``env`` gives every input symbol used."""
+    ev = _Evaluator(fn, {k: tuple(np.asarray(x, dtype=np.float64) for x in v) for k, v in env.items()}, u)
+    with np.errstate(all="ignore"):
+        return [ev(sp.sympify(e)) for e in exprs]
+
+
+# ---------------------------------------------------------------------------------------------
+# the declared inputs
+
+
+@dataclass(frozen=True)
+class Declared:
+    """An input element's declared values: the interval ``[lo, hi]`` (``lo == hi`` for a parameter)."""
+
+    lo: float
+    hi: float
+    source: str  # "contract" (a meas/ref range of contract.INPUTS) or "params" (the spec's value)
+
+
+_JOINT_FIELD = re.compile(r"^j(\d+)_(.+)$")
+
+
+def declared_inputs(fn: Function, spec: Spec, params: Sequence[float], joint: int = 0) -> dict[sp.Symbol, Declared]:
+    """Every input element of ``fn`` the contract declares: meas/ref elements with their physical range
+    (:data:`contract.INPUTS`), parameters at the spec's values. A component law's joint-free signals
+    are joint ``joint``'s. Other inputs (the state, a component's internal signals) are absent: the
+    contract admits any finite state."""
+    ranges = {(r.port, r.field): r for r in contract.INPUTS}
+    joints = [joint_param_values(spec, i) for i in range(spec.n)]
+    out: dict[sp.Symbol, Declared] = {}
+    for port in fn.inputs:
+        for k, (sig, sym) in enumerate(zip(port.signals, port.values, strict=True)):
+            m = _JOINT_FIELD.match(sig.name)
+            i, field = (int(m.group(1)) - 1, m.group(2)) if m else (joint, sig.name)
+            if port.name == "params":
+                v = float(params[k])
+                out[sym] = Declared(v, v, "params")
+            elif port.name == "jparams":
+                v = spec.controller.sample_period if field == "T" else float(joints[i][field])
+                out[sym] = Declared(v, v, "params")
+            elif (port.name, field) in ranges:
+                b = ranges[(port.name, field)].bound(joints[i])
+                out[sym] = Declared(-b, b, "contract")
+    return out
+
+
+def input_error(lo: np.ndarray, hi: np.ndarray, is_param: bool, u: float) -> np.ndarray:
+    """Error of an input as the library receives it: none in double (the spec's and the caller's
+    doubles are the exact values); in single the rounding to float (a parameter's exactly)."""
+    if u != U_SINGLE:
+        return np.zeros(np.broadcast(lo, hi).shape)
+    if is_param:
+        v = np.asarray(lo, dtype=np.float64)
+        return np.abs(v.astype(np.float32).astype(np.float64) - v)  # exact: Sterbenz
+    return u * _mag(np.asarray(lo), np.asarray(hi)) + ETA[u] / 2
+
+
+def _env(decl: Mapping[sp.Symbol, Declared], dims: Sequence[sp.Symbol], lo: np.ndarray, hi: np.ndarray,
+         u: float) -> dict[sp.Symbol, Node]:
+    env: dict[sp.Symbol, Node] = {}
+    for s, d in decl.items():
+        if s in dims:
+            k = dims.index(s)
+            env[s] = (lo[:, k], hi[:, k], input_error(lo[:, k], hi[:, k], False, u))
+        elif d.source == "params":
+            v = np.asarray(d.lo)
+            env[s] = (v, v, input_error(v, v, True, u))
+    return env
+
+
+def dependencies(fn: Function, expr: sp.Expr) -> set[sp.Symbol]:
+    """The input symbols ``expr`` of ``fn`` depends on (through the body)."""
+    defs = {a.target: a.expr for a in fn.body}
+    inputs = set(fn.input_symbols())
+    seen: set[sp.Symbol] = set()
+    out: set[sp.Symbol] = set()
+    stack = list(sp.sympify(expr).free_symbols)
+    while stack:
+        s = stack.pop()
+        if s in seen:
+            continue
+        seen.add(s)
+        if s in inputs:
+            out.add(s)
+        else:
+            stack.extend(defs[s].free_symbols)
+    return out
+
+
+@dataclass(frozen=True)
+class BoxBound:
+    bound: float  # upper bound of the error over the whole box
+    best_point: dict[sp.Symbol, float]  # the sub-box centre with the largest bound at a point
+    best_at_point: float  # the bound there: the true supremum lies in [best_at_point, bound]
+    boxes: int  # sub-boxes evaluated
+    stop: str  # "tight" (bound within rtol of best_at_point), "stalled" or "budget"
+
+
+def bound_over_box(fn: Function, expr: sp.Expr, decl: Mapping[sp.Symbol, Declared], u: float,
+                   rtol: float = 0.05, stall: float = 0.01, min_boxes: int = 2000, max_boxes: int = 200_000,
+                   batch: int = 512) -> BoxBound:
+    """Best-first branch and bound of the error bound of ``expr`` over the declared box of its inputs.
+
+    Each round halves the ``batch`` sub-boxes with the largest bound along their relatively widest
+    side. It stops when the largest bound is within ``rtol`` of the largest bound at a sub-box centre
+    ("tight"), when it fell by less than ``stall`` (relative) while the number of sub-boxes doubled
+    (checked from ``min_boxes`` on, "stalled": a thin region of large error, e.g. the edge of the tan
+    clamp of the torque estimate between the two encoder angles, which sub-box centres rarely hit), or
+    after ``max_boxes``. In every case the result is the maximum over a partition of the box: an upper
+    bound over all of it.
+    """
+    dims = sorted((s for s in dependencies(fn, expr) if decl[s].source == "contract"), key=str)
+    lo0 = np.array([[decl[s].lo for s in dims]], dtype=np.float64).reshape(1, len(dims))
+    hi0 = np.array([[decl[s].hi for s in dims]], dtype=np.float64).reshape(1, len(dims))
+    width0 = np.where(hi0 - lo0 > 0, hi0 - lo0, 1.0)
+
+    def upper(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        (_, _, err), = evaluate(fn, _env(decl, dims, lo, hi, u), [expr], u)
+        return np.broadcast_to(err, (lo.shape[0],)).astype(np.float64)
+
+    pool_lo, pool_hi, pool_u = lo0, hi0, upper(lo0, hi0)
+    # lower bounds: the bound at the centre and (few dimensions) at the corners of the box
+    cands = [(lo0[0] + hi0[0]) / 2]
+    if len(dims) <= 8:
+        cands += [np.where(np.array(bits, dtype=bool), hi0[0], lo0[0]) for bits in itertools.product(
+            (0, 1), repeat=len(dims))]
+    pts = np.array(cands).reshape(len(cands), len(dims))
+    at = upper(pts, pts)
+    best_pt, best_l = pts[int(np.argmax(at))], float(np.max(at))
+    n, checkpoint, stop = 1 + len(cands), (min_boxes, math.inf), "tight"
+    while dims:
+        top = float(np.max(pool_u))
+        if top <= (1 + rtol) * best_l:
+            stop = "tight"
+            break
+        if n >= max_boxes:
+            stop = "budget"
+            break
+        if n >= checkpoint[0]:
+            if top >= (1 - stall) * checkpoint[1]:
+                stop = "stalled"
+                break
+            checkpoint = (2 * n, top)
+        order = np.argsort(-pool_u, kind="stable")
+        take = order[:batch]
+        take = take[pool_u[take] > (1 + rtol) * best_l]
+        keep = np.setdiff1d(np.arange(len(pool_u)), take)
+        lo, hi = pool_lo[take], pool_hi[take]
+        rows = np.arange(len(take))
+        d = np.argmax((hi - lo) / width0, axis=1)
+        mid = (lo[rows, d] + hi[rows, d]) / 2
+        left_hi, right_lo = hi.copy(), lo.copy()
+        left_hi[rows, d] = mid
+        right_lo[rows, d] = mid
+        new_lo, new_hi = np.concatenate([lo, right_lo]), np.concatenate([left_hi, hi])
+        new_u = upper(new_lo, new_hi)
+        c = (new_lo + new_hi) / 2
+        cu = upper(c, c)
+        k = int(np.argmax(cu))
+        if cu[k] > best_l:
+            best_l, best_pt = float(cu[k]), c[k]
+        n += 2 * len(new_u)
+        pool_lo = np.concatenate([pool_lo[keep], new_lo])
+        pool_hi = np.concatenate([pool_hi[keep], new_hi])
+        pool_u = np.concatenate([pool_u[keep], new_u])
+    return BoxBound(float(np.max(pool_u)), {s: float(v) for s, v in zip(dims, best_pt, strict=True)}, best_l,
+                    n, stop)
+
+
+def point_bounds(fn: Function, inputs: Sequence[np.ndarray], u: float, params_ports: Sequence[str] = (
+        "params", "jparams")) -> list[np.ndarray]:
+    """The bound at each of a batch of points (arrays (batch, size) per input port), per output port
+    (arrays (batch, size)); parameters get their exact float rounding error, every other input u·|x|."""
+    batch = np.asarray(inputs[0]).reshape(-1, fn.inputs[0].size).shape[0]
+    env: dict[sp.Symbol, Node] = {}
+    for port, arr in zip(fn.inputs, inputs, strict=True):
+        a = np.asarray(arr, dtype=np.float64).reshape(batch, port.size)
+        for k, sym in enumerate(port.values):
+            env[sym] = (a[:, k], a[:, k], input_error(a[:, k], a[:, k], port.name in params_ports, u))
+    out = []
+    for p in fn.outputs:
+        nodes = evaluate(fn, env, list(p.values), u)
+        out.append(np.stack([np.broadcast_to(err, (batch,)) for _, _, err in nodes], axis=-1))
+    return out
+
+
+def round_up(x: float, digits: int = 2) -> float:
+    """The smallest number of ``digits`` significant digits >= x (a bound must not be rounded down)."""
+    if x == 0 or not math.isfinite(x):
+        return float(x)
+    d = Decimal(x)  # exact, and so are scaleb and to_integral_value
+    shift = d.adjusted() - (digits - 1)
+    return float(d.scaleb(-shift).to_integral_value(ROUND_CEILING).scaleb(shift))  # nearest: still >= x
+
+
+def sample_inputs(fn: Function, spec: Spec, draws: np.ndarray, params: Sequence[float]) -> list[np.ndarray]:
+    """:func:`accuracy.physical_inputs` at the spec's parameters (their draws set to 1/2, which maps to
+    the spec's value exactly), so that the samples see the library the contract describes."""
+    d = np.array(draws, dtype=np.float64)
+    k = 0
+    for port in fn.inputs:
+        if port.name in ("params", "jparams"):
+            d[:, k:k + port.size] = 0.5
+        k += port.size
+    return physical_inputs(fn, spec, d, params=params)
