@@ -15,6 +15,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from decimal import Decimal
 from pathlib import Path
 
 import mpmath
@@ -227,3 +228,16 @@ def test_a_bound_only_where_the_contract_declares_every_input(ctx):
             summary = manifest["error_budget"]["summary"].get(f["name"], {}).get(port["name"])
             if summary is not None:
                 assert f"single_{'bound' if kinds == {'bound'} else 'sampled'}" in summary
+
+
+@given(x=st.floats(min_value=1e-300, max_value=1e300))
+@settings(max_examples=300, deadline=None, database=None)
+def test_budgets_are_rounded_up_to_two_digits(x):
+    """A bound rounded to two digits must not drop below the bound it rounds (``_sig2`` rounds to
+    nearest, which can), and must be the smallest two-digit number that does not."""
+    r = budget.round_up(x)
+    assert r >= x
+    digits, exponent = f"{r:.1e}".split("e")  # two significant digits exactly
+    assert float(f"{digits}e{exponent}") == r
+    step = Decimal(1).scaleb(int(exponent) - (2 if digits == "1.0" else 1))  # 1.0e5 - step = 9.9e4
+    assert Decimal(x) > Decimal(f"{digits}e{exponent}") - step  # the next lower two-digit number is < x
