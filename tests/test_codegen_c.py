@@ -375,12 +375,14 @@ def test_casadi_external_f32_is_the_float_library(fns, cache):
 
 
 def test_casadi_external_f32_within_the_single_budget(fns, cache):
-    """Through casadi.external, float library minus double library stays within the manifest's
-    single-precision budget of each output signal, on the budget's own samples (generate.error_budgets'
-    seed and order; 64 per component law)."""
+    """Through casadi.external, float library minus double library stays within the manifest's budgets
+    of each output signal (single plus double: the double library stands in for the exact value), on
+    the budget's own samples (generate.error_budgets' seed and order), where a sampled budget is the
+    largest bound at exactly these points."""
     casadi = pytest.importorskip("casadi")
     import json
 
+    from mrm_codegen.backends import budget as bud
     from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
 
     libs = {prec: compile_shared(_sources(LIBS[prec][0]), f"{LIBS[prec][0]}_casadi",
@@ -393,11 +395,13 @@ def test_casadi_external_f32_within_the_single_budget(fns, cache):
     for entry in manifest["functions"]:
         fn = fns[entry["name"]]
         draws = rng.random((BUDGET_SAMPLES, acc.n_draws(fn)))
-        x = acc.physical_inputs(fn, spec, draws if fn.name in ("init", "step") else draws[:64])
+        x = bud.sample_inputs(fn, spec, draws, param_values(spec))
         f32, f64 = (_external_outputs(casadi.external(entry["c_symbol"][prec], str(libs[prec])), x)
                     for prec in ("single", "double"))
         for k, port in enumerate(entry["outputs"]):
-            budget = np.array([sig["error_budget"]["single_bound"] for sig in port["signals"]])
+            b = [sig["error_budget"] for sig in port["signals"]]
+            budget = np.array([e.get("single_bound", e.get("single_sampled")) for e in b]) + np.array(
+                [e.get("double_bound", e.get("double_sampled")) for e in b])
             err = np.max(np.abs(f32[k] - f64[k]), axis=0)
             assert np.all(err <= budget), (fn.name, port["name"], err, budget)
             assert np.any(err > 0), (fn.name, port["name"])  # float really ran (double would give 0)
