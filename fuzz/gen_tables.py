@@ -18,7 +18,6 @@ import re
 import sys
 
 from mrm_codegen.backends import contract
-from mrm_codegen.backends.schedule import divisor_parameters
 from mrm_codegen.generate import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.schema import field_at
@@ -71,8 +70,7 @@ def render(step: Function, init: Function, comps: list[Function]) -> str:
     params = step.inputs[3]
     names = [s.name for s in params.signals]
     n = len({_JOINT.fullmatch(s).group(1) for s in names if _JOINT.fullmatch(s)})
-    positive = sorted(set(divisor_parameters(step, 3)) | set(divisor_parameters(init, 2))
-                      | set(contract.guard_indices(names)))
+    positive = [cp.index for cp in contract.checked_params(step, init)]
     kinds = [param_kind(s) for s in names]
     for k in positive:
         if kinds[k] != KIND["pos"]:

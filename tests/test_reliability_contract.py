@@ -11,6 +11,7 @@ the spec validation's single-field bounds keep these rules.
 from __future__ import annotations
 
 import ctypes
+import json
 import math
 import os
 import sys
@@ -307,16 +308,27 @@ def test_guard_parameters_must_be_positive(lib, name, value):
         assert np.all(state == 5)
 
 
+def test_manifest_divisor_list_is_what_check_params_enforces(lib):
+    """manifest.json's divisor_params is exactly the set the compiled check_params rejects: every params
+    element pushed just outside the range, one at a time (2^-41 and 2^41 are exact in float32)."""
+    manifest = json.loads((GEN.parent / "manifest.json").read_text(encoding="utf-8"))["c"]
+    lo, hi = contract.DIVISOR_RANGE
+    rejected = set()
+    for k, name in enumerate(lib.names):
+        for bad in (lo / 2, hi * 2):
+            params = lib.defaults.copy()
+            params[k] = bad
+            if lib.check(params) == ERR_PARAMS:
+                rejected.add(name)
+    assert sorted(rejected, key=lib.names.index) == manifest["divisor_params"]
+    assert set(manifest["divisor_params_why"]) == rejected
+    assert manifest["divisor_params_range"] == [lo, hi]
+
+
 def _divisor_names() -> set[str]:
     """Divisor and guard parameters: check_params holds them to contract.DIVISOR_RANGE."""
-    from mrm_codegen.backends.schedule import divisor_parameters
-    from mrm_codegen.spec import load_spec
-    from mrm_codegen.symbolic.controller import build_step
-    from mrm_codegen.symbolic.layout import Structure
-
-    step = build_step(Structure.from_spec(load_spec()))
-    names = [s.name for s in step.inputs[3].signals]
-    return {names[k] for k in set(divisor_parameters(step, 3)) | set(contract.guard_indices(names))}
+    step, init, _ = build_functions(load_spec(None))
+    return {cp.name for cp in contract.checked_params(step, init)}
 
 
 DIVISORS = _divisor_names()

@@ -28,7 +28,7 @@ from sympy.printing.c import C99CodePrinter
 
 from mrm_codegen.backends import contract
 from mrm_codegen.backends.printing import ArithmeticMixin, format_literal
-from mrm_codegen.backends.schedule import Program, divisor_parameters, lower
+from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.symbolic.ir import Function
 
 _UNARY = {"exp": "exp", "tan": "tan", "atan": "atan", "tanh": "tanh", "sqrt": "sqrt", "sin": "sin",
@@ -331,10 +331,8 @@ class _Lib:
             raise ValueError("step outputs must be (u, state_next, diag)")
         if [p.name for p in init.inputs] != ["meas", "ref", "params"] or init.outputs[0].size != step.inputs[0].size:
             raise ValueError("init must be (meas, ref, params) -> state0")
-        # divisors, and the guards whose sign the saturation (71) and the tan clamp (13) rely on
-        self.positive = sorted(set(divisor_parameters(step, 3))
-                               | set(contract.guard_indices([s.name for s in step.inputs[3].signals])))
-        self.positive_init = divisor_parameters(init, 2)
+        # divisors of step and init, and the guards of the saturation (71) and the tan clamp (13)
+        self.positive = [c.index for c in contract.checked_params(step, init)]
 
     # -- names
     def t(self, what: str) -> str:

@@ -27,9 +27,14 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from mrm_codegen.backends.schedule import divisor_sites
+from mrm_codegen.symbolic.ir import Function
+
 #: joint parameters a wrapper guard relies on; the flat API rejects them outside DIVISOR_RANGE (ERR_PARAMS):
 #: u_max bounds |u| (71), tau_clamp sets the tan clamp of (13) (E9)
 GUARD_PARAMS: tuple[str, ...] = ("u_max", "tau_clamp")
+GUARD_WHY: dict[str, str] = {"u_max": "a guard: it bounds |u| in the saturation (71)",
+                             "tau_clamp": "a guard: it sets the tan clamp of (13) (E9)"}
 
 
 @dataclass(frozen=True)
@@ -103,6 +108,34 @@ def guard_indices(names: Sequence[str]) -> list[int]:
     """Indices of the guard parameters (:data:`GUARD_PARAMS`) of every joint in the params port."""
     pattern = re.compile(r"j[0-9]+_(" + "|".join(GUARD_PARAMS) + r")")
     return [k for k, n in enumerate(names) if pattern.fullmatch(n)]
+
+
+@dataclass(frozen=True)
+class CheckedParam:
+    """A params element the flat API holds to :data:`DIVISOR_RANGE`, and why."""
+
+    index: int  # position in the params port (step input 3 = init input 2)
+    name: str
+    why: str
+
+
+def checked_params(step: Function, init: Function) -> tuple[CheckedParam, ...]:
+    """The one list of parameters that must lie in :data:`DIVISOR_RANGE`: every params element in a
+    denominator of ``step`` or ``init`` (``aci_init`` runs the same check) and the guards.
+
+    Its consumers: the generated ``check_params`` (C backend), ``manifest.json``'s ``divisor_params``,
+    the spec validation (:mod:`mrm_codegen.validation`, so a spec whose own values the library would
+    reject is refused) and the fuzz tables (``fuzz/gen_tables.py``)."""
+    names = [s.name for s in step.inputs[3].signals]
+    if [s.name for s in init.inputs[2].signals] != names:
+        raise ValueError("step and init must share the params port")
+    why: dict[int, list[str]] = {}
+    for fn, port in ((step, 3), (init, 2)):
+        for k, eq in divisor_sites(fn, port).items():
+            why.setdefault(k, [f"a divisor in {eq}"])
+    for k in guard_indices(names):
+        why.setdefault(k, []).append(GUARD_WHY[names[k].split("_", 1)[1]])
+    return tuple(CheckedParam(k, names[k], "; ".join(why[k])) for k in sorted(why))
 
 
 def _num(x: float) -> str:

@@ -248,7 +248,12 @@ def _equation_of(meaning: str) -> str:
 
 
 def divisor_parameters(fn: Function, port: int) -> list[int]:
-    """Indices of ``fn.inputs[port]`` elements that appear in a denominator (the wrapper requires > 0).
+    """Indices of ``fn.inputs[port]`` elements that appear in a denominator (the wrapper requires > 0)."""
+    return sorted(divisor_sites(fn, port))
+
+
+def divisor_sites(fn: Function, port: int) -> dict[int, str]:
+    """Each ``fn.inputs[port]`` element that appears in a denominator → the equation of its first one.
 
     A denominator's parameters are its direct parameter symbols plus those of any parameter-only IR
     intermediate in it (e.g. B_i = 1/(I_im γ_i) in 1/B_i). Parameters inside state-dependent
@@ -269,14 +274,15 @@ def divisor_parameters(fn: Function, port: int) -> list[int]:
                 ok = False
         if ok and deps:
             param_only[a.target] = deps
-    flagged: set[sp.Symbol] = set()
-    exprs = [a.expr for a in fn.body] + [sp.sympify(v) for p in fn.outputs for v in p.values]
-    for e in exprs:
+    sites: dict[int, str] = {}
+    exprs = [(a.equation or a.target.name, a.expr) for a in fn.body]
+    exprs += [(_equation_of(sig.meaning) or f"output {sig.name}", sp.sympify(v))
+              for p in fn.outputs for sig, v in zip(p.signals, p.values, strict=True)]
+    for where, e in exprs:
         for node in sp.preorder_traversal(e):
             if isinstance(node, sp.Pow) and node.exp.is_negative:
                 for s in node.base.free_symbols:
-                    if s in params:
-                        flagged.add(s)
-                    elif s in param_only:
-                        flagged |= param_only[s]
-    return sorted(params[s] for s in flagged)
+                    found = {s} if s in params else param_only.get(s, set())
+                    for f in found:
+                        sites.setdefault(params[f], where)
+    return sites
