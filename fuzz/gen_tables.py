@@ -22,20 +22,11 @@ from mrm_codegen.generate import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.schema import field_at
 from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.parameters import SPEC_FIELD  # joint parameter -> the spec field it comes from
 
 HERE = pathlib.Path(__file__).resolve().parent
 OUT = HERE / "mrm_fuzz_tables.h"
 
-#: joint parameter -> spec field it comes from (its ``check`` is the validated sign class)
-SPEC_FIELD: dict[str, str] = {
-    **{k: f"model.{k}" for k in ("gear", "motor_inertia", "fb", "fc", "fs", "ftau", "c_F", "e_F10", "c_W",
-                                 "e_W10", "tau_clamp", "u_max")},
-    **{k: f"gains.{k}" for k in ("alpha_e", "alpha_iv", "beta_iv", "gamma_iv", "eta_iv1", "P_v", "W_bar",
-                                 "alpha_c", "alpha_a", "alpha_p", "gamma_p")},
-    "Q": "cost.Q", "R": "cost.R", "critic_scale": "critic.scale", "critic_width": "critic.width",
-    "id_width": "identifier.width", "velocity_filter_hz": "controller.velocity_filter_hz",
-    "ldot_filter_hz": "controller.ldot_filter_hz", "T": "controller.sample_period",
-}
 KIND = {"any": 0, "nonneg": 1, "pos": 2}
 _JOINT = re.compile(r"j([0-9]+)_(.+)")
 

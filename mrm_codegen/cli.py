@@ -68,10 +68,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "spec":
-            from mrm_codegen.spec import load_spec
             from mrm_codegen.spec.dump import dump_spec
+            from mrm_codegen.validation import load_valid_spec
 
-            spec = load_spec(args.spec)
+            spec = load_valid_spec(args.spec)  # the validation every command runs
             sys.stdout.write(dump_spec(spec))  # TOML in SI units; reads back to the same Spec
             return 0
         if args.command == "generate":

@@ -10,9 +10,12 @@ class UserError(Exception):
 
 
 class SpecError(UserError):
-    """A spec field is missing, unknown, of the wrong type, or outside its physical range."""
+    """A spec field is missing, unknown, of the wrong type, or outside its physical range.
 
-    def __init__(self, path: str, value: object, expected: str, source: str = "spec") -> None:
+    ``source`` is what the message starts with: the spec file as given, ``reference.toml (shipped
+    default)``, or ``--spec`` for a bad option value; required, so no error can name a generic "spec"."""
+
+    def __init__(self, path: str, value: object, expected: str, source: str) -> None:
         self.path = path
         self.value = value
         self.expected = expected

@@ -29,6 +29,7 @@ from mrm_codegen.spec.dump import dump_spec, toml_value
 from mrm_codegen.spec.loader import MAX_SPEC_BYTES, TAN_PRODUCT_MAX, spec_from_dict
 from mrm_codegen.spec.schema import field_at, iter_fields
 from mrm_codegen.spec.units import UNITS
+from mrm_codegen.validation import load_valid_spec, parse_valid_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "specs"
@@ -97,7 +98,7 @@ def test_parse_spec_names_the_same_path(case: Path) -> None:
     """The library API raises SpecError with the path the CLI prints (other tools call it directly)."""
     expect, _ = corpus.read_header(case)
     with pytest.raises(SpecError) as info:
-        load_spec(case)
+        load_valid_spec(case)
     assert info.value.path == expect
     assert "\n" not in str(info.value)
 
@@ -251,21 +252,21 @@ def test_friction_truth_beyond_rho_bounds_is_accepted() -> None:
 def test_cross_field_error_names_the_joint_when_the_spec_lists_joints() -> None:
     text = _reference_text().replace("gamma_p = 1.9", "gamma_p = [1.9, 1e-4]")
     with pytest.raises(SpecError) as info:
-        parse_spec(text)
+        parse_valid_spec(text)
     assert info.value.path == "gains.gamma_p[1]"
 
 
 def test_game_feasibility_only_binds_for_the_game_initialisation() -> None:
     text = _reference_text().replace("R = 1.0", "R = 1e7")
     with pytest.raises(SpecError):
-        parse_spec(text)
-    spec = parse_spec(text.replace('critic_init = "game"', 'critic_init = "zero"'))
+        parse_valid_spec(text)
+    spec = parse_valid_spec(text.replace('critic_init = "game"', 'critic_init = "zero"'))
     assert spec.cost.R == (1e7, 1e7)
 
 
 def test_axis_within_tolerance_is_accepted() -> None:
-    text = _reference_text().replace("z_link = [[0.0, 1.0, 0.0],", "z_link = [[0.0, 0.70710678, 0.70710678],")
-    assert parse_spec(text).robot.z_link[0] == (0.0, 0.70710678, 0.70710678)
+    text = _reference_text().replace("z_motor = [[0.0, 1.0, 0.0],", "z_motor = [[0.0, 0.70710678, 0.70710678],")
+    assert parse_spec(text).robot.z_motor[0] == (0.0, 0.70710678, 0.70710678)
 
 
 def test_units_convert_once_to_si() -> None:
@@ -538,7 +539,8 @@ def valid_documents(draw: st.DrawFn) -> dict[str, Any]:
     doc = copy.deepcopy(base)
     n = draw(st.integers(1, 4))
     doc["robot"]["n_joints"] = n
-    doc["robot"]["z_link"] = [draw(unit_vector()) for _ in range(n)]
+    axis = draw(unit_vector())  # a planar arm: link axes parallel or antiparallel
+    doc["robot"]["z_link"] = [axis if draw(st.booleans()) else [-c for c in axis] for _ in range(n)]
     doc["robot"]["z_motor"] = [draw(unit_vector()) for _ in range(n)]
     for path, f in iter_fields():
         meta = f.metadata
@@ -567,7 +569,8 @@ def valid_documents(draw: st.DrawFn) -> dict[str, Any]:
     # E9 cross-field limit: c_F * tau_clamp <= TAN_PRODUCT_MAX (the tan clamp of (13) in float32)
     c_F = doc["model"]["c_F"]
     c_F = c_F if isinstance(c_F, list) else [c_F] * n
-    doc["model"]["tau_clamp"] = [draw(st.floats(1e-6, 1.0)) * TAN_PRODUCT_MAX / c for c in c_F]
+    # a factor below 1: c * (x / c) may round above x
+    doc["model"]["tau_clamp"] = [draw(st.floats(1e-6, 0.999)) * TAN_PRODUCT_MAX / c for c in c_F]
     T = draw(st.sampled_from([1e-4, 2.5e-4, 5e-4, 1e-3]))
     doc["controller"]["sample_period"] = T
     doc["plant"]["dt"] = T / draw(st.integers(1, 50))

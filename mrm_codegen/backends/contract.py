@@ -33,8 +33,8 @@ from mrm_codegen.symbolic.ir import Function
 #: joint parameters a wrapper guard relies on; the flat API rejects them outside DIVISOR_RANGE (ERR_PARAMS):
 #: u_max bounds |u| (71), tau_clamp sets the tan clamp of (13) (E9)
 GUARD_PARAMS: tuple[str, ...] = ("u_max", "tau_clamp")
-GUARD_WHY: dict[str, str] = {"u_max": "a guard: it bounds |u| in the saturation (71)",
-                             "tau_clamp": "a guard: it sets the tan clamp of (13) (E9)"}
+GUARD_WHY: dict[str, str] = {"u_max": "the guard of the saturation |u| <= u_max (71)",
+                             "tau_clamp": "the guard of the tan clamp of (13), E9"}
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from mrm_codegen.errors import SpecError
+from mrm_codegen.spec import axes
 from mrm_codegen.spec.schema import Spec
 
 #: per-joint plant parameters: (name, unit, meaning)
@@ -46,8 +46,6 @@ PLANT_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
 
 #: reference torque of the damping design (notes 3.1: 10 % of critical at the 2 Nm stiffness)
 DAMPING_REFERENCE_TORQUE = 2.0
-#: axes closer than this (in |z_i × z_1|) count as parallel
-PARALLEL_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -84,12 +82,11 @@ def _misaligned(z: np.ndarray, angle: float) -> np.ndarray:
 
 
 def check_planar(spec: Spec) -> None:
-    """The plant is a planar arm: all link axes parallel (notes §3.2). Raise a one-line SpecError otherwise."""
-    z = [_unit(np.asarray(v, dtype=float)) for v in spec.robot.z_link]
-    for i, zi in enumerate(z):
-        if np.linalg.norm(np.cross(zi, z[0])) > PARALLEL_TOL:
-            raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),
-                            "parallel to z_link[0]: the simulated plant is a planar arm (notes 3.2)")
+    """The plant is a planar arm: all link axes parallel (notes §3.2). The loader refuses other specs with
+    the same rule (:func:`mrm_codegen.spec.axes.first_non_parallel`); this guards specs built in code."""
+    i = axes.first_non_parallel(spec.robot.z_link)
+    if i is not None:
+        raise ValueError(f"robot.z_link[{i}] is not parallel to z_link[0]: the simulated plant is a planar arm")
 
 
 @cache
@@ -126,15 +123,15 @@ def plant_param_values(spec: Spec) -> list[float]:
     """The plant ``params`` vector: g_perp, then per joint :data:`PLANT_JOINT_PARAMS` in order."""
     check_planar(spec)
     p = spec.plant
-    z_axis = _unit(np.asarray(spec.robot.z_link[0], dtype=float))
+    z_axis = np.array(axes.unit_axis(spec.robot.z_link[0]))
     g_perp = p.links.gravity * float(np.linalg.norm(np.cross(z_axis, [0.0, 0.0, 1.0])))
     b_J = damping_coefficients(spec)
     s = p.sensors
     torsion_dir = 1.0 if spec.interpretation.torsion_sign == "motor_minus_link" else -1.0
     values = [g_perp]
     for i in range(spec.n):
-        zl = _unit(np.asarray(spec.robot.z_link[i], dtype=float))
-        zm = _misaligned(_unit(np.asarray(spec.robot.z_motor[i], dtype=float)), p.links.misalignment)
+        zl = axes.unit_axis(spec.robot.z_link[i])
+        zm = _misaligned(np.array(axes.unit_axis(spec.robot.z_motor[i])), p.links.misalignment)
         row = {
             "gear": spec.model.gear[i], "motor_inertia": spec.model.motor_inertia[i],
             "fb": p.friction.fb[i], "fc": p.friction.fc[i], "fs": p.friction.fs[i], "ftau": p.friction.ftau[i],

@@ -17,8 +17,9 @@ from mrm_codegen.errors import UserError
 from mrm_codegen.simulate import metrics as mx
 from mrm_codegen.simulate.closed_loop import run_scenario
 from mrm_codegen.simulate.scenario import make_scenario
-from mrm_codegen.spec import load_spec, shipped_spec_path, spec_sha256
+from mrm_codegen.spec import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
+from mrm_codegen.validation import load_valid_spec
 
 #: (name, method, ablations) of every run of ``--method all``
 RUNS = (("proposed", "proposed", ()), ("baseline", "baseline", ()), ("proposed_u3_off", "proposed", ("u3",)),
@@ -56,7 +57,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         raise UserError(f"--method {method!r}: expected one of {', '.join(SELECT)}")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise UserError(f"--duration {duration!r}: expected a positive, finite number of seconds")
-    spec = load_spec(spec_path)
+    spec = load_valid_spec(spec_path)
     out = Path(out_dir)
     output.check_out(out, out_dir, _is_our_output, "mrm-codegen simulation output (no metrics.json)")
     runs = [r for r in RUNS if r[0] in SELECT[method]]

@@ -16,14 +16,14 @@ from pathlib import Path
 from mrm_codegen.errors import UserError
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.scenario import Scenario, make_scenario
-from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.schema import Spec
+from mrm_codegen.validation import load_valid_spec
 
 IMPLS = ("c", "numpy", "symbolic")
 
 
 def as_spec(spec: Spec | str | Path | None) -> Spec:
-    return spec if isinstance(spec, Spec) else load_spec(spec)
+    return spec if isinstance(spec, Spec) else load_valid_spec(spec)
 
 
 def run_scenario(s: Scenario, controller_impl: str = "c", log_every: int = 1,

@@ -9,11 +9,12 @@ from functools import cache
 
 import numpy as np
 
-from mrm_codegen.errors import SpecError, UserError
+from mrm_codegen.errors import UserError
 from mrm_codegen.plant import PlantStructure, build_gravity, plant_param_values
 from mrm_codegen.plant import collisions as col
 from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.simulate.reference import reference_param_values
+from mrm_codegen.spec.loader import plant_substeps
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic import baseline
 from mrm_codegen.symbolic.controller import build_init, build_step
@@ -71,9 +72,9 @@ def _gravity(ps: PlantStructure):
 def timing(spec: Spec, duration: float | None) -> tuple[float, float, int, int]:
     """(T, h, n_sub, K): controller period, RK4 step, RK4 steps per period, number of samples."""
     T, h = spec.controller.sample_period, spec.plant.dt
-    n_sub = round(T / h)
-    if n_sub < 1 or abs(n_sub * h - T) > 1e-9 * T:
-        raise SpecError("plant.dt", h, f"a divisor of controller.sample_period = {T} s (zero-order hold)")
+    n_sub = plant_substeps(T, h)  # the loader's rule: a loaded spec always has one
+    if n_sub is None:
+        raise ValueError(f"plant.dt = {h} does not divide controller.sample_period = {T} (spec not validated)")
     dur = spec.reference.duration if duration is None else duration
     if not (isinstance(dur, int | float) and math.isfinite(dur) and dur > 0):
         raise UserError(f"duration = {duration!r}: expected a positive number of seconds")

@@ -13,10 +13,17 @@ Validation policy (what is an error and what is not, so the rule stays principle
    stiffnesses > 0, friction >= 0), unit vectors for the axes of (17).
 3. *Where the math breaks*: a formula of the controller or plant would divide by zero, overflow or take
    the root of a negative number for the spec's own values — the divisors I_im γ_i of (21), c_F e_F10 of
-   (8)/(13), c_W e_W10 of (11), R of (64), γ_p² of (65), the scalar game P of A13 — and every controller
-   parameter must be a normal IEEE single because the generator also emits a float32 build.
+   (8)/(13), c_W e_W10 of (11), γ_p² of (65) — and every controller parameter must be a normal IEEE
+   single because the generator also emits a float32 build. (The scalar game P of A13 and the
+   divisor range of the generated library are checked on the parameter vector, see below.)
 4. *Sampling*: plant.dt divides the controller period T, filter cutoffs below Nyquist, at least one
    sample in the run.
+5. *What the commands support*: the arm is planar (all link axes parallel), because the simulated
+   plant is (:mod:`mrm_codegen.spec.axes`; lift this rule when spatial arms are simulated).
+
+The rules that need the controller's derived parameter vector and IR (every parameter the generated
+``check_params`` holds to [2^-40, 2^40]) sit one layer up, in :mod:`mrm_codegen.validation`, whose
+:func:`~mrm_codegen.validation.load_valid_spec` is the one entry point of every command.
 
 Physically implausible but computable values are *accepted*: true friction outside the ρ bounds of
 Table 1, a centre of mass beyond the link, u_max below the friction, a critic that cannot move (A9 with
@@ -38,13 +45,15 @@ from pathlib import Path
 from typing import Any
 
 from mrm_codegen.errors import SpecError
-from mrm_codegen.spec import schema, units
+from mrm_codegen.spec import axes, schema, units
 
 #: E9: largest c_F·τ_clamp; arctan of it stays below the tan-argument cap of (13)
 #: (``symbolic.compliance.TAN_ARG_MAX`` = π/2 − 2⁻¹³, tan ≈ 8192), which float32 resolves.
 TAN_PRODUCT_MAX = 8000.0
 
 DEFAULT_SPEC = "reference.toml"
+#: how errors name the shipped default (its absolute path differs between checkouts and installs)
+DEFAULT_SOURCE = f"{DEFAULT_SPEC} (shipped default)"
 
 #: Shipped specs are ~5 KB; the cap keeps a wrong path (a log, an image, /dev/zero) from being parsed.
 MAX_SPEC_BYTES = 1 << 20
@@ -98,11 +107,20 @@ def display_path(path: str) -> str:
 
 
 def load_spec(path: str | Path | None = None) -> schema.Spec:
-    """Load and validate a spec file; ``None`` loads the embedded default (``reference.toml``)."""
+    """Load and validate a spec file; ``None`` loads the embedded default (``reference.toml``).
+
+    The commands load through :func:`mrm_codegen.validation.load_valid_spec`, which adds the rules on
+    the controller's parameter vector."""
+    data, source = read_document(path)
+    return spec_from_dict(data, source=source)
+
+
+def read_document(path: str | Path | None = None) -> tuple[dict[str, Any], str]:
+    """The parsed TOML document of a spec file and the name errors give it (the file-level checks)."""
     if path is not None and not str(path):  # Path("") would silently mean the current directory
         raise SpecError("<file>", "", "a spec file path (got an empty string)", source="--spec")
     p = Path(path) if path is not None else shipped_spec_path()
-    source = display_path(str(p))
+    source = display_path(str(p)) if path is not None else DEFAULT_SOURCE
     # Check the kind of file before opening it: reading a FIFO blocks, a device may never end.
     try:
         if p.is_dir():
@@ -118,11 +136,16 @@ def load_spec(path: str | Path | None = None) -> schema.Spec:
             raw = fh.read(MAX_SPEC_BYTES + 1)
     except OSError as exc:
         raise SpecError("<file>", str(p), f"a readable spec file ({exc.strerror or exc})", source=source) from None
-    return parse_spec(raw, source=source)
+    return parse_document(raw, source=source), source
 
 
-def parse_spec(raw: bytes | str, source: str = "spec") -> schema.Spec:
+def parse_spec(raw: bytes | str, source: str = "<text>") -> schema.Spec:
     """Validate a spec given as TOML text (or its UTF-8 bytes)."""
+    return spec_from_dict(parse_document(raw, source), source=source)
+
+
+def parse_document(raw: bytes | str, source: str = "<text>") -> dict[str, Any]:
+    """TOML text (or its UTF-8 bytes) to a document: size, encoding and syntax checks."""
     if len(raw) > MAX_SPEC_BYTES:
         raise SpecError("<file>", f"{len(raw)} bytes", f"a spec of at most {MAX_SPEC_BYTES} bytes", source=source)
     if isinstance(raw, bytes):
@@ -136,16 +159,15 @@ def parse_spec(raw: bytes | str, source: str = "spec") -> schema.Spec:
         text_ = raw
     text_ = text_.removeprefix("\ufeff")  # a byte-order mark is encoding, not content (editors on Windows add it)
     try:
-        data = tomllib.loads(text_)
+        return tomllib.loads(text_)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError("<toml>", _toml_line(text_, str(exc)), f"valid TOML: {exc}", source=source) from None
     except RecursionError:  # tomllib recurses once per nesting level of arrays and inline tables
         raise SpecError("<toml>", _Shown("<deeply nested value>"), "valid TOML nested less than ~900 levels",
                         source=source) from None
-    return spec_from_dict(data, source=source)
 
 
-def spec_from_dict(data: dict[str, Any], source: str = "spec") -> schema.Spec:
+def spec_from_dict(data: dict[str, Any], source: str = "<document>") -> schema.Spec:
     """Validate an already parsed TOML document (``tomllib.loads`` output)."""
     if not data:
         raise SpecError("<root>", _Shown("<empty>"), "a spec with the tables "
@@ -305,12 +327,25 @@ def _ref(meta: typing.Mapping[str, Any]) -> str:
     return f"; {meta['ref']}" if meta.get("ref") else ""
 
 
-def _joint_path(data: dict[str, Any], dotted: str, i: int) -> str:
-    """Path of joint i's value: ``x[i]`` if the spec wrote a list, ``x`` if it wrote one broadcast scalar."""
+def joint_path(data: dict[str, Any] | None, dotted: str, i: int) -> str:
+    """Path of joint i's value: ``x[i]`` if the spec wrote a list, ``x`` if it wrote one broadcast scalar
+    (``x[i]`` when there is no document, e.g. a spec built in code)."""
+    if data is None:
+        return f"{dotted}[{i}]"
     node: Any = data
     for part in dotted.split("."):
         node = node.get(part) if isinstance(node, dict) else None
     return f"{dotted}[{i}]" if isinstance(node, list) else dotted
+
+
+def plant_substeps(T: float, dt: float) -> int | None:
+    """RK4 steps of ``dt`` per controller period ``T`` (zero-order hold), or None when dt does not divide
+    T to 1e-9 relative. The one rule for the loader and the simulation's timing."""
+    ratio = T / dt
+    n = round(ratio)
+    if dt > T or n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        return None
+    return n
 
 
 def _check_divisor(value: float, lo: float, hi: float, path: str, what: str, source: str) -> None:
@@ -323,39 +358,31 @@ def _check_physics(spec: schema.Spec, data: dict[str, Any], source: str) -> None
     m, tc = spec.model, spec.plant.compliance
     for i in range(spec.n):
         # Divisors of the controller, held to the float32 range the generated float build computes in.
-        _check_divisor(m.motor_inertia[i] * m.gear[i], FLT_MIN, FLT_MAX, _joint_path(data, "model.motor_inertia", i),
+        _check_divisor(m.motor_inertia[i] * m.gear[i], FLT_MIN, FLT_MAX, joint_path(data, "model.motor_inertia", i),
                        "I_im*gear (B_i = 1/(I_im gear), (21))", source)
-        _check_divisor(m.c_F[i] * m.e_F10[i], FLT_MIN, FLT_MAX, _joint_path(data, "model.e_F10", i),
+        _check_divisor(m.c_F[i] * m.e_F10[i], FLT_MIN, FLT_MAX, joint_path(data, "model.e_F10", i),
                        "c_F*e_F10 ((8) and (13) divide by it)", source)
-        _check_divisor(m.c_W[i] * m.e_W10[i], FLT_MIN, FLT_MAX, _joint_path(data, "model.e_W10", i),
+        _check_divisor(m.c_W[i] * m.e_W10[i], FLT_MIN, FLT_MAX, joint_path(data, "model.e_W10", i),
                        "c_W*e_W10 ((11) divides by it)", source)
-        _check_divisor(2.0 * spec.gains.gamma_p[i] ** 2, FLT_MIN, FLT_MAX, _joint_path(data, "gains.gamma_p", i),
+        _check_divisor(2.0 * spec.gains.gamma_p[i] ** 2, FLT_MIN, FLT_MAX, joint_path(data, "gains.gamma_p", i),
                        "2*gamma_p^2 ((65) divides by it)", source)
         # E9: the tan clamp of (13) must stay resolvable in float32 (compliance.TAN_PRODUCT_MAX).
         if not m.c_F[i] * m.tau_clamp[i] <= TAN_PRODUCT_MAX:
-            raise SpecError(_joint_path(data, "model.tau_clamp", i), m.tau_clamp[i],
+            raise SpecError(joint_path(data, "model.tau_clamp", i), m.tau_clamp[i],
                             f"c_F*tau_clamp <= {TAN_PRODUCT_MAX:g} (the tan argument of (13) stays below pi/2 "
                             f"in float32, E9; here c_F = {m.c_F[i]:g} 1/Nm)", source=source)
         # The plant runs in double only.
-        _check_divisor(tc.c_F[i] * tc.e_F10[i], 2.3e-308, 1.7e308, _joint_path(data, "plant.compliance.e_F10", i),
+        _check_divisor(tc.c_F[i] * tc.e_F10[i], 2.3e-308, 1.7e308, joint_path(data, "plant.compliance.e_F10", i),
                        "c_F*e_F10 ((8) divides by it)", source)
-        _check_divisor(tc.c_W[i] * tc.e_W10[i], 2.3e-308, 1.7e308, _joint_path(data, "plant.compliance.e_W10", i),
+        _check_divisor(tc.c_W[i] * tc.e_W10[i], 2.3e-308, 1.7e308, joint_path(data, "plant.compliance.e_W10", i),
                        "c_W*e_W10 ((11) divides by it)", source)
-        if spec.interpretation.critic_init == "game":
-            # A13 "game" initial weights need the scalar game value P = sqrt(Q/(B^2/R - 1/gamma_p^2)) (notes 2.3).
-            B = 1.0 / (m.motor_inertia[i] * m.gear[i])
-            g, R = spec.gains.gamma_p[i], spec.cost.R[i]
-            if not g * g * B * B > R:
-                raise SpecError(_joint_path(data, "gains.gamma_p", i), g,
-                                f"gamma_p > sqrt(R)/B = {math.sqrt(R) / B:.6g} for critic_init = 'game' "
-                                "(the scalar game of notes 2.3 exists)", source=source)
     for name in ("amplitude", "duration", "gap"):
         lo, hi = getattr(spec.plant.collisions, name)
         if lo > hi:
             raise SpecError(f"plant.collisions.{name}", [lo, hi], "[min, max] with min <= max", source=source)
     T, dt = spec.controller.sample_period, spec.plant.dt
     ratio = T / dt
-    if dt > T or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+    if plant_substeps(T, dt) is None:
         raise SpecError("plant.dt", dt, f"a divisor of controller.sample_period = {T:g} s", source=source)
     if ratio > MAX_SUBSTEPS:
         raise SpecError("plant.dt", dt, f"at most {MAX_SUBSTEPS} plant steps per controller period {T:g} s",
@@ -368,3 +395,14 @@ def _check_physics(spec: schema.Spec, data: dict[str, Any], source: str) -> None
                             source=source)
     if spec.reference.duration < T:
         raise SpecError("reference.duration", spec.reference.duration, "at least one sample period", source=source)
+    _check_planar(spec, source)
+
+
+def _check_planar(spec: schema.Spec, source: str) -> None:
+    """Every command refuses a non-planar arm: simulate's plant is planar, and generate/verify must not
+    accept a spec that simulate refuses (one validation). Lift this rule when spatial arms are simulated."""
+    i = axes.first_non_parallel(spec.robot.z_link)
+    if i is not None:
+        raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),
+                        "a direction parallel to robot.z_link[0]: the arm must be planar (the simulated plant "
+                        "is a planar arm, docs/simulation.md)", source=source)

@@ -13,10 +13,51 @@ import math
 import numpy as np
 import sympy as sp
 
-from mrm_codegen.errors import SpecError
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic import basis
 from mrm_codegen.symbolic.layout import JOINT_PARAMS, Structure
+
+#: the spec field each per-joint scalar parameter of :data:`JOINT_PARAMS` is read from
+#: (``friction_eps``: ``interpretation.friction_sgn_smoothing``, or 1 when that is 0)
+SPEC_FIELD: dict[str, str] = {
+    **{k: f"model.{k}" for k in ("gear", "motor_inertia", "fb", "fc", "fs", "ftau", "c_F", "e_F10", "c_W",
+                                 "e_W10", "tau_clamp", "u_max")},
+    **{k: f"gains.{k}" for k in ("alpha_e", "alpha_iv", "beta_iv", "gamma_iv", "eta_iv1", "P_v", "W_bar",
+                                 "alpha_c", "alpha_a", "alpha_p", "gamma_p")},
+    "Q": "cost.Q", "R": "cost.R", "critic_scale": "critic.scale", "critic_width": "critic.width",
+    "id_width": "identifier.width", "velocity_filter_hz": "controller.velocity_filter_hz",
+    "ldot_filter_hz": "controller.ldot_filter_hz", "friction_eps": "interpretation.friction_sgn_smoothing",
+    "T": "controller.sample_period",
+}
+
+
+class InfeasibleGame(ValueError):
+    """The A13 "game" initialisation needs γ_ip > √R_i/B_i; joint ``joint`` (0-based) violates it."""
+
+    def __init__(self, joint: int, threshold: float) -> None:
+        self.joint = joint
+        self.threshold = threshold
+        super().__init__(f"scalar game infeasible at joint {joint + 1}: gamma_p <= sqrt(R)/B = {threshold:.6g}")
+
+
+def parameter_source(name: str, st: Structure) -> tuple[str, int | None]:
+    """(spec field, 0-based joint or None) a ``params`` element is computed from, for error messages.
+
+    Derived elements name the field that sets them: an identifier input scale ``id_scale_k`` (|A_j| or
+    |A_j| 2π/period, A5) the reference amplitude of the joint it scales."""
+    if name in SPEC_FIELD:
+        return SPEC_FIELD[name], None
+    head, _, base = name.partition("_")
+    i = int(head[1:]) - 1
+    if base in SPEC_FIELD:
+        return SPEC_FIELD[base], i
+    if base.startswith("id_scale_"):
+        k = int(base.removeprefix("id_scale_"))
+        refs = st.id_reference_joints(i)
+        return "reference.amplitude", refs[k // 2] if k < 2 * len(refs) else i
+    if base.startswith("id_c"):
+        return "reference.amplitude", i
+    return "critic", None  # w_c0_k: the A13 fit of the critic basis
 
 
 def scalar_game_value(Q: float, R: float, B: float, gamma_p: float) -> float:
@@ -100,8 +141,7 @@ def param_values(spec: Spec) -> list[float]:
             try:
                 P = scalar_game_value(jp["Q"], jp["R"], B, jp["gamma_p"])
             except ValueError:
-                raise SpecError(f"gains.gamma_p[{i}]", jp["gamma_p"],
-                                "gamma_p > sqrt(R)/B for critic_init = 'game' (scalar game feasibility)") from None
+                raise InfeasibleGame(i, math.sqrt(jp["R"]) / B) from None
             values += list(critic_game_weights(st.critic_basis, st.n_hidden_c, jp["critic_scale"],
                                                jp["critic_width"], P, spec.critic.fit_range))
         else:

@@ -13,10 +13,10 @@ from pathlib import Path
 from typing import Any
 
 from mrm_codegen import output
-from mrm_codegen.errors import SpecError, UserError
-from mrm_codegen.spec import load_spec
+from mrm_codegen.errors import UserError
 from mrm_codegen.spec.loader import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
+from mrm_codegen.validation import load_valid_spec
 from mrm_codegen.verify import constants, report, sampled_loop, theorem1, trajectory
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.verdict import Condition, Verdict, summarize
@@ -83,7 +83,7 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
     model = ControllerModel(spec)
     try:
         model.params  # noqa: B018 - the parameter vector (game fit, centres) may be impossible for this spec
-    except SpecError as exc:
+    except ValueError as exc:  # a spec built in code, not validated (load_valid_spec refuses these)
         # only the exact parameter conditions can be evaluated; they say why (e.g. game infeasible)
         checks = [c for c in checks if c == "constants"]
         blocked = f"the controller's parameters cannot be built: {exc}"
@@ -157,7 +157,7 @@ def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = C
     unknown = set(checks) - set(CHECKS)
     if unknown:
         raise UserError(f"verify: unknown checks {sorted(unknown)} (expected some of {', '.join(CHECKS)})")
-    spec = load_spec(spec_path)
+    spec = load_valid_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
     result = verify_spec(spec, spec_file, checks=checks, duration=duration)
     t_report = time.perf_counter()

@@ -57,6 +57,10 @@ def to_bytes(edit: Edit, old: bytes, new: bytes) -> Edit:
     return wrapped
 
 
+def both(first: Edit, second: Edit) -> Edit:
+    return lambda text: second(str(first(text)))
+
+
 def keep(text: str) -> str:
     return text
 
@@ -155,6 +159,14 @@ CASES: list[tuple[str, str, str, Edit]] = [
      sub('duration = ["20 ms", "80 ms"]', 'duration = ["80 ms", "20 ms"]')),
     ("game_infeasible", "gains.gamma_p", "1.9", sub("R = 1.0", "R = 1e7")),
     ("tan_clamp_product", "model.tau_clamp", "c_F*tau_clamp", sub('tau_clamp = "30 Nm"', 'tau_clamp = "1e6 Nm"')),
+    ("axes_not_planar", "robot.z_link[1]", "parallel to robot.z_link[0]",
+     sub("[0.0, 1.0, 0.0]]\nz_motor", "[1.0, 0.0, 0.0]]\nz_motor")),
+    # --- the controller's parameter vector (mrm_codegen.validation) ---------------------------------------
+    ("divisor_out_of_range", "cost.R", "j1_R in [2^-40, 2^40]",
+     both(sub("R = 1.0", "R = 2e12"), sub('critic_init = "game"', 'critic_init = "zero"'))),
+    ("guard_out_of_range", "model.u_max", "j1_u_max in [2^-40, 2^40]", sub('u_max = "1.0 Nm"', 'u_max = "2e12 Nm"')),
+    ("derived_divisor_out_of_range", "reference.amplitude[0]", "j1_id_scale_0",
+     sub('amplitude = ["-30 deg", "45 deg"]', 'amplitude = ["-1e-30 deg", "45 deg"]')),
 ]
 
 
