@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
+import numpy as np
 import pytest
 from flint import fmpq
 from verify_cases import replace_spec, write_spec
@@ -116,13 +117,62 @@ def test_property1_boundary(reference_spec, true_fb, verdict):
     assert exit_code(summarize([c])) == (0 if verdict is Verdict.PROVED else 1)
 
 
-def test_property2_axes_exactly(reference_spec):
+OBLIQUE = (0.8, 0.6, 0.0)  # a unit axis in decimals; its binary floats give 0.8^2 + 0.6^2 = 1 + 4.4e-17
+
+
+def test_property2_oblique_unit_axes_are_proved(reference_spec, tmp_path):
+    """The loader accepts (0.8, 0.6, 0); Property 2 must hold for it (it is a unit axis). Taken literally the
+    floats give z'z = 1 + 4.4e-17 > 1, the false DISPROVED this guards against."""
     assert _by_id(constants.property_conditions(reference_spec), "P2-axes").verdict is Verdict.PROVED
-    # an axis the loader accepts (|z| = 1 within 1e-9) but whose dot product exceeds 1 exactly
-    z = ((0.0, 1.0 + 1e-10, 0.0), (0.0, 1.0 + 1e-10, 0.0))
-    spec = replace_spec(reference_spec, robot__z_link=z, robot__z_motor=z)
+    z = "[[0.8, 0.6, 0.0], [0.8, 0.6, 0.0]]"
+    spec = load_spec(write_spec(tmp_path, robot__z_link=z, robot__z_motor=z))
+    assert exact(0.8) ** 2 + exact(0.6) ** 2 > 1  # the premise: literally the dot product exceeds 1
     c = _by_id(constants.property_conditions(spec), "P2-axes")
-    assert c.verdict is Verdict.DISPROVED and c.margin < 0
+    assert c.verdict is Verdict.PROVED and c.margin == 0.0  # parallel axes: |D| = 1 exactly on unit vectors
+
+
+def test_property2_uses_the_direction_of_non_unit_axes(reference_spec):
+    """Axes 1e-10 longer than 1 (within the loader's tolerance) mean their direction: parallel ones give
+    |D| = 1 exactly (PROVED, margin 0), and an oblique pair gives the cosine of the unit vectors, not of the
+    vectors as typed."""
+    long = (0.0, 1.0 + 1e-10, 0.0)
+    spec = replace_spec(reference_spec, robot__z_link=(long, long), robot__z_motor=(long, long))
+    c = _by_id(constants.property_conditions(spec), "P2-axes")
+    assert c.verdict is Verdict.PROVED and c.margin == 0.0
+    # z_m2 . z_l1 as typed = 0.6 (1 + 1e-10) ; on the unit vectors it is 0.6 (rounded once)
+    tilted = (0.8, 0.6 * (1 + 1e-10), 0.0)
+    spec = replace_spec(reference_spec, robot__z_link=(long, long), robot__z_motor=(long, tilted))
+    c = _by_id(constants.property_conditions(spec), "P2-axes")
+    value = c.details["rows"][0]["value"]
+    cos = tilted[1] / math.hypot(tilted[0], tilted[1])  # independent: the unit-vector cosine, in floats
+    # both sides are a few correctly rounded operations away from the exact cosine: 1e-15 relative
+    assert c.verdict is Verdict.PROVED and abs(value - cos) <= 1e-15 * cos
+    assert abs(value - 0.6 * (1 + 1e-10)) > 1e-11  # not the dot product of the vectors as typed
+
+
+def test_property2_zero_axis_is_disproved(reference_spec):
+    """Cauchy-Schwarz makes |D|, |Theta| <= 1 for any nonzero axes; a zero axis (no direction, refused by the
+    loader, possible in a spec built in code) is the one way to violate Property 2."""
+    zero = (0.0, 0.0, 0.0)
+    spec = replace_spec(reference_spec, robot__z_motor=(zero, zero))
+    c = _by_id(constants.property_conditions(spec), "P2-axes")
+    assert c.verdict is Verdict.DISPROVED and c.margin is None
+
+
+def test_property2_theta_terms_on_oblique_axes(reference_spec):
+    """n = 3, link axes not parallel (a spatial arm, which verify decides exactly even though simulate is
+    planar): Theta = z_m3 . (z_l1 x z_l2) on unit vectors (z_m3 typed 5e-7 long, inside the loader's
+    tolerance), against a float computation on the normalised vectors."""
+    zl1, zl2, zm3 = (0.8, 0.6, 0.0), (0.0, 0.6, 0.8), tuple(c * (1 + 5e-7) for c in (0.48, 0.64, 0.6))
+    spec = replace_spec(reference_spec, robot__n_joints=3, robot__z_link=(zl1, zl2, (1.0, 0.0, 0.0)),
+                        robot__z_motor=(zl1, zl2, zm3))
+    c = constants._property2_axes(spec)
+    rows = {r["term"]: r["value"] for r in c.details["rows"]}
+    a, b, m = (np.array(v) / np.linalg.norm(v) for v in (zl1, zl2, zm3))
+    theta = float(m @ np.cross(a, b))  # about 0.36; the vectors as typed would give 5e-7 more (relative)
+    assert c.verdict is Verdict.PROVED
+    # a dozen float operations on O(1) numbers: 1e-14 relative with a 1e-15 floor is far below 5e-7
+    assert abs(rows["|Theta_12^3|"] - theta) <= 1e-15 + 1e-14 * abs(theta)
 
 
 @pytest.mark.parametrize(("amp", "verdict"), [(0.5, Verdict.PROVED), (0.5 * (1 + 1e-9), Verdict.DISPROVED)])

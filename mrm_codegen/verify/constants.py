@@ -197,35 +197,47 @@ def property_conditions(spec: Spec) -> list[Condition]:
     return out
 
 
-def _dot(a: tuple[float, ...], b: tuple[float, ...]) -> fmpq:
-    return sum((exact(x) * exact(y) for x, y in zip(a, b, strict=True)), fmpq(0))
+def _dot(a: tuple[fmpq, ...], b: tuple[fmpq, ...]) -> fmpq:
+    return sum((x * y for x, y in zip(a, b, strict=True)), fmpq(0))
 
 
-def _cross(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[fmpq, fmpq, fmpq]:
-    A, Bv = [exact(x) for x in a], [exact(x) for x in b]
-    return (A[1] * Bv[2] - A[2] * Bv[1], A[2] * Bv[0] - A[0] * Bv[2], A[0] * Bv[1] - A[1] * Bv[0])
+def _cross(a: tuple[fmpq, ...], b: tuple[fmpq, ...]) -> tuple[fmpq, fmpq, fmpq]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def _property2_axes(spec: Spec) -> Condition:
-    zl, zm = spec.robot.z_link, spec.robot.z_motor
-    rows = []
+    """Property 2 on the unit axes ẑ = z/|z| (:mod:`mrm_codegen.spec.axes`), without rounding ẑ:
+    |ẑ_m·ẑ_l| <= 1 ⇔ (z_m·z_l)² <= |z_m|²|z_l|² and |ẑ_m·(ẑ_k×ẑ_j)| <= 1 ⇔
+    (z_m·(z_k×z_j))² <= |z_m|²|z_k|²|z_j|², in exact rationals. For nonzero vectors both hold by
+    Cauchy–Schwarz (and |a×b| <= |a||b|), so the exact check confirms a theorem; the loader refuses zero
+    axes, so a valid spec cannot violate it."""
+    zl = [tuple(exact(x) for x in z) for z in spec.robot.z_link]
+    zm = [tuple(exact(x) for x in z) for z in spec.robot.z_motor]
+    rows = []  # (term, value v of the axes as given, |.|² product b): on the unit axes |v/√b| <= 1 ⇔ v² <= b
     for i in range(spec.n):
         for j in range(i):
-            rows.append((f"|D_{j + 1}^{i + 1}| = |z_m{i + 1}' z_l{j + 1}|", _dot(zm[i], zl[j])))
+            rows.append((f"|D_{j + 1}^{i + 1}| = |z_m{i + 1}' z_l{j + 1}|", _dot(zm[i], zl[j]),
+                         _dot(zm[i], zm[i]) * _dot(zl[j], zl[j])))
             for k in range(j):
-                c = _cross(zl[k], zl[j])
-                val = sum((exact(x) * y for x, y in zip(zm[i], c, strict=True)), fmpq(0))
-                rows.append((f"|Theta_{k + 1}{j + 1}^{i + 1}|", val))
-    ok = all(abs(v) <= 1 for _, v in rows)
+                rows.append((f"|Theta_{k + 1}{j + 1}^{i + 1}|", _dot(zm[i], _cross(zl[k], zl[j])),
+                             _dot(zm[i], zm[i]) * _dot(zl[k], zl[k]) * _dot(zl[j], zl[j])))
+    # a zero axis has no direction (no unit vector): the only way to fail, and only for specs built in code
+    ok = all(b > 0 and v * v <= b for _, v, b in rows)
+    # the value on the unit axes, v/√b, rounded once for the report (None where an axis is zero)
+    cos = [(n, math.copysign(math.sqrt(fmpq_to_float(v * v / b)), fmpq_to_float(v)) if b > 0 else None)
+           for n, v, b in rows]
     return Condition(
         id="P2-axes", equations=["Property 2", "(17)"],
-        statement="|D_j^i| <= 1 and |Theta_kj^i| <= 1 for the spec's rotation axes",
-        verdict=Verdict.PROVED if ok else Verdict.DISPROVED, method=EXACT,
-        margin=min((fmpq_to_float(1 - abs(v)) for _, v in rows), default=1.0),
-        assumptions=[FLOATS_EXACT + " (axes normalised to 1e-9 by the loader are used as given)",
+        statement="|D_j^i| <= 1 and |Theta_kj^i| <= 1 for the spec's rotation axes (as unit vectors z/|z|)",
+        verdict=Verdict.PROVED if ok else Verdict.DISPROVED,
+        method=EXACT + " on squared quantities of the axes as given (no rounded normalisation)",
+        margin=None if any(c is None for _, c in cos) else min((1.0 - abs(c) for _, c in cos), default=1.0),
+        assumptions=[FLOATS_EXACT, "each axis means its direction z/|z| (the loader requires |z| = 1 within 1e-6 "
+                     "and refuses zero vectors)",
+                     "holds for any nonzero axes by Cauchy-Schwarz; the exact check confirms it for these",
                      "vacuous for n = 1 (no coupling terms)"],
-        required=True, details={"rows": [{"term": n, "value": fmpq_to_float(v)} for n, v in rows]},
-        remedy=None if ok else "normalise the axis vectors exactly",
+        required=True, details={"rows": [{"term": n, "value": c} for n, c in cos]},
+        remedy=None if ok else "give nonzero rotation axes",
     )
 
 
