@@ -16,10 +16,19 @@ from functools import cache
 
 import numpy as np
 
-from mrm_codegen.backends.c import compile_shared, emit_c_core
+from mrm_codegen.backends.c import STATUS_CODES, compile_shared, emit_c_core
 from mrm_codegen.plant import PlantStructure, build_outputs, build_rk4, build_sensors
 from mrm_codegen.plant.model import TRUTH_FIELDS
-from mrm_codegen.simulate.generated import controller_c
+from mrm_codegen.simulate.divergence import (
+    KIND_INIT,
+    KIND_STATE,
+    Divergence,
+    SimulationDiverged,
+    first_joint,
+    locate_status,
+    status_reason,
+)
+from mrm_codegen.simulate.generated import controller_c, controller_numpy
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.python_loop import assemble_log
 from mrm_codegen.simulate.reference import build_reference
@@ -29,23 +38,35 @@ from mrm_codegen.symbolic.layout import Structure
 LOOP_TEMPLATE = r"""
 /* Zero-order-hold closed loop (notes 3.7), samples k0 <= k < k1. Returns -1 on success, else the first
  * sample k at which the controller reported an error status or the plant or controller state stopped
- * being finite. In/out: x, tau_J, u_held, c. */
+ * being finite; then fail = {1 init / 2 step / 3 state not finite, status}, fail_io = the sample's meas,
+ * ref and plant state x(t_k) (divergence.py locates the joint). In/out: x, tau_J, u_held, c. */
 long mrm_sim_run(long k0, long k1, long n_sub, double T, double h,
                  const double* cparams, const double* pparams, const double* rparams,
                  const double* pulse_table, const long* pulse_index, const double* noise,
                  double* x, double* tau_J, double* u_held, double* c, double* truth,
                  long log_every, double* log_u, double* log_diag, double* log_state, double* log_x,
-                 double* log_ref, double* log_truth)
+                 double* log_ref, double* log_truth, long* fail, double* fail_io)
 {
-    double meas[N_MEAS], ref[N_REF], u[N], cn[N_C], diag[N_DIAG], tt[2];
+    double meas[N_MEAS], ref[N_REF], u[N], cn[N_C], diag[N_DIAG], tt[2], x_k[N_X];
     static const double zero_noise[N] = {0};
     for (long k = k0; k < k1; ++k) {
         const double tk = (double)k * T;
         plant_sensors(x, tau_J, u_held, noise ? noise + k * N : zero_noise, pparams, meas);
         tt[0] = tk;
         reference(tt, rparams, ref);
-        if (k == 0 && ctrl_init(meas, ref, cparams, c) != 0) return k;
-        if (ctrl_step(c, meas, ref, cparams, u, cn, diag) != 0) return k;
+        int status = k == 0 ? ctrl_init(meas, ref, cparams, c) : 0;
+        fail[0] = 1;
+        if (status == 0) {
+            status = ctrl_step(c, meas, ref, cparams, u, cn, diag);
+            fail[0] = 2;
+        }
+        if (status != 0) {
+            fail[1] = status;
+            memcpy(fail_io, meas, sizeof meas);
+            memcpy(fail_io + N_MEAS, ref, sizeof ref);
+            memcpy(fail_io + N_MEAS + N_REF, x, sizeof x_k);
+            return k;
+        }
         if (k % log_every == 0) {
             const long j = k / log_every;
             memcpy(log_u + j * N, u, sizeof u);
@@ -56,6 +77,7 @@ long mrm_sim_run(long k0, long k1, long n_sub, double T, double h,
             memcpy(log_truth + j * N_TRUTH, truth, sizeof(double) * N_TRUTH);
         }
         const double* pulse = pulse_table + pulse_index[k] * N_PULSE;
+        memcpy(x_k, x, sizeof x_k);
         for (long s = 0; s < n_sub; ++s) {
             tt[0] = tk + (double)s * h;
             tt[1] = h;
@@ -70,7 +92,13 @@ long mrm_sim_run(long k0, long k1, long n_sub, double T, double h,
         }
         for (int i = 0; i < N_C; ++i) { c[i] = cn[i]; ok &= isfinite(cn[i]); }
         for (int i = 0; i < N_X; ++i) ok &= isfinite(x[i]);
-        if (!ok) return k;
+        if (!ok) {
+            fail[0] = 3;
+            memcpy(fail_io, meas, sizeof meas);
+            memcpy(fail_io + N_MEAS, ref, sizeof ref);
+            memcpy(fail_io + N_MEAS + N_REF, x_k, sizeof x_k);
+            return k;
+        }
     }
     return -1;
 }
@@ -103,7 +131,8 @@ def compiled_loop(st: Structure, ps: PlantStructure, method: str, default_params
     lib = ctypes.CDLL(str(compile_shared(loop_sources(st, ps, method, default_params), tag)))
     f = lib.mrm_sim_run
     f.restype = ctypes.c_long
-    f.argtypes = [ctypes.c_long] * 3 + [ctypes.c_double] * 2 + [_D] * 4 + [_L] + [_D] * 6 + [ctypes.c_long] + [_D] * 6
+    f.argtypes = ([ctypes.c_long] * 3 + [ctypes.c_double] * 2 + [_D] * 4 + [_L] + [_D] * 6 + [ctypes.c_long]
+                  + [_D] * 6 + [_L, _D])
     f._lib = lib  # keep the library loaded as long as the function lives
     return f
 
@@ -118,10 +147,6 @@ def _p(a: np.ndarray | None):
     if a is None:
         return None
     return a.ctypes.data_as(_L if a.dtype == np.int64 else _D)
-
-
-class SimulationDiverged(RuntimeError):
-    pass
 
 
 def run_c(s: Scenario, log_every: int = 1, chunk: int | None = None,
@@ -144,17 +169,75 @@ def run_c(s: Scenario, log_every: int = 1, chunk: int | None = None,
                                                              s.pulse_table)]
     index = np.ascontiguousarray(s.pulse_index, dtype=np.int64)
     noise = None if s.noise is None else np.ascontiguousarray(s.noise, dtype=float)
+    fail = np.zeros(2, dtype=np.int64)
+    fail_io = np.zeros(step.inputs[1].size + step.inputs[2].size + len(x))
     step_k = chunk or K
     for k0 in range(0, K, step_k):
         k1 = min(K, k0 + step_k)
         bad = f(k0, k1, s.n_sub, s.T, s.h, *(_p(a) for a in arrays), _p(index), _p(noise), _p(x), _p(tau_J),
                 _p(u_held), _p(c), _p(truth), log_every, *(_p(logs[k]) for k in ("u", "diag", "state", "x", "ref",
-                                                                                   "truth")))
+                                                                                   "truth")), _p(fail), _p(fail_io))
         if bad >= 0:
-            raise SimulationDiverged(f"{s.method}: controller error or non-finite state at t = {bad * s.T:.6g} s")
+            raise SimulationDiverged(_divergence(s, bad, int(fail[0]), int(fail[1]), fail_io, x, c, u_held))
         if progress is not None:
             progress(k1 - k0)
     tr = logs.pop("truth")
     for m, name in enumerate(TRUTH_FIELDS):
         logs[name] = tr[:, m::len(TRUTH_FIELDS)]
     return assemble_log(s, np.arange(n_log) * log_every * s.T, logs, "c", log_every)
+
+
+def _divergence(s: Scenario, k: int, kind: int, status: int, io: np.ndarray, x: np.ndarray,
+                c: np.ndarray, u_k: np.ndarray) -> Divergence:
+    """What stopped the loop at sample k (see :mod:`mrm_codegen.simulate.divergence`)."""
+    init, step = controller_functions(s.st, s.method)
+    names = [[g.name for g in p.signals] for p in step.inputs]  # state, meas, ref, params
+    n_meas, n_ref = step.inputs[1].size, step.inputs[2].size
+    meas, ref, x_k = io[:n_meas], io[n_meas:n_meas + n_ref], io[n_meas + n_ref:]
+    if kind == KIND_STATE:  # the step from t_k to t_k+1 left a non-finite plant or controller state
+        t = (k + 1) * s.T
+        if not np.all(np.isfinite(x)):
+            j, how = plant_joint(s, k, x_k, u_k)
+            return Divergence(s.method, t, j, "plant state not finite" + how)
+        return Divergence(s.method, t, first_joint(names[0], c), "controller state not finite")
+    np_init, np_step = controller_numpy(s.st, s.method)
+    params = np.asarray(s.ctrl_params, dtype=float)[None]
+    inputs = [(names[1], meas), (names[2], ref)]
+    if kind == KIND_INIT:
+        fn, where = init, "init"
+        rerun = lambda: np_init(meas[None], ref[None], params)  # noqa: E731 - evaluated only if inputs are finite
+    else:
+        fn, where = step, "step"
+        inputs.append((names[0], c))
+        rerun = lambda: np_step(c[None], meas[None], ref[None], params)  # noqa: E731
+    j = locate_status(rerun, [[g.name for g in p.signals] for p in fn.outputs], inputs)
+    return Divergence(s.method, k * s.T, j, status_reason(status, STATUS_CODES, where))
+
+
+def plant_joint(s: Scenario, k: int, x_k: np.ndarray, u_k: np.ndarray) -> tuple[int | None, str]:
+    """The joint whose plant state failed on [t_k, t_k+1]: the RK4 sub-steps are re-run (the same plant
+    IR, in Python) from the finite x(t_k) with the held command; the first sub-step with a non-finite
+    value names the joint if only one joint's values are; when the coupling makes several fail at once,
+    the one whose state grew most (relative to x(t_k), floor 1 in SI) over the finite sub-steps."""
+    from mrm_codegen.simulate.python_loop import plant_python
+
+    rk4 = plant_python(s.ps)[0]
+    names = s.ps.state_names()
+    u = np.asarray(u_k, dtype=float)
+    pulse = np.asarray(s.pulse_table[s.pulse_index[k]], dtype=float)[None]
+    pp = np.asarray(s.plant_params, dtype=float)[None]
+    xs = [np.asarray(x_k, dtype=float)]
+    with np.errstate(all="ignore"):
+        for m in range(s.n_sub):
+            xs.append(rk4(xs[-1][None], u[None], np.array([[k * s.T + m * s.h, s.h]]), pulse, pp)[0][0])
+            if not np.all(np.isfinite(xs[-1])):
+                break
+    bad = sorted({int(names[i].split("_", 1)[0][1:]) for i in np.flatnonzero(~np.isfinite(xs[-1]))})
+    if len(bad) == 1:
+        return bad[0], ""
+    if not bad:
+        return None, " (not reproduced by the Python plant)"
+    growth = np.abs(xs[-2] - xs[0]) / np.maximum(np.abs(xs[0]), 1.0)
+    per_joint = {j: max(g for g, nm in zip(growth, names, strict=True) if nm.startswith(f"j{j}_")) for j in bad}
+    j = max(per_joint, key=per_joint.__getitem__)
+    return j, f" (joints {', '.join(map(str, bad))} at once; joint {j} grew fastest)"

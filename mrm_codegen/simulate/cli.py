@@ -3,6 +3,10 @@
 Runs the chosen methods through the compiled loop (each also collision-free, for the Fig. 5 analogue and
 the recovery band), and writes, atomically (temporary folder, then one rename): ``metrics.json``,
 ``table2.md`` and the PNG figures.
+
+A run that diverges on a valid spec is a result: its entry in metrics.json is
+``{"diverged": {"t_s", "joint", "reason"}}`` instead of the metrics, the other runs are reported as usual,
+one line per diverged run goes to stderr and the exit code is 1.
 """
 
 from __future__ import annotations
@@ -10,12 +14,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 from pathlib import Path
 
 from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
 from mrm_codegen.simulate import metrics as mx
 from mrm_codegen.simulate.closed_loop import run_scenario
+from mrm_codegen.simulate.divergence import Divergence, SimulationDiverged
 from mrm_codegen.simulate.scenario import make_scenario
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
@@ -66,10 +72,17 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
 
     scen = {}
     tuning = None
+    diverged: dict[str, Divergence] = {}
     for name, m, abl in runs:
         gains = None
         if m == "baseline":
-            tuning = tune_baseline(spec, duration, None)
+            try:
+                tuning = tune_baseline(spec, duration, None)
+            except SimulationDiverged as exc:  # the k_r search runs the proposed method and baselines
+                d = exc.divergence
+                diverged[name] = dataclasses.replace(d, method=name, reason=f"{d.method} run of the k_r tuning: "
+                                                     f"{d.reason}")
+                continue
             gains = tuning.gains
         # the collision-free twin of the proposed run gives the Fig. 5 analogue
         scen[name] = (make_scenario(spec, m, duration, abl, None, gains),
@@ -79,16 +92,29 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from tqdm import tqdm
 
     logs, clean = {}, {}
+    clean_diverged: dict[str, Divergence] = {}
     with tqdm(total=total, disable=quiet, unit="sample", unit_scale=True, desc="simulate", leave=False) as bar:
         for name, (s, s_free) in scen.items():
             bar.set_postfix_str(name)
-            logs[name] = run_scenario(s, "c", LOG_EVERY, bar.update)
+            try:
+                logs[name] = run_scenario(s, "c", LOG_EVERY, bar.update)
+            except SimulationDiverged as exc:
+                diverged[name] = dataclasses.replace(exc.divergence, method=name)
+                continue
             if s_free is not None:
-                clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update)
+                try:
+                    clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update)
+                except SimulationDiverged as exc:
+                    clean_diverged[name] = exc.divergence
     results, checks = {}, {}
-    for name in scen:
-        results[name], checks[name] = mx.joint_metrics(logs[name])
-    first = next(iter(scen.values()))[0]
+    for name, _, _ in runs:
+        if name in diverged:
+            results[name], checks[name] = {"diverged": diverged[name].as_json()}, {}
+        else:
+            results[name], checks[name] = mx.joint_metrics(logs[name])
+            if name in clean_diverged:
+                checks[name]["collision_free_diverged"] = clean_diverged[name].as_json()
+    first = next(iter(scen.values()))[0] if scen else make_scenario(spec, "proposed", duration, (), None, None)
     path = Path(spec_path) if spec_path is not None else shipped_spec_path()
     settings = {
         "mrm_codegen_version": __version__, "spec": output.shown_path(path), "spec_sha256": spec_sha256(path),
@@ -99,7 +125,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         "errors": "true plant errors e = q - q_d, edot = qd - qd_d", "steady_start_s": mx.STEADY_START_S,
         "collision_window_post_s": mx.POST_S, "recovery_dwell_s": mx.DWELL_S,
         "recovery": "time after the pulse end until |e|, |edot| stay inside the steady band for the dwell",
-        "collisions": [list(c) for c in logs[runs[0][0]].collisions],
+        "collisions": [[p.t0, p.duration, p.joint, p.amplitude] for p in first.pulses],
     }
     if tuning is not None:
         settings["baseline"] = {"k_r_Nm": list(tuning.gains), "phi_b_rad_s": BOUNDARY_LAYER,
@@ -113,5 +139,8 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results)}
     _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean))
     if not quiet:
-        print(f"simulate: {', '.join(scen)} over {first.duration:g} s -> {out}")
-    return 0
+        print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s -> {out}")
+    for name, _, _ in runs:
+        if name in diverged:
+            sys.stderr.write(f"mrm-codegen: simulate: {diverged[name].line()}\n")
+    return 1 if diverged else 0

@@ -32,6 +32,9 @@ def _rel(new: float | None, old: float | None) -> str:
 
 
 def table2_markdown(methods: dict[str, dict[str, dict[str, Any]]]) -> str:
+    # a diverged run has no metrics (metrics.json: {"diverged": {...}}); it is listed at the end instead
+    diverged = {m: r["diverged"] for m, r in methods.items() if "diverged" in r}
+    methods = {m: r for m, r in methods.items() if "diverged" not in r}
     joints = sorted({j for m in methods.values() for j in m if j.startswith("joint")}, key=lambda s: int(s[5:]))
     head = "| method | joint | " + " | ".join(f"{h} paper | {h} ours" for _, h, _ in COLUMNS) + " |"
     lines = ["# Table 2 — performance comparison (paper vs this reproduction)", "",
@@ -81,4 +84,8 @@ def table2_markdown(methods: dict[str, dict[str, dict[str, Any]]]) -> str:
                          f"{_fmt('{:.3g}', r['steady_max_abs_edot'])} | {_fmt('< {:.0e}', bed)} | "
                          f"{_fmt('{:.3g}', r['collision_recovery_s'])} | "
                          f"{_fmt('{:.3g}', r['torque_estimate_rms_Nm'])} |")
+    if diverged:
+        lines += ["", "## Diverged runs (no metrics)", "", "| method | t [s] | joint | reason |", "|---|---|---|---|"]
+        for m, d in diverged.items():
+            lines.append(f"| {m} | {d['t_s']:.6g} | {_fmt('{}', d['joint'])} | {d['reason']} |")
     return "\n".join(lines) + "\n"

@@ -14,6 +14,7 @@ from typing import Any
 
 from mrm_codegen import output
 from mrm_codegen.errors import UserError
+from mrm_codegen.simulate.divergence import SimulationDiverged
 from mrm_codegen.spec.loader import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.validation import load_valid_spec
@@ -114,6 +115,12 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
             dur = min(spec.reference.duration, VERIFY_DURATION) if duration is None else duration
             try:
                 log = _simulate(spec, dur)
+            except SimulationDiverged as exc:  # a result: no run to sample, and the report says why
+                log = None
+                why = f"the simulated run diverged: {exc.divergence.line()}; no trajectory to sample"
+                conds += trajectory.unavailable(model, why)
+                sim_header = {"description": f"none: the {dur:g}-s run {exc.divergence.line()}",
+                              "diverged": exc.divergence.as_json()}
             except Exception as exc:  # noqa: BLE001 - any failure of the run leaves these conditions UNKNOWN
                 log = None
                 conds += trajectory.unavailable(model, f"simulation failed: {type(exc).__name__}: {exc}")
