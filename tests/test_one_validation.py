@@ -3,7 +3,8 @@
 
 Refusals: the whole malformed-spec corpus (``tests/malformed_specs``: every rule class of the loader and of
 :mod:`mrm_codegen.validation`, including cost.R = 2e12, a non-planar arm and the guards) through all four
-commands, in-process. Acceptance: the shipped default and a spec with oblique planar axes (0.8, 0.6, 0).
+commands, in-process. Acceptance: a spec with oblique planar axes (0.8, 0.6, 0) (the shipped default is
+accepted throughout the other test files).
 """
 
 from __future__ import annotations
@@ -76,18 +77,15 @@ def test_the_shipped_default_has_a_stable_name() -> None:
     assert read_document(None)[1] == DEFAULT_SOURCE == "reference.toml (shipped default)"
 
 
-@pytest.mark.parametrize("which", ["default", "oblique"])
-def test_valid_specs_are_accepted_by_spec_generate_and_simulate(which: str, tmp_path: Path) -> None:
-    spec = None if which == "default" else oblique_spec(tmp_path)
+def test_oblique_axes_are_accepted_by_every_command_and_property2_is_proved(tmp_path: Path) -> None:
+    """Oblique planar axes (0.8, 0.6, 0): spec, generate and simulate accept them (exit 0), verify runs in
+    full (about 20 s; a result, exit 0 or 1, not a refusal) and proves P2-axes (it used to DISPROVE it)."""
+    spec = oblique_spec(tmp_path)
     for cmd in ("spec", "generate", "simulate"):
         o = run(cmd, spec, tmp_path / cmd)
         assert (o.rc, o.stderr) == (0, ""), (cmd, o)
     assert json.loads((tmp_path / "simulate" / "metrics.json").read_text())["methods"]["proposed"]["joint1"]
-
-
-def test_oblique_axes_are_accepted_by_verify_and_property2_is_proved(tmp_path: Path) -> None:
-    """verify runs in full here (about 20 s): accepted (exit 0 or 1, a result, not 2) and P2-axes PROVED."""
-    o = run("verify", oblique_spec(tmp_path), tmp_path / "verify")
+    o = run("verify", spec, tmp_path / "verify")
     assert o.rc in (0, 1) and o.stderr == "", o
     report = json.loads((tmp_path / "verify" / "report.json").read_text())
     p2 = next(c for c in report["conditions"] if c["id"] == "P2-axes")
