@@ -1,7 +1,8 @@
 """Command-line interface: ``mrm-codegen {generate,verify,simulate,spec}``.
 
 User errors (bad spec, bad arguments, unwritable output) print one line to stderr and exit 2;
-``verify`` exits 1 when a required condition is not PROVED.
+``verify`` exits 1 when a required condition is not PROVED. The help texts are plain text (the module
+docstring is not shown to the user).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import textwrap
 from collections.abc import Sequence
 
 from mrm_codegen import __version__
@@ -37,30 +39,101 @@ def _seconds(text: str) -> float:
     return value
 
 
+DESCRIPTION = ("Embedded C and NumPy code, verification and simulation for the ACI decentralized zero-sum "
+               "neuro-optimal controller of modular robot manipulators (Dong et al., IEEE Access), "
+               "all generated from one symbolic source.")
+SPEC_HELP = "TOML spec file (default: the shipped reference spec, specs/reference.toml)"
+_CODE_LINES = {
+    0: "  0    success",
+    1: "  1    verify: a required condition is not PROVED; simulate: a run diverged",
+    2: "  2    user error: malformed spec, bad argument or unwritable output (one line on stderr)",
+    130: "  130  interrupted (Ctrl-C)",
+}
+_ONE = {"verify": "  1    a required condition is not PROVED (see report.md)",
+        "simulate": "  1    a run diverged (marked in metrics.json and table2.md)"}
+
+
+def exit_codes(command: str | None = None) -> str:
+    """The exit-code epilog of the top level (every code) or of one command (the codes it can return)."""
+    lines = [_CODE_LINES[0]]
+    if command is None:
+        lines.append(_CODE_LINES[1])
+    elif command in _ONE:
+        lines.append(_ONE[command])
+    return "\n".join(["exit codes:", *lines, _CODE_LINES[2], _CODE_LINES[130]])
+
+
+#: shown in the usage error of a bare ``mrm-codegen``
+HINT = "try 'mrm-codegen --help'"
+
+
+def _wrap(text: str) -> str:
+    return textwrap.fill(text, 79, break_on_hyphens=False)
+
+
+class _TopParser(_Parser):
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        # a bare ``mrm-codegen``: the usage and where to read more, instead of argparse's "required: command"
+        if not (sys.argv[1:] if args is None else list(args)):
+            self.print_usage(sys.stderr)
+            sys.stderr.write(f"mrm-codegen: error: no command given; {HINT}\n")
+            raise SystemExit(2)
+        return super().parse_known_args(args, namespace)
+
+
+def _command(sub, name: str, summary: str, description: str) -> argparse.ArgumentParser:
+    # raw formatting keeps the epilog's table; the description is wrapped here instead
+    return sub.add_parser(name, help=summary, description=_wrap(description), epilog=exit_codes(name),
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def _quiet(cmd: argparse.ArgumentParser) -> None:
+    cmd.add_argument("--quiet", action="store_true",
+                     help="no progress bars and no summary line (default: progress on stderr when it is a "
+                          "terminal, then one summary line)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="mrm-codegen", description=__doc__.splitlines()[0])
+    parser = _TopParser(prog="mrm-codegen", description=_wrap(DESCRIPTION), epilog=exit_codes(),
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"mrm-codegen {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND",
+                                title="commands")
 
-    gen = sub.add_parser("generate", help="generate embedded C and NumPy step functions")
-    gen.add_argument("--spec", default=None, help="spec file (default: the shipped reference spec)")
-    gen.add_argument("--out", default="generated", help="output folder (default: generated/)")
+    gen = _command(sub, "generate", "generate embedded C and NumPy step functions",
+                   "Generate the C99 library (double and float32), its Makefile/CMake, an example main.c, the "
+                   "NumPy module and manifest.json from a spec. The output is byte-for-byte reproducible.")
+    gen.add_argument("--spec", default=None, help=SPEC_HELP)
+    gen.add_argument("--out", default="generated", help="output folder (default: %(default)s)")
     gen.add_argument("--precision", choices=("double", "single", "both"), default="both",
-                     help="C floating-point precision (default: both variants)")
+                     help="C floating-point precision: double, single (float32) or both (default: %(default)s)")
 
-    ver = sub.add_parser("verify", help="verify the paper's gain and stability conditions")
-    ver.add_argument("--spec", default=None)
-    ver.add_argument("--out", default="verify")
+    ver = _command(sub, "verify", "verify the paper's gain and stability conditions",
+                   "Evaluate every condition of the paper (Theorems 1-3, Properties 1-3, the sampled-data loop) "
+                   "with a verdict PROVED / SAMPLED / DISPROVED / UNKNOWN and write report.json, report.md and "
+                   "figures. Exit 0 only if every required condition is PROVED; docs/conditions.md explains "
+                   "each condition.")
+    ver.add_argument("--spec", default=None, help=SPEC_HELP)
+    ver.add_argument("--out", default="verify", help="output folder (default: %(default)s)")
+    _quiet(ver)
 
-    sim = sub.add_parser("simulate", help="run the reference simulation of the paper's experiment")
-    sim.add_argument("--spec", default=None)
-    sim.add_argument("--out", default="simulation")
-    sim.add_argument("--method", choices=("proposed", "baseline", "all"), default="all")
-    sim.add_argument("--duration", type=_seconds, default=None, help="seconds (default: the spec's)")
-    sim.add_argument("--quiet", action="store_true")
+    sim = _command(sub, "simulate", "run the reference simulation of the paper's experiment",
+                   "Run the paper's two-joint experiment with collisions on the reference plant (compiled C), "
+                   "for the proposed method, the baseline and the ablations, and write metrics.json, table2.md "
+                   "and the figures. docs/simulation.md describes the runs and the metrics.")
+    sim.add_argument("--spec", default=None, help=SPEC_HELP)
+    sim.add_argument("--out", default="simulation", help="output folder (default: %(default)s)")
+    sim.add_argument("--method", choices=("proposed", "baseline", "all"), default="all",
+                     help="proposed, baseline, or all: both plus the three ablations of the proposed method "
+                          "(default: %(default)s)")
+    sim.add_argument("--duration", type=_seconds, default=None,
+                     help="length of the experiment in seconds (default: the spec's reference.duration, "
+                          "80 s in the shipped specs)")
+    _quiet(sim)
 
-    chk = sub.add_parser("spec", help="validate a spec and print it in SI units")
-    chk.add_argument("--spec", default=None)
+    chk = _command(sub, "spec", "validate a spec and print it in SI units",
+                   "Validate a spec and print it as TOML in SI units (it reads back to the same spec).")
+    chk.add_argument("--spec", default=None, help=SPEC_HELP)
     return parser
 
 
@@ -81,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "verify":
             from mrm_codegen.verify import run_verify
 
-            return run_verify(args.spec, args.out)
+            return run_verify(args.spec, args.out, quiet=args.quiet)
         if args.command == "simulate":
             from mrm_codegen.simulate import run_simulate
 

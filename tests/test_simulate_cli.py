@@ -100,9 +100,10 @@ def test_failed_run_leaves_previous_output(tmp_path):
     assert r.returncode == 2 and (out / "metrics.json").read_text() == "{}"
 
 
-def test_progress_bar_unless_quiet(tmp_path):
+def test_no_progress_bar_into_a_pipe(tmp_path):
+    """stderr is a pipe here: no bar even without --quiet (tests/test_progress.py covers the terminal)."""
     r = _cli("--out", str(tmp_path / "p"), "--duration", "0.5", "--method", "proposed")
-    assert r.returncode == 0 and "simulate" in r.stderr and "sample" in r.stderr
+    assert r.returncode == 0 and r.stderr == "" and "simulate: proposed" in r.stdout
     assert Path(tmp_path / "p" / "metrics.json").exists()
 
 

@@ -10,12 +10,15 @@ it is kept and ``matched`` is False.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
+from tqdm import tqdm
 
-from mrm_codegen.simulate.scenario import make_scenario
+from mrm_codegen.progress import stage
+from mrm_codegen.simulate.scenario import make_scenario, timing
 from mrm_codegen.spec.schema import Spec
 
 #: Table 2 mean |u| [mNm]: (existing, proposed) per joint
@@ -42,30 +45,38 @@ class Tuning:
     runs: int
 
 
-def _mean_abs_u(spec: Spec, duration: float | None, seed: int | None, gains_list: list[np.ndarray]) -> np.ndarray:
+def _mean_abs_u(spec: Spec, duration: float | None, seed: int | None, gains_list: list[np.ndarray],
+                progress: Callable[[int], None] | None = None) -> np.ndarray:
     from mrm_codegen.simulate.closed_loop import run_many
 
     scens = [make_scenario(spec, "baseline", duration, (), seed, tuple(float(k) for k in g)) for g in gains_list]
-    logs = run_many(scens, "c", log_every=4)
+    logs = run_many(scens, "c", log_every=4, progress=progress)
     return np.array([np.abs(lg.u).mean(axis=0) for lg in logs])
 
 
 @cache
-def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = None) -> Tuning:
+def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = None, quiet: bool = True) -> Tuning:
     """k_r per joint such that the baseline's mean |u| is the Table 2 ratio times the proposed method's.
 
     mean |u| can jump with k_r (the onset of chattering of the sampled switching term), so the target may
     fall into a gap of the achievable values; the bisection then ends on the jump (bracket narrower than
-    0.1 % in k_r) and the side closer to the target is kept."""
+    0.1 % in k_r) and the side closer to the target is kept. ``quiet=False`` shows a progress bar (on a
+    terminal): the tuning's runs take most of ``simulate``'s time."""
+    K = timing(spec, duration)[3]
+    with stage("baseline tuning", (GRID + BISECTIONS + 2) * K, quiet, unit="sample") as bar:
+        return _tune(spec, duration, seed, bar, K)
+
+
+def _tune(spec: Spec, duration: float | None, seed: int | None, bar: tqdm, K: int) -> Tuning:
     from mrm_codegen.simulate.closed_loop import run_scenario
 
     n = spec.n
-    prop = run_scenario(make_scenario(spec, "proposed", duration, (), seed), "c", log_every=4)
+    prop = run_scenario(make_scenario(spec, "proposed", duration, (), seed), "c", log_every=4, progress=bar.update)
     u_prop = np.abs(prop.u).mean(axis=0)
     target = np.array([target_ratio(i) * u_prop[i] for i in range(n)])
     u_max = np.array(spec.model.u_max)
     grid = np.exp(np.linspace(np.full(n, np.log(K_MIN)), np.log(u_max), GRID))  # (GRID, n)
-    f = _mean_abs_u(spec, duration, seed, list(grid))
+    f = _mean_abs_u(spec, duration, seed, list(grid), bar.update)
     runs = GRID + 1
     lo, hi = grid[0].copy(), grid[-1].copy()
     f_lo, f_hi = f[0].copy(), f[-1].copy()
@@ -81,9 +92,12 @@ def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = 
             g = int(np.argmin(np.abs(f[:, i] - target[i])))
             lo[i] = hi[i] = grid[g, i]
             f_lo[i] = f_hi[i] = f[g, i]
+    if not matched.any():  # no bisection: the bar's total loses those runs
+        bar.total -= BISECTIONS * K
+        bar.refresh()
     for _ in range(BISECTIONS if matched.any() else 0):
         mid = np.where(matched, np.sqrt(lo * hi), lo)
-        fm = _mean_abs_u(spec, duration, seed, [mid])[0]
+        fm = _mean_abs_u(spec, duration, seed, [mid], bar.update)[0]
         runs += 1
         for i in np.flatnonzero(matched):
             if fm[i] < target[i]:
@@ -91,7 +105,7 @@ def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = 
             else:
                 hi[i], f_hi[i] = mid[i], fm[i]
     k = np.where(np.abs(f_lo - target) <= np.abs(f_hi - target), lo, hi)
-    achieved = _mean_abs_u(spec, duration, seed, [k])[0]
+    achieved = _mean_abs_u(spec, duration, seed, [k], bar.update)[0]
     runs += 1
     return Tuning(tuple(float(x) for x in k), tuple(float(x) for x in target), tuple(float(x) for x in achieved),
                   tuple(float(x) for x in u_prop), tuple(bool(m) for m in matched),

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
+from mrm_codegen.progress import stage
 from mrm_codegen.simulate import metrics as mx
 from mrm_codegen.simulate.closed_loop import run_scenario
 from mrm_codegen.simulate.scenario import make_scenario
@@ -68,17 +69,15 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     for name, m, abl in runs:
         gains = None
         if m == "baseline":
-            tuning = tune_baseline(spec, duration, None)
+            tuning = tune_baseline(spec, duration, None, quiet)
             gains = tuning.gains
         # the collision-free twin of the proposed run gives the Fig. 5 analogue
         scen[name] = (make_scenario(spec, m, duration, abl, None, gains),
                       make_scenario(collision_free(spec), m, duration, abl, None, gains) if name == "proposed"
                       else None)
     total = sum(a.K + (b.K if b is not None else 0) for a, b in scen.values())
-    from tqdm import tqdm
-
     logs, clean = {}, {}
-    with tqdm(total=total, disable=quiet, unit="sample", unit_scale=True, desc="simulate", leave=False) as bar:
+    with stage("simulate", total, quiet, unit="sample") as bar:
         for name, (s, s_free) in scen.items():
             bar.set_postfix_str(name)
             logs[name] = run_scenario(s, "c", LOG_EVERY, bar.update)
@@ -110,7 +109,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from mrm_codegen.simulate.report import table2_markdown
 
     files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results)}
-    _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean))
+    _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean, quiet))
     if not quiet:
         print(f"simulate: {', '.join(scen)} over {first.duration:g} s -> {out}")
     return 0

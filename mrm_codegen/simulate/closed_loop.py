@@ -60,17 +60,20 @@ def run_closed_loop(spec: Spec | str | Path | None, method: str = "proposed", du
 
 
 def run_many(scenarios: Sequence[Scenario], controller_impl: str = "c", log_every: int = 1,
-             workers: int = 2) -> list[SimulationLog]:
+             workers: int = 2, progress: Callable[[int], None] | None = None) -> list[SimulationLog]:
     """Independent scenarios in parallel. The compiled loop releases the GIL (ctypes), so threads use
-    both cores; the Python paths run each batch of same-structure scenarios vectorised instead."""
+    both cores; the Python paths run each batch of same-structure scenarios vectorised instead.
+    ``progress(k)`` is called with the samples done, from whichever thread did them."""
     if controller_impl != "c":
         from mrm_codegen.simulate.python_loop import run_python
 
-        return run_python(list(scenarios), controller_impl, log_every=log_every)
+        batch = len(scenarios)  # one step of the vectorised loop advances every scenario
+        return run_python(list(scenarios), controller_impl, log_every=log_every,
+                          progress=None if progress is None else lambda k: progress(k * batch))
     if scenarios:  # compile once before the threads start
         from mrm_codegen.simulate.c_loop import compiled_loop, library_defaults
 
         for s in scenarios:
             compiled_loop(s.st, s.ps, s.method, library_defaults(s))
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(lambda s: run_scenario(s, "c", log_every), scenarios))
+        return list(pool.map(lambda s: run_scenario(s, "c", log_every, progress), scenarios))

@@ -14,6 +14,7 @@ from typing import Any
 
 from mrm_codegen import output
 from mrm_codegen.errors import SpecError, UserError
+from mrm_codegen.progress import stage
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.loader import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
@@ -68,15 +69,19 @@ def generated_files(spec_sha: str, manifest: Path = MANIFEST) -> dict[str, Any]:
             "files": doc.get("files"), "note": "generated from this spec"}
 
 
-def _simulate(spec: Spec, duration: float) -> Any:
+def _simulate(spec: Spec, duration: float, quiet: bool = True) -> Any:
     from mrm_codegen.simulate import run_closed_loop
+    from mrm_codegen.simulate.scenario import timing
 
-    return run_closed_loop(spec, method="proposed", duration=duration, controller_impl="c")
+    with stage("verify: simulation", timing(spec, duration)[3], quiet, unit="sample") as bar:
+        return run_closed_loop(spec, method="proposed", duration=duration, controller_impl="c",
+                               progress=bar.update)
 
 
 def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, log: Any | None = None,
-                duration: float | None = None, rel_tol: float = 1e-10) -> VerifyResult:
-    """Evaluate the selected groups of conditions (all by default). ``log`` replaces the simulation."""
+                duration: float | None = None, rel_tol: float = 1e-10, quiet: bool = True) -> VerifyResult:
+    """Evaluate the selected groups of conditions (all by default). ``log`` replaces the simulation.
+    ``quiet=False`` shows progress of the long stages (branch and bound, simulation) on a terminal."""
     unknown = set(checks) - set(CHECKS)
     if unknown:
         raise ValueError(f"unknown checks {sorted(unknown)}")
@@ -95,7 +100,11 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
     sim_header = None
     t0 = time.perf_counter()
     if "theorem1" in checks:
-        bounds = [theorem1.identifier_derivative_bound(model, i, rel_tol=rel_tol) for i in range(spec.n)]
+        with stage("verify: branch and bound", spec.n, quiet, unit="joint") as bar:
+            bounds = []
+            for i in range(spec.n):
+                bounds.append(theorem1.identifier_derivative_bound(model, i, rel_tol=rel_tol))
+                bar.update(1)
         conds += theorem1.theorem1_conditions(model, bounds)
         timings["theorem1"] = time.perf_counter() - t0
     if "loop" in checks:
@@ -113,7 +122,7 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
         if log is None:
             dur = min(spec.reference.duration, VERIFY_DURATION) if duration is None else duration
             try:
-                log = _simulate(spec, dur)
+                log = _simulate(spec, dur, quiet)
             except Exception as exc:  # noqa: BLE001 - any failure of the run leaves these conditions UNKNOWN
                 log = None
                 conds += trajectory.unavailable(model, f"simulation failed: {type(exc).__name__}: {exc}")
@@ -159,7 +168,7 @@ def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = C
         raise UserError(f"verify: unknown checks {sorted(unknown)} (expected some of {', '.join(CHECKS)})")
     spec = load_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    result = verify_spec(spec, spec_file, checks=checks, duration=duration)
+    result = verify_spec(spec, spec_file, checks=checks, duration=duration, quiet=quiet)
     t_report = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         figs = Path(tmp)
