@@ -1,4 +1,10 @@
-"""PNG figures analogous to the paper's Figs. 5–15 (matplotlib, Agg backend): (a) joint 1, (b) joint 2."""
+"""PNG figures analogous to the paper's Figs. 5–15 (matplotlib, Agg backend): (a) joint 1, (b) joint 2.
+
+Readability at the 80-s scale: the 20–80 ms collision pulses are shaded at least
+:data:`MIN_SPAN_FRACTION` of the time axis wide and marked by a triangle on the top edge (legend entries
+say so); the legend sits below the axes, never on the curves; Figs. 5–6 add a panel with the estimate
+error τ̂_F − τ_J; the tracking figures add a zoom where desired and actual positions would overlap.
+"""
 
 from __future__ import annotations
 
@@ -10,67 +16,176 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
+from mrm_codegen.progress import stage  # noqa: E402
 from mrm_codegen.simulate.log import SimulationLog  # noqa: E402
 
 Series = Callable[[SimulationLog, int], list[tuple[np.ndarray, str]]]
 
+#: a pulse is shaded at least this fraction of the time axis wide (0.32 s at 80 s; pulses last 20–80 ms)
+MIN_SPAN_FRACTION = 0.004
+#: half-width [s] of the tracking zoom, centred on the largest |e| of the joint
+ZOOM_HALF_WIDTH_S = 0.15
+OWN, OTHER = "tab:red", "tab:pink"
 
-def _figure(path: Path, title: str, log: SimulationLog, series: Series, ylabel: str) -> None:
-    n = log.q.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(8, 2.6 * n), sharex=True, squeeze=False)
-    for j in range(n):
-        ax = axes[j, 0]
-        for t0, dur, joint, _ in log.collisions:
-            ax.axvspan(t0, t0 + dur, color="tab:red", alpha=0.25 if joint == j else 0.08, lw=0)
-        for y, label in series(log, j):
-            ax.plot(log.t, y, lw=0.7, label=label)
-        ax.set_ylabel(ylabel)
-        ax.set_title(f"({chr(97 + j)}) Joint {j + 1}", fontsize=9)
-        ax.grid(alpha=0.3)
-        if len(series(log, j)) > 1:
-            ax.legend(fontsize=7, loc="upper right")
-    axes[-1, 0].set_xlabel("t [s]")
+
+def _collisions(ax, log: SimulationLog, j: int, span: tuple[float, float] | None = None) -> None:
+    """Shade every pulse (drawn at least MIN_SPAN_FRACTION of ``span`` wide, the axis' time range) and mark
+    it on the top edge; the joint's own pulses darker."""
+    t_lo, t_hi = span if span is not None else (float(log.t[0]), float(log.t[-1]))
+    min_w = MIN_SPAN_FRACTION * max(t_hi - t_lo, 1e-9)
+    for t0, dur, joint, _ in log.collisions:
+        own = joint == j
+        mid, half = t0 + dur / 2, max(dur, min_w) / 2
+        if mid + half < t_lo or mid - half > t_hi:
+            continue
+        ax.axvspan(mid - half, mid + half, color=OWN if own else OTHER, alpha=0.3 if own else 0.15, lw=0, zorder=0)
+        ax.plot([mid], [1.0], marker="v", ms=6 if own else 4, color=OWN if own else OTHER,
+                transform=ax.get_xaxis_transform(), clip_on=False, zorder=5)
+
+
+def _collision_handles(log: SimulationLog) -> list:
+    if not log.collisions:
+        return []
+    shown = f"shaded ≥ {MIN_SPAN_FRACTION * (log.t[-1] - log.t[0]):.2g} s wide"
+    return [Patch(color=OWN, alpha=0.5, label=f"collision on this joint (▼, {shown})"),
+            Patch(color=OTHER, alpha=0.4, label="collision on the other joint")]
+
+
+def _plot(ax, log: SimulationLog, j: int, series: list[tuple[np.ndarray, str]], ylabel: str) -> list:
+    _collisions(ax, log, j)
+    handles = [ax.plot(log.t, y, lw=0.7, label=label)[0] for y, label in series]
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.set_xlim(log.t[0], log.t[-1])
+    return handles
+
+
+def _finish(fig, path: Path, title: str, handles: list) -> None:
+    if handles:  # below the axes: a legend inside would sit on the curves somewhere along 80 s
+        fig.legend(handles, [h.get_label() for h in handles], loc="outside lower center",
+                   ncol=min(len(handles), 3), fontsize=7, frameon=False)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def _torque(log: SimulationLog, j: int):
-    return [(log.tau_J[:, j], "joint torque sensor τ_J (ground truth)"),
-            (log.diag_of("tau_F_hat", j), "estimate τ̂_F (13)")]
+def _figure(path: Path, title: str, log: SimulationLog, series: Series, ylabel: str) -> None:
+    n = log.q.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.6 * n + 0.4), sharex=True, squeeze=False,
+                             layout="constrained")
+    handles: list = []
+    for j in range(n):
+        ax = axes[j, 0]
+        h = _plot(ax, log, j, series(log, j), ylabel)
+        ax.set_title(f"({chr(97 + j)}) Joint {j + 1}", fontsize=9, pad=9)
+        handles = handles or h
+    axes[-1, 0].set_xlabel("t [s]")
+    _finish(fig, path, title, handles + _collision_handles(log))
 
 
-def write_figures(out: Path, logs: dict[str, SimulationLog], clean: dict[str, SimulationLog]) -> list[str]:
-    """Write the figures that the available runs allow; returns the file names."""
-    written: list[str] = []
+def _torque_figure(path: Path, title: str, log: SimulationLog) -> None:
+    """Estimate and sensor per joint, and below each the estimate error τ̂_F − τ_J (the figures' claim is
+    their agreement, which two overlapping noisy curves do not show)."""
+    n = log.q.shape[1]
+    fig, axes = plt.subplots(2 * n, 1, figsize=(8, 3.6 * n + 0.4), sharex=True, squeeze=False,
+                             gridspec_kw={"height_ratios": [2.2, 1.0] * n}, layout="constrained")
+    handles: list = []
+    for j in range(n):
+        ax, err_ax = axes[2 * j, 0], axes[2 * j + 1, 0]
+        est = log.diag_of("tau_F_hat", j)
+        h = _plot(ax, log, j, [(log.tau_J[:, j], "joint torque sensor τ_J (ground truth)"),
+                               (est, "estimate τ̂_F (13)")], "τ [Nm]")
+        h[0].set_zorder(3)  # the sensor on top: the quantised estimate's noise would hide it
+        ax.set_title(f"({chr(97 + j)}) Joint {j + 1}", fontsize=9, pad=9)
+        h += _plot(err_ax, log, j, [(est - log.tau_J[:, j], "estimate error τ̂_F − τ_J")], "error [Nm]")
+        err_ax.lines[-1].set_color("tab:green")
+        h[-1].set_color("tab:green")
+        handles = handles or h
+    axes[-1, 0].set_xlabel("t [s]")
+    _finish(fig, path, title, handles + _collision_handles(log))
+
+
+def _tracking_figure(path: Path, title: str, log: SimulationLog) -> None:
+    """Desired and actual position over the run, and a zoom around the largest |e| of each joint: at the
+    80-s scale the two curves are one line."""
+    n = log.q.shape[1]
+    fig, axes = plt.subplots(n, 2, figsize=(10, 2.6 * n + 0.4), squeeze=False,
+                             gridspec_kw={"width_ratios": [3.0, 1.0]}, layout="constrained")
+    handles: list = []
+    for j in range(n):
+        ax, zax = axes[j, 0], axes[j, 1]
+        series = [(log.q_d[:, j], "desired q_d"), (log.q[:, j], "actual q")]
+        h = _plot(ax, log, j, series, "q [rad]")
+        ax.lines[-1].set_linestyle("--")
+        h[-1].set_linestyle("--")
+        ax.set_title(f"({chr(97 + j)}) Joint {j + 1}", fontsize=9, pad=9)
+        k = int(np.nanargmax(np.abs(log.e[:, j]))) if np.isfinite(log.e[:, j]).any() else 0
+        lo, hi = log.t[k] - ZOOM_HALF_WIDTH_S, log.t[k] + ZOOM_HALF_WIDTH_S
+        w = (log.t >= lo) & (log.t <= hi)
+        _collisions(zax, log, j, (lo, hi))
+        zax.plot(log.t[w], log.q_d[w, j], lw=1.0)
+        zax.plot(log.t[w], log.q[w, j], lw=1.0, ls="--")
+        zax.set_xlim(lo, hi)
+        ys = np.concatenate([log.q_d[w, j], log.q[w, j]])
+        ys = ys[np.isfinite(ys)]
+        if ys.size:
+            pad = 0.1 * max(float(ys.max() - ys.min()), 1e-9)
+            zax.set_ylim(ys.min() - pad, ys.max() + pad)
+        zax.grid(alpha=0.3)
+        zax.set_title(f"zoom at the largest |e| ({abs(log.e[k, j]):.2g} rad)", fontsize=8, pad=9)
+        zax.tick_params(labelsize=7)
+        for edge in (lo, hi):
+            ax.axvline(edge, color="k", lw=0.6, ls=":")
+        handles = handles or h
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    zoom = Line2D([], [], color="k", lw=0.6, ls=":", label=f"zoom window (±{ZOOM_HALF_WIDTH_S:g} s)")
+    _finish(fig, path, title, handles + [zoom] + _collision_handles(log))
+
+
+def figure_plan(logs: dict[str, SimulationLog], clean: dict[str, SimulationLog]) -> list[tuple[str, Callable]]:
+    """(file name, draw(path)) of every figure the available runs allow, in the paper's order."""
+    plan: list[tuple[str, Callable]] = []
 
     def fig(name: str, title: str, log: SimulationLog, series: Series, ylabel: str) -> None:
-        _figure(out / name, title, log, series, ylabel)
-        written.append(name)
+        plan.append((name, lambda p: _figure(p, title, log, series, ylabel)))
 
     if "proposed" in clean:
-        fig("fig05_torque_estimate_collision_free.png", "Fig. 5 analogue: joint torque estimate, no collisions",
-            clean["proposed"], _torque, "τ [Nm]")
+        lg0 = clean["proposed"]
+        plan.append(("fig05_torque_estimate_collision_free.png", lambda p: _torque_figure(
+            p, "Fig. 5 analogue: joint torque estimate, no collisions", lg0)))
     for key, tag in (("baseline", "existing method (B1)"), ("proposed", "proposed method")):
         if key not in logs:
             continue
         lg = logs[key]
         num = {"baseline": (7, 9, 10, 13), "proposed": (8, 11, 12, 14)}[key]
         if key == "proposed":
-            fig("fig06_torque_estimate_collisions.png", "Fig. 6 analogue: joint torque estimate with collisions",
-                lg, _torque, "τ [Nm]")
-        fig(f"fig{num[0]:02d}_tracking_{key}.png", f"Fig. {num[0]} analogue: trajectory tracking, {tag}", lg,
-            lambda g, j: [(g.q_d[:, j], "desired q_d"), (g.q[:, j], "actual q")], "q [rad]")
+            plan.append(("fig06_torque_estimate_collisions.png", lambda p, lg=lg: _torque_figure(
+                p, "Fig. 6 analogue: joint torque estimate with collisions", lg)))
+        plan.append((f"fig{num[0]:02d}_tracking_{key}.png", lambda p, lg=lg, n0=num[0], tag=tag: _tracking_figure(
+            p, f"Fig. {n0} analogue: trajectory tracking, {tag}", lg)))
         fig(f"fig{num[1]:02d}_position_error_{key}.png", f"Fig. {num[1]} analogue: position error, {tag}", lg,
-            lambda g, j: [(g.e[:, j], "e = q − q_d")], "e [rad]")
+            lambda g, j: [(g.e[:, j], "e = q − q_d (plant truth)")], "e [rad]")
         fig(f"fig{num[2]:02d}_velocity_error_{key}.png", f"Fig. {num[2]} analogue: velocity error, {tag}", lg,
-            lambda g, j: [(g.edot[:, j], "ė = q̇ − q̇_d")], "ė [rad/s]")
+            lambda g, j: [(g.edot[:, j], "ė = q̇ − q̇_d (plant truth)")], "ė [rad/s]")
         fig(f"fig{num[3]:02d}_control_torque_{key}.png", f"Fig. {num[3]} analogue: control torque, {tag}", lg,
-            lambda g, j: [(1e3 * g.u[:, j], "u")], "u [mNm]")
+            lambda g, j: [(1e3 * g.u[:, j], "u (applied motor torque)")], "u [mNm]")
     if "proposed" in logs:
         nc = sum(1 for s in logs["proposed"].state_names if s.startswith("j1_w_c_"))
         fig("fig15_critic_weights.png", "Fig. 15 analogue: critic weights ŵ_ic, proposed method", logs["proposed"],
             lambda g, j: [(g.state_of(f"w_c_{k}", j), f"ŵ_c{k}") for k in range(nc)], "ŵ_c")
-    return written
+    return plan
+
+
+def write_figures(out: Path, logs: dict[str, SimulationLog], clean: dict[str, SimulationLog],
+                  quiet: bool = True) -> list[str]:
+    """Write the figures that the available runs allow; returns the file names."""
+    plan = figure_plan(logs, clean)
+    with stage("figures", len(plan), quiet, unit="figure") as bar:
+        for name, draw in plan:
+            draw(out / name)
+            bar.update(1)
+    return [name for name, _ in plan]

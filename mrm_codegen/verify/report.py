@@ -74,20 +74,23 @@ def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]
     if loop is not None:
         fig, axes = plt.subplots(1, 3, figsize=(12, 4))
         th = np.linspace(0, 2 * np.pi, 400)
+        # one marker per joint, the later ones smaller and open, so coinciding eigenvalues stay visible
+        marks = [("x", 7, "tab:blue"), ("o", 5, "tab:orange"), ("+", 9, "tab:green"), ("s", 4, "tab:red")]
         for ax, zoom in ((axes[0], None), (axes[1], 0.03)):
-            ax.plot(np.cos(th), np.sin(th), "k-", lw=0.5)
+            ax.plot(np.cos(th), np.sin(th), "k-", lw=0.5, label="unit circle |z| = 1")
             for i, b in enumerate(loop.blocks):
                 ev = np.linalg.eigvals(loop.A[np.ix_(b, b)])
-                ax.plot(ev.real, ev.imag, "x", ms=6, label=f"joint {i + 1}")
+                m, ms, col = marks[i % len(marks)]
+                ax.plot(ev.real, ev.imag, m, ms=ms, mfc="none", mec=col, color=col, label=f"joint {i + 1}")
             ax.set_aspect("equal")
             ax.grid(True, lw=0.2)
             if zoom:
                 ax.set_xlim(1 - 2 * zoom, 1 + zoom / 2)
                 ax.set_ylim(-1.2 * zoom, 1.2 * zoom)
-                ax.set_title("zoom near z = 1", fontsize=9)
+                ax.set_title("zoom near z = 1 (the slowest modes)", fontsize=9)
             else:
                 ax.set_title(f"eigenvalues of the linearised loop, T = {loop.loop.T:g} s", fontsize=9)
-                ax.legend(fontsize=7)
+            ax.legend(fontsize=7, loc="lower left")
         if loop.sweep:
             T, r = np.array(loop.sweep).T
             axes[2].semilogx(T * 1e3, r, "o-", ms=3, lw=0.8)

@@ -1,0 +1,138 @@
+"""What the figures show: collision windows visible at the full-run scale, legends off the curves, the
+estimate-error panel of Figs. 5–6, the tracking zoom, a legend on verify's eigenvalue zoom. Checked on the
+matplotlib figures as they are saved."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from mrm_codegen.simulate import figures as sim_figures
+from mrm_codegen.simulate import run_closed_loop
+from mrm_codegen.verify import report as verify_report
+from mrm_codegen.verify import sampled_loop
+from mrm_codegen.verify.model import ControllerModel
+
+DURATION = 6.0  # the shipped spec's first pulses fall at 2-6 s
+
+
+def _recording(mp: pytest.MonkeyPatch) -> dict[str, Figure]:
+    """Every Figure passed to savefig from now on, by file name."""
+    figs: dict[str, Figure] = {}
+    original = Figure.savefig
+
+    def record(self, fname, *args, **kwargs):
+        figs[str(fname).rsplit("/", 1)[-1]] = self
+        return original(self, fname, *args, **kwargs)
+
+    mp.setattr(Figure, "savefig", record)
+    return figs
+
+
+@pytest.fixture(scope="module")
+def runs(reference_spec):
+    from mrm_codegen.simulate.cli import collision_free
+
+    logs = {"proposed": run_closed_loop(reference_spec, "proposed", DURATION, log_every=4),
+            "baseline": run_closed_loop(reference_spec, "baseline", DURATION, baseline_gains=(0.37, 0.6),
+                                        log_every=4)}
+    clean = {"proposed": run_closed_loop(collision_free(reference_spec), "proposed", DURATION, log_every=4)}
+    assert logs["proposed"].collisions, "the test needs a pulse inside the run"
+    return logs, clean
+
+
+@pytest.fixture(scope="module")
+def sim_figs(runs, tmp_path_factory):
+    logs, clean = runs
+    with pytest.MonkeyPatch.context() as mp:
+        saved = _recording(mp)
+        names = sim_figures.write_figures(tmp_path_factory.mktemp("figs"), logs, clean)
+    assert sorted(names) == sorted(saved)
+    return saved, logs, clean
+
+
+def _time_axes(fig: Figure, t_end: float) -> list:
+    """Axes whose x range is the whole run (not the zooms)."""
+    return [ax for ax in fig.axes if ax.get_xlim()[1] - ax.get_xlim()[0] > 0.5 * t_end]
+
+
+def _renderer(fig: Figure):
+    canvas = FigureCanvasAgg(fig)  # the figure was closed after saving; draw it again to measure it
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def test_collision_windows_are_drawn_visibly_wide_and_marked(sim_figs):
+    figs, logs, _ = sim_figs
+    log = logs["proposed"]
+    t_range = log.t[-1] - log.t[0]
+    fig = figs["fig11_position_error_proposed.png"]
+    axes = _time_axes(fig, t_range)
+    assert len(axes) == 2
+    for ax in axes:
+        spans = [p for p in ax.patches if p.get_width() > 0]
+        assert len(spans) == len(log.collisions)
+        for (t0, dur, _, _), p in zip(log.collisions, sorted(spans, key=lambda p: p.get_x()), strict=True):
+            assert p.get_width() >= sim_figures.MIN_SPAN_FRACTION * t_range * (1 - 1e-9)
+            assert p.get_x() <= t0 and p.get_x() + p.get_width() >= t0 + dur  # covers the true pulse
+        marks = [ln for ln in ax.lines if ln.get_marker() == "v"]
+        assert sorted(float(m.get_xdata()[0]) for m in marks) == pytest.approx(
+            sorted(t0 + d / 2 for t0, d, _, _ in log.collisions), rel=1e-12, abs=1e-12)
+    labels = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+    assert any("collision on this joint" in s for s in labels)
+
+
+@pytest.mark.parametrize("name", ["fig06_torque_estimate_collisions.png", "fig08_tracking_proposed.png",
+                                  "fig11_position_error_proposed.png", "fig15_critic_weights.png"])
+def test_legends_sit_off_the_axes(sim_figs, name):
+    figs, _, _ = sim_figs
+    fig = figs[name]
+    renderer = _renderer(fig)
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    assert len(fig.legends) == 1
+    legend = fig.legends[0].get_window_extent(renderer)
+    for ax in fig.axes:
+        assert not legend.overlaps(ax.get_window_extent(renderer)), name
+
+
+@pytest.mark.parametrize("name,key", [("fig05_torque_estimate_collision_free.png", "clean"),
+                                      ("fig06_torque_estimate_collisions.png", "logs")])
+def test_torque_figures_have_an_estimate_error_panel(sim_figs, name, key):
+    figs, logs, clean = sim_figs
+    log = (clean if key == "clean" else logs)["proposed"]
+    fig = figs[name]
+    assert len(fig.axes) == 4  # per joint: estimate and sensor, then the error
+    for j in range(2):
+        err_line = next(ln for ln in fig.axes[2 * j + 1].lines if "error" in ln.get_label())
+        expected = log.diag_of("tau_F_hat", j) - log.tau_J[:, j]
+        np.testing.assert_array_equal(err_line.get_ydata(), expected)
+
+
+def test_tracking_figure_zooms_where_the_error_is_largest(sim_figs):
+    figs, logs, _ = sim_figs
+    log = logs["proposed"]
+    fig = figs["fig08_tracking_proposed.png"]
+    zooms = [ax for ax in fig.axes if ax not in _time_axes(fig, log.t[-1])]
+    assert len(zooms) == 2
+    for j, zax in enumerate(zooms):
+        k = int(np.argmax(np.abs(log.e[:, j])))
+        lo, hi = zax.get_xlim()
+        assert hi - lo == pytest.approx(2 * sim_figures.ZOOM_HALF_WIDTH_S, rel=1e-9)
+        assert (lo + hi) / 2 == pytest.approx(log.t[k], abs=1e-9)
+        # the zoom's y range is the data's in the window: the two curves are apart at this scale
+        y0, y1 = zax.get_ylim()
+        assert y1 - y0 < 0.1 * (log.q_d[:, j].max() - log.q_d[:, j].min())
+
+
+def test_verify_eigenvalue_zoom_has_a_legend(reference_spec, monkeypatch, tmp_path):
+    _, loop = sampled_loop.loop_conditions(ControllerModel(reference_spec))
+    saved = _recording(monkeypatch)
+    verify_report.write_figures(tmp_path, None, loop)
+    fig = saved["loop_eigenvalues.png"]
+    zoom = next(ax for ax in fig.axes if "zoom" in ax.get_title())
+    legend = zoom.get_legend()
+    assert legend is not None
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert {"joint 1", "joint 2"} <= set(labels)
