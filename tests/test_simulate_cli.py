@@ -42,6 +42,13 @@ def test_metrics_json_keys_and_settings(sim_out):
     assert abs(s["plant_dt_s"] - 5e-5) < 1e-15 and s["seed"] == 1 and s["n_collisions"] >= 1
     assert s["baseline"]["phi_b_rad_s"] > 0 and len(s["baseline"]["k_r_Nm"]) == 2
     assert doc["methods"]["proposed_tauF_off"]["joint1"]["torque_estimate_rms_Nm"] is None
+    # the same errors as the sensors saw them, beside the plant's truth
+    assert set(doc["measured"]) == set(doc["methods"])
+    for m in doc["measured"].values():
+        assert set(m) == {"joint1", "joint2"}
+        assert all(set(j) == {"mean_abs_e", "mean_abs_edot", "steady_max_abs_e", "steady_max_abs_edot"}
+                   for j in m.values())
+    assert "velocity estimate" in s["measured"]
 
 
 def test_table2_has_paper_numbers_beside_ours(sim_out):

@@ -83,9 +83,10 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
             logs[name] = run_scenario(s, "c", LOG_EVERY, bar.update)
             if s_free is not None:
                 clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update)
-    results, checks = {}, {}
+    results, checks, measured = {}, {}, {}
     for name in scen:
         results[name], checks[name] = mx.joint_metrics(logs[name])
+        measured[name] = mx.measured_metrics(logs[name])
     first = next(iter(scen.values()))[0]
     path = Path(spec_path) if spec_path is not None else shipped_spec_path()
     settings = {
@@ -95,6 +96,8 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         "plant_level": first.ps.level, "collision_mode": spec.plant.collisions.mode, "seed": first.seed,
         "n_collisions": len(first.pulses), "controller_impl": "c", "log_rate_hz": 1.0 / (first.T * LOG_EVERY),
         "errors": "true plant errors e = q - q_d, edot = qd - qd_d", "steady_start_s": mx.STEADY_START_S,
+        "measured": "the controller's e = q_link - q_d (quantised link encoder) and edot = x_i2 - qd_d (its "
+                    "velocity estimate); same windows as methods",
         "collision_window_post_s": mx.POST_S, "recovery_dwell_s": mx.DWELL_S,
         "recovery": "time after the pulse end until |e|, |edot| stay inside the steady band for the dwell",
         "collisions": [list(c) for c in logs[runs[0][0]].collisions],
@@ -104,11 +107,11 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                                 "target_mean_abs_u_Nm": list(tuning.target_mean_abs_u),
                                 "achieved_mean_abs_u_Nm": list(tuning.achieved_mean_abs_u),
                                 "matched": list(tuning.matched), "tuning_runs": tuning.runs}
-    doc = {"settings": settings, "methods": results, "checks": checks}
+    doc = {"settings": settings, "methods": results, "measured": measured, "checks": checks}
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
 
-    files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results)}
+    files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results, measured, checks)}
     _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean, quiet))
     if not quiet:
         print(f"simulate: {', '.join(scen)} over {first.duration:g} s -> {out}")

@@ -10,7 +10,13 @@ Definitions (docs/simulation.md):
   sample at the band's edge does not count as "not recovered"). If that does not happen before the window
   closes the value is :data:`POST_S` (flagged in ``checks``: the errors were still out of the band, and
   the tail after the window then counts as steady and inflates the band);
-* torque-estimate error: RMS of τ̂_F − τ_J over the run (τ_J = the joint torque sensor, ground truth).
+* torque-estimate error: RMS of τ̂_F − τ_J over the run (τ_J = the joint torque sensor, ground truth);
+* tracking lost (a check, not a metric): the largest |e| of the run exceeds the reference's amplitude
+  (half its range), i.e. the error is as large as the motion it should follow.
+
+:func:`measured_metrics` gives the same means and steady maxima from what the controller measured: e from
+the quantised link encoder, ė from the controller's velocity estimate x_i2 (the paper's platform measured ė
+from its encoders too, so these are the closer comparison with its Table 2).
 """
 
 from __future__ import annotations
@@ -91,6 +97,12 @@ def joint_metrics(log: SimulationLog) -> tuple[dict[str, dict[str, Any]], dict]:
             "torque_estimate_rms_Nm": tau_err,
         }
     checks: dict[str, Any] = {"n_collisions": len(log.collisions)}
+    max_e = np.abs(log.e).max(axis=0)
+    amplitude = (log.q_d.max(axis=0) - log.q_d.min(axis=0)) / 2
+    checks["max_abs_e"] = [_none_if_nan(x) for x in max_e]
+    checks["reference_amplitude"] = [float(a) for a in amplitude]
+    # NaN (a diverged state) compares False, so it is not "lost" here; divergence is recorded on its own
+    checks["tracking_lost"] = [bool(max_e[j] > amplitude[j]) for j in range(n)]
     if rec is not None:
         checks["recovery_reached_window_end"] = [int(np.sum(rec[:, j] >= POST_S - 1e-9)) for j in range(n)]
         checks["recovery_median_s"] = [float(np.median(rec[:, j])) for j in range(n)]
@@ -101,6 +113,27 @@ def joint_metrics(log: SimulationLog) -> tuple[dict[str, dict[str, Any]], dict]:
         checks["max_abs_e_in_pulses"] = [float(np.abs(log.e[peak, j]).max()) for j in range(n)]
         checks["max_abs_u_in_pulses_mNm"] = [float(1e3 * np.abs(log.u[peak, j]).max()) for j in range(n)]
     return out, checks
+
+
+def measured_metrics(log: SimulationLog) -> dict[str, dict[str, float | None]] | None:
+    """Per joint: means over the run and steady maxima of the *measured* errors (the controller's e from the
+    link encoder, ė from its velocity estimate x_i2), with the same windows as :func:`joint_metrics`.
+    None when the controller logs no such diagnostics."""
+    n = log.q.shape[1]
+    # the controller's diagnostics e, edot of (24): q_link − q_d and x_i2 − q̇_d
+    if "j1_e" not in log.diag_names or "j1_edot" not in log.diag_names:
+        return None
+    m = steady_mask(log)
+    out: dict[str, dict[str, float | None]] = {}
+    for j in range(n):
+        e, ed = np.abs(log.diag_of("e", j)), np.abs(log.diag_of("edot", j))
+        out[f"joint{j + 1}"] = {
+            "mean_abs_e": _none_if_nan(float(np.mean(e))),
+            "mean_abs_edot": _none_if_nan(float(np.mean(ed))),
+            "steady_max_abs_e": _none_if_nan(float(e[m].max())) if m.any() else None,
+            "steady_max_abs_edot": _none_if_nan(float(ed[m].max())) if m.any() else None,
+        }
+    return out
 
 
 def identity_drift(log: SimulationLog, joint: int) -> np.ndarray:
