@@ -18,7 +18,7 @@ def with_collisions(spec=None, mode: str = "A", start: float = 0.1, gap: tuple[f
 
 
 def with_friction_mismatch(spec, fractions: tuple[float, float, float, float]):
-    """True friction = estimate + fraction·ρ for (f_b, f_c, f_s, f_τ), floored at 0 (notes 3.3: |Δ| ≤ ρ)."""
+    """True friction = estimate + fraction·ρ for (f_b, f_c, f_s, f_τ), floored at 0 (docs/plant.md §3: |Δ| ≤ ρ)."""
     m, b = spec.model, spec.bounds
     pairs = ((m.fb, b.rho_fb), (m.fc, b.rho_fc), (m.fs, b.rho_fs), (m.ftau, b.rho_ftau))
     fb, fc, fs, ftau = (tuple(max(0.0, e + f * r) for e, r in zip(est, rho, strict=True))

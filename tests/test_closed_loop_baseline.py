@@ -1,4 +1,4 @@
-"""The "existing method" baseline of notes §4 B1 and its k_r tuning."""
+"""The "existing method" baseline (docs/baseline.md B1) and its k_r tuning."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def test_baseline_has_no_identifier_and_no_p_player():
     step = baseline.build_baseline_step(st_)
     names = {a.target.name for a in step.body}
     assert not any("sigma_iv" in n or "e_iv" in n or "xi" in n or "p_critic" in n for n in names)
-    assert {"(13)", "(32)", "(57)", "(64)", "notes 4 B1"} <= set(step.equations)
+    assert {"(13)", "(32)", "(57)", "(64)", "docs/baseline.md B1"} <= set(step.equations)
     # the critic's initial weights are the no-p-player HJB fit: its gradient is 2 P l, P = √(QR)/B
     spec = reference()
     pv = baseline.baseline_param_values(spec, [0.1, 0.1])

@@ -3,7 +3,7 @@ amplitudes up to ρ_dic and friction mismatch within ρ; compiled path, 9-s runs
 first velocity reversal of the reference (t = 10 s), where the Coulomb-friction switch produces |ė| spikes
 of ≈ 0.08 rad/s with or without collisions (docs/simulation.md) — a different phenomenon.
 
-Bounded: after the first second (the transient of l(0) = −q̇_d(0), notes I2) |e| < 5e-3 rad on both joints,
+Bounded: after the first second (the transient of l(0) = −q̇_d(0), I2) |e| < 5e-3 rad on both joints,
 collisions included (2.5× the paper's steady bound 2e-3 rad for the proposed method), and the steady band
 (outside the windows [t0, t0 + D + 1 s]) meets the paper's |e| < 2e-3 rad.
 Recovers, with the design's own time scales as the yardstick:

@@ -1,8 +1,8 @@
-"""E7 acceptance test of the notes, through the real closed loop: at static equilibrium under
+"""E7 acceptance test, through the real closed loop: at static equilibrium under
 gravity the sign-corrected estimate (13) returns the holding torque τ̂_iF = +G_i(q), and
 u_i1 (32) = G_i/γ_i + (friction at rest = 0) + B_i⁻¹(q̈_id − α_ie ė_i).
 
-G is the printed closed form of notes §3.2 (an oracle independent of the plant's Lagrangian code)."""
+G is the closed form of docs/plant.md §2 (an oracle independent of the plant's Lagrangian code)."""
 
 from __future__ import annotations
 

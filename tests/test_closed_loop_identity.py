@@ -1,4 +1,4 @@
-"""The controller identity I1 (notes §2.9) along simulated closed-loop runs (compiled path, generated C).
+"""The controller identity I1 (docs/decisions.md) along simulated closed-loop runs (compiled path, generated C).
 
 With forward Euler the per-sample identity is exact algebra (u unsaturated, u2 with the sgn integral):
     c[k] := l[k] − e_iv[k] − Σ_{j<k} T B û3[j]
@@ -61,7 +61,7 @@ def test_identity_drift_bounded_by_filter_lag(run, joint):
     x2 = log.diag_of("x2", joint)
     bound = a * (1 / omega + T) * np.max(np.abs(x2 - x2[0])) + ref_term
     assert np.max(np.abs(identity_drift(log, joint))) <= bound
-    assert bound < 3e-4  # notes §2.9: the prototype's drift stayed below 1.3e-4 rad/s
+    assert bound < 3e-4  # and the bound itself is tight: the identity holds to ~1e-4 rad/s
 
 
 def test_identity_with_saturation_is_broken():

@@ -211,7 +211,7 @@ def test_mutation_smoke(ctx):
 
     assert not fails(text, "none"), "unmutated code must pass"
     lits = _literals(text)
-    assert "6.283185307179586" in lits  # 2*pi of the velocity filter (notes 3.6)
+    assert "6.283185307179586" in lits  # 2*pi of the velocity filter (docs/plant.md §6)
     missed = []
     for k, (lit, pos) in enumerate(lits.items()):
         mutated = text[:pos] + repr(float(lit) * (1 + 1e-9)) + text[pos + len(lit):]

@@ -100,7 +100,7 @@ def test_equation_comment_on_every_assignment():
     text = (CDIR / "mrm_aci.c").read_text()
     lines = [ln for ln in text.splitlines() if re.match(r"\s+const double (?!\w+ = \w+\[\d+\];)", ln)]
     assert len(lines) > 300
-    cited = [ln for ln in lines if re.search(r"/\* (\(\d+\)|notes [\d.]+|I2)", ln)]
+    cited = [ln for ln in lines if re.search(r"/\* (\(\d+\)|docs/\w+\.md (sec\. )?[\w.]+|I2)", ln)]
     assert len(cited) == len(lines), [ln for ln in lines if ln not in cited][:3]
 
 

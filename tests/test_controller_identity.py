@@ -1,4 +1,4 @@
-"""The controller identity I1 (notes §2.9) in its discrete form, for arbitrary measurement sequences.
+"""The controller identity I1 (docs/decisions.md) in its discrete form, for arbitrary measurement sequences.
 
 Substituting (32), (36), (50) and u_iv = φ_i + B_i u_i gives, in continuous time,
 x̂̇_iv = ẍ_id − α_ie ė_i + B_i û_i3 (velocity state), hence l − e_iv − ∫B û3 = const.

@@ -1,4 +1,4 @@
-"""Collisions (notes §3.4): seeded schedules, bounded smooth pulses (|d_ic| ≤ ρ_dic in mode A), mode B on
+"""Collisions (docs/plant.md §4): seeded schedules, bounded smooth pulses (|d_ic| ≤ ρ_dic in mode A), mode B on
 the link side, and the collision-free run."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Plant invariants (notes §3.1, §3.2): the rigid-body terms against the printed closed form, static
+"""Plant invariants (docs/plant.md §1, §2): the rigid-body terms against the printed closed form, static
 equilibrium τ_J = G(q), energy conservation without friction and input, the energy balance with input,
 and the 4th-order convergence of the RK4 step."""
 
@@ -21,7 +21,7 @@ G0 = 9.81
 
 
 def closed_form(spec, q):
-    """Notes §3.2, typed from the notes: M, G of the 2R vertical-plane arm (angles from the horizontal)."""
+    """docs/plant.md §2, typed from there: M, G of the 2R vertical-plane arm (angles from the horizontal)."""
     L = spec.plant.links
     l1 = L.length[0]
     m1, m2 = L.mass
@@ -53,7 +53,7 @@ def arm_fn():
 
 @settings(max_examples=25, deadline=None)
 @given(st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi))
-def test_mass_matrix_and_gravity_match_notes(arm_fn, q1, q2):
+def test_mass_matrix_and_gravity_match_the_closed_form(arm_fn, q1, q2):
     spec = reference()
     M, G = closed_form(spec, (q1, q2))
     got = arm_fn(state("P0", (q1, q2), (0, 0)), params(spec))[0]
@@ -63,7 +63,7 @@ def test_mass_matrix_and_gravity_match_notes(arm_fn, q1, q2):
 @pytest.mark.parametrize("level", ["P0", "P1"])
 @pytest.mark.parametrize("q", [(0.0, 0.0), (-0.4, 0.7), (0.5, -1.1)])
 def test_static_equilibrium_joint_torque_is_gravity(level, q):
-    """At rest with the holding torque u = G/γ: q̈ = 0 and the transmitted torque τ_J = G(q) (notes 3.8, E7)."""
+    """At rest with the holding torque u = G/γ: q̈ = 0 and the transmitted torque τ_J = G(q) (docs/plant.md §8, E7)."""
     spec = reference()
     _, outputs, _, _, gravity, _ = functions(level)
     _, G = closed_form(spec, q)
@@ -85,7 +85,7 @@ def _energy(level, spec, x):
 @pytest.mark.parametrize("level,h", [("P0", 5e-5), ("P1", 2.5e-5)])
 def test_energy_is_conserved_without_friction_and_input(level, h):
     """Unforced, frictionless, undamped plant: E = link KE + rotor KE (absolute rotor speed, (17)) + gravity
-    (+ spring) is constant. Without the rotor reaction on link 1 (notes 3.2) it would not be."""
+    (+ spring) is constant. Without the rotor reaction on link 1 (docs/plant.md §2) it would not be."""
     spec = frictionless(reference())
     x0 = state(level, (0.3, -0.5), (0.6, -0.9), (40.0, -70.0), (4.0, 1.0))
     E0 = _energy(level, spec, x0)
@@ -140,7 +140,7 @@ def test_rk4_converges_at_fourth_order(level):
 
 
 def test_rigid_gear_mass_matrix_is_spd_with_rotor_terms():
-    """The P0 system matrix is M + AᵀI_mA with A = [[γ1, 0], [D, γ2]], D = cos(ε_align) (notes 3.2, (17))."""
+    """The P0 system matrix is M + AᵀI_mA with A = [[γ1, 0], [D, γ2]], D = cos(ε_align) (docs/plant.md §2, (17))."""
     spec = reference()
     q = (0.3, -0.8)
     M, _ = closed_form(spec, q)

@@ -1,4 +1,4 @@
-"""Sensors of the joint module (notes §3.5): quantisation step sizes and floor semantics, the synthesised
+"""Sensors of the joint module (docs/plant.md §5): quantisation step sizes and floor semantics, the synthesised
 motor encoder (P0: θ_M = γ(q + δ(τ_J)), E7 frame), motor torque = held command (+ noise)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from plant_cases import functions, params, reference, state
 from mrm_codegen.symbolic import compliance
 
 LINK_LSB = 2 * math.pi / 2**19  # 19-bit absolute encoder (Section IV)
-MOTOR_LSB = 2 * math.pi / (500 * 4)  # 500 lines, x4 quadrature (notes 3.5)
+MOTOR_LSB = 2 * math.pi / (500 * 4)  # 500 lines, x4 quadrature (docs/plant.md §5)
 
 
 def _torsion(spec, tau, i):

@@ -1,5 +1,5 @@
-"""The spectral radius of the linearised sampled-data loop (notes I3): certificates, their boundary, and
-checks against simulations of the loop."""
+"""The spectral radius of the linearised sampled-data loop (I3, docs/conditions.md §6): certificates, their
+boundary, and checks against simulations of the loop."""
 
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def test_link_inertias_match_the_plant_mass_matrix(reference_spec):
     for qv in ([0.0, 0.0], [0.3, -0.7], [-1.0, 2.0]):
         want = [float(M[i, i].subs(dict(zip(q, qv, strict=True)))) for i in range(2)]
         assert link_inertias(reference_spec, qv) == pytest.approx(want, rel=1e-12)
-    assert link_inertias(reference_spec, [0.0, 0.0]) == pytest.approx([0.171, 0.0185], rel=1e-12)  # notes I3
+    assert link_inertias(reference_spec, [0.0, 0.0]) == pytest.approx([0.171, 0.0185], rel=1e-12)  # docs/plant.md §2
 
 
 def test_reference_loop_is_proved_stable_and_matches_independent_simulation(ref_model, ref_loop):

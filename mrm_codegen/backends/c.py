@@ -38,7 +38,7 @@ _GREEK = {"α": "alpha", "β": "beta", "γ": "gamma", "δ": "delta", "Δ": "Delt
           "θ": "theta", "λ": "lambda", "μ": "mu", "ν": "nu", "ξ": "xi", "Ξ": "Xi", "π": "pi", "ρ": "rho",
           "σ": "sigma", "τ": "tau", "φ": "phi", "ψ": "psi", "ω": "omega", "∇": "nabla", "∂": "d", "²": "^2",
           "≈": "~", "→": "->", "←": "<-", "±": "+-", "≤": "<=", "≥": ">=", "−": "-", "·": "*", "×": "x",
-          "…": "...", "ᵀ": "^T", "⁻¹": "^-1", "⁺": "+", "‖": "||", "—": "-", "–": "-"}
+          "…": "...", "ᵀ": "^T", "⁻¹": "^-1", "⁺": "+", "‖": "||", "—": "-", "–": "-", "§": "sec. "}
 
 
 def ascii_text(text: str) -> str:
@@ -457,7 +457,7 @@ class _Lib:
             f"/* {P}OK, or {P}ERR_NULL / {P}ERR_PARAMS (non-finite, or a divisor/guard parameter outside "
             "[2^-40, 2^40]). */",
             f"int {p}check_params(const {p}params* params);",
-            "/* Initial state from the first measurement and reference sample (notes 2.9 I2). */",
+            "/* Initial state from the first measurement and reference sample (I2, docs/decisions.md). */",
             f"int {p}aci_init(const {p}params* params, const {p}meas* meas, const {p}ref* ref, {p}state* state);",
             "/* One sample: writes out (u and diagnostics) and advances state; see the status codes. */",
             f"int {p}aci_step(const {p}params* params, {p}state* state, const {p}meas* meas, const {p}ref* ref,",

@@ -1,4 +1,4 @@
-"""The simulated plant of notes §3, written in the same symbolic source (IR) as the controller."""
+"""The simulated reference plant (docs/plant.md), written in the same symbolic source (IR) as the controller."""
 
 from mrm_codegen.plant.layout import PlantStructure, plant_param_values
 from mrm_codegen.plant.model import build_energy, build_gravity, build_outputs, build_rk4

@@ -1,4 +1,4 @@
-"""Environmental collisions (notes §3.4): smooth half-sine pulses at seeded random times.
+"""Environmental collisions (docs/plant.md §4): smooth half-sine pulses at seeded random times.
 
 Mode A puts the pulse on the motor side as d_ic of (15)/(19) (|d_ic| ≤ ρ_dic); mode B applies it on the
 link side as τ_ext; "none" is the collision-free run. Pulses never overlap (each gap starts when the

@@ -1,4 +1,4 @@
-"""Right-hand side of the simulated plant (notes §3.1, §3.2), written with the paper's equation functions.
+"""Right-hand side of the simulated plant (docs/plant.md §1, §2), written with the paper's equation functions.
 
 Link side:  M(q) q̈ + C(q, q̇) q̇ + G(q) + r(q̈_m) = τ_J + τ_ext        (rigid body, :mod:`rigid_body`)
 Motor side: I_im γ_i q̈_mi + τ_Ji/γ_i + f_ri + h_i + d_ci = τ_i        ((15) with the IDC h_i of (17))
@@ -6,8 +6,8 @@ Motor side: I_im γ_i q̈_mi + τ_Ji/γ_i + f_ri + h_i + d_ci = τ_i        ((15
 q̈_mi = ω̇_mi/γ_i is the motor acceleration in link units and f_ri the true friction (16). The rotor of
 joint i sits on link i−1; its absolute speed about z_mi is ω_mi + Σ_{j<i} (z_miᵀz_lj) q̇_j, which is
 exactly what makes (17) the rotor's inertial coupling. r_j = Σ_{i>j} (∂h_i/∂q̈_j / I_im)·(τ_i − τ_Ji/γ_i
-− f_ri − d_ci) is its reaction on link j (the transpose of (17) by virtual work; notes §3.2 "for full
-energy consistency"). With it the unforced, frictionless plant conserves energy (tests). The
+− f_ri − d_ci) is its reaction on link j (the transpose of (17) by virtual work, for full energy
+consistency; docs/plant.md §2). With it the unforced, frictionless plant conserves energy (tests). The
 gyroscopic part of (17) vanishes for the planar arm (z_lk × z_lj = 0), so its reaction is zero.
 
 P0 (quasi-rigid): ω_m = γ q̇; τ_J is algebraic, (15) solved for it, and M + rotor terms form one SPD
@@ -164,15 +164,16 @@ def rhs(b: Builder, ps: PlantStructure, P: PlantParams, x: Sequence[dict[str, Ex
     theta_m = [transmission.motor_angle(q[i], tJe[i], *_compliance_args(P.joints[i])) for i in range(n)]
     f = [b.let(f"{tag}f{i}", _friction(P.joints[i], v[i], theta_m[i]), "(16)", "true friction at the motor velocity")
          for i in range(n)]
-    tau_T = [b.let(f"{tag}tauT{i}", tJe[i] + P.joints[i]["b_J"] * (v[i] - qd[i]), "notes 3.1",
+    tau_T = [b.let(f"{tag}tauT{i}", tJe[i] + P.joints[i]["b_J"] * (v[i] - qd[i]), "docs/plant.md §1",
                    "transmitted torque: elastic + torsional damping") for i in range(n)]
     net = [b.let(f"{tag}net{i}", u[i] - tau_T[i] / gear[i] - f[i] - d_c[i], "(15)",
                  "net torque on rotor i, I_m times its absolute acceleration") for i in range(n)]
     force = [tau_T[j] + tau_ext[j] - Cqd[j] - G[j] - sum((kappa[i, j] * net[i] for i in range(j + 1, n)), sp.Integer(0))
              for j in range(n)]
-    Ml = sp.Matrix(n, n, lambda r, c: b.let(f"{tag}M{min(r, c)}{max(r, c)}", M[r, c], "notes 3.2", "link mass matrix"))
-    qdd = ldl_solve(b, Ml, [b.let(f"{tag}F{j}", force[j], "notes 3.2", "link-side force") for j in range(n)],
-                    f"{tag}acc", "notes 3.2", "link acceleration")
+    Ml = sp.Matrix(n, n, lambda r, c: b.let(f"{tag}M{min(r, c)}{max(r, c)}", M[r, c], "docs/plant.md §2",
+                                            "link mass matrix"))
+    qdd = ldl_solve(b, Ml, [b.let(f"{tag}F{j}", force[j], "docs/plant.md §2", "link-side force") for j in range(n)],
+                    f"{tag}acc", "docs/plant.md §2", "link acceleration")
     h = _idc(P, qdd, qd)
     qdd_m = [b.let(f"{tag}qddm{i}", motor_side_acceleration(u[i], tau_T[i], f[i], h[i], d_c[i], Im[i], gear[i]),
                    "(15)", "motor acceleration in link units") for i in range(n)]

@@ -1,8 +1,8 @@
 """The plant's "true" joint friction (16): the nominal law with the true parameters, smoothed, plus a
-position-dependent ripple f_ip (notes §3.3).
+position-dependent ripple f_ip (docs/plant.md §3).
 
 The controller keeps the exact sgn of (12); the plant smooths it as tanh(v/v_s) (a flagged modelling
-choice, notes §3.3), which keeps the right-hand side Lipschitz so that fixed-step RK4 converges at its
+choice, docs/plant.md §3), which keeps the right-hand side Lipschitz so that fixed-step RK4 converges at its
 order. Friction acts on the motor side and is evaluated at the motor velocity in link units (ω_m/γ).
 """
 
@@ -16,7 +16,7 @@ Expr = sp.Expr
 
 
 def position_dependent_friction(v: Expr, theta_motor: Expr, amplitude: Expr, v_s: Expr) -> Expr:
-    """f_ip = a_p sin(2θ_m) sgn(v): a ripple twice per wave-generator revolution (notes §3.3), |f_ip| ≤ a_p."""
+    """f_ip = a_p sin(2θ_m) sgn(v): a ripple twice per wave-generator revolution (docs/plant.md §3), |f_ip| ≤ a_p."""
     return amplitude * sp.sin(2 * theta_motor) * friction_sign(v, v_s)
 
 

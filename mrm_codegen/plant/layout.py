@@ -1,4 +1,4 @@
-"""Structure, port layouts and parameter values of the simulated plant (notes §3).
+"""Structure, port layouts and parameter values of the simulated plant (docs/plant.md).
 
 Like the controller (``symbolic/layout.py``) the generated plant code depends only on structure
 (n, level P0/P1, quantised or ideal sensors); every number is a run-time parameter, so one compiled
@@ -26,12 +26,12 @@ PLANT_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
     ("fs", "Nm", "true Stribeck friction (16)"),
     ("ftau", "s^2/rad^2", "true Stribeck shape (16)"),
     ("f_pos", "Nm", "position-dependent friction amplitude a_p (16) f_ip"),
-    ("v_s", "rad/s", "plant sgn smoothing tanh(v/v_s) (notes 3.3)"),
+    ("v_s", "rad/s", "plant sgn smoothing tanh(v/v_s) (docs/plant.md §3)"),
     ("c_F", "1/Nm", "true flexspline stiffening (8)"),
     ("e_F10", "Nm/rad", "true flexspline stiffness at zero torque (8)"),
     ("c_W", "1/Nm", "true wave-generator stiffening (11)"),
     ("e_W10", "Nm/rad", "true wave-generator stiffness at zero torque (11)"),
-    ("b_J", "Nm*s/rad", "torsional damping of the elastic transmission (P1, notes 3.1)"),
+    ("b_J", "Nm*s/rad", "torsional damping of the elastic transmission (P1, docs/plant.md §1)"),
     ("length", "m", "link length l_i"),
     ("mass", "kg", "link mass m_i"),
     ("com", "m", "centre of mass distance l_ci"),
@@ -44,7 +44,7 @@ PLANT_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
     ("torsion_dir", "1", "+1 if the controller's torsion is theta_M/gear - q_L (E7), -1 for (2) as printed"),
 )
 
-#: reference torque of the damping design (notes 3.1: 10 % of critical at the 2 Nm stiffness)
+#: reference torque of the damping design (docs/plant.md §1: 10 % of critical at the 2 Nm stiffness)
 DAMPING_REFERENCE_TORQUE = 2.0
 #: axes closer than this (in |z_i × z_1|) count as parallel
 PARALLEL_TOL = 1e-9
@@ -53,7 +53,7 @@ PARALLEL_TOL = 1e-9
 @dataclass(frozen=True)
 class PlantStructure:
     n: int
-    level: str  # "P0" quasi-rigid, "P1" elastic two-mass (notes §3.1)
+    level: str  # "P0" quasi-rigid, "P1" elastic two-mass (docs/plant.md §1)
     quantised: bool = True  # False: ideal sensors (tests, oracles)
 
     @classmethod
@@ -65,7 +65,7 @@ class PlantStructure:
         fields = [("q", "rad", "link angle q_i"), ("qd", "rad/s", "link velocity")]
         if self.level == "P1":
             fields += [("omega_m", "rad/s", "motor velocity (motor side)"),
-                       ("tau_J", "Nm", "elastic joint torque (torque-state form, notes 3.1)")]
+                       ("tau_J", "Nm", "elastic joint torque (torque-state form, docs/plant.md §1)")]
         return fields
 
     def state_names(self) -> list[str]:
@@ -77,19 +77,19 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def _misaligned(z: np.ndarray, angle: float) -> np.ndarray:
-    """z rotated by ``angle`` about a fixed axis perpendicular to it (notes §3.2: D = cos ε)."""
+    """z rotated by ``angle`` about a fixed axis perpendicular to it (docs/plant.md §2: D = cos ε)."""
     e = np.eye(3)[int(np.argmin(np.abs(z)))]
     k = _unit(np.cross(z, e))
     return z * math.cos(angle) + np.cross(k, z) * math.sin(angle) + k * np.dot(k, z) * (1 - math.cos(angle))
 
 
 def check_planar(spec: Spec) -> None:
-    """The plant is a planar arm: all link axes parallel (notes §3.2). Raise a one-line SpecError otherwise."""
+    """The plant is a planar arm: all link axes parallel (docs/plant.md §2). Raise a one-line SpecError otherwise."""
     z = [_unit(np.asarray(v, dtype=float)) for v in spec.robot.z_link]
     for i, zi in enumerate(z):
         if np.linalg.norm(np.cross(zi, z[0])) > PARALLEL_TOL:
             raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),
-                            "parallel to z_link[0]: the simulated plant is a planar arm (notes 3.2)")
+                            "parallel to z_link[0]: the simulated plant is a planar arm (docs/plant.md §2)")
 
 
 @cache
@@ -105,7 +105,7 @@ def _link_diag_inertia(n: int):
 
 
 def damping_coefficients(spec: Spec) -> list[float]:
-    """b_J = 2 ζ √(k J_red) per joint (notes §3.1): k the stiffness 1/C at 2 Nm, J_red the two-mass reduced
+    """b_J = 2 ζ √(k J_red) per joint (docs/plant.md §1): k the stiffness 1/C at 2 Nm, J_red the two-mass reduced
     inertia of the link inertia M_ii(q = 0) and the reflected rotor γ² I_m."""
     from mrm_codegen.plant.transmission import compliance
 

@@ -40,7 +40,7 @@ def build_rk4(ps: PlantStructure) -> Function:
                    for f in fields} for i in range(ps.n)]
         d_c, tau_ext = collisions.disturbances(pulse, t + c_t * h)
         d_c = [b.let(f"s{s}_dc{i}", d, "(19)", "collision, motor side") for i, d in enumerate(d_c)]
-        tau_ext = [b.let(f"s{s}_text{i}", d, "notes 3.4", "collision, link side") for i, d in enumerate(tau_ext)]
+        tau_ext = [b.let(f"s{s}_text{i}", d, "docs/plant.md §4", "collision, link side") for i, d in enumerate(tau_ext)]
         k, _ = rhs(b, ps, P, xs, u, d_c, tau_ext, f"s{s}_")
         stages.append([{f: b.let(f"s{s}_k{i}_{f}", k[i][f], "RK4", f"stage {s} slope") for f in fields}
                        for i in range(ps.n)])
@@ -49,7 +49,7 @@ def build_rk4(ps: PlantStructure) -> Function:
         for f, unit, meaning in ps.state_fields():
             k1, k2, k3, k4 = (stages[s][i][f] for s in range(4))
             out.add(f"x_next_j{i + 1}_{f}", unit, meaning, x[i][f] + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6)
-    return b.function("plant_rk4", f"one RK4 step of the {ps.level} plant (notes 3.1, 3.7)",
+    return b.function("plant_rk4", f"one RK4 step of the {ps.level} plant (docs/plant.md §1, §7)",
                       ("(15)", "(16)", "(17)", "(19)"), (xport, uport, tport, cport, pport), (out.freeze(),))
 
 
@@ -62,7 +62,7 @@ def build_outputs(ps: PlantStructure) -> Function:
     pport, P = param_port(ps)
     d_c, tau_ext = collisions.disturbances(pulse, t)
     d_c = [b.let(f"dc{i}", d, "(19)", "collision, motor side") for i, d in enumerate(d_c)]
-    tau_ext = [b.let(f"text{i}", d, "notes 3.4", "collision, link side") for i, d in enumerate(tau_ext)]
+    tau_ext = [b.let(f"text{i}", d, "docs/plant.md §4", "collision, link side") for i, d in enumerate(tau_ext)]
     _, aux = rhs(b, ps, P, x, u, d_c, tau_ext, "")
     out = PortBuilder("truth", "plant ground truth at the state")
     for i in range(ps.n):

@@ -1,8 +1,8 @@
-"""Sensors of a joint module (notes §3.5): what the controller's ``meas`` port receives.
+"""Sensors of a joint module (docs/plant.md §5): what the controller's ``meas`` port receives.
 
 * link: 19-bit absolute encoder, floor quantisation, LSB 2π/2^19 = 1.2e-5 rad;
 * motor: 500-line incremental encoder ×4 quadrature, floor quantisation, 2π/2000 rad at the motor;
-  the reading is synthesised from the compliance, θ_M = γ(q + δ(τ_J)) (P0, notes §3.1), or is the
+  the reading is synthesised from the compliance, θ_M = γ(q + δ(τ_J)) (P0, docs/plant.md §1), or is the
   elastic motor angle itself (P1). Its direction follows the controller's E7 torsion convention, so that
   the controller's (2) returns +δ(τ_J) when the motor drives the link;
 * motor torque: the commanded (held) torque, plus optional noise (ideal linear power amplifier);
@@ -47,10 +47,10 @@ def build_sensors(ps: PlantStructure) -> Function:
         theta = b.let(f"j{i + 1}_theta", J["gear"] * (q + J["torsion_dir"] * delta), "(2), E7",
                       "motor angle in the controller's encoder frame")
         if ps.quantised:
-            q = b.let(f"j{i + 1}_q_enc", quantise(q, J["link_lsb"]), "notes 3.5", "link encoder")
-            theta = b.let(f"j{i + 1}_theta_enc", quantise(theta, J["motor_lsb"]), "notes 3.5", "motor encoder")
+            q = b.let(f"j{i + 1}_q_enc", quantise(q, J["link_lsb"]), "docs/plant.md §5", "link encoder")
+            theta = b.let(f"j{i + 1}_theta_enc", quantise(theta, J["motor_lsb"]), "docs/plant.md §5", "motor encoder")
         values = {"q_link": q, "theta_motor": theta, "tau_motor": u_prev[i] + noise[i]}
         for name, unit, meaning in MEAS:
             out.add(f"j{i + 1}_{name}", unit, meaning, values[name])
-    return b.function("plant_sensors", "encoder and current readings of the joint modules (notes 3.5)",
+    return b.function("plant_sensors", "encoder and current readings of the joint modules (docs/plant.md §5)",
                       ("(2)", "(4)", "(8)", "(11)", "(14)"), (xport, tport, uport, nport, pport), (out.freeze(),))

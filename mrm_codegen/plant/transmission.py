@@ -1,7 +1,7 @@
 """Harmonic-drive transmission of the plant: the torsion δ(τ_J) from (4), (8), (11) and its compliance.
 
 δ(τ) = Δq_F(τ) + Δq_W(τ/γ)/γ is the total torsion (motor angle over γ minus link angle) that transmits
-the joint torque τ (notes E7: the motor leads when it drives the link). The wave generator carries the
+the joint torque τ (E7: the motor leads when it drives the link). The wave generator carries the
 motor-side torque τ/γ. Both are built from :mod:`mrm_codegen.symbolic.compliance`, the same functions
 the controller's estimate (13) inverts.
 """
@@ -22,7 +22,7 @@ def torsion(tau_J: Expr, gear: Expr, c_F: Expr, e_F10: Expr, c_W: Expr, e_W10: E
 
 
 def compliance(tau_J: Expr, gear: Expr, c_F: Expr, e_F10: Expr, c_W: Expr, e_W10: Expr) -> Expr:
-    """C(τ) = dδ/dτ (notes §3.1 P1), by differentiation of :func:`torsion`.
+    """C(τ) = dδ/dτ (docs/plant.md §1, P1), by differentiation of :func:`torsion`.
 
     δ is odd, so C is even: it is differentiated on τ > 0 (where sgn and |·| are smooth) and evaluated
     at |τ|. This avoids the DiracDelta that differentiating sgn(τ) at 0 would introduce; C is continuous.

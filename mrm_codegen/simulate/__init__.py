@@ -1,4 +1,4 @@
-"""Closed-loop simulation of the paper's experiment (issue 4): plant of notes §3, ZOH loop, metrics.
+"""Closed-loop simulation of the paper's experiment (issue 4): the reference plant (docs/plant.md), ZOH loop, metrics.
 
 ``run_simulate`` is the CLI entry; ``run_closed_loop`` the Python API (see :mod:`.closed_loop`).
 """

@@ -1,7 +1,7 @@
-"""Tuning of the baseline's switching gain k_r (notes §4 B1).
+"""Tuning of the baseline's switching gain k_r (docs/baseline.md B1).
 
-The notes: "Tune k_r so that the baseline's mean |u| is about 1.12× the proposed method's (the Table 2
-ratio)". Per joint, the target is the Table 2 ratio of that joint (95.65/85.27 = 1.122 and
+The baseline is put at the paper's torque level: its mean |u| is about 1.12× the proposed method's (the
+Table 2 ratio). Per joint, the target is the Table 2 ratio of that joint (95.65/85.27 = 1.122 and
 64.72/57.36 = 1.128) times the proposed method's mean |u| on the same run (duration, seed). k_r is
 searched on a geometric grid and refined by bisection in log k_r, both joints from the same runs
 (the joints are only weakly coupled). If a joint's target is out of reach, the grid value closest to

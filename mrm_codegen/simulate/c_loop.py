@@ -27,7 +27,7 @@ from mrm_codegen.simulate.scenario import Scenario, controller_functions
 from mrm_codegen.symbolic.layout import Structure
 
 LOOP_TEMPLATE = r"""
-/* Zero-order-hold closed loop (notes 3.7), samples k0 <= k < k1. Returns -1 on success, else the first
+/* Zero-order-hold closed loop (docs/plant.md sec. 7), samples k0 <= k < k1. Returns -1 on success, else the first
  * sample k at which the controller reported an error status or the plant or controller state stopped
  * being finite. In/out: x, tau_J, u_held, c. */
 long mrm_sim_run(long k0, long k1, long n_sub, double T, double h,

@@ -43,7 +43,7 @@ def run_closed_loop(spec: Spec | str | Path | None, method: str = "proposed", du
                     ablations: Sequence[str] = (), controller_impl: str = "c", seed: int | None = None, *,
                     baseline_gains: Sequence[float] | None = None, log_every: int = 1, quantised: bool = True,
                     progress: Callable[[int], None] | None = None) -> SimulationLog:
-    """One closed-loop run of the paper's experiment on the plant of notes §3.
+    """One closed-loop run of the paper's experiment on the reference plant (docs/plant.md).
 
     ``seed`` replaces the spec's collision seed. For ``method="baseline"`` without ``baseline_gains`` the
     switching gain k_r is tuned first (:func:`mrm_codegen.simulate.baseline_tuning.tune_baseline`).

@@ -2,7 +2,7 @@
 
 Definitions (docs/simulation.md):
 * e = q − q_d and ė = q̇ − q̇_d are the *true* errors (plant state), not the quantised measurements;
-* means are over the whole run (Table 2 gives no window; notes §4);
+* means are over the whole run (Table 2 gives no window; docs/baseline.md);
 * "steady": t ≥ :data:`STEADY_START_S` and outside every collision window [t0, t0 + D + :data:`POST_S`];
   the steady band of a joint is (steady max |e|, steady max |ė|);
 * recovery after a pulse: the time from the pulse's end until |e| and |ė| of the joint are inside the
@@ -27,7 +27,7 @@ import numpy as np
 
 from mrm_codegen.simulate.log import SimulationLog
 
-STEADY_START_S = 5.0  # notes §6.2: "max is taken after 5 s"
+STEADY_START_S = 5.0  # steady window start: past the start-up transient of l(0) = -qd_d(0) (I2)
 POST_S = 1.0  # collision window after the pulse end (gaps are >= 3 s, so >= 2 s of each gap stays steady)
 DWELL_S = 0.1  # recovery: inside the band for this long (400 controller samples)
 
@@ -137,8 +137,8 @@ def measured_metrics(log: SimulationLog) -> dict[str, dict[str, float | None]] |
 
 
 def identity_drift(log: SimulationLog, joint: int) -> np.ndarray:
-    """Controller identity I1 (notes §2.9) along a run logged at every sample:
-    l − e_iv − Σ T B û3 − (l(0) − e_iv(0)); zero up to the discretisation terms of §2.9."""
+    """Controller identity I1 (docs/decisions.md) along a run logged at every sample:
+    l − e_iv − Σ T B û3 − (l(0) − e_iv(0)); zero up to the discretisation terms of the forward-Euler step."""
     T = log.t[1] - log.t[0]
     B = log.settings["B"][joint]
     l, e_iv, u3 = log.diag_of("l", joint), log.diag_of("e_iv", joint), log.diag_of("u3", joint)

@@ -1,6 +1,6 @@
 """The closed loop in Python, vectorised over a batch of scenarios of the same structure.
 
-Per controller sample k (notes §3.7): measure at t_k, compute u_k, hold it on [t_k, t_k+1) while the
+Per controller sample k (docs/plant.md §7): measure at t_k, compute u_k, hold it on [t_k, t_k+1) while the
 plant takes ``n_sub`` RK4 steps of ``plant.dt``; the torque sensor / P0 encoder see τ_J at t_k+1 with
 u_k still held. The compiled path (:mod:`mrm_codegen.simulate.c_loop`) executes the same sequence.
 """

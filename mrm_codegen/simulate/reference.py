@@ -15,7 +15,7 @@ from mrm_codegen.symbolic.layout import REF
 
 
 def desired_position(t: sp.Expr, amplitude: sp.Expr, offset: sp.Expr, omega: sp.Expr) -> sp.Expr:
-    """E23: q_id = offset + A sin(ω t), ω = 2π/period (printed as a ramp; notes E23)."""
+    """E23: q_id = offset + A sin(ω t), ω = 2π/period (printed as a ramp)."""
     return offset + amplitude * sp.sin(omega * t)
 
 

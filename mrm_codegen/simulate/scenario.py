@@ -1,5 +1,5 @@
 """One closed-loop experiment, fully numeric: the controller and plant structures, their parameter
-vectors, the collision schedule, the timing and the initial state (notes §3.7, §3.8)."""
+vectors, the collision schedule, the timing and the initial state (docs/plant.md §7, §8)."""
 
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def make_scenario(spec: Spec, method: str = "proposed", duration: float | None =
     except ValueError as exc:
         raise UserError(f"ablations = {list(ablations)!r}: {exc}; expected any of u2, u3, tauF") from None
     if method == "baseline" and ablations:
-        raise UserError("ablations apply to the proposed method only (notes 4 B2)")
+        raise UserError("ablations apply to the proposed method only (docs/baseline.md B2)")
     ps = PlantStructure.from_spec(spec, quantised=quantised)
     T, h, n_sub, K = timing(spec, duration)
     n = spec.n
@@ -109,7 +109,7 @@ def make_scenario(spec: Spec, method: str = "proposed", duration: float | None =
     index = col.active_row(pulses, tk, tk + T)
     std = spec.plant.sensors.torque_noise
     noise = np.random.default_rng([seed_, 7]).normal(0.0, std, (K, n)) if std > 0 else None
-    q0 = np.array([spec.reference.offset[i] for i in range(n)])  # q(0) = q_d(0) (Section IV, notes 3.8)
+    q0 = np.array([spec.reference.offset[i] for i in range(n)])  # q(0) = q_d(0) (Section IV, docs/plant.md §8)
     x0 = np.zeros(len(ps.state_names()))
     names = ps.state_names()
     for i in range(n):

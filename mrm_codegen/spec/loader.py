@@ -342,13 +342,14 @@ def _check_physics(spec: schema.Spec, data: dict[str, Any], source: str) -> None
         _check_divisor(tc.c_W[i] * tc.e_W10[i], 2.3e-308, 1.7e308, _joint_path(data, "plant.compliance.e_W10", i),
                        "c_W*e_W10 ((11) divides by it)", source)
         if spec.interpretation.critic_init == "game":
-            # A13 "game" initial weights need the scalar game value P = sqrt(Q/(B^2/R - 1/gamma_p^2)) (notes 2.3).
+            # A13 "game" initial weights need the scalar game value P = sqrt(Q/(B^2/R - 1/gamma_p^2))
+            # (docs/conditions.md §4).
             B = 1.0 / (m.motor_inertia[i] * m.gear[i])
             g, R = spec.gains.gamma_p[i], spec.cost.R[i]
             if not g * g * B * B > R:
                 raise SpecError(_joint_path(data, "gains.gamma_p", i), g,
                                 f"gamma_p > sqrt(R)/B = {math.sqrt(R) / B:.6g} for critic_init = 'game' "
-                                "(the scalar game of notes 2.3 exists)", source=source)
+                                "(the scalar game of docs/conditions.md §4 exists)", source=source)
     for name in ("amplitude", "duration", "gap"):
         lo, hi = getattr(spec.plant.collisions, name)
         if lo > hi:

@@ -108,7 +108,7 @@ class Model:
 
 @dataclass(frozen=True, kw_only=True)
 class Bounds:
-    """Table 1 uncertainty upper bounds rho (not used by the control law; plant checks, notes E10)."""
+    """Table 1 uncertainty upper bounds rho (not used by the control law; plant checks, E10)."""
 
     rho_fb: PerJoint = q("viscous", "nonneg", per_joint=True, ref="Table 1, Property 1")
     rho_fc: PerJoint = q("torque", "nonneg", per_joint=True, ref="Table 1, Property 1")
@@ -153,7 +153,7 @@ class Identifier:
 class Critic:
     n_hidden: int = integer(1, 32, ref="(51), A7", doc="critic/actor neurons N_c (paper: 5)")
     scale: float = q("angular_velocity", "pos", ref="A13", doc="centre spacing s of the critic basis in l")
-    width: float = q("1", "pos", ref="A13", doc="basis width b [(rad/s)^2]; notes: 2 s^2")
+    width: float = q("1", "pos", ref="A13", doc="basis width b [(rad/s)^2]; 2 s^2 in the shipped specs")
     fit_range: float = q("angular_velocity", "pos", ref="A13",
                          doc="|l| range of the least-squares 'game' initial fit")
 
@@ -162,13 +162,13 @@ class Critic:
 class Controller:
     sample_period: float = q("time", "pos", ref="A14, I3", doc="controller sampling period T")
     integrator: str = choice("forward_euler", ref="A14, I3", doc="discretisation of (36),(38),(42),(57),(67),(68)")
-    velocity_filter_hz: float = q("frequency", "pos", ref="notes 3.6", doc="cutoff of the velocity filter")
+    velocity_filter_hz: float = q("frequency", "pos", ref="docs/plant.md §6", doc="cutoff of the velocity filter")
     ldot_filter_hz: float = q("frequency", "pos", ref="A9", doc="cutoff of the filtered derivative of l")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Interpretation:
-    """Every interpretation switch of the notes, each with the erratum or ambiguity it settles."""
+    """Every interpretation switch, each with the erratum or ambiguity it settles."""
 
     torsion_sign: str = choice("motor_minus_link", "link_minus_motor", ref="E7",
                                doc="delta_i = theta_M/gear - q_L (sign-corrected) or (2) as printed")
@@ -178,7 +178,7 @@ class Interpretation:
                               doc="evaluate sigma_iv at the identifier state or at the measurement")
     id_reference_inputs: str = choice("lower_and_own", "lower", ref="A2",
                                       doc="reference states in x_v: lower joints plus own, or lower only (paper)")
-    velocity_source: str = choice("link", "motor", ref="A1, notes 3.6", doc="which encoder gives x_i2")
+    velocity_source: str = choice("link", "motor", ref="A1, docs/plant.md §6", doc="which encoder gives x_i2")
     ldot_source: str = choice("measured", "model", "game", ref="A9", doc="l_dot in the critic regressor (57)")
     utility_u: str = choice("u3", "full", ref="A10", doc="which u is penalised in U_i")
     utility_p: str = choice("critic", "actor", ref="A11", doc="p in U_i: (65) or the p-actor (62)")
@@ -203,7 +203,7 @@ class Reference:
 
 @dataclass(frozen=True, kw_only=True)
 class Links:
-    """Vertical-plane serial arm (notes 3.2); used by the plant only."""
+    """Vertical-plane serial arm (docs/plant.md §2); used by the plant only."""
 
     length: PerJoint = q("length", "pos", per_joint=True)
     mass: PerJoint = q("mass", "pos", per_joint=True)
@@ -229,12 +229,12 @@ class TrueCompliance:
     e_F10: PerJoint = q("stiffness", "pos", per_joint=True, ref="(8)")
     c_W: PerJoint = q("inv_torque", "pos", per_joint=True, ref="(11)")
     e_W10: PerJoint = q("stiffness", "pos", per_joint=True, ref="(11)")
-    damping_ratio: float = q("1", "nonneg", ref="notes 3.1 P1")
+    damping_ratio: float = q("1", "nonneg", ref="docs/plant.md §1 P1")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Collisions:
-    mode: str = choice("A", "B", "none", ref="(19), notes 3.4")
+    mode: str = choice("A", "B", "none", ref="(19), docs/plant.md §4")
     amplitude: tuple[float, ...] = q("torque", "nonneg", length=2, ref="(19)", doc="[min, max] |pulse|")
     duration: tuple[float, ...] = q("time", "pos", length=2, doc="[min, max] pulse duration")
     gap: tuple[float, ...] = q("time", "pos", length=2, doc="[min, max] time between pulses")
@@ -253,7 +253,7 @@ class Sensors:
 
 @dataclass(frozen=True, kw_only=True)
 class Plant:
-    level: str = choice("P0", "P1", ref="notes 3.1")
+    level: str = choice("P0", "P1", ref="docs/plant.md §1")
     dt: float = q("time", "pos", doc="fixed RK4 plant step")
     links: Links = field(metadata={})
     friction: TrueFriction = field(metadata={})

@@ -2,7 +2,7 @@
 
 A quantity in a spec is either a bare number (already SI) or a string ``"<number> <unit>"`` whose unit
 must belong to the field's dimension, e.g. ``"120 g*cm^2"`` for an inertia or ``"12 mNm*s/rad"`` for a
-viscous friction coefficient (Table 1 prints it "12mNm/s/rad"; read as mNm·s/rad, notes E10).
+viscous friction coefficient (Table 1 prints it "12mNm/s/rad"; read as mNm·s/rad, E10 of docs/decisions.md).
 
 A whitelist per dimension (rather than a general unit parser such as pint) keeps the accepted
 spellings explicit and the error messages precise; the table below is the complete unit vocabulary.

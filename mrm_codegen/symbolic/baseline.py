@@ -1,4 +1,4 @@
-"""The "existing method" baseline of notes §4 B1 — NOT the paper's controller; the paper only cites it.
+"""The "existing method" baseline (docs/baseline.md B1) — NOT the paper's controller; the paper only cites it.
 
 u_i = sat_umax(u_i1 + u_i,rob + u_i,HJB):
 * u_i1: the same model compensation (32), including the joint-torque estimate τ̂_iF of (13);
@@ -10,7 +10,7 @@ u_i = sat_umax(u_i1 + u_i,rob + u_i,HJB):
 
 Everything but the robust term is built from the paper's equation functions. k_r is tuned in the
 simulation (``mrm_codegen/simulate/baseline_tuning.py``) so that the baseline's mean |u| is 1.12× the
-proposed method's, the Table 2 ratio (notes §4); φ_b is fixed (:data:`BOUNDARY_LAYER`).
+proposed method's, the Table 2 ratio; φ_b is fixed (:data:`BOUNDARY_LAYER`).
 The ports mirror the proposed controller's: (state, meas, ref, params) → (u, state_next, diag).
 """
 
@@ -37,8 +37,8 @@ _USED = ("gear", "motor_inertia", "fb", "fc", "fs", "ftau", "c_F", "e_F10", "c_W
          "friction_eps")
 BASELINE_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
     *(p for p in JOINT_PARAMS if p[0] in _USED),
-    ("k_r", "Nm", "robust switching gain (notes 4 B1, tuned)"),
-    ("phi_b", "rad/s", "boundary layer of the switching term (notes 4 B1)"),
+    ("k_r", "Nm", "robust switching gain (docs/baseline.md B1, tuned)"),
+    ("phi_b", "rad/s", "boundary layer of the switching term (docs/baseline.md B1)"),
 )
 
 BASELINE_DIAG: tuple[tuple[str, str, str], ...] = (
@@ -48,7 +48,7 @@ BASELINE_DIAG: tuple[tuple[str, str, str], ...] = (
     ("l", "rad/s", "filtered error l_i (24)"),
     ("tau_F_hat", "Nm", "joint torque estimate (13)"),
     ("u1", "Nm", "model compensation u_i1 (32)"),
-    ("u_rob", "Nm", "robust switching term (notes 4 B1)"),
+    ("u_rob", "Nm", "robust switching term (docs/baseline.md B1)"),
     ("u3", "Nm", "critic-only HJB term (64) without the p-player"),
     ("J_hat", "1", "critic value (55)"),
     ("U", "1", "utility Q l^2 + R u_HJB^2"),
@@ -58,7 +58,7 @@ BASELINE_DIAG: tuple[tuple[str, str, str], ...] = (
 
 
 def robust_switching_term(l: Expr, k_r: Expr, phi_b: Expr) -> Expr:
-    """Notes §4 B1 (not in the paper): u_rob = −k_r sat(l_i/φ_b), sat(x) = min(max(x, −1), 1).
+    """docs/baseline.md B1 (not in the paper): u_rob = −k_r sat(l_i/φ_b), sat(x) = min(max(x, −1), 1).
 
     The classical sliding-mode robust term on the filtered error with a boundary layer φ_b; for
     φ_b → 0 it is −k_r sgn(l_i)."""
@@ -102,12 +102,12 @@ def _joint(b: Builder, st: Structure, i: int, T: Expr, P: dict, m: dict, r: dict
     J = f"j{i + 1}_"
     fe = front_end(b, st, i, T, P, m, r, x)  # §0 steps 1–4, shared with the proposed law
     B, pos, x2, e, edot, l, tau_F, u1 = fe.B, fe.pos, fe.x2, fe.e, fe.edot, fe.l, fe.tau_F, fe.u1
-    u_rob = b.let(J + "u_rob", robust_switching_term(l, P["k_r"], P["phi_b"]), "notes 4 B1", "robust term")
+    u_rob = b.let(J + "u_rob", robust_switching_term(l, P["k_r"], P["phi_b"]), "docs/baseline.md B1", "robust term")
     sig_c, grad_c = critic_features(b, st, J, P, l)
     w_c = x["w_c"]
     gJ = b.let(J + "grad_J", critic.value_gradient(w_c, grad_c), "(64)", "dJ/dl")
     u_hjb = b.let(J + "u_hjb", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "HJB term, no p-player")
-    u_unsat = b.let(J + "u_unsat", u1 + u_rob + u_hjb, "notes 4 B1", "sum before saturation")
+    u_unsat = b.let(J + "u_unsat", u1 + u_rob + u_hjb, "docs/baseline.md B1", "sum before saturation")
     u = b.let(J + "u", control_law.applied_torque(u1, u_rob, u_hjb, P["u_max"]), "(71)", "applied torque")
     _, ldot_f = measured_ldot(b, J, l, x, P, T)
     ldot = ldot_f if st.ldot_source == "measured" else b.let(J + "ldot_model", B * u_hjb, "(57)",
@@ -140,9 +140,9 @@ def build_baseline_step(st: Structure) -> Function:
     for i, (_, _, diag) in enumerate(joints):
         for f, unit, meaning in BASELINE_DIAG:
             diag_out.add(f"j{i + 1}_{f}", unit, meaning, diag[f])
-    return b.function("baseline_step", "the 'existing method' baseline (notes 4 B1), one sample",
+    return b.function("baseline_step", "the 'existing method' baseline (docs/baseline.md B1), one sample",
                       ("(2)", "(13)", "(16)", "(24)", "(32)", "(51)", "(52)", "(55)", "(57)", "(64)", "(71)",
-                       "notes 4 B1"),
+                       "docs/baseline.md B1"),
                       (sport, mport, rport, pport), (u_out.freeze(), nxt_out.freeze(), diag_out.freeze()))
 
 

@@ -1,7 +1,7 @@
 """Harmonic-drive compliance and joint-torque estimation, equations (1)-(14).
 
 Pure functions of SymPy expressions; each implements exactly one equation of the paper, with the
-errata of ``../shared/notes/paper-notes.md`` applied where they are cited.
+errata of ``docs/decisions.md`` applied where they are cited.
 """
 
 from __future__ import annotations

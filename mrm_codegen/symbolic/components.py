@@ -118,7 +118,7 @@ def torque_estimate(st: Structure) -> Function:
 def u1(st: Structure) -> Function:
     jp, P = _jparams()
     vel, v = _port("velocity", "this joint's velocity estimate and joint torque estimate",
-                   [("x2", "rad/s", "velocity estimate x_i2 (notes 3.6)"),
+                   [("x2", "rad/s", "velocity estimate x_i2 (docs/plant.md §6)"),
                     ("tau_F_hat", "Nm", "joint torque estimate (13)")])
     ref, r = _port("ref", "this joint's reference sample", list(REF))
     b = _start(jp)

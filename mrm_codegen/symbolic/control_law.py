@@ -58,7 +58,7 @@ def forward_euler(x: Expr, xdot: Expr, T: Expr) -> Expr:
 
 
 def first_order_lowpass(y_prev: Expr, u: Expr, omega: Expr, T: Expr) -> Expr:
-    """Velocity estimator (notes 3.6) and l̇ filter (A9): backward-Euler first-order low-pass
+    """Velocity estimator (docs/plant.md §6) and l̇ filter (A9): backward-Euler first-order low-pass
     y⁺ = y + a(u − y), a = ωT/(1 + ωT), ω = 2π f_c. Unconditionally stable for any T > 0."""
     a = omega * T / (1 + omega * T)
     return y_prev + a * (u - y_prev)

@@ -2,7 +2,7 @@
 
 ``step``: (state, measurements, reference, parameters) → (torque command, next state, diagnostics)
 for an n-joint stack, n copies of the per-joint law (the identifier of joint i also sees the
-reference of the lower joints, A2). The sample order follows notes §0, with the errata applied in
+reference of the lower joints, A2). The sample order is that of docs/controller.md, with the errata applied in
 the equation functions this module calls; no equation is written here, only wired.
 """
 
@@ -103,7 +103,8 @@ def _identifier_basis(b: Builder, st: Structure, i: int, P: JointParams, refs: l
 
 @dataclass
 class FrontEnd:
-    """§0 steps 1–4 of one joint: what the proposed law and the baseline (notes §4 B1) share."""
+    """Steps 1–4 of docs/controller.md for one joint: what the proposed law and the baseline
+    (docs/baseline.md B1) share."""
 
     B: Expr
     pos: Expr
@@ -121,15 +122,15 @@ def front_end(b: Builder, st: Structure, i: int, T: Expr, P: Mapping[str, Expr],
     """Velocity estimate, (24), (2)/(11)/(13)/(14) with E5/E7/E9, (16) and (32) for joint ``i``."""
     J = f"j{i + 1}_"
     B = b.let(J + "B", joint_model.input_gain(P["motor_inertia"], P["gear"]), "(21)", "input gain B_i")
-    # 1. measurements and velocity estimate (notes 3.6)
+    # 1. measurements and velocity estimate (docs/plant.md §6)
     if st.velocity_source == "link":
         pos = m["q_link"]
     else:
         pos = b.let(J + "pos_motor", m["theta_motor"] / P["gear"], "(2)", "motor angle on the link side")
-    v_raw = b.let(J + "v_raw", (pos - x["pos_prev"][0]) / T, "notes 3.6", "differenced velocity")
+    v_raw = b.let(J + "v_raw", (pos - x["pos_prev"][0]) / T, "docs/plant.md §6", "differenced velocity")
     x2 = b.let(J + "x2", control_law.first_order_lowpass(x["vel_filt"][0], v_raw,
                                                          _lowpass_omega(P["velocity_filter_hz"]), T),
-               "notes 3.6", "filtered velocity x_i2")
+               "docs/plant.md §6", "filtered velocity x_i2")
     # 2. filtered error (24)
     e = b.let(J + "e", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "position error")
     edot = b.let(J + "edot", control_law.tracking_error(x2, r["qd_d"]), "(24)", "velocity error")
@@ -142,7 +143,7 @@ def front_end(b: Builder, st: Structure, i: int, T: Expr, P: Mapping[str, Expr],
     tau_F = b.let(J + "tau_F_hat", compliance.joint_torque_estimate(delta, tau_W, P["gear"], P["c_F"], P["e_F10"],
                                                                     P["c_W"], P["e_W10"], limit),
                   "(13)", "joint torque estimate (E5, E9)")
-    if "tauF" in st.ablations:  # notes §4 B2 (iii): no joint-torque feedback
+    if "tauF" in st.ablations:  # docs/baseline.md B2: no joint-torque feedback
         tau_F = sp.Integer(0)
     # 4. model compensation (32)
     smoothing = P["friction_eps"] if st.friction_smoothing else None
@@ -178,7 +179,7 @@ def measured_ldot(b: Builder, J: str, l: Expr, x: dict[str, list[Expr]], P: Mapp
 
 def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: dict, refs: list[dict],
                x: dict[str, list[Expr]]) -> tuple[Expr, dict[str, Expr], dict[str, list[Expr]]]:
-    """One joint, one sample (notes §0 steps 1–9). Returns (u_i, diagnostics, next state)."""
+    """One joint, one sample (docs/controller.md steps 1–9). Returns (u_i, diagnostics, next state)."""
     J = f"j{i + 1}_"
     r = refs[i]
     fe = front_end(b, st, i, T, P.s, m, r, x)
@@ -198,7 +199,7 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     u2 = b.let(J + "u2", control_law.learning_compensation(nn, e_iv, x["xi_lin"][0], x["xi_sgn"][0], P.alpha_iv,
                                                            B, st.u2_sgn),
                "(50)", f"learning compensation u_i2 (E4 u2_sgn={st.u2_sgn})")
-    if "u2" in st.ablations:  # notes §4 B2 (ii): no identifier compensation
+    if "u2" in st.ablations:  # docs/baseline.md B2: no identifier compensation
         u2 = sp.Integer(0)
     # 7. zero-sum part (64), (65); actors (61), (62)
     sig_c, grad_c = critic_features(b, st, J, P.s, l)
@@ -209,7 +210,7 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     u3_a = b.let(J + "u3_actor", identifier.nn_output(w_a, sig_c), "(61)", "u-actor output (A12)")
     p_a = b.let(J + "p_actor", identifier.nn_output(w_p, sig_c), "(62)", "p-actor output (A12)")
     u3 = u3_c if st.u3_source == "critic" else u3_a
-    if "u3" in st.ablations:  # notes §4 B2 (i): no zero-sum term
+    if "u3" in st.ablations:  # docs/baseline.md B2: no zero-sum term
         u3 = sp.Integer(0)
     p_hat = p_c if st.utility_p == "critic" else p_a
     # 8. applied torque (71)
@@ -266,7 +267,7 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
 
 
 def build_step(st: Structure) -> Function:
-    """The whole n-joint controller step (notes §0), forward Euler at T."""
+    """The whole n-joint controller step (docs/controller.md), forward Euler at T."""
     b = Builder()
     params, T, P = _param_port(st)
     b.parameters(params)
@@ -288,7 +289,7 @@ def build_step(st: Structure) -> Function:
         for f, unit, meaning in DIAG:
             diag_out.add(f"j{i + 1}_{f}", unit, meaning, diag[f])
     return b.function(
-        "step", "one sample of the decentralized ACI controller (notes §0)",
+        "step", "one sample of the decentralized ACI controller (docs/controller.md)",
         ("(2)", "(11)", "(13)", "(14)", "(16)", "(21)", "(22)", "(24)", "(32)", "(34)", "(35)", "(36)", "(37)",
          "(38)", "(39)", "(42)", "(50)", "(51)", "(52)", "(55)", "(57)", "(61)", "(62)", "(64)", "(65)", "(66)",
          "(67)", "(68)", "(71)"),
@@ -306,7 +307,7 @@ def initial_front_end(b: Builder, st: Structure, J: str, P: Mapping[str, Expr], 
 
 
 def build_init(st: Structure) -> Function:
-    """Initial controller state from the first measurement and reference sample (notes §2.9 I2).
+    """Initial controller state from the first measurement and reference sample (I2).
 
     x̂_iv(0) = q̇_id(0) − α_ie e_i(0) for the velocity state (so e_iv(0) = l_i(0)), x̂_iv(0) = 0 for
     the filtered-error state; Ξ_iv(0) = 0, ŵ_iv(0) = 0, ŵ_ic(0) = w_c0 (A13), actors 0 (Section IV),
@@ -330,5 +331,5 @@ def build_init(st: Structure) -> Function:
         for f, size, unit, meaning in st.state_fields():
             for k in range(size):
                 out.add(J + f + ("" if size == 1 else f"_{k}"), unit, meaning, init[f][k])
-    return b.function("init", "initial controller state (notes §2.9 I2)", ("(24)", "I2"), (meas, ref, params),
+    return b.function("init", "initial controller state (I2)", ("(24)", "I2"), (meas, ref, params),
                       (out.freeze(),))

@@ -41,7 +41,7 @@ JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
     ("critic_scale", "rad/s", "critic centre spacing s (A13)"),
     ("critic_width", "(rad/s)^2", "critic basis width b (A13)"),
     ("id_width", "1", "identifier RBF width beta_v (34)"),
-    ("velocity_filter_hz", "Hz", "velocity filter cutoff (notes 3.6)"),
+    ("velocity_filter_hz", "Hz", "velocity filter cutoff (docs/plant.md §6)"),
     ("ldot_filter_hz", "Hz", "l-dot filter cutoff (A9)"),
     ("friction_eps", "rad/s", "sgn smoothing of u_i1 friction (A14; unused when exact)"),
 )
@@ -59,7 +59,7 @@ REF: tuple[tuple[str, str, str], ...] = (
 )
 
 DIAG: tuple[tuple[str, str, str], ...] = (
-    ("x2", "rad/s", "velocity estimate x_i2 (notes 3.6)"),
+    ("x2", "rad/s", "velocity estimate x_i2 (docs/plant.md §6)"),
     ("e", "rad", "position error e_i (24)"),
     ("edot", "rad/s", "velocity error (24)"),
     ("l", "rad/s", "filtered error l_i (24)"),
@@ -99,7 +99,7 @@ class Structure:
     u3_source: str
     u2_sgn: bool
     friction_smoothing: bool
-    #: simulation-only ablations of the proposed law (notes §4 B2): any of "u2", "u3", "tauF"
+    #: simulation-only ablations of the proposed law (docs/baseline.md B2): any of "u2", "u3", "tauF"
     ablations: tuple[str, ...] = ()
 
     @classmethod
@@ -126,7 +126,7 @@ class Structure:
         return 2 * len(self.id_reference_joints(i)) + 1
 
     def state_fields(self) -> list[tuple[str, int, str, str]]:
-        """Per-joint state: (name, size, unit, meaning), in order (notes 2.9 I2 for initial values)."""
+        """Per-joint state: (name, size, unit, meaning), in order (I2 for initial values)."""
         nh, nc = self.n_hidden_id, self.n_hidden_c
         xiv_unit = "rad/s"
         return [

@@ -20,7 +20,7 @@ from mrm_codegen.symbolic.layout import JOINT_PARAMS, Structure
 
 
 def scalar_game_value(Q: float, R: float, B: float, gamma_p: float) -> float:
-    """P of J* = P l² for the reduced error system l̇ = B u3 + p (notes §2.3): P = √(Q/(B²/R − 1/γ²)).
+    """P of J* = P l² for the reduced error system l̇ = B u3 + p (docs/conditions.md §4): P = √(Q/(B²/R − 1/γ²)).
 
     Exists iff γ_ip > √R/B (the L2-gain assumption after (25)).
     """

@@ -3,7 +3,7 @@
 Every spec float is taken exactly (a float is a dyadic rational; 0.1 means 3602879701896397/2⁵⁵), so
 a comparison at the exact boundary is decided as written: equality fails a strict ``>`` and passes ``≥``.
 
-* game feasibility γ_ip > √R_i/B_i (the L2-gain assumption after (25), notes §5.2), squared exactly;
+* game feasibility γ_ip > √R_i/B_i (the L2-gain assumption after (25), docs/conditions.md §4), squared exactly;
 * (C4) as printed and as corrected (E24), with the free constants ω chosen by the tool and shown;
 * plant Properties 1–3 where they are statements about parameters (true plant vs the Table 1 ρ).
 """
@@ -111,7 +111,7 @@ def check_c4(Q: fmpq, R: fmpq, B: fmpq, gamma: fmpq, w: Omegas, form: str) -> tu
 
 def choose_omegas(Q: fmpq, R: fmpq, B: fmpq, gamma: fmpq, form: str) -> Omegas:
     """ω_iR = 1, ω_il = ½·min(Q/2, R/B²) (corrected) or ½·min(Q/2, R B²) (printed), ω_ip = 1 + 2ω_il/γ²:
-    every line then holds with slack, for any Q, R, γ > 0 (notes §5.3: the conditions are vacuous)."""
+    every line then holds with slack, for any Q, R, γ > 0 (docs/conditions.md §5: the conditions are vacuous)."""
     w_R = fmpq(1)
     r_cap = R / (B * B) if form == "corrected" else R * B * B
     w_l = min(Q / 2, r_cap) / 2
@@ -138,7 +138,7 @@ def c4_conditions(spec: Spec) -> list[Condition]:
                 verdict=verdict, method=EXACT + "; omegas chosen by the tool: " + _omega_rule(form),
                 margin=margin,
                 assumptions=[FLOATS_EXACT, "Q_i, R_i scalars, so lambda_min is the value",
-                             "vacuous: such omegas exist for any Q_i, R_i, gamma_ip > 0 (notes 5.3); the "
+                             "vacuous: such omegas exist for any Q_i, R_i, gamma_ip > 0 (docs/conditions.md §5); the "
                              "derivation (C2)-(C3) has the defects listed in E24, so PROVED here says only that "
                              "the printed inequalities are satisfiable, not that Theorem 3 holds"],
                 required=corrected, joint=i + 1,

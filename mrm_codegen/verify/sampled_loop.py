@@ -1,4 +1,4 @@
-"""The condition that decides stability of the discrete controller (notes §2.9 I3, §5.3): the spectral
+"""The condition that decides stability of the discrete controller (I3, docs/conditions.md §6): the spectral
 radius of the linearised sampled-data loop at the spec's sampling period T is below 1.
 
 The loop, per joint, at rest (constant reference q_d(0), q̇_d = q̈_d = 0, no gravity):
@@ -7,7 +7,7 @@ The loop, per joint, at rest (constant reference q_d(0), q̇_d = q̈_d = 0, no g
   by :mod:`~mrm_codegen.symbolic.to_casadi`): velocity filter, (24), (13), (32), (36)–(38), (50), (64),
   (71), forward Euler at T;
 * a rigid linear joint: (M_ii + I_m γ²) q̈ = γ(u − f_b q̇) with the link inertia M_ii at q_d(0) of the
-  plant's arm (notes §3.2) and the true viscous friction, held by a zero-order hold (exact discretisation);
+  plant's arm (docs/plant.md §2) and the true viscous friction, held by a zero-order hold (exact discretisation);
 * the measurements: link encoder q, motor encoder θ_M = γ(q ± δ(τ_J)) with the plant's true compliance
   (4), (8), (11), τ_J = M_ii q̈ at the end of the last interval (so τ̂_F feeds back one sample late), and
   τ_m = the held command (14).
@@ -49,7 +49,7 @@ PREC = 160
 
 
 def link_inertias(spec: Spec, q: list[float]) -> list[float]:
-    """Diagonal M_ii(q) of the plant's vertical-plane serial arm (notes §3.2):
+    """Diagonal M_ii(q) of the plant's vertical-plane serial arm (docs/plant.md §2):
     M_ii = Σ_{k≥i} (I_k + m_k ‖r_ck − r_i‖²), r_i the position of joint i, r_ck the centre of mass of link k."""
     L = spec.plant.links
     n = spec.n
@@ -503,7 +503,7 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
             verdict = Verdict.UNKNOWN
         order = np.argsort(-np.abs(ev))
         # the slowest mode is the filtered-error pole 1 - alpha_e T of (24), which sets the margin; report
-        # the largest other modulus too, the one the RISE / tau_F / filter interaction of notes I3 moves
+        # the largest other modulus too, the one the RISE / tau_F / filter interaction of I3 moves
         slow = 1.0 - spec.gains.alpha_e[i] * loop.T
         others = [abs(v) for v in ev if abs(v - slow) > 10 * spec.gains.alpha_e[i] * loop.T]
         fast = max(others) if others else float("nan")
@@ -517,7 +517,7 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
                       + (f"The other modes need T < {T_star:.4g} s." if T_star else how))
         else:
             remedy = (f"T < {T_star:.4g} s ({how})" if T_star else how) + \
-                "; or a higher velocity-filter cutoff / lower RISE gains (notes I3)"
+                "; or a higher velocity-filter cutoff / lower RISE gains (I3)"
         out.append(Condition(
             id=f"rho[j{i + 1}]", equations=["I3", "(24)", "(13)", "(32)", "(36)-(38)", "(50)", "(64)", "(71)"],
             statement=f"spectral radius of the linearised sampled-data loop at T = {loop.T:g} s is < 1 (the "
@@ -533,7 +533,7 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
                 "linearisation at rest at q_d(0) with constant reference, no gravity; nonsmooth terms "
                 "(Coulomb/Stribeck sgn in (32), the relay eta sgn(e_iv), the wave generator at exactly 0 "
                 "torque) have derivative 0 there", FROZEN_NOTE + " (neutral modes of the full Jacobian)",
-                f"rigid joint: link inertia M_ii = {loop.inertias[i]:.6g} kg m^2 at q_d(0) (notes 3.2), motor "
+                f"rigid joint: link inertia M_ii = {loop.inertias[i]:.6g} kg m^2 at q_d(0) (docs/plant.md §2), motor "
                 "inertia reflected, true viscous friction; tau_J = M_ii qdd at the end of the last interval "
                 "(one-sample-delayed tau_F feedback), motor torque measured = held command",
                 "ideal encoders (no quantisation), plant's true compliance (4), (8), (11)",

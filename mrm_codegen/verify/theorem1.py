@@ -1,6 +1,6 @@
-"""Theorem 1 (identifier): α_iv > m_iv6 and γ_iv > m_iv5/β_iv, with m_iv5, m_iv6 certified (notes §5.1).
+"""Theorem 1 (identifier): α_iv > m_iv6 and γ_iv > m_iv5/β_iv, with m_iv5, m_iv6 certified (docs/conditions.md §1).
 
-From M̃_iv3 = −½ w̃ᵀσ' ė_iv and |ė|² ≤ 2l² + 2β²e² (notes §5.1):
+From M̃_iv3 = −½ w̃ᵀσ' ė_iv and |ė|² ≤ 2l² + 2β²e² (docs/conditions.md §1):
 
     m_iv6 = W̃ S',  m_iv5 = β_iv² W̃ S',  W̃ = 2 W̄ (projection radius, A6),
     S' = sup ‖∂σ_iv/∂x̂_iv‖₂ over the inputs the identifier sees.
@@ -267,12 +267,12 @@ def _assumptions(model: ControllerModel, b: DerivativeBound) -> list[str]:
     st = model.structure
     return [
         "spec floats taken exactly (dyadic rationals); pi and the reference frequency enclosed in balls",
-        "W~ = 2 W_bar: the ideal weights lie in the projection ball ||w_iv|| <= W_bar (A6, notes 5.1)",
+        "W~ = 2 W_bar: the ideal weights lie in the projection ball ||w_iv|| <= W_bar (A6, docs/conditions.md §1)",
         f"domain: reference part of x_v on the spec's sine reference at every phase (E23, A2 "
         f"'{st.id_reference_inputs}'), identifier input ({st.id_nn_input}, A3) anywhere in R",
         f"R covered by the box {b.z_box[0]:.4g}..{b.z_box[1]:.4g} rad/s plus Gaussian tails bounded "
         "from the (34) form",
-        "m_iv5, m_iv6 as derived in notes 5.1 (the paper gives no derivation)",
+        "m_iv5, m_iv6 as derived in docs/conditions.md §1 (the paper gives no derivation)",
         "the conditions apply to the split parts alpha_iv1, gamma_iv1 (E20); a split exists iff the "
         "totals satisfy them strictly",
     ]

@@ -3,10 +3,10 @@
 Verdicts here are at most ``SAMPLED``: a bound that holds at N samples of a named trajectory is evidence,
 not proof. A sample that violates a condition is a genuine counterexample (``DISPROVED``), with the time.
 
-* (48) corrected (notes §5.1): η_iv1 > sup|Ṅ| + sup|N̈|/β_iv with N = ν_i + p_i − ŵ_ivᵀσ_iv and
+* (48) corrected (docs/conditions.md §2): η_iv1 > sup|Ṅ| + sup|N̈|/β_iv with N = ν_i + p_i − ŵ_ivᵀσ_iv and
   ν_i + p_i = q̈ − φ_i − B_i u_i (A1). Divided differences of the samples are *lower* bounds of the sups
   (mean-value theorem), so a violation at the samples is a violation of the condition.
-* (B4), (B5) as printed, pointwise (notes §5.2, n nᵀ read as ‖n‖², E22):
+* (B4), (B5) as printed, pointwise (docs/conditions.md §3, n nᵀ read as ‖n‖², E22):
   z_ia < 4R²l̇²/(B²m²), z_ip < 4γ²l̇²/m², m = ψᵀψ + 1, ψ = ∇σ_c(l) l̇. Both bounds vanish where l̇ = 0.
 * the persistence-of-excitation level of the critic regressor (the meaningful replacement):
   β_PE = min_t λ_min((1/T_w)∫_{t−T_w}^t n nᵀ), n = ψ/m.
@@ -25,7 +25,7 @@ import sympy as sp
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.verdict import Condition, Verdict
 
-PE_WINDOW = 2.0      #: T_w [s] (notes §5.2 suggest 1–5 s)
+PE_WINDOW = 2.0      #: T_w [s] (1–5 s are reasonable, docs/conditions.md §3)
 PE_STRIDE = 0.05     #: spacing of the evaluated windows [s]
 SAMPLED_NOTE = "evidence at the samples of one simulated run, not a proof"
 
@@ -104,7 +104,7 @@ def condition_48(model: ControllerModel, log: Any, data: TrajectoryData) -> list
         t_at = float(log.t[1 + est["k_dot"]])
         out.append(Condition(
             id=f"48-eta1[j{i + 1}]", equations=["(48)", "E18", "E16", "(43)"],
-            statement="eta_iv1 > sup|N'| + sup|N''|/beta_iv, N = nu_i + p_i - w_iv' sigma_iv (notes 5.1, "
+            statement="eta_iv1 > sup|N'| + sup|N''|/beta_iv, N = nu_i + p_i - w_iv' sigma_iv (docs/conditions.md §2, "
                       "practical form of (48a) corrected)",
             verdict=Verdict.DISPROVED if violated else Verdict.SAMPLED,
             method="sampled from simulation ground truth: nu_i + p_i = qdd - phi_i - B_i u_i (A1); first and "
@@ -113,8 +113,8 @@ def condition_48(model: ControllerModel, log: Any, data: TrajectoryData) -> list
             margin=(eta - est["bound_lower"]) / est["bound_lower"] if est["bound_lower"] > 0 else math.inf,
             assumptions=[run, SAMPLED_NOTE, "u over the interval before the sample pairs with qdd at the sample "
                          "(zero-order hold)", "(48b) eta_iv2 > m_iv4 is not checked: eta_iv2 is a free analysis "
-                         "constant (notes 5.1)", "N treated as C^2 between samples (else the sups are infinite "
-                         "and the condition fails anyway)"],
+                         "constant (docs/conditions.md §2)", "N treated as C^2 between samples (else the sups are "
+                         "infinite and the condition fails anyway)"],
             required=False, joint=i + 1,
             details={"eta_iv1": eta, **est, "t_of_max_N_dot_s": t_at,
                      "in_collision": _in_collision(log, t_at, i),
@@ -125,7 +125,8 @@ def condition_48(model: ControllerModel, log: Any, data: TrajectoryData) -> list
                      "samples": int(N.size)},
             remedy=(f"eta_iv1 > {est['bound_lower']:.4g} rad/s^3 at least (this run's lower bound, dominated by "
                     "the sample-to-sample jumps of the sampled-data signals); the collision term p = -B d_c "
-                    f"alone has sup|p'| + sup|p''|/beta_iv >= {collision['bound_lower']:.4g} (notes 5.1, E21)")
+                    f"alone has sup|p'| + sup|p''|/beta_iv >= {collision['bound_lower']:.4g} "
+                    "(docs/conditions.md §2, E21)")
             if violated else None,
         ))
     return out
@@ -171,19 +172,20 @@ def conditions_b4_b5(model: ControllerModel, log: Any, data: TrajectoryData) -> 
             out.append(Condition(
                 id=f"{cid}-printed[j{i + 1}]", equations=[eq, "(B3)", "(57)", "E22", "Theorem 2"],
                 statement=f"there is a constant z > 0 below {eq} at every t: z < {rhs} "
-                          "(n n' read as ||n||^2, notes 5.2)",
+                          "(n n' read as ||n||^2, docs/conditions.md §3)",
                 verdict=Verdict.DISPROVED if fails else Verdict.SAMPLED,
                 method="pointwise along the simulated trajectory with the critic regressor's ldot (A9); a sign "
                        "change of ldot between samples means ldot = 0 at some instant (ldot continuous in the "
                        "continuous-time setting of Theorem 2), where the bound is 0",
                 margin=float(np.min(bound)),
-                assumptions=[run, "the bound is the printed one with ||grad sigma_c|| cancelled (notes 5.2)"],
+                assumptions=[run, "the bound is the printed one with ||grad sigma_c|| cancelled "
+                             "(docs/conditions.md §3)"],
                 required=False, joint=i + 1,
                 details={"min_bound_at_samples": float(np.min(bound)), "median_bound": float(np.median(bound)),
                          "ldot_exact_zeros": int(zero.size), "ldot_sign_changes": int(cross.size),
                          "first_exact_zero_s": t_zero, "first_sign_change_s": t_cross},
                 remedy=(f"unsatisfiable as printed: the bound is 0 wherever ldot = 0 ({where}); use the PE "
-                        "condition instead (notes 5.2)") if fails else None,
+                        "condition instead (docs/conditions.md §3)") if fails else None,
             ))
     return out
 
@@ -228,7 +230,7 @@ def condition_pe(model: ControllerModel, log: Any, data: TrajectoryData,
                      "max_lambda_max": float(np.max(lam_max)), "numerical_resolution": resolution,
                      "median_lambda_min": float(np.median(lam_min))},
             remedy=None if excited else "not persistently exciting at working precision (steady tracking: "
-            "l and ldot ~ 0); the critic weights cannot converge to w_ic (notes 5.2)",
+            "l and ldot ~ 0); the critic weights cannot converge to w_ic (docs/conditions.md §3)",
         ))
     return out
 

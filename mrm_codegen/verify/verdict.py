@@ -10,8 +10,8 @@ A verdict means exactly what it says (issue 5):
                data are missing).
 
 Only ``PROVED`` counts as a pass for a required condition. Comparisons are made in the certified
-direction only: python-flint's ``a > b`` and ``a <= b`` can both be False for overlapping balls
-(anchors Part 2 §2.3), so "not proved" never becomes "holds" here.
+direction only: python-flint's ``a > b`` and ``a <= b`` can both be False for overlapping balls,
+so "not proved" never becomes "holds" here.
 """
 
 from __future__ import annotations
