@@ -73,10 +73,11 @@ def _wrap(text: str) -> str:
 
 class _TopParser(_Parser):
     def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
-        # a bare ``mrm-codegen``: the usage and where to read more, instead of argparse's "required: command"
+        # a bare ``mrm-codegen``: the usage and where to read more, instead of argparse's "required: command";
+        # on one line, like every user error
         if not (sys.argv[1:] if args is None else list(args)):
-            self.print_usage(sys.stderr)
-            sys.stderr.write(f"mrm-codegen: error: no command given; {HINT}\n")
+            usage = " ".join(self.format_usage().split())
+            sys.stderr.write(f"mrm-codegen: error: no command given ({usage}); {HINT}\n")
             raise SystemExit(2)
         return super().parse_known_args(args, namespace)
 
@@ -97,8 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _TopParser(prog="mrm-codegen", description=_wrap(DESCRIPTION), epilog=exit_codes(),
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"mrm-codegen {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND",
-                                title="commands")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, title="commands")
 
     gen = _command(sub, "generate", "generate embedded C and NumPy step functions",
                    "Generate the C99 library (double and float32), its Makefile/CMake, an example main.c, the "

@@ -59,8 +59,10 @@ def test_epilog_lists_the_exit_codes_and_no_rst_markup(args):
 
 
 def test_bare_command_prints_usage_and_a_hint():
+    """On one line, like every user error (the malformed-input contract of docs/reliability.md)."""
     r = subprocess.run([sys.executable, "-m", "mrm_codegen"], capture_output=True, text=True)
     assert r.returncode == 2 and r.stdout == ""
-    lines = r.stderr.strip().splitlines()
-    assert lines[0].startswith("usage: mrm-codegen")
-    assert "mrm-codegen --help" in lines[-1] and "Traceback" not in r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mrm-codegen: error: no command given")
+    assert "usage: mrm-codegen [-h] [--version] {generate,verify,simulate,spec}" in lines[0]
+    assert "try 'mrm-codegen --help'" in lines[0] and "Traceback" not in r.stderr
