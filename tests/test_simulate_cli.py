@@ -44,6 +44,13 @@ def test_metrics_json_keys_and_settings(sim_out):
     assert abs(s["plant_dt_s"] - 5e-5) < 1e-15 and s["seed"] == 1 and s["n_collisions"] >= 1
     assert s["baseline"]["phi_b_rad_s"] > 0 and len(s["baseline"]["k_r_Nm"]) == 2
     assert doc["methods"]["proposed_tauF_off"]["joint1"]["torque_estimate_rms_Nm"] is None
+    # the same errors as the sensors saw them, beside the plant's truth
+    assert set(doc["measured"]) == set(doc["methods"])
+    for m in doc["measured"].values():
+        assert set(m) == {"joint1", "joint2"}
+        assert all(set(j) == {"mean_abs_e", "mean_abs_edot", "steady_max_abs_e", "steady_max_abs_edot"}
+                   for j in m.values())
+    assert "velocity estimate" in s["measured"]
 
 
 def test_table2_has_paper_numbers_beside_ours(sim_out):
@@ -102,9 +109,10 @@ def test_failed_run_leaves_previous_output(tmp_path):
     assert r.returncode == 2 and (out / "metrics.json").read_text() == "{}"
 
 
-def test_progress_bar_unless_quiet(tmp_path):
+def test_no_progress_bar_into_a_pipe(tmp_path):
+    """stderr is a pipe here: no bar even without --quiet (tests/test_progress.py covers the terminal)."""
     r = _cli("--out", str(tmp_path / "p"), "--duration", "0.5", "--method", "proposed")
-    assert r.returncode == 0 and "simulate" in r.stderr and "sample" in r.stderr
+    assert r.returncode == 0 and r.stderr == "" and "simulate: proposed" in r.stdout
     assert Path(tmp_path / "p" / "metrics.json").exists()
 
 

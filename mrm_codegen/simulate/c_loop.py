@@ -36,7 +36,7 @@ from mrm_codegen.simulate.scenario import Scenario, controller_functions
 from mrm_codegen.symbolic.layout import Structure
 
 LOOP_TEMPLATE = r"""
-/* Zero-order-hold closed loop (notes 3.7), samples k0 <= k < k1. Returns -1 on success, else the first
+/* Zero-order-hold closed loop (docs/plant.md sec. 7), samples k0 <= k < k1. Returns -1 on success, else the first
  * sample k at which the controller reported an error status or the plant or controller state stopped
  * being finite; then fail = {1 init / 2 step / 3 state not finite, status}, fail_io = the sample's meas,
  * ref and plant state x(t_k) (divergence.py locates the joint). In/out: x, tau_J, u_held, c. */

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
+from mrm_codegen.progress import stage
 from mrm_codegen.simulate import metrics as mx
 from mrm_codegen.simulate.closed_loop import run_scenario
 from mrm_codegen.simulate.divergence import Divergence, SimulationDiverged
@@ -77,7 +78,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         gains = None
         if m == "baseline":
             try:
-                tuning = tune_baseline(spec, duration, None)
+                tuning = tune_baseline(spec, duration, None, quiet)
             except SimulationDiverged as exc:  # the k_r search runs the proposed method and baselines
                 d = exc.divergence
                 diverged[name] = dataclasses.replace(d, method=name, reason=f"{d.method} run of the k_r tuning: "
@@ -89,11 +90,9 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                       make_scenario(collision_free(spec), m, duration, abl, None, gains) if name == "proposed"
                       else None)
     total = sum(a.K + (b.K if b is not None else 0) for a, b in scen.values())
-    from tqdm import tqdm
-
     logs, clean = {}, {}
     clean_diverged: dict[str, Divergence] = {}
-    with tqdm(total=total, disable=quiet, unit="sample", unit_scale=True, desc="simulate", leave=False) as bar:
+    with stage("simulate", total, quiet, unit="sample") as bar:
         for name, (s, s_free) in scen.items():
             bar.set_postfix_str(name)
             try:
@@ -106,12 +105,13 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                     clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update)
                 except SimulationDiverged as exc:
                     clean_diverged[name] = exc.divergence
-    results, checks = {}, {}
+    results, checks, measured = {}, {}, {}
     for name, _, _ in runs:
         if name in diverged:
             results[name], checks[name] = {"diverged": diverged[name].as_json()}, {}
         else:
             results[name], checks[name] = mx.joint_metrics(logs[name])
+            measured[name] = mx.measured_metrics(logs[name])
             if name in clean_diverged:
                 checks[name]["collision_free_diverged"] = clean_diverged[name].as_json()
     first = next(iter(scen.values()))[0] if scen else make_scenario(spec, "proposed", duration, (), None, None)
@@ -123,6 +123,8 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         "plant_level": first.ps.level, "collision_mode": spec.plant.collisions.mode, "seed": first.seed,
         "n_collisions": len(first.pulses), "controller_impl": "c", "log_rate_hz": 1.0 / (first.T * LOG_EVERY),
         "errors": "true plant errors e = q - q_d, edot = qd - qd_d", "steady_start_s": mx.STEADY_START_S,
+        "measured": "the controller's e = q_link - q_d (quantised link encoder) and edot = x_i2 - qd_d (its "
+                    "velocity estimate); same windows as methods",
         "collision_window_post_s": mx.POST_S, "recovery_dwell_s": mx.DWELL_S,
         "recovery": "time after the pulse end until |e|, |edot| stay inside the steady band for the dwell",
         "collisions": [[p.t0, p.duration, p.joint, p.amplitude] for p in first.pulses],
@@ -132,12 +134,12 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                                 "target_mean_abs_u_Nm": list(tuning.target_mean_abs_u),
                                 "achieved_mean_abs_u_Nm": list(tuning.achieved_mean_abs_u),
                                 "matched": list(tuning.matched), "tuning_runs": tuning.runs}
-    doc = {"settings": settings, "methods": results, "checks": checks}
+    doc = {"settings": settings, "methods": results, "measured": measured, "checks": checks}
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
 
-    files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results)}
-    _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean))
+    files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results, measured, checks)}
+    _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean, quiet))
     if not quiet:
         print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s -> {out}")
     for name, _, _ in runs:
