@@ -1,15 +1,20 @@
 """Command-line interface: ``mrm-codegen {generate,verify,simulate,spec}``.
 
 User errors (bad spec, bad arguments, unwritable output) print one line to stderr and exit 2;
-``verify`` exits 1 when a required condition is not PROVED.
+``verify`` exits 1 when a required condition is not PROVED. Ctrl-C (SIGINT) prints one line and exits
+130, SIGTERM 143; either way the clean-up of an unfinished output runs (no temporary folder is left, the
+previous output stays as it was).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 
 from mrm_codegen import __version__
 from mrm_codegen.errors import UserError
@@ -64,7 +69,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the program is, so that the clean-up of Ctrl-C runs too (the default action
+    would kill the process and leave a temporary output folder behind)."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_exception() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():  # signal handlers: main thread only
+        yield
+        return
+    before = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if before is None else before)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        with _sigterm_as_exception():
+            return _run(argv)
+    except KeyboardInterrupt:
+        sys.stderr.write("mrm-codegen: interrupted\n")
+        return 130
+    except Terminated:
+        sys.stderr.write("mrm-codegen: terminated\n")
+        return 143
+
+
+def _run(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "spec":

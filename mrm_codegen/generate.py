@@ -227,8 +227,8 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
 # atomic output
 
 
-def _is_our_output(folder: Path) -> bool:
-    return output.is_tool_output(folder, "manifest.json", ("generator", "name"), "mrm-codegen")
+#: the record of what ``generate`` wrote: manifest.json's ``files`` (sha256 of every other file)
+RECORD = output.Record("manifest.json", ("generator", "name"), "mrm-codegen", "mrm-codegen output")
 
 
 def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:
@@ -238,17 +238,15 @@ def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:
             p.parent.mkdir(parents=True, exist_ok=True)
             p.write_bytes(files[name])
 
-    output.replace_folder(out, shown, fill)
+    output.replace_folder(out, shown, RECORD, fill)
 
 
 def run_generate(spec_path: str | None, out_dir: str, precision: str) -> int:
     _precisions(precision)
-    if not str(out_dir):
-        raise UserError("--out: expected a folder path (got an empty string)")
+    out = Path(out_dir)
+    output.check_out(out, str(out_dir), RECORD)  # before any work: fail in well under a second
     spec = load_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    out = Path(out_dir)
-    output.check_out(out, out_dir, _is_our_output, "mrm-codegen output (no manifest.json)")
     files = build_files(spec, spec_file, precision, shipped=spec_path is None)
     write_atomic(out, files, out_dir)
     sys.stdout.write(f"mrm-codegen: wrote {len(files)} files to {out_dir} (spec '{spec.meta.name}', "

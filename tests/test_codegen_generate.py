@@ -195,8 +195,9 @@ def test_interrupt_while_writing_keeps_previous_output(tmp_path, monkeypatch):
 
 
 def test_regenerating_replaces_previous_output(tmp_path):
+    """The earlier output is the tool's own: it is replaced as a whole (its float32 files go). A file the
+    tool did not write is refused instead (tests/test_output_folders.py)."""
     out = tmp_path / "gen"
     assert main(["generate", "--out", str(out), "--precision", "both"]) == 0
-    (out / "c" / "stray.c").write_text("old")
     assert main(["generate", "--out", str(out), "--precision", "double"]) == 0
-    assert not (out / "c" / "stray.c").exists() and not (out / "c" / "mrm_aci_f32.c").exists()
+    assert not (out / "c" / "mrm_aci_f32.c").exists() and (out / "c" / "mrm_aci.c").exists()

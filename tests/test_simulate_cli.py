@@ -3,6 +3,7 @@ figures), atomic replacement, and one-line errors with exit code 2 on bad input.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import sys
@@ -22,8 +23,10 @@ PNG = b"\x89PNG\r\n\x1a\n"
 def sim_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim") / "out"
     out.mkdir()
-    (out / "stale.txt").write_text("from an earlier run")
-    (out / "metrics.json").write_text('{"settings": {"mrm_codegen_version": "0.0.0"}}')  # an earlier run's
+    (out / "stale.txt").write_text("from an earlier run")  # a file an earlier run wrote and listed
+    digest = hashlib.sha256(b"from an earlier run").hexdigest()
+    (out / "metrics.json").write_text(json.dumps({"settings": {"mrm_codegen_version": "0.0.0"},
+                                                  "files": {"stale.txt": digest}}))
     # 6 s: the spec's first pulse is at 2 s, the steady window starts at 5 s
     assert main(["simulate", "--out", str(out), "--method", "all", "--duration", "6", "--quiet"]) == 0
     return out

@@ -111,10 +111,11 @@ def test_output_is_replaced_atomically_and_nested_reports_survive(tmp_path):
     assert run_verify(None, str(out), checks=("constants",), quiet=True) == 0
     assert run_verify(str(write_spec(tmp_path, base="paper")), str(out / "paper"), checks=("constants",),
                       quiet=True) == 0
-    (out / "report.md").write_text("stale")
+    paper = {p: p.read_bytes() for p in (out / "paper").rglob("*") if p.is_file()}
+    (out / "report.md").unlink()  # a file of the tool's may go missing; an edited one would be refused
     assert run_verify(None, str(out), checks=("constants",), quiet=True) == 0
-    assert (out / "report.md").read_text() != "stale"
-    assert _report(out / "paper")["spec"]["name"] == "paper"
+    assert (out / "report.md").is_file()
+    assert {p: p.read_bytes() for p in (out / "paper").rglob("*") if p.is_file()} == paper
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp folders left
 
 

@@ -271,11 +271,13 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
                 c_files.append(str(p))
         tmp_lib = out_dir / f".{target.name}.{os.getpid()}.tmp"
         cmd = [exe, *flags, "-fPIC", "-shared", f"-I{tdir}", *c_files, "-o", str(tmp_lib), "-lm"]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode != 0:
+        try:
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise RuntimeError(f"compilation failed: {' '.join(cmd)}\n{res.stdout}{res.stderr}")
+            os.replace(tmp_lib, target)
+        finally:  # also on Ctrl-C: no half-written library is left in the cache
             tmp_lib.unlink(missing_ok=True)
-            raise RuntimeError(f"compilation failed: {' '.join(cmd)}\n{res.stdout}{res.stderr}")
-        os.replace(tmp_lib, target)
     return target
 
 

@@ -2,7 +2,8 @@
 
 Runs the chosen methods through the compiled loop (each also collision-free, for the Fig. 5 analogue and
 the recovery band), and writes, atomically (temporary folder, then one rename): ``metrics.json``,
-``table2.md`` and the PNG figures.
+``table2.md`` and the PNG figures; ``metrics.json`` ``files`` lists the others with their sha256, so
+that a later run replaces only the tool's own files (:mod:`mrm_codegen.output`).
 """
 
 from __future__ import annotations
@@ -32,22 +33,18 @@ def collision_free(spec: Spec) -> Spec:
         spec.plant, collisions=dataclasses.replace(spec.plant.collisions, mode="none")))
 
 
-def _is_our_output(folder: Path) -> bool:
-    """A folder written by ``simulate``: metrics.json names mrm-codegen's version in its settings."""
-    try:
-        doc = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
-        return isinstance(doc["settings"]["mrm_codegen_version"], str)
-    except (OSError, ValueError, KeyError, TypeError):
-        return False
+#: the record of what ``simulate`` wrote: metrics.json's ``files`` (sha256 of table2.md and the figures)
+RECORD = output.Record("metrics.json", ("settings", "mrm_codegen_version"), None, "mrm-codegen simulation output")
 
 
-def _write_atomic(out: Path, shown: str, files: dict[str, str], writer) -> None:
+def _write_atomic(out: Path, shown: str, doc: dict, table2: str, writer) -> None:
     def fill(stage: Path) -> None:
-        for name, text in files.items():
-            (stage / name).write_text(text)
+        (stage / "table2.md").write_text(table2)
         writer(stage)
+        record = {**doc, "files": output.file_record(stage, RECORD)}  # written last: it lists the others
+        (stage / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
 
-    output.replace_folder(out, shown, fill)
+    output.replace_folder(out, shown, RECORD, fill)
 
 
 def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", duration: float | None = None,
@@ -56,9 +53,9 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         raise UserError(f"--method {method!r}: expected one of {', '.join(SELECT)}")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise UserError(f"--duration {duration!r}: expected a positive, finite number of seconds")
-    spec = load_spec(spec_path)
     out = Path(out_dir)
-    output.check_out(out, out_dir, _is_our_output, "mrm-codegen simulation output (no metrics.json)")
+    output.check_out(out, out_dir, RECORD)  # before any work: fail in well under a second
+    spec = load_spec(spec_path)
     runs = [r for r in RUNS if r[0] in SELECT[method]]
     from mrm_codegen.simulate.baseline_tuning import tune_baseline
     from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
@@ -109,8 +106,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
 
-    files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results)}
-    _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean))
+    _write_atomic(out, out_dir, doc, table2_markdown(results), lambda tmp: write_figures(tmp, logs, clean))
     if not quiet:
         print(f"simulate: {', '.join(scen)} over {first.duration:g} s -> {out}")
     return 0

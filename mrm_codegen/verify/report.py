@@ -1,14 +1,15 @@
 """``report.json``, ``report.md`` and the figures of ``mrm-codegen verify``, written atomically.
 
 The output folder is staged in a temporary folder next to it and swapped in with renames, so a reader
-never sees a half-written report. Nested reports (e.g. ``verify/paper/``) are carried over.
+never sees a half-written report. ``report.json`` lists the files written with it (``files``, sha256), so
+that a later run replaces only the tool's own files; nested reports (e.g. ``verify/paper/``) are carried
+over (:mod:`mrm_codegen.output`).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -109,8 +110,12 @@ def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]
 # JSON and Markdown
 
 
-def report_json(header: dict[str, Any], conditions: list[Condition], summary: dict[str, Any]) -> str:
+def report_json(header: dict[str, Any], conditions: list[Condition], summary: dict[str, Any],
+                files: dict[str, str] | None = None) -> str:
+    """``files``: the other files of the report (relative path → sha256), its ownership record."""
     doc = {**header, "conditions": [c.to_json() for c in conditions], "summary": summary}
+    if files is not None:
+        doc["files"] = files
     return json.dumps(_clean(doc), indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
@@ -242,23 +247,29 @@ def _key_details(c: Condition) -> list[tuple[str, str]]:
 # atomic output
 
 
-def _is_our_output(folder: Path) -> bool:
-    return output.is_tool_output(folder, "report.json", ("tool", "name"), GENERATOR)
+#: the record of what ``verify`` wrote; a report may hold other reports (verify/paper/)
+RECORD = output.Record("report.json", ("tool", "name"), GENERATOR, "an mrm-codegen verify report", nested=True)
 
 
 def check_out(out: Path, shown: str) -> None:
-    output.check_out(out, shown, _is_our_output, "an mrm-codegen verify report (no report.json)")
+    output.check_out(out, shown, RECORD)
 
 
-def write_report(out: Path, shown: str, files: dict[str, bytes], figures_from: Path | None) -> None:
-    """Replace the report atomically; nested reports (e.g. verify/paper/) are kept."""
+def write_report(out: Path, shown: str, header: dict[str, Any], conditions: list[Condition],
+                 summary: dict[str, Any], traj: Any | None, loop: Any | None) -> None:
+    """Write report.md, the figures, then report.json with the record of both, atomically; nested
+    reports (e.g. verify/paper/) are kept."""
     def fill(stage: Path) -> None:
-        for name, data in files.items():
-            (stage / name).write_bytes(data)
-        if figures_from is not None and any(figures_from.iterdir()):
-            shutil.copytree(figures_from, stage / "figures")
+        folder = stage / "figures"
+        folder.mkdir()
+        figures = write_figures(folder, traj, loop)
+        if not figures:
+            folder.rmdir()
+        (stage / "report.md").write_bytes(report_md(header, conditions, summary, figures).encode("utf-8"))
+        files = output.file_record(stage, RECORD)
+        (stage / "report.json").write_bytes(report_json(header, conditions, summary, files).encode("utf-8"))
 
-    output.replace_folder(out, shown, fill, keep=_is_our_output)
+    output.replace_folder(out, shown, RECORD, fill)
 
 
 def tool_header() -> dict[str, str]:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -161,14 +160,8 @@ def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = C
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
     result = verify_spec(spec, spec_file, checks=checks, duration=duration)
     t_report = time.perf_counter()
-    with tempfile.TemporaryDirectory() as tmp:
-        figs = Path(tmp)
-        figures = report.write_figures(figs, result.trajectory, result.loop)
-        files = {
-            "report.json": report.report_json(result.header, result.conditions, result.summary).encode("utf-8"),
-            "report.md": report.report_md(result.header, result.conditions, result.summary, figures).encode("utf-8"),
-        }
-        report.write_report(out, out_dir, files, figs)
+    report.write_report(out, out_dir, result.header, result.conditions, result.summary, result.trajectory,
+                        result.loop)
     if timings is not None:
         timings.update(result.timings, report=time.perf_counter() - t_report)
     if not quiet:
