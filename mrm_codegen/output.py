@@ -35,7 +35,8 @@ the old folder is checked again (it may have changed during the computation); th
 SIGTERM held back so that an interrupt cannot split the swap, old → ``.NAME.old-PID``, nested reports
 moved across, stage → ``--out``, old removed. On any failure or interrupt before the last rename the old
 folder is put back, the stage and the parents created for it removed. Not closed: a file created inside
-the old folder between its last check and its rename (milliseconds) would be removed with it.
+the old folder between its last check and its rename (milliseconds) would be removed with it; a second
+Ctrl-C that lands while the clean-up of the first one starts can leave the ``.NAME.tmp-*`` folder.
 """
 
 from __future__ import annotations

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import importlib.util
+import json
 import math
 import os
 import subprocess
@@ -109,7 +110,10 @@ def test_generate_rejects_corpus_case_and_writes_nothing(case: Path, tmp_path: P
     expect, shows = corpus.read_header(case)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    (out_dir / "previous.c").write_text("/* previous output */\n")
+    previous = b"/* previous output */\n"  # an earlier output of generate (its manifest lists the file)
+    (out_dir / "previous.c").write_bytes(previous)
+    (out_dir / "manifest.json").write_text(json.dumps({"generator": {"name": "mrm-codegen"},
+                                                       "files": {"previous.c": hashlib.sha256(previous).hexdigest()}}))
     before = snapshot(tmp_path)
     rc, out, err = run(["generate", "--spec", str(case), "--out", str(out_dir)], capsys)
     assert_one_line_error(rc, out, err, f": {expect} = ", shows)
