@@ -15,8 +15,9 @@ import signal
 import sys
 import threading
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 
-from mrm_codegen import __version__
+from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
 
 
@@ -105,6 +106,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.command in output.RECORDS:
+            # --out first, before the command's imports (numpy, SymPy: most of a second); run_* checks again
+            output.check_out(Path(args.out), args.out, output.RECORDS[args.command])
         if args.command == "spec":
             from mrm_codegen.spec import load_spec
             from mrm_codegen.spec.dump import dump_spec

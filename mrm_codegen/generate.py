@@ -228,7 +228,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
 
 
 #: the record of what ``generate`` wrote: manifest.json's ``files`` (sha256 of every other file)
-RECORD = output.Record("manifest.json", ("generator", "name"), "mrm-codegen", "mrm-codegen output")
+RECORD = output.RECORDS["generate"]
 
 
 def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:

@@ -70,6 +70,16 @@ class Record:
     nested: bool = False  #: may hold other outputs of the same command (verify/paper/)
 
 
+#: the three commands' records. Here rather than in the commands' modules so that the CLI can check --out
+#: before importing those (numpy and SymPy take most of a second).
+VERIFY_NAME = "mrm-codegen verify"
+RECORDS = {
+    "generate": Record("manifest.json", ("generator", "name"), "mrm-codegen", "mrm-codegen output"),
+    "verify": Record("report.json", ("tool", "name"), VERIFY_NAME, "an mrm-codegen verify report", nested=True),
+    "simulate": Record("metrics.json", ("settings", "mrm_codegen_version"), None, "mrm-codegen simulation output"),
+}
+
+
 @dataclass(frozen=True)
 class _Foreign:
     path: str  #: relative to the audited folder, "" for the folder itself; folders end with "/"

@@ -34,7 +34,7 @@ def collision_free(spec: Spec) -> Spec:
 
 
 #: the record of what ``simulate`` wrote: metrics.json's ``files`` (sha256 of table2.md and the figures)
-RECORD = output.Record("metrics.json", ("settings", "mrm_codegen_version"), None, "mrm-codegen simulation output")
+RECORD = output.RECORDS["simulate"]
 
 
 def _write_atomic(out: Path, shown: str, doc: dict, table2: str, writer) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 from mrm_codegen import __version__, output
 from mrm_codegen.verify.verdict import Condition, Verdict
 
-GENERATOR = "mrm-codegen verify"
+GENERATOR = output.VERIFY_NAME
 FIGURES = ("b4_b5_bounds.png", "pe_level.png", "loop_eigenvalues.png")
 
 
@@ -248,7 +248,7 @@ def _key_details(c: Condition) -> list[tuple[str, str]]:
 
 
 #: the record of what ``verify`` wrote; a report may hold other reports (verify/paper/)
-RECORD = output.Record("report.json", ("tool", "name"), GENERATOR, "an mrm-codegen verify report", nested=True)
+RECORD = output.RECORDS["verify"]
 
 
 def check_out(out: Path, shown: str) -> None:
