@@ -2,18 +2,24 @@
 
 User errors (bad spec, bad arguments, unwritable output) print one line to stderr and exit 2;
 ``verify`` exits 1 when a required condition is not PROVED. The help texts are plain text (the module
-docstring is not shown to the user).
+docstring is not shown to the user). Ctrl-C (SIGINT) prints one line and exits
+130, SIGTERM 143; either way the clean-up of an unfinished output runs (no temporary folder is left, the
+previous output stays as it was).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import signal
 import sys
 import textwrap
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 
-from mrm_codegen import __version__
+from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
 
 
@@ -137,9 +143,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the program is, so that the clean-up of Ctrl-C runs too (the default action
+    would kill the process and leave a temporary output folder behind)."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_exception() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():  # signal handlers: main thread only
+        yield
+        return
+    before = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if before is None else before)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        with _sigterm_as_exception():
+            return _run(argv)
+    except KeyboardInterrupt:
+        sys.stderr.write("mrm-codegen: interrupted\n")
+        return 130
+    except Terminated:
+        sys.stderr.write("mrm-codegen: terminated\n")
+        return 143
+
+
+def _run(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.command in output.RECORDS:
+            # --out first, before the command's imports (numpy, SymPy: most of a second); run_* checks again
+            output.check_out(Path(args.out), args.out, output.RECORDS[args.command])
         if args.command == "spec":
             from mrm_codegen.spec.dump import dump_spec
             from mrm_codegen.validation import load_valid_spec

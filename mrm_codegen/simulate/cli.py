@@ -7,6 +7,9 @@ the recovery band), and writes, atomically (temporary folder, then one rename): 
 A run that diverges on a valid spec is a result: its entry in metrics.json is
 ``{"diverged": {"t_s", "joint", "reason"}}`` instead of the metrics, the other runs are reported as usual,
 one line per diverged run goes to stderr and the exit code is 1.
+
+``metrics.json`` ``files`` lists every other file with its sha256, so
+that a later run replaces only the tool's own files (:mod:`mrm_codegen.output`).
 """
 
 from __future__ import annotations
@@ -40,22 +43,18 @@ def collision_free(spec: Spec) -> Spec:
         spec.plant, collisions=dataclasses.replace(spec.plant.collisions, mode="none")))
 
 
-def _is_our_output(folder: Path) -> bool:
-    """A folder written by ``simulate``: metrics.json names mrm-codegen's version in its settings."""
-    try:
-        doc = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
-        return isinstance(doc["settings"]["mrm_codegen_version"], str)
-    except (OSError, ValueError, KeyError, TypeError):
-        return False
+#: the record of what ``simulate`` wrote: metrics.json's ``files`` (sha256 of table2.md and the figures)
+RECORD = output.RECORDS["simulate"]
 
 
-def _write_atomic(out: Path, shown: str, files: dict[str, str], writer) -> None:
+def _write_atomic(out: Path, shown: str, doc: dict, table2: str, writer) -> None:
     def fill(stage: Path) -> None:
-        for name, text in files.items():
-            (stage / name).write_text(text)
+        (stage / "table2.md").write_text(table2)
         writer(stage)
+        record = {**doc, "files": output.file_record(stage, RECORD)}  # written last: it lists the others
+        (stage / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
 
-    output.replace_folder(out, shown, fill)
+    output.replace_folder(out, shown, RECORD, fill)
 
 
 def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", duration: float | None = None,
@@ -64,9 +63,9 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         raise UserError(f"--method {method!r}: expected one of {', '.join(SELECT)}")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise UserError(f"--duration {duration!r}: expected a positive, finite number of seconds")
-    spec = load_valid_spec(spec_path)
     out = Path(out_dir)
-    output.check_out(out, out_dir, _is_our_output, "mrm-codegen simulation output (no metrics.json)")
+    output.check_out(out, out_dir, RECORD)  # before any work: fail in well under a second
+    spec = load_valid_spec(spec_path)
     runs = [r for r in RUNS if r[0] in SELECT[method]]
     from mrm_codegen.simulate.baseline_tuning import tune_baseline
     from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
@@ -138,8 +137,8 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
 
-    files = {"metrics.json": json.dumps(doc, indent=2) + "\n", "table2.md": table2_markdown(results, measured, checks)}
-    _write_atomic(out, out_dir, files, lambda tmp: write_figures(tmp, logs, clean, quiet))
+    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks),
+                  lambda tmp: write_figures(tmp, logs, clean, quiet))
     if not quiet:
         print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s -> {out}")
     for name, _, _ in runs:
