@@ -148,32 +148,57 @@ class Terminated(BaseException):
     would kill the process and leave a temporary output folder behind)."""
 
 
+#: the signals received while a command ran (the handlers record them before raising): an exception
+#: raised inside a C extension's initialisation (an import) comes out as ImportError("initialization
+#: failed"), and the record still tells that the user interrupted
+_received: list[int] = []
+
+
 def _raise_terminated(signum: int, frame: object) -> None:
+    _received.append(signum)
     raise Terminated
 
 
+def _raise_interrupted(signum: int, frame: object) -> None:
+    _received.append(signum)
+    raise KeyboardInterrupt
+
+
 @contextlib.contextmanager
-def _sigterm_as_exception() -> Iterator[None]:
+def _signals_as_exceptions() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():  # signal handlers: main thread only
         yield
         return
-    before = signal.signal(signal.SIGTERM, _raise_terminated)
+    before = {sig: signal.signal(sig, handler) for sig, handler in
+              ((signal.SIGTERM, _raise_terminated), (signal.SIGINT, _raise_interrupted))}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL if before is None else before)
+        for sig, handler in before.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+
+
+def _stopped(signum: int) -> int:
+    if signum == signal.SIGTERM:
+        sys.stderr.write("mrm-codegen: terminated\n")
+        return 143
+    sys.stderr.write("mrm-codegen: interrupted\n")
+    return 130
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    _received.clear()
     try:
-        with _sigterm_as_exception():
+        with _signals_as_exceptions():
             return _run(argv)
     except KeyboardInterrupt:
-        sys.stderr.write("mrm-codegen: interrupted\n")
-        return 130
+        return _stopped(signal.SIGINT)
     except Terminated:
-        sys.stderr.write("mrm-codegen: terminated\n")
-        return 143
+        return _stopped(signal.SIGTERM)
+    except Exception:
+        if _received:  # the signal's exception was converted on its way out (see _received)
+            return _stopped(_received[-1])
+        raise
 
 
 def _run(argv: Sequence[str] | None) -> int:

@@ -198,5 +198,7 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
     if diverged:
         lines += ["", "## Diverged runs (no metrics)", "", "| method | t [s] | joint | reason |", "|---|---|---|---|"]
         for m, d in diverged.items():
-            lines.append(f"| {m} | {d['t_s']:.6g} | {_fmt('{}', d['joint'])} | {d['reason']} |")
+            d = d if isinstance(d, dict) else {}
+            lines.append(f"| {m} | {_fmt('{:.6g}', d.get('t_s'))} | {_fmt('{}', d.get('joint'))} | "
+                         f"{d.get('reason') or '—'} |")
     return "\n".join(lines) + "\n"
