@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen.backends import contract
-from mrm_codegen.backends.c import compile_shared
+from mrm_codegen.backends.toolchain import compile_shared
 from mrm_codegen.generate import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values

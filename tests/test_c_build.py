@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrm_codegen.backends.c import compile_shared
-from mrm_codegen.backends.ctypes_loader import GeneratedC
+from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
 from mrm_codegen.generate import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values

@@ -26,8 +26,7 @@ from hypothesis import strategies as st
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends import budget
-from mrm_codegen.backends.c import compile_shared
-from mrm_codegen.backends.ctypes_loader import GeneratedC
+from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
 from mrm_codegen.generate import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import joint_param_values, param_values

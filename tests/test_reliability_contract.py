@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mrm_codegen.backends import contract
-from mrm_codegen.backends.c import compile_shared
+from mrm_codegen.backends.toolchain import compile_shared
 from mrm_codegen.generate import build_functions
 from mrm_codegen.spec import load_spec
 

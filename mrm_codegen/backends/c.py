@@ -4,8 +4,8 @@ Public API used by other parts of the product (the plant/simulation engineer com
 with it):
 
 - :func:`emit_c_core` — one self-contained C99 function ``void <symbol>(const double* in0, …,
-  double* out0, …)`` (one pointer per port, port order; ``float`` for ``precision="single"``).
-- :func:`compile_shared` — ``gcc -O2 -fPIC -shared`` into a cache folder keyed by the content hash.
+  double* out0, …)`` (one pointer per port, port order; ``float`` for ``precision="single"``);
+  :func:`mrm_codegen.backends.toolchain.compile_shared` compiles it.
 
 The controller library (typed structs, status codes, CasADi ABI, build files) is
 :func:`emit_library`.
@@ -13,13 +13,7 @@ The controller library (typed structs, status codes, CasADi ABI, build files) is
 
 from __future__ import annotations
 
-import hashlib
-import os
-import pathlib
 import re
-import shutil
-import subprocess
-import tempfile
 import textwrap
 import unicodedata
 from collections.abc import Mapping, Sequence
@@ -221,66 +215,6 @@ def emit_c_core(fn: Function, symbol: str, precision: str = "double", *, static:
     if not static:
         text = "#include <math.h>\n\n" + text
     return text
-
-
-# ---------------------------------------------------------------------------------------------
-# compilation helper
-
-
-def _cache_dir() -> pathlib.Path:
-    root = os.environ.get("MRM_CODEGEN_CACHE")
-    if root:
-        return pathlib.Path(root)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = pathlib.Path(xdg) if xdg else pathlib.Path.home() / ".cache"
-    return base / "mrm-codegen"
-
-
-def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = None,
-                   flags: Sequence[str] = ("-std=c99", "-O2"), cache_dir: pathlib.Path | None = None
-                   ) -> pathlib.Path:
-    """Compile C ``sources`` (file name → text; ``.h`` files are only written) into a shared library.
-
-    ``cc`` defaults to ``$CC`` or ``gcc``; the command is ``cc <flags> -fPIC -shared *.c -o lib -lm``.
-    The result is cached under ``$MRM_CODEGEN_CACHE`` (default ``~/.cache/mrm-codegen``) by a hash of
-    the compiler, flags, names and contents, and written atomically (safe for concurrent callers).
-    Returns the path of the ``.so`` (load it with ``ctypes.CDLL``). Raises ``RuntimeError`` with the
-    compiler output on failure.
-    """
-    if not name.replace("_", "").replace("-", "").isalnum():
-        raise ValueError(f"bad library name {name!r}")
-    compiler = cc or os.environ.get("CC") or "gcc"
-    exe = shutil.which(compiler)
-    if exe is None:
-        raise RuntimeError(f"C compiler {compiler!r} not found")
-    h = hashlib.sha256()
-    for part in (compiler, "\0".join(flags)):
-        h.update(part.encode() + b"\1")
-    for fname in sorted(sources):
-        h.update(fname.encode() + b"\0" + sources[fname].encode() + b"\1")
-    out_dir = cache_dir or _cache_dir()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    target = out_dir / f"{name}-{h.hexdigest()[:20]}.so"
-    if target.exists():
-        return target
-    with tempfile.TemporaryDirectory(prefix="mrm-cc-") as tmp:
-        tdir = pathlib.Path(tmp)
-        c_files = []
-        for fname in sorted(sources):
-            p = tdir / fname
-            p.write_text(sources[fname])
-            if fname.endswith(".c"):
-                c_files.append(str(p))
-        tmp_lib = out_dir / f".{target.name}.{os.getpid()}.tmp"
-        cmd = [exe, *flags, "-fPIC", "-shared", f"-I{tdir}", *c_files, "-o", str(tmp_lib), "-lm"]
-        try:
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                raise RuntimeError(f"compilation failed: {' '.join(cmd)}\n{res.stdout}{res.stderr}")
-            os.replace(tmp_lib, target)
-        finally:  # also on Ctrl-C: no half-written library is left in the cache
-            tmp_lib.unlink(missing_ok=True)
-    return target
 
 
 # ---------------------------------------------------------------------------------------------

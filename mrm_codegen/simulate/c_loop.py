@@ -3,7 +3,7 @@
 Every model function is printed from its IR by the C backend (:func:`mrm_codegen.backends.c.emit_c_core`);
 only the loop (:data:`LOOP_TEMPLATE`, the same sequence as :mod:`mrm_codegen.simulate.python_loop`) is
 written here. The library is compiled once per structure and cached by content hash
-(:func:`mrm_codegen.backends.c.compile_shared`); numbers (gains, plant parameters, pulses) are run-time
+(:func:`mrm_codegen.backends.toolchain.compile_shared`); numbers (gains, plant parameters, pulses) are run-time
 arguments. The loop is resumable (``k0``…``k1``) so a progress bar can follow it, and ctypes releases the
 GIL during the call, so scenarios run in parallel threads.
 """
@@ -16,7 +16,8 @@ from functools import cache
 
 import numpy as np
 
-from mrm_codegen.backends.c import STATUS_CODES, compile_shared, emit_c_core
+from mrm_codegen.backends.c import STATUS_CODES, emit_c_core
+from mrm_codegen.backends.toolchain import compile_shared
 from mrm_codegen.plant import PlantStructure, build_outputs, build_rk4, build_sensors
 from mrm_codegen.plant.model import TRUTH_FIELDS
 from mrm_codegen.simulate.divergence import (

@@ -1,0 +1,109 @@
+"""Compile generated C and call it from Python (tests, verification, simulation, benchmarks).
+
+- :func:`compile_shared` — ``cc -O2 -fPIC -shared`` into a cache folder keyed by the content hash, so
+  a simulation sweep or a test session compiles each distinct source once.
+- :class:`GeneratedC` — loads such a library with ctypes and exposes each IR function's
+  ``<prefix><name>_eval`` entry point as a NumPy-in/NumPy-out call, looping over a leading batch dimension.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import pathlib
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from mrm_codegen.symbolic.ir import Function
+
+
+def _cache_dir() -> pathlib.Path:
+    root = os.environ.get("MRM_CODEGEN_CACHE")
+    if root:
+        return pathlib.Path(root)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = pathlib.Path(xdg) if xdg else pathlib.Path.home() / ".cache"
+    return base / "mrm-codegen"
+
+
+def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = None,
+                   flags: Sequence[str] = ("-std=c99", "-O2"), cache_dir: pathlib.Path | None = None
+                   ) -> pathlib.Path:
+    """Compile C ``sources`` (file name → text; ``.h`` files are only written) into a shared library.
+
+    ``cc`` defaults to ``$CC`` or ``gcc``; the command is ``cc <flags> -fPIC -shared *.c -o lib -lm``.
+    The result is cached under ``$MRM_CODEGEN_CACHE`` (default ``~/.cache/mrm-codegen``) by a hash of
+    the compiler, flags, names and contents, and written atomically (safe for concurrent callers).
+    Returns the path of the ``.so`` (load it with ``ctypes.CDLL``). Raises ``RuntimeError`` with the
+    compiler output on failure.
+    """
+    if not name.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"bad library name {name!r}")
+    compiler = cc or os.environ.get("CC") or "gcc"
+    exe = shutil.which(compiler)
+    if exe is None:
+        raise RuntimeError(f"C compiler {compiler!r} not found")
+    h = hashlib.sha256()
+    for part in (compiler, "\0".join(flags)):
+        h.update(part.encode() + b"\1")
+    for fname in sorted(sources):
+        h.update(fname.encode() + b"\0" + sources[fname].encode() + b"\1")
+    out_dir = cache_dir or _cache_dir()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{name}-{h.hexdigest()[:20]}.so"
+    if target.exists():
+        return target
+    with tempfile.TemporaryDirectory(prefix="mrm-cc-") as tmp:
+        tdir = pathlib.Path(tmp)
+        c_files = []
+        for fname in sorted(sources):
+            p = tdir / fname
+            p.write_text(sources[fname])
+            if fname.endswith(".c"):
+                c_files.append(str(p))
+        tmp_lib = out_dir / f".{target.name}.{os.getpid()}.tmp"
+        cmd = [exe, *flags, "-fPIC", "-shared", f"-I{tdir}", *c_files, "-o", str(tmp_lib), "-lm"]
+        try:
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise RuntimeError(f"compilation failed: {' '.join(cmd)}\n{res.stdout}{res.stderr}")
+            os.replace(tmp_lib, target)
+        finally:  # also on Ctrl-C: no half-written library is left in the cache
+            tmp_lib.unlink(missing_ok=True)
+    return target
+
+
+class GeneratedC:
+    def __init__(self, path: pathlib.Path | str, functions: Sequence[Function], precision: str = "double",
+                 prefix: str = "mrm_", suffix: str = "_eval") -> None:
+        self.lib = ctypes.CDLL(str(path))
+        self.dtype = np.float64 if precision == "double" else np.float32
+        ctype = ctypes.c_double if precision == "double" else ctypes.c_float
+        self._ptr = ctypes.POINTER(ctype)
+        self.functions = {fn.name: fn for fn in functions}
+        self._symbols = {}
+        for fn in functions:
+            f = getattr(self.lib, prefix + fn.name + suffix)
+            f.argtypes = [self._ptr] * (len(fn.inputs) + len(fn.outputs))
+            f.restype = None
+            self._symbols[fn.name] = f
+
+    def __call__(self, name: str, *inputs: np.ndarray) -> list[np.ndarray]:
+        """Outputs of function ``name``; inputs (size,) or (batch, size), converted to the library's type."""
+        fn = self.functions[name]
+        arrs = [np.asarray(a, dtype=self.dtype) for a in inputs]
+        single = arrs[0].ndim == 1
+        arrs = [np.atleast_2d(a) for a in arrs]
+        batch = max(a.shape[0] for a in arrs)
+        arrs = [np.ascontiguousarray(np.broadcast_to(a, (batch, p.size))) for a, p in
+                zip(arrs, fn.inputs, strict=True)]
+        outs = [np.zeros((batch, p.size), dtype=self.dtype) for p in fn.outputs]
+        f = self._symbols[name]
+        for b in range(batch):
+            f(*[a[b].ctypes.data_as(self._ptr) for a in arrs], *[o[b].ctypes.data_as(self._ptr) for o in outs])
+        return [o[0] for o in outs] if single else outs
