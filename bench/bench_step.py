@@ -123,7 +123,7 @@ MODES = {
 def build(work: Path, step, x, calls: dict[str, int], flags: list[str], tag: str) -> Path:
     import casadi as ca
 
-    from mrm_codegen.symbolic.to_casadi import to_casadi
+    from mrm_codegen.backends.casadi import to_casadi
 
     if not (work / "casadi_step.c").exists():
         f = to_casadi(step)

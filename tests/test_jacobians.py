@@ -84,7 +84,7 @@ def test_step_float64_matches_mpmath(reference_structure, reference_params):
 def test_step_casadi_matches_mpmath(reference_structure, reference_params):
     """The derived CasADi representation (automatic translation) agrees with the 50-digit evaluation
     of the SymPy source to the same relative 1e-10 (same operations, same conditioning argument)."""
-    from mrm_codegen.symbolic.to_casadi import to_casadi
+    from mrm_codegen.backends.casadi import to_casadi
 
     fn = build_step(reference_structure)
     cf = to_casadi(fn)

@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from mrm_codegen.backends.casadi import ExprTranslator, jacobian_function, to_casadi
 from mrm_codegen.symbolic.controller import build_init, build_step
 from mrm_codegen.symbolic.evaluate import Evaluator
 from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder, real
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
-from mrm_codegen.symbolic.to_casadi import ExprTranslator, jacobian_function, to_casadi
 
 
 def _random_inputs(fn: Function, params: np.ndarray, rng: np.random.Generator, scale: float = 0.1) -> list[np.ndarray]:

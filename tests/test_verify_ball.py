@@ -9,7 +9,7 @@ import pytest
 import sympy as sp
 from flint import arb
 
-from mrm_codegen.symbolic.to_casadi import jacobian_function
+from mrm_codegen.backends.casadi import jacobian_function
 from mrm_codegen.verify.ball import (
     Undecided,
     compile_program,
@@ -78,8 +78,8 @@ def test_piecewise_with_an_undecided_condition_raises():
 def test_casadi_tape_in_balls_encloses_casadi_numeric(reference_structure, reference_params):
     """The AD Jacobian d state_next / d state of the step, run in ball arithmetic, contains CasADi's float
     evaluation up to float rounding (|float - ball| <= 1e-12 relative to the largest entry)."""
+    from mrm_codegen.backends.casadi import to_casadi
     from mrm_codegen.symbolic.controller import build_step
-    from mrm_codegen.symbolic.to_casadi import to_casadi
 
     step = build_step(reference_structure)
     cf = to_casadi(step)

@@ -4,7 +4,7 @@
   extension): every value of the expression at points of the input balls lies in the output ball.
   Rationals and π are enclosed, never rounded to a float.
 * :func:`eval_casadi_tape` runs the instruction tape of a CasADi SX function (e.g. a Jacobian built by
-  AD from :func:`mrm_codegen.symbolic.to_casadi.to_casadi`) in ball arithmetic. CasADi's constants
+  AD from :func:`mrm_codegen.backends.casadi.to_casadi`) in ball arithmetic. CasADi's constants
   are float64 numbers and are taken exactly as such.
 
 A comparison (``<``, Piecewise condition, CasADi ``OP_LT`` …) that the balls do not decide raises

@@ -46,13 +46,13 @@ class ControllerModel:
 
     @cached_property
     def step_casadi(self):
-        from mrm_codegen.symbolic.to_casadi import to_casadi
+        from mrm_codegen.backends.casadi import to_casadi
 
         return to_casadi(self.step)
 
     @cached_property
     def init_casadi(self):
-        from mrm_codegen.symbolic.to_casadi import to_casadi
+        from mrm_codegen.backends.casadi import to_casadi
 
         return to_casadi(self.init)
 

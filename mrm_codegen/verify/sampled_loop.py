@@ -4,7 +4,7 @@ radius of the linearised sampled-data loop at the spec's sampling period T is be
 The loop, per joint, at rest (constant reference q_d(0), q̇_d = q̈_d = 0, no gravity):
 
 * the discrete controller step of the IR (:func:`~mrm_codegen.symbolic.controller.build_step`, translated
-  by :mod:`~mrm_codegen.symbolic.to_casadi`): velocity filter, (24), (13), (32), (36)–(38), (50), (64),
+  by :mod:`~mrm_codegen.backends.casadi`): velocity filter, (24), (13), (32), (36)–(38), (50), (64),
   (71), forward Euler at T;
 * a rigid linear joint: (M_ii + I_m γ²) q̈ = γ(u − f_b q̇) with the link inertia M_ii at q_d(0) of the
   plant's arm (docs/plant.md §2) and the true viscous friction, held by a zero-order hold (exact discretisation);
@@ -36,9 +36,9 @@ import scipy.linalg
 import sympy as sp
 from flint import arb, arb_mat
 
+from mrm_codegen.backends.casadi import ExprTranslator
 from mrm_codegen.plant.transmission import torsion
 from mrm_codegen.spec.schema import Spec
-from mrm_codegen.symbolic.to_casadi import ExprTranslator
 from mrm_codegen.verify.ball import Undecided, eval_casadi_tape, precision, to_arb
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.verdict import Condition, Verdict
@@ -381,7 +381,7 @@ def independent_linear_loop(model: ControllerModel, loop: LoopModel) -> np.ndarr
     ins = [x_c, _meas0(spec), _ref0(spec), loop.params]
 
     def jac(out: str, inp: str) -> np.ndarray:
-        from mrm_codegen.symbolic.to_casadi import jacobian_function
+        from mrm_codegen.backends.casadi import jacobian_function
 
         return np.asarray(jacobian_function(cf, out, inp).call([ca.DM(a) for a in ins])[0], dtype=float)
 
