@@ -15,8 +15,7 @@ from collections.abc import Mapping, Sequence
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from mrm_codegen.backends.c import ascii_text
-from mrm_codegen.backends.printing import ArithmeticMixin, format_literal
+from mrm_codegen.backends.printing import ArithmeticMixin, ascii_text, format_literal
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.symbolic.ir import Function
 

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import math
+import unicodedata
 
 import numpy as np
 import sympy as sp
@@ -109,3 +110,27 @@ class ArithmeticMixin:
 
     def call(self, name: str, args: list[sp.Expr]) -> str:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+_GREEK = {"α": "alpha", "β": "beta", "γ": "gamma", "δ": "delta", "Δ": "Delta", "ε": "eps", "η": "eta",
+          "θ": "theta", "λ": "lambda", "μ": "mu", "ν": "nu", "ξ": "xi", "Ξ": "Xi", "π": "pi", "ρ": "rho",
+          "σ": "sigma", "τ": "tau", "φ": "phi", "ψ": "psi", "ω": "omega", "∇": "nabla", "∂": "d", "²": "^2",
+          "≈": "~", "→": "->", "←": "<-", "±": "+-", "≤": "<=", "≥": ">=", "−": "-", "·": "*", "×": "x",
+          "…": "...", "ᵀ": "^T", "⁻¹": "^-1", "⁺": "+", "‖": "||", "—": "-", "–": "-", "§": "sec. "}
+
+
+def ascii_text(text: str) -> str:
+    """ASCII rendering of a note for C comments (embedded toolchains may reject UTF-8 sources)."""
+    out = []
+    for ch in text:
+        if ch in _GREEK:
+            out.append(_GREEK[ch])
+            continue
+        for d in unicodedata.normalize("NFKD", ch):
+            if d == "\u0302":
+                out.append("hat")
+            elif d == "\u0307":
+                out.append("dot")
+            elif ord(d) < 128:
+                out.append(d)
+    return "".join(out).replace("*/", "* /").replace("/*", "/ *")
