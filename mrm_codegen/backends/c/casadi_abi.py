@@ -11,7 +11,7 @@ import textwrap
 from collections.abc import Mapping, Sequence
 
 from mrm_codegen.backends.c.printer import CPrinter
-from mrm_codegen.backends.c.text import chunks
+from mrm_codegen.backends.c.text import chunks, render_lines
 from mrm_codegen.symbolic.ir import Function
 
 #: casadi_real of every CasADi entry point: CasADi (external, acados, S-functions) passes double, so the
@@ -77,28 +77,8 @@ class CasadiAbiMixin:
         """``narrow``/``widen`` of the float library's CasADi entries (none for the double library)."""
         if self.ct == CASADI_REAL:
             return []
-        p, ct, r = self.p, self.ct, CASADI_REAL
-        return [
-            f"/* CasADi entry points: casadi_real is {r} at the boundary, the law runs in {ct}. narrow rounds",
-            f" * n inputs to {ct} (a NULL input reads as zeros, CasADi's convention); widen converts n results",
-            f" * back ({ct} to {r} is exact; a NULL result is not wanted). */",
-            f"static void {p}narrow({ct}* dst, const {r}* src, int n)",
-            "{",
-            "    int k;",
-            "    for (k = 0; k < n; ++k) {",
-            f"        dst[k] = (src != 0) ? ({ct})src[k] : {self.pr.literal(0)};",
-            "    }",
-            "}",
-            "",
-            f"static void {p}widen({r}* dst, const {ct}* src, int n)",
-            "{",
-            "    int k;",
-            "    for (k = 0; (dst != 0) && (k < n); ++k) {",
-            f"        dst[k] = ({r})src[k];",
-            "    }",
-            "}",
-            "",
-        ]
+        return render_lines("casadi_boundary.c.in", {"P": self.p, "CT": self.ct, "R": CASADI_REAL,
+                                                     "ZERO": self.pr.literal(0)})
 
     def _abi_call(self, fn: Function) -> tuple[list[str], str]:
         """Body of the CasADi entry and the value of sz_w (a C expression)."""
