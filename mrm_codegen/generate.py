@@ -37,9 +37,9 @@ from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec
 
-BASENAME = "mrm_aci"
-PREFIX = {"double": "mrm_", "single": "mrm_f32_"}
-FILE_BASE = {"double": BASENAME, "single": f"{BASENAME}_f32"}
+BASENAME = c.LIBRARY_NAMES["double"][0]
+PREFIX = {prec: prefix for prec, (_, prefix) in c.LIBRARY_NAMES.items()}
+FILE_BASE = {prec: base for prec, (base, _) in c.LIBRARY_NAMES.items()}
 NUMPY_PREFIX = "mrm_"
 #: samples of the error-budget estimate (fixed seed: the manifest must not change between runs)
 BUDGET_SAMPLES = 256
@@ -187,8 +187,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
               f"sha256 {sha[:16]}...). Do not edit; regenerate with `mrm-codegen generate`."]
     files: dict[str, str] = {}
     for prec in precs:
-        lib = c.emit_library(step, init, comps, defaults, precision=prec, prefix=PREFIX[prec],
-                             basename=FILE_BASE[prec], banner=banner, programs=programs)
+        lib = c.emit_controller_library(step, init, comps, defaults, prec, banner=banner, programs=programs)
         files.update({f"c/{name}": text for name, text in lib.items()})
     first = precs[0]
     files["c/main.c"] = c.emit_main(step, prefix=PREFIX[first], basename=FILE_BASE[first],

@@ -1,11 +1,11 @@
 """The generated controllers, as the simulation uses them.
 
 The proposed controller is built exactly as ``mrm-codegen generate`` builds it — the C library by
-:func:`mrm_codegen.backends.c.emit_library` (called through its flat API ``mrm_aci_init`` /
-``mrm_aci_step``, status codes checked) and the NumPy module by
+:func:`mrm_codegen.backends.c.emit_controller_library`, the function generate uses (called through its
+flat API ``mrm_aci_init`` / ``mrm_aci_step``, status codes checked), and the NumPy module by
 :func:`mrm_codegen.backends.numpy_backend.emit_module` — but in memory, for the structure at hand
 (ablations, other specs). For the shipped reference spec the text equals ``generated/`` apart from the
-banner (``tests/test_closed_loop_generated.py`` checks it). The baseline (not a generated product)
+banner (``tests/test_simulate_generated.py`` checks it). The baseline (not a generated product)
 goes through the same printers, function by function.
 """
 
@@ -20,8 +20,7 @@ from mrm_codegen.simulate.scenario import controller_functions
 from mrm_codegen.symbolic.components import build_components
 from mrm_codegen.symbolic.layout import Structure
 
-BASENAME = "mrm_aci"
-PREFIX = "mrm_"
+BASENAME, PREFIX = c.LIBRARY_NAMES["double"]
 BANNER = ("Built in memory by mrm-codegen simulate with the generate pipeline.",)
 
 #: glue giving the loop template ctrl_init/ctrl_step over the generated flat API
@@ -68,8 +67,8 @@ def proposed_library(st: Structure, default_params: tuple[float, ...]) -> dict[s
     init, step = controller_functions(st, "proposed")
     comps = build_components(st)
     programs = {fn.name: lower(fn) for fn in (init, step, *comps)}
-    return c.emit_library(step, init, comps, list(default_params), precision="double", prefix=PREFIX,
-                          basename=BASENAME, banner=BANNER, programs=programs)
+    return c.emit_controller_library(step, init, comps, list(default_params), "double", banner=BANNER,
+                                     programs=programs)
 
 
 def controller_c(st: Structure, method: str, default_params: tuple[float, ...]) -> tuple[dict[str, str], str]:

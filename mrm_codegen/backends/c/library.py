@@ -146,6 +146,11 @@ class _Lib(CasadiAbiMixin):
                                 STATUS_CODES],
         })
 
+#: (file base name, symbol prefix) of each precision's controller library: one record for the names that
+#: generate writes and the simulation compiles and calls, so that the two cannot drift apart
+LIBRARY_NAMES: dict[str, tuple[str, str]] = {"double": ("mrm_aci", "mrm_"), "single": ("mrm_aci_f32", "mrm_f32_")}
+
+
 def emit_library(step: Function, init: Function, components: Sequence[Function], default_params: Sequence[float],
                  *, precision: str, prefix: str, basename: str, banner: Sequence[str] = (),
                  programs: Mapping[str, Program] | None = None) -> dict[str, str]:
@@ -157,3 +162,13 @@ def emit_library(step: Function, init: Function, components: Sequence[Function],
             progs[fn.name] = lower(fn)
     lib = _Lib(step, init, components, progs, default_params, precision, prefix, basename, banner)
     return {f"{basename}.h": lib.header(), f"{basename}.c": lib.source()}
+
+
+def emit_controller_library(step: Function, init: Function, components: Sequence[Function],
+                            default_params: Sequence[float], precision: str, *, banner: Sequence[str] = (),
+                            programs: Mapping[str, Program] | None = None) -> dict[str, str]:
+    """:func:`emit_library` under the precision's :data:`LIBRARY_NAMES`: the library ``generate`` writes and
+    ``simulate`` compiles in memory (only the banner differs)."""
+    basename, prefix = LIBRARY_NAMES[precision]
+    return emit_library(step, init, components, default_params, precision=precision, prefix=prefix,
+                        basename=basename, banner=banner, programs=programs)
