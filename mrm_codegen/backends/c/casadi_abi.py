@@ -17,6 +17,8 @@ from mrm_codegen.symbolic.ir import Function
 #: casadi_real of every CasADi entry point: CasADi (external, acados, S-functions) passes double, so the
 #: float library converts at this boundary instead of exporting a float ABI that CasADi would misread
 CASADI_REAL = "double"
+#: casadi_int, as CasADi's generated code declares it
+CASADI_INT = "long long int"
 
 
 class CasadiAbiMixin:
@@ -31,25 +33,9 @@ class CasadiAbiMixin:
         return f"{self.p}{what}"
 
     def _abi_protos(self, fn: Function) -> list[str]:
-        s = self.t(fn.name)
-        r, i = CASADI_REAL, "long long int"
         inside = "" if self.ct == CASADI_REAL else f"; the law runs in {self.ct}"
-        return [
-            f"/* {fn.name}: CasADi ABI (casadi_real = {r}, casadi_int = {i}{inside}); returns 0 */",
-            f"int {s}(const {r}** arg, {r}** res, {i}* iw, {r}* w, int mem);",
-            f"{i} {s}_n_in(void);",
-            f"{i} {s}_n_out(void);",
-            f"const char* {s}_name_in({i} i);",
-            f"const char* {s}_name_out({i} i);",
-            f"const {i}* {s}_sparsity_in({i} i);",
-            f"const {i}* {s}_sparsity_out({i} i);",
-            f"int {s}_work({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w);",
-            f"int {s}_work_bytes({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w);",
-            f"void {s}_incref(void);",
-            f"void {s}_decref(void);",
-            f"int {s}_checkout(void);",
-            f"void {s}_release(int mem);",
-        ]
+        return render_lines("casadi_abi.h.in", {"NAME": fn.name, "S": self.t(fn.name), "R": CASADI_REAL,
+                                                "I": CASADI_INT, "INSIDE": inside})
 
     def _sparsity_tables(self) -> tuple[list[str], dict[int, str]]:
         sizes = sorted({p.size for fn in self.functions for p in (*fn.inputs, *fn.outputs)})
@@ -59,7 +45,7 @@ class CasadiAbiMixin:
             names[n] = name
             vals = [str(n), "1", "0", str(n), *[str(k) for k in range(n)]]
             L.append(f"/* dense {n}x1 column: nrow, ncol, colind[0..ncol], row[0..nnz-1] */")
-            L.append(f"static const long long int {name}[{len(vals)}] = {{")
+            L.append(f"static const {CASADI_INT} {name}[{len(vals)}] = {{")
             L += chunks(vals, 16, "    ")
             L += ["};", ""]
         return L, names
@@ -106,30 +92,18 @@ class CasadiAbiMixin:
         return L, "0"
 
     def _abi(self, fn: Function, sp_names: Mapping[int, str]) -> list[str]:
-        s, r, i = self.t(fn.name), CASADI_REAL, "long long int"
         ins, outs = fn.inputs, fn.outputs
         body, sz_w = self._abi_call(fn)
-        L = [f"int {s}(const {r}** arg, {r}** res, {i}* iw, {r}* w, int mem)", "{", *body]
-        L += ["    return 0;", "}", ""]
-        L += [f"{i} {s}_n_in(void) {{ return {len(ins)}; }}", f"{i} {s}_n_out(void) {{ return {len(outs)}; }}", ""]
-        for kind, ports in (("in", ins), ("out", outs)):
-            L += [f"const char* {s}_name_{kind}({i} i)", "{", "    switch (i) {"]
-            L += [f'    case {k}: return "{p.name}";' for k, p in enumerate(ports)]
-            L += ["    default: return 0;", "    }", "}", ""]
-            L += [f"const {i}* {s}_sparsity_{kind}({i} i)", "{", "    switch (i) {"]
-            L += [f"    case {k}: return {sp_names[p.size]};" for k, p in enumerate(ports)]
-            L += ["    default: return 0;", "    }", "}", ""]
-        L += [f"int {s}_work({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w)", "{",
-              f"    if (sz_arg) *sz_arg = {len(ins)};", f"    if (sz_res) *sz_res = {len(outs)};",
-              "    if (sz_iw) *sz_iw = 0;", f"    if (sz_w) *sz_w = {sz_w};", "    return 0;", "}", ""]
-        # the same sizes in bytes (CasADi's _work_bytes convention: each count times its element size)
+
+        # _work_bytes gives the sizes of _work in bytes (CasADi's convention: each count times its element size)
         def times(n: int) -> str:
             return f"{n} * " if n != 1 else ""
-        L += [f"int {s}_work_bytes({i}* sz_arg, {i}* sz_res, {i}* sz_iw, {i}* sz_w)", "{",
-              f"    if (sz_arg) *sz_arg = {times(len(ins))}({i})sizeof(const {r}*);",
-              f"    if (sz_res) *sz_res = {times(len(outs))}({i})sizeof({r}*);",
-              "    if (sz_iw) *sz_iw = 0;", f"    if (sz_w) *sz_w = {sz_w} * ({i})sizeof({r});",
-              "    return 0;", "}", ""]
-        L += [f"void {s}_incref(void) {{}}", f"void {s}_decref(void) {{}}",
-              f"int {s}_checkout(void) {{ return 0; }}", f"void {s}_release(int mem) {{ (void)mem; }}", ""]
-        return L
+        return render_lines("casadi_abi.c.in", {
+            "S": self.t(fn.name), "R": CASADI_REAL, "I": CASADI_INT, "BODY": body,
+            "N_IN": str(len(ins)), "N_OUT": str(len(outs)), "SZ_W": sz_w,
+            "NAMES_IN": [f'    case {k}: return "{p.name}";' for k, p in enumerate(ins)],
+            "NAMES_OUT": [f'    case {k}: return "{p.name}";' for k, p in enumerate(outs)],
+            "SPARSITY_IN": [f"    case {k}: return {sp_names[p.size]};" for k, p in enumerate(ins)],
+            "SPARSITY_OUT": [f"    case {k}: return {sp_names[p.size]};" for k, p in enumerate(outs)],
+            "ARG_BYTES": times(len(ins)), "RES_BYTES": times(len(outs)),
+        })
