@@ -1,0 +1,174 @@
+"""The controller library in one precision: header and source (typed structs, status codes, flat API).
+
+The CasADi entry points come from :mod:`~mrm_codegen.backends.c.casadi_abi`, each function's body from
+:mod:`~mrm_codegen.backends.c.printer`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import sympy as sp
+
+from mrm_codegen.backends import contract
+from mrm_codegen.backends.c.casadi_abi import CASADI_REAL, CasadiAbiMixin
+from mrm_codegen.backends.c.printer import CPrinter, emit_function_body, function_doc, port_arg_names
+from mrm_codegen.backends.c.text import chunks, render, wrap_comment
+from mrm_codegen.backends.printing import ascii_text
+from mrm_codegen.backends.schedule import Program, lower
+from mrm_codegen.symbolic.ir import Function
+
+#: status codes of the flat API (value, suffix, meaning); documented in the header
+STATUS_CODES: tuple[tuple[int, str, str], ...] = (
+    (0, "OK", "success: outputs written, state advanced"),
+    (1, "ERR_NULL", "a pointer argument is NULL (out, when not NULL, is zeroed)"),
+    (2, "ERR_PARAMS", "a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is outside "
+        "[2^-40, 2^40]"),
+    (3, "ERR_INPUT", "a measurement or reference element is not finite (NaN or +-inf)"),
+    (4, "ERR_STATE", "the controller state is not finite (re-initialise with ..._init)"),
+    (5, "ERR_RESULT", "a result overflowed to a non-finite value"),
+)
+
+
+class _Lib(CasadiAbiMixin):
+    """Text of one precision's header and source."""
+
+    def __init__(self, step: Function, init: Function, components: Sequence[Function],
+                 programs: Mapping[str, Program], default_params: Sequence[float], precision: str, prefix: str,
+                 basename: str, banner: Sequence[str]) -> None:
+        self.step, self.init, self.components = step, init, list(components)
+        self.functions = [init, step, *components]
+        self.programs = programs
+        self.default_params = list(default_params)
+        self.precision = precision
+        self.ct = "double" if precision == "double" else "float"
+        self.p = prefix
+        self.P = prefix.upper()
+        self.basename = basename
+        self.banner = list(banner)
+        self.pr = CPrinter(precision)
+        self.ports = {p.name: p for p in step.inputs}
+        if [p.name for p in step.inputs] != ["state", "meas", "ref", "params"]:
+            raise ValueError("step inputs must be (state, meas, ref, params)")
+        if [p.name for p in step.outputs] != ["u", "state_next", "diag"]:
+            raise ValueError("step outputs must be (u, state_next, diag)")
+        if [p.name for p in init.inputs] != ["meas", "ref", "params"] or init.outputs[0].size != step.inputs[0].size:
+            raise ValueError("init must be (meas, ref, params) -> state0")
+        # divisors of step and init, and the guards of the saturation (71) and the tan clamp (13)
+        self.positive = [c.index for c in contract.checked_params(step, init)]
+
+    # -- names
+    def n(self, what: str) -> str:
+        return f"{self.P}N_{what.upper()}"
+
+    # -- header
+    def _union(self, tname: str, size_macro: str, signals: Sequence, doc: str) -> list[str]:
+        lines = [f"/* {ascii_text(doc)} */", f"typedef union {self.t(tname)} {{",
+                 f"    {self.ct} v[{size_macro}];  /* the vector the generated functions use */",
+                 "    struct {"]
+        for s in signals:
+            lines.append(f"        {self.ct} {s.name};  /* [{s.unit}] {ascii_text(s.meaning)} */")
+        lines += ["    } f;  /* the same elements by name */", f"}} {self.t(tname)};", ""]
+        return lines
+
+    def _eval_proto(self, fn: Function) -> str:
+        ins, outs = port_arg_names(fn)
+        params = [f"const {self.ct}* {n}" for n in ins] + [f"{self.ct}* {n}" for n in outs]
+        return f"void {self.t(fn.name)}_eval({', '.join(params)})"
+
+    def params_initializer(self) -> list[str]:
+        lits = [self.pr.literal(v) for v in self.default_params]
+        return [f"#define {self.P}PARAMS_DEFAULT_INIT {{{{ \\"] + \
+            [ln + " \\" for ln in chunks(lits, 6, "    ")] + ["}}"]
+
+    def header(self) -> str:
+        """``templates/library.h.in`` with the spec's sizes, structs, parameters and functions."""
+        step, P, p = self.step, self.P, self.p
+        n_out = step.outputs[0].size + step.outputs[2].size
+        sizes = [("joints", step.outputs[0].size), ("params", self.ports["params"].size),
+                 ("state", self.ports["state"].size), ("meas", self.ports["meas"].size),
+                 ("ref", self.ports["ref"].size), ("u", step.outputs[0].size), ("diag", step.outputs[2].size),
+                 ("output", n_out)]
+        pos_names = [self.ports["params"].signals[k].name for k in self.positive]
+        enum = [f"    {P}{suffix} = {val}{',' if k + 1 < len(STATUS_CODES) else ''}  /* {meaning} */"
+                for k, (val, suffix, meaning) in enumerate(STATUS_CODES)]
+        unions = []
+        for name in ("params", "state", "meas", "ref"):
+            port = self.ports[name]
+            unions += self._union(name, self.n(name), port.signals,
+                                  port.description + ("; SI units" if name == "params" else ""))
+        unions += self._union("output", self.n("output"), [*step.outputs[0].signals, *step.outputs[2].signals],
+                              "step output: u (motor torque command, (71)) then the diagnostics")
+        functions = []
+        for fn in self.functions:
+            functions += ["/*", *function_doc(fn), " */", self._eval_proto(fn) + ";", *self._abi_protos(fn), ""]
+        return render("library.h.in", {
+            "BASENAME": self.basename, "CT": self.ct, "BANNER": wrap_comment(self.banner), "P": p, "PU": P,
+            "GUARD": f"{self.basename.upper()}_H",
+            "STATUS_LIST": [f" *   {P}{suffix} = {val}: {meaning}" for val, suffix, meaning in STATUS_CODES],
+            "CHECKED_PARAMS": wrap_comment(["Parameters that must lie in [2^-40, 2^40] (divisors, and the guards "
+                                            "u_max, tau_clamp): " + ", ".join(pos_names) + "."]),
+            "CONTRACT": contract.header_lines([s.name for s in self.ports["params"].signals], self.default_params,
+                                              step.outputs[0].size, p),
+            "CASADI_DOC": self._abi_doc(),
+            "SIZES": [f"#define {self.n(what)} {size}" for what, size in sizes],
+            "STATUS_ENUM": enum, "UNIONS": unions, "PARAMS_INIT": self.params_initializer(),
+            "FUNCTIONS": functions,
+        })
+
+    # -- source
+    def source(self) -> str:
+        """``templates/library.c.in``: the helpers, check_params and the flat API are C text there; the
+        per-function parts (eval bodies, CasADi entries, tables) are printed here."""
+        p, ct = self.p, self.ct
+        zeros: list[str] = []
+        if ct == CASADI_REAL:
+            max_in = max(port.size for fn in self.functions for port in fn.inputs)
+            zeros = ["/* read by the CasADi entry points for a NULL input (CasADi: missing input = 0) */",
+                     f"static const {ct} {p}zeros[{max_in}] = {{{self.pr.literal(0)}}};", ""]
+        sp_lines, sp_names = self._sparsity_tables()
+        functions: list[str] = []
+        for fn in self.functions:
+            ins, outs = port_arg_names(fn)
+            functions += ["/*", *function_doc(fn), " */", self._eval_proto(fn), "{",
+                          *emit_function_body(self.programs[fn.name], self.precision, ins, outs, alias_safe=False),
+                          "}", ""]
+            functions += self._abi(fn, sp_names)
+        divisors = [str(k) for k in self.positive] or ["0"]  # C has no empty array
+        lo, hi = (self.pr.literal(sp.Float(v, 17)) for v in contract.DIVISOR_RANGE)
+        return render("library.c.in", {
+            "BASENAME": self.basename, "BANNER": wrap_comment(self.banner), "P": p, "PU": self.P, "CT": ct,
+            "ZERO": self.pr.literal(0), "CASADI_ZEROS": zeros, "SPARSITY": sp_lines,
+            "CASADI_BOUNDARY": self._boundary_helpers(), "FUNCTIONS": functions,
+            "N_DIVISOR_TABLE": str(len(divisors)), "DIVISOR_TABLE": chunks(divisors, 16, "    "),
+            "N_DIVISORS": str(len(self.positive)), "LO": lo, "HI": hi,
+            "STATUS_MESSAGES": [f'    case {self.P}{suffix}: return "{meaning}";' for _, suffix, meaning in
+                                STATUS_CODES],
+        })
+
+#: (file base name, symbol prefix) of each precision's controller library: one record for the names that
+#: generate writes and the simulation compiles and calls, so that the two cannot drift apart
+LIBRARY_NAMES: dict[str, tuple[str, str]] = {"double": ("mrm_aci", "mrm_"), "single": ("mrm_aci_f32", "mrm_f32_")}
+
+
+def emit_library(step: Function, init: Function, components: Sequence[Function], default_params: Sequence[float],
+                 *, precision: str, prefix: str, basename: str, banner: Sequence[str] = (),
+                 programs: Mapping[str, Program] | None = None) -> dict[str, str]:
+    """Header and source of the controller library in one precision: ``{basename}.h``, ``{basename}.c``."""
+    fns = [init, step, *components]
+    progs = dict(programs or {})
+    for fn in fns:
+        if fn.name not in progs:
+            progs[fn.name] = lower(fn)
+    lib = _Lib(step, init, components, progs, default_params, precision, prefix, basename, banner)
+    return {f"{basename}.h": lib.header(), f"{basename}.c": lib.source()}
+
+
+def emit_controller_library(step: Function, init: Function, components: Sequence[Function],
+                            default_params: Sequence[float], precision: str, *, banner: Sequence[str] = (),
+                            programs: Mapping[str, Program] | None = None) -> dict[str, str]:
+    """:func:`emit_library` under the precision's :data:`LIBRARY_NAMES`: the library ``generate`` writes and
+    ``simulate`` compiles in memory (only the banner differs)."""
+    basename, prefix = LIBRARY_NAMES[precision]
+    return emit_library(step, init, components, default_params, precision=precision, prefix=prefix,
+                        basename=basename, banner=banner, programs=programs)
