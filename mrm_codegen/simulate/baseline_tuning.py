@@ -18,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mrm_codegen.progress import stage
+from mrm_codegen.simulate.runs import run_many, run_scenario
 from mrm_codegen.simulate.scenario import make_scenario, timing
 from mrm_codegen.spec.schema import Spec
 
@@ -47,8 +48,6 @@ class Tuning:
 
 def _mean_abs_u(spec: Spec, duration: float | None, seed: int | None, gains_list: list[np.ndarray],
                 progress: Callable[[int], None] | None = None) -> np.ndarray:
-    from mrm_codegen.simulate.closed_loop import run_many
-
     scens = [make_scenario(spec, "baseline", duration, (), seed, tuple(float(k) for k in g)) for g in gains_list]
     logs = run_many(scens, "c", log_every=4, progress=progress)
     return np.array([np.abs(lg.u).mean(axis=0) for lg in logs])
@@ -68,8 +67,6 @@ def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = 
 
 
 def _tune(spec: Spec, duration: float | None, seed: int | None, bar: tqdm, K: int) -> Tuning:
-    from mrm_codegen.simulate.closed_loop import run_scenario
-
     n = spec.n
     prop = run_scenario(make_scenario(spec, "proposed", duration, (), seed), "c", log_every=4, progress=bar.update)
     u_prop = np.abs(prop.u).mean(axis=0)

@@ -24,8 +24,8 @@ from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
 from mrm_codegen.progress import stage
 from mrm_codegen.simulate import metrics as mx
-from mrm_codegen.simulate.closed_loop import run_scenario
 from mrm_codegen.simulate.divergence import Divergence, SimulationDiverged
+from mrm_codegen.simulate.runs import run_scenario
 from mrm_codegen.simulate.scenario import make_scenario
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
