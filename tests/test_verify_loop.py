@@ -10,19 +10,17 @@ import pytest
 import sympy as sp
 from verify_cases import replace_spec
 
-from mrm_codegen.verify.model import ControllerModel
-from mrm_codegen.verify.runner import exit_code
-from mrm_codegen.verify.sampled_loop import (
+from mrm_codegen.verify.linearisation import (
     build_loop,
-    certify_radius_above,
-    certify_radius_below,
     independent_linear_loop,
     joint_blocks,
     largest_stable_period,
     link_inertias,
-    loop_conditions,
-    simulate_decay_rate,
 )
+from mrm_codegen.verify.model import ControllerModel
+from mrm_codegen.verify.runner import exit_code
+from mrm_codegen.verify.sampled_loop import loop_conditions
+from mrm_codegen.verify.spectral import certify_radius_above, certify_radius_below, simulate_decay_rate
 from mrm_codegen.verify.verdict import Verdict, summarize
 
 

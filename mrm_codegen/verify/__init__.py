@@ -5,8 +5,9 @@ is generated from (issue 5).
 
 Modules: :mod:`.verdict` (verdicts, decision rules), :mod:`.ball` (ball arithmetic on SymPy expressions and
 CasADi tapes), :mod:`.theorem1` (certified m_iv5, m_iv6), :mod:`.constants` (exact conditions),
-:mod:`.sampled_loop` (spectral radius of the linearised loop), :mod:`.trajectory` (sampled conditions on a
-simulated run), :mod:`.report` (outputs).
+:mod:`.sampled_loop` (spectral radius of the linearised loop < 1: the condition), :mod:`.linearisation`
+(the loop and its Jacobian), :mod:`.spectral` (certified bounds on a spectral radius), :mod:`.trajectory`
+(sampled conditions on a simulated run), :mod:`.report` (outputs).
 """
 
 from __future__ import annotations
