@@ -10,12 +10,12 @@ import pytest
 import sympy as sp
 from verify_cases import replace_spec
 
+from mrm_codegen.plant.layout import link_inertias
 from mrm_codegen.verify.linearisation import (
     build_loop,
     independent_linear_loop,
     joint_blocks,
     largest_stable_period,
-    link_inertias,
 )
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.runner import exit_code

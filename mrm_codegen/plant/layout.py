@@ -91,14 +91,20 @@ def check_planar(spec: Spec) -> None:
 
 @cache
 def _link_diag_inertia(n: int):
-    """Diagonal of the link mass matrix at q = 0, as a NumPy function of the link parameters."""
+    """Diagonal of the link mass matrix M(q) (:func:`~mrm_codegen.plant.rigid_body.mass_matrix`), as a NumPy
+    function of q and the link parameters."""
     from mrm_codegen.plant.rigid_body import LinkSymbols, mass_matrix
 
     q = sp.symbols(f"q0:{n}")
     syms = [sp.symbols(f"{k}0:{n}") for k in ("l", "m", "c", "I")]
-    links = LinkSymbols(*syms, g_perp=sp.Symbol("g"))
-    M = mass_matrix(q, links).subs({qi: 0 for qi in q})
-    return sp.lambdify([*syms], [M[i, i] for i in range(n)], "numpy")
+    M = mass_matrix(q, LinkSymbols(*syms, g_perp=sp.Symbol("g")))
+    return sp.lambdify([q, *syms], [M[i, i] for i in range(n)], "numpy")
+
+
+def link_inertias(spec: Spec, q: list[float]) -> list[float]:
+    """Link inertia M_ii(q) seen by each joint: the diagonal of the plant arm's mass matrix (docs/plant.md §2)."""
+    L = spec.plant.links
+    return [float(v) for v in _link_diag_inertia(spec.n)(list(q), L.length, L.mass, L.com, L.inertia)]
 
 
 def damping_coefficients(spec: Spec) -> list[float]:
@@ -106,8 +112,7 @@ def damping_coefficients(spec: Spec) -> list[float]:
     inertia of the link inertia M_ii(q = 0) and the reflected rotor γ² I_m."""
     from mrm_codegen.plant.transmission import compliance
 
-    L = spec.plant.links
-    J_link = _link_diag_inertia(spec.n)(L.length, L.mass, L.com, L.inertia)
+    J_link = link_inertias(spec, [0.0] * spec.n)
     out = []
     for i in range(spec.n):
         c = spec.plant.compliance

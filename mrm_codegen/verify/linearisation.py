@@ -8,7 +8,8 @@ The loop, per joint, at rest (constant reference q_d(0), q̇_d = q̈_d = 0, no g
   by :mod:`~mrm_codegen.symbolic.to_casadi`): velocity filter, (24), (13), (32), (36)–(38), (50), (64),
   (71), forward Euler at T;
 * a rigid linear joint: (M_ii + I_m γ²) q̈ = γ(u − f_b q̇) with the link inertia M_ii at q_d(0) of the
-  plant's arm (docs/plant.md §2) and the true viscous friction, held by a zero-order hold (exact discretisation);
+  plant's arm (docs/plant.md §2; the plant's own mass matrix, :func:`~mrm_codegen.plant.layout.link_inertias`)
+  and the true viscous friction, held by a zero-order hold (exact discretisation);
 * the measurements: link encoder q, motor encoder θ_M = γ(q ± δ(τ_J)) with the plant's true compliance
   (4), (8), (11), τ_J = M_ii q̈ at the end of the last interval (so τ̂_F feeds back one sample late), and
   τ_m = the held command (14).
@@ -31,6 +32,7 @@ import scipy.linalg
 import sympy as sp
 from flint import arb
 
+from mrm_codegen.plant.layout import link_inertias
 from mrm_codegen.plant.transmission import torsion
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.compliance import flexspline_torsion
@@ -40,20 +42,6 @@ from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.spectral import PREC
 
 LOOP_FIELDS = ("xhat_iv", "xi_lin", "pos_prev", "vel_filt", "l_prev", "ldot_filt")
-
-
-def link_inertias(spec: Spec, q: list[float]) -> list[float]:
-    """Diagonal M_ii(q) of the plant's vertical-plane serial arm (docs/plant.md §2):
-    M_ii = Σ_{k≥i} (I_k + m_k ‖r_ck − r_i‖²), r_i the position of joint i, r_ck the centre of mass of link k."""
-    L = spec.plant.links
-    n = spec.n
-    angles = np.cumsum(q)
-    joints = [np.zeros(2)]
-    for k in range(n - 1):
-        joints.append(joints[-1] + L.length[k] * np.array([math.cos(angles[k]), math.sin(angles[k])]))
-    coms = [joints[k] + L.com[k] * np.array([math.cos(angles[k]), math.sin(angles[k])]) for k in range(n)]
-    return [sum(L.inertia[k] + L.mass[k] * float(np.sum((coms[k] - joints[i]) ** 2)) for k in range(i, n))
-            for i in range(n)]
 
 
 def operating_configuration(spec: Spec) -> list[float]:
