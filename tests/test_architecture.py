@@ -241,6 +241,16 @@ def test_docs_architecture_lists_the_layers():
         assert row in text, row
 
 
+def test_the_loop_condition_is_split_by_job(graph):
+    """verify/: the spectral certificates are generic (ball arithmetic only, no spec, model or plant); the
+    linearisation takes the link inertias from the plant (no second derivation of M(q)); the condition module
+    builds on both."""
+    assert graph["mrm_codegen.verify.spectral"] <= {"mrm_codegen.verify.ball"}
+    assert "mrm_codegen.plant.layout" in graph["mrm_codegen.verify.linearisation"]
+    parts = {"mrm_codegen.verify.linearisation", "mrm_codegen.verify.spectral"}
+    assert parts <= graph["mrm_codegen.verify.sampled_loop"]
+
+
 # --------------------------------------------------------------------------------------------------
 # the checker itself can fail
 

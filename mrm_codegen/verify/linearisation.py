@@ -41,6 +41,7 @@ from mrm_codegen.verify.ball import eval_casadi_tape, precision, to_arb
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.spectral import PREC
 
+#: controller state fields (per joint) that move at rest; the others (NN weights, Xi_sgn) are held frozen
 LOOP_FIELDS = ("xhat_iv", "xi_lin", "pos_prev", "vel_filt", "l_prev", "ldot_filt")
 
 
