@@ -58,7 +58,7 @@ def _c_array(ctype: str, name: str, values: list, per_line: int = 12) -> list[st
 
 
 def render(step: Function, init: Function, comps: list[Function]) -> str:
-    params = step.inputs[3]
+    params = step.port("params")
     names = [s.name for s in params.signals]
     n = len({_JOINT.fullmatch(s).group(1) for s in names if _JOINT.fullmatch(s)})
     positive = [cp.index for cp in contract.checked_params(step, init)]
@@ -66,7 +66,7 @@ def render(step: Function, init: Function, comps: list[Function]) -> str:
     for k in positive:
         if kinds[k] != KIND["pos"]:
             raise ValueError(f"{names[k]}: the flat API requires > 0 but the spec allows {kinds[k]}")
-    jp_names = [s.name for s in comps[0].inputs[-1].signals]
+    jp_names = [s.name for s in comps[0].port("jparams").signals]
     jblocks = []
     for i in range(n):
         jblocks.append([names.index(s if s == "T" else f"j{i + 1}_{s}") for s in jp_names])
@@ -85,9 +85,9 @@ def render(step: Function, init: Function, comps: list[Function]) -> str:
          " * mrm_codegen/backends/contract.py. Do not edit; run `python fuzz/gen_tables.py`. */",
          "#ifndef MRM_FUZZ_TABLES_H", "#define MRM_FUZZ_TABLES_H", "",
          f"#define MRMF_N_JOINTS {n}", f"#define MRMF_N_PARAMS {len(names)}",
-         f"#define MRMF_N_STATE {step.inputs[0].size}", f"#define MRMF_N_MEAS {step.inputs[1].size}",
-         f"#define MRMF_N_REF {step.inputs[2].size}", f"#define MRMF_N_U {step.outputs[0].size}",
-         f"#define MRMF_N_OUTPUT {step.outputs[0].size + step.outputs[2].size}",
+         f"#define MRMF_N_STATE {step.port('state').size}", f"#define MRMF_N_MEAS {step.port('meas').size}",
+         f"#define MRMF_N_REF {step.port('ref').size}", f"#define MRMF_N_U {step.port('u').size}",
+         f"#define MRMF_N_OUTPUT {step.port('u').size + step.port('diag').size}",
          f"#define MRMF_N_JPARAMS {len(jp_names)}", f"#define MRMF_N_POSITIVE {len(positive)}", "",
          "/* validated sign class of each params element: 0 any finite, 1 >= 0, 2 > 0 (spec schema) */",
          *_c_array("unsigned char", "mrmf_param_kind", kinds, 24), "",
@@ -105,9 +105,9 @@ def render(step: Function, init: Function, comps: list[Function]) -> str:
                  "velocity_filter_hz", "ldot_filter_hz"):
         idx = [names.index(f"j{i + 1}_{what}") for i in range(n)]
         L += [f"/* params index of each joint's {what} */", *_c_array("int", f"mrmf_p_{what}", idx), ""]
-    diag = [s.name for s in step.outputs[2].signals]
+    diag = [s.name for s in step.port("diag").signals]
     for what, doc in (("u_unsat", "u before the saturation (71)"), ("tau_F_hat", "joint torque estimate (13)")):
-        idx = [step.outputs[0].size + diag.index(f"j{i + 1}_{what}") for i in range(n)]
+        idx = [step.port("u").size + diag.index(f"j{i + 1}_{what}") for i in range(n)]
         L += [f"/* out index of each joint's {what}: {doc} */", *_c_array("int", f"mrmf_out_{what}", idx), ""]
     L += ["/* physical range |x| <= scale * (per < 0 ? 1 : params[per]) of meas/ref elements (contract) */",
           *_c_array("double", "mrmf_meas_scale", ms, 6), *_c_array("int", "mrmf_meas_per", mp, 6),

@@ -47,19 +47,19 @@ class _Flat:
 def measure() -> dict[str, dict[str, list[str]]]:
     """Status of one step from a settled in-range state with one element at +-10^k, per precision."""
     step, _, _ = build_functions(load_spec(None))
-    names = [s.name for s in step.inputs[3].signals]
-    n = step.outputs[0].size
+    names = [s.name for s in step.port("params").signals]
+    n = step.port("u").size
     out: dict[str, dict[str, list[str]]] = {}
     with tempfile.TemporaryDirectory(prefix="mrm-rel-") as tmp:
         for prec in ("double", "single"):
             f = _Flat(prec, Path(tmp))
-            params = np.zeros(step.inputs[3].size, f.t)
+            params = np.zeros(step.port("params").size, f.t)
             f.call("default_params", params)
             bm = np.array(contract.bounds(names, list(params.astype(float)), "meas", n))
             br = np.array(contract.bounds(names, list(params.astype(float)), "ref", n))
             rng = np.random.default_rng(1)
-            state = np.zeros(step.inputs[0].size, f.t)
-            o = np.zeros(step.outputs[0].size + step.outputs[2].size, f.t)
+            state = np.zeros(step.port("state").size, f.t)
+            o = np.zeros(step.port("u").size + step.port("diag").size, f.t)
             m = (0.1 * rng.uniform(-bm, bm)).astype(f.t)
             r = (0.1 * rng.uniform(-br, br)).astype(f.t)
             assert f.call("aci_init", params, m, r, state) == 0
@@ -90,8 +90,8 @@ def measure() -> dict[str, dict[str, list[str]]]:
 def section() -> str:
     spec = load_spec(None)
     step, _, _ = build_functions(spec)
-    names = [s.name for s in step.inputs[3].signals]
-    table = contract.markdown_table(names, param_values(spec), step.outputs[0].size)
+    names = [s.name for s in step.port("params").signals]
+    table = contract.markdown_table(names, param_values(spec), step.port("u").size)
     measured = measure()
     head = " | ".join(f"1e{e}" for e in EXPONENTS) + " | max"
     L = [BEGIN, "## Input contract of the generated flat API", "",

@@ -75,7 +75,7 @@ def _run(cmd: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess
 
 def _expected_consumer_output(fns, cache: Path) -> str:
     """What CONSUMER_C prints, computed through ctypes on libraries built by compile_shared."""
-    n_meas, n_ref = fns["step"].inputs[1].size, fns["step"].inputs[2].size
+    n_meas, n_ref = fns["step"].port("meas").size, fns["step"].port("ref").size
     lines = []
     for base, prefix, t in (("mrm_aci", "mrm_", np.float64), ("mrm_aci_f32", "mrm_f32_", np.float32)):
         src = {f"{base}{e}": (CDIR / f"{base}{e}").read_text() for e in (".c", ".h")}
@@ -89,7 +89,7 @@ def _expected_consumer_output(fns, cache: Path) -> str:
         lines.append(u.astype(np.float64))
     rows = list(zip(*lines, strict=True))
     # a real control output, so that equal printouts mean something
-    assert len(rows) == fns["step"].outputs[0].size and all(np.isfinite(v) and v != 0.0 for r in rows for v in r)
+    assert len(rows) == fns["step"].port("u").size and all(np.isfinite(v) and v != 0.0 for r in rows for v in r)
     return "".join(f"{a:.17g} {b:.9g}\n" for a, b in rows)
 
 

@@ -34,8 +34,8 @@ def test_baseline_has_no_identifier_and_no_p_player():
     # the critic's initial weights are the no-p-player HJB fit: its gradient is 2 P l, P = √(QR)/B
     spec = reference()
     pv = baseline.baseline_param_values(spec, [0.1, 0.1])
-    assert len(pv) == step.inputs[3].size
-    names = [s.name for s in step.inputs[3].signals]
+    assert len(pv) == step.port("params").size
+    names = [s.name for s in step.port("params").signals]
     lsym = sp.Symbol("l", real=True)
     c = spec.critic
     grad = sp.lambdify(lsym, basis.gradient(basis.critic_basis(lsym, spec.interpretation.critic_basis,

@@ -150,7 +150,7 @@ class Flat:
         self.c = ctypes.c_double if prec == "double" else ctypes.c_float
         self.p = prefix
         self.sizes = {k: fns["step"].inputs[i].size for i, k in enumerate(("state", "meas", "ref", "params"))}
-        self.n_out = fns["step"].outputs[0].size + fns["step"].outputs[2].size
+        self.n_out = fns["step"].port("u").size + fns["step"].port("diag").size
         self.gen = GeneratedC(lib_path, list(fns.values()), prec, prefix)
 
     def ptr(self, a):
@@ -236,7 +236,7 @@ def test_non_finite_inputs_hold_state_and_zero_u(flat, fns, where, value, status
 @pytest.mark.parametrize("value", [0.0, -1.0])
 def test_divisor_parameters_must_be_positive(flat, fns, name, value):
     params = flat.default_params()
-    k = [s.name for s in fns["step"].inputs[3].signals].index(name)
+    k = [s.name for s in fns["step"].port("params").signals].index(name)
     params[k] = value
     state, meas, ref = _physical(flat, fns)
     before = state.copy()
@@ -259,7 +259,7 @@ def test_null_pointers(flat, fns):
 def test_overflowing_result_is_reported(flat, fns):
     params = flat.default_params()
     state, meas, ref = _physical(flat, fns)
-    names = [s.name for s in fns["step"].inputs[0].signals]
+    names = [s.name for s in fns["step"].port("state").signals]
     big = np.finfo(flat.t).max / 4
     state[names.index("j1_xi_lin")] = big  # finite, but the next RISE integral overflows
     state[names.index("j1_xhat_iv")] = -big

@@ -48,9 +48,9 @@ class Lib:
         self.precision = precision
         step, init, comps = build_functions(load_spec(None))
         self.step_fn, self.comps = step, {c.name: c for c in comps}
-        self.names = [s.name for s in step.inputs[3].signals]
-        self.out_names = [s.name for s in step.outputs[0].signals] + [s.name for s in step.outputs[2].signals]
-        self.n = step.outputs[0].size
+        self.names = [s.name for s in step.port("params").signals]
+        self.out_names = [s.name for s in step.port("u").signals] + [s.name for s in step.port("diag").signals]
+        self.n = step.port("u").size
         self.sizes = {p.name: p.size for p in step.inputs}
         self.n_out = len(self.out_names)
         self.defaults = self.default_params()

@@ -337,7 +337,8 @@ class _Lib:
             raise ValueError("step inputs must be (state, meas, ref, params)")
         if [p.name for p in step.outputs] != ["u", "state_next", "diag"]:
             raise ValueError("step outputs must be (u, state_next, diag)")
-        if [p.name for p in init.inputs] != ["meas", "ref", "params"] or init.outputs[0].size != step.inputs[0].size:
+        if ([p.name for p in init.inputs] != ["meas", "ref", "params"]
+                or init.port("state0").size != step.port("state").size):
             raise ValueError("init must be (meas, ref, params) -> state0")
         # divisors of step and init, and the guards of the saturation (71) and the tan clamp (13)
         self.positive = [c.index for c in contract.checked_params(step, init)]
@@ -393,10 +394,10 @@ class _Lib:
     def header(self) -> str:
         step, P, p, ct = self.step, self.P, self.p, self.ct
         guard = f"{self.basename.upper()}_H"
-        n_out = step.outputs[0].size + step.outputs[2].size
-        sizes = [("joints", step.outputs[0].size), ("params", self.ports["params"].size),
+        n_out = step.port("u").size + step.port("diag").size
+        sizes = [("joints", step.port("u").size), ("params", self.ports["params"].size),
                  ("state", self.ports["state"].size), ("meas", self.ports["meas"].size),
-                 ("ref", self.ports["ref"].size), ("u", step.outputs[0].size), ("diag", step.outputs[2].size),
+                 ("ref", self.ports["ref"].size), ("u", step.port("u").size), ("diag", step.port("diag").size),
                  ("output", n_out)]
         pos_names = [self.ports["params"].signals[k].name for k in self.positive]
         L: list[str] = ["/*", f" * {self.basename}.h: the decentralized ACI controller ({ct} precision).", " *"]
@@ -423,7 +424,7 @@ class _Lib:
             " * |u| <= u_max (71), the identifier weights are projected onto ||w|| <= W_bar (42, A6).",
             " *",
             *contract.header_lines([s.name for s in self.ports["params"].signals], self.default_params,
-                                   step.outputs[0].size, p),
+                                   step.port("u").size, p),
             " *",
             " * CasADi ABI: every generated function f (init, step and the component laws) is also exported as",
             f" * {p}<f>(arg, res, iw, w, mem) with {p}<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/",
@@ -456,7 +457,7 @@ class _Lib:
         L += self._union("state", self.n("state"), self.ports["state"].signals, self.ports["state"].description)
         L += self._union("meas", self.n("meas"), self.ports["meas"].signals, self.ports["meas"].description)
         L += self._union("ref", self.n("ref"), self.ports["ref"].signals, self.ports["ref"].description)
-        L += self._union("output", self.n("output"), [*step.outputs[0].signals, *step.outputs[2].signals],
+        L += self._union("output", self.n("output"), [*step.port("u").signals, *step.port("diag").signals],
                          "step output: u (motor torque command, (71)) then the diagnostics")
         L += ["/* brace initializer of a params struct with the spec's values */", *self.params_initializer(), ""]
         L += [
@@ -786,7 +787,7 @@ def emit_main(step: Function, *, prefix: str, basename: str, amplitude: Sequence
     shows the calling sequence, not closed-loop behaviour (that is ``mrm-codegen simulate``).
     """
     p, P = prefix, prefix.upper()
-    n = step.outputs[0].size
+    n = step.port("u").size
     lit = CPrinter("double").literal
     L = ["/* main.c: example use of the generated controller (see " + basename + ".h); generated. */",
          "#include <math.h>", "#include <stdio.h>", "", f'#include "{basename}.h"', "",

@@ -126,12 +126,12 @@ def checked_params(step: Function, init: Function) -> tuple[CheckedParam, ...]:
     Its consumers: the generated ``check_params`` (C backend), ``manifest.json``'s ``divisor_params``,
     the spec validation (:mod:`mrm_codegen.validation`, so a spec whose own values the library would
     reject is refused) and the fuzz tables (``fuzz/gen_tables.py``)."""
-    names = [s.name for s in step.inputs[3].signals]
-    if [s.name for s in init.inputs[2].signals] != names:
+    names = [s.name for s in step.port("params").signals]
+    if [s.name for s in init.port("params").signals] != names:
         raise ValueError("step and init must share the params port")
     why: dict[int, list[str]] = {}
-    for fn, port in ((step, 3), (init, 2)):
-        for k, eq in divisor_sites(fn, port).items():
+    for fn in (step, init):
+        for k, eq in divisor_sites(fn, fn.input_index("params")).items():
             why.setdefault(k, [f"a divisor in {eq}"])
     for k in guard_indices(names):
         why.setdefault(k, []).append(GUARD_WHY[names[k].split("_", 1)[1]])

@@ -88,7 +88,7 @@ def controller_numpy(st: Structure, method: str) -> tuple[Callable, Callable]:
     init, step = controller_functions(st, method)
     if method == "proposed":
         fns = [init, step, *build_components(st)]
-        text = numpy_backend.emit_module(fns, PREFIX, BANNER, [0.0] * step.inputs[3].size)
+        text = numpy_backend.emit_module(fns, PREFIX, BANNER, [0.0] * step.port("params").size)
     else:
         text = "import numpy as np\n\n" + numpy_backend.emit_function(init, PREFIX + init.name) + "\n" \
             + numpy_backend.emit_function(step, PREFIX + step.name)

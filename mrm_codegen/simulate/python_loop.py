@@ -68,7 +68,7 @@ def run_python(scens: Sequence[Scenario], controller_impl: str = "numpy", log_ev
     init_fn, step_fn = controller_functions(s0.st, s0.method)
     n_log = (K + log_every - 1) // log_every
     lg = {name: np.zeros((B, n_log, size)) for name, size in (
-        ("u", n), ("diag", step_fn.outputs[2].size), ("state", step_fn.inputs[0].size), ("x", X.shape[1]),
+        ("u", n), ("diag", step_fn.port("diag").size), ("state", step_fn.port("state").size), ("x", X.shape[1]),
         ("ref", 3 * n), *((f, n) for f in TRUTH_FIELDS))}
     t_log = np.arange(n_log) * log_every * T
     C = None
@@ -104,8 +104,8 @@ def assemble_log(s: Scenario, t: np.ndarray, lg: dict[str, np.ndarray], impl: st
     qi = [names.index(f"j{i + 1}_q") for i in range(n)]
     qdi = [names.index(f"j{i + 1}_qd") for i in range(n)]
     return SimulationLog(
-        t=t, u=lg["u"], diag=lg["diag"], diag_names=[g.name for g in step_fn.outputs[2].signals],
-        state=lg["state"], state_names=[g.name for g in step_fn.inputs[0].signals],
+        t=t, u=lg["u"], diag=lg["diag"], diag_names=[g.name for g in step_fn.port("diag").signals],
+        state=lg["state"], state_names=[g.name for g in step_fn.port("state").signals],
         q=lg["x"][:, qi], qd=lg["x"][:, qdi], qdd=lg["qdd"], tau_J=lg["tau_J"], d_c=lg["d_c"], tau_ext=lg["tau_ext"],
         q_d=lg["ref"][:, 0::3], qd_d=lg["ref"][:, 1::3],
         collisions=[(p.t0, p.duration, p.joint, p.amplitude) for p in s.pulses],

@@ -59,6 +59,28 @@ class Function:
     def input_symbols(self) -> list[sp.Symbol]:
         return [s for p in self.inputs for s in p.values]  # type: ignore[misc]
 
+    def input_index(self, name: str) -> int:
+        """Position of the input port ``name`` in the argument list (consumers address ports by name, so
+        reordering or adding a port cannot silently hand a consumer the wrong vector)."""
+        for k, p in enumerate(self.inputs):
+            if p.name == name:
+                return k
+        raise KeyError(f"{self.name} has no input port {name!r} (inputs: {[p.name for p in self.inputs]})")
+
+    def output_index(self, name: str) -> int:
+        """Position of the output port ``name`` among the outputs."""
+        for k, p in enumerate(self.outputs):
+            if p.name == name:
+                return k
+        raise KeyError(f"{self.name} has no output port {name!r} (outputs: {[p.name for p in self.outputs]})")
+
+    def port(self, name: str) -> Port:
+        """The input or output port called ``name`` (input and output names never coincide)."""
+        ports = [p for p in (*self.inputs, *self.outputs) if p.name == name]
+        if len(ports) != 1:
+            raise KeyError(f"{self.name}: {len(ports)} ports named {name!r}")
+        return ports[0]
+
 
 def real(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
