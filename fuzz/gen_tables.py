@@ -22,7 +22,7 @@ from mrm_codegen.generate import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.schema import field_at
 from mrm_codegen.symbolic.ir import Function
-from mrm_codegen.symbolic.parameters import SPEC_FIELD  # joint parameter -> the spec field it comes from
+from mrm_codegen.symbolic.parameters import spec_fields  # joint parameter -> the spec field it comes from
 
 HERE = pathlib.Path(__file__).resolve().parent
 OUT = HERE / "mrm_fuzz_tables.h"
@@ -41,10 +41,11 @@ def param_kind(name: str) -> int:
         return KIND["pos"]
     if re.fullmatch(r"id_c[0-9]+_[0-9]+|w_c0_[0-9]+", base):  # normalised centres, fitted weights
         return KIND["any"]
-    path = SPEC_FIELD.get(base)
+    path = spec_fields().get(base)
     f = field_at(path) if path else None
     if f is None:
-        raise KeyError(f"no spec field known for parameter {name!r}: extend SPEC_FIELD")
+        raise KeyError(f"no spec field known for parameter {name!r}: declare it in JOINT_PARAM_FIELDS "
+                       "(symbolic/layout.py)")
     return KIND[f.metadata.get("check", "any")]
 
 

@@ -25,7 +25,7 @@ import sympy as sp
 
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.ir import Function
-from mrm_codegen.symbolic.layout import JOINT_PARAMS, Structure
+from mrm_codegen.symbolic.layout import Structure, param_layout
 from mrm_codegen.symbolic.parameters import joint_param_values, param_values
 
 U_DOUBLE = 2.0**-53
@@ -279,8 +279,7 @@ def physical_inputs(fn: Function, spec: Spec, draws: np.ndarray, joint: int = 0,
     if d.shape[1] != n_draws(fn):
         raise ValueError(f"{fn.name}: {d.shape[1]} draws, expected {n_draws(fn)}")
     pv = list(params) if params is not None else param_values(spec)
-    n_c = spec.critic.n_hidden
-    w_c0_of = _w_c0_blocks(spec, pv, n_c)
+    w_c0_of = _w_c0_blocks(spec, pv)
     joints = [_Joint(spec, i, w_c0_of[i]) for i in range(spec.n)]
     cols: dict[str, np.ndarray] = {}
     offsets = {}
@@ -318,16 +317,10 @@ def physical_inputs(fn: Function, spec: Spec, draws: np.ndarray, joint: int = 0,
     return [a for a in out if a is not None]
 
 
-def _w_c0_blocks(spec: Spec, pv: Sequence[float], n_c: int) -> list[list[float]]:
-    """w_c0 of each joint from the params vector (its last N_c elements per joint block)."""
-    st = Structure.from_spec(spec)
-    blocks, k = [], 1
-    for i in range(spec.n):
-        d = st.id_input_dim(i)
-        size = len(JOINT_PARAMS) + d + spec.identifier.n_hidden * d + n_c
-        blocks.append(list(pv[k + size - n_c:k + size]))
-        k += size
-    return blocks
+def _w_c0_blocks(spec: Spec, pv: Sequence[float]) -> list[list[float]]:
+    """w_c0 of each joint from the params vector, where the params layout puts it."""
+    layout = param_layout(Structure.from_spec(spec))
+    return [list(pv[layout.slice("w_c0", i)]) for i in range(spec.n)]
 
 
 def _physical(field: str, J: _Joint, x: np.ndarray, cols: dict, i: int, spec: Spec) -> np.ndarray:

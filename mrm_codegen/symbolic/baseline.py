@@ -16,12 +16,15 @@ The ports mirror the proposed controller's: (state, meas, ref, params) → (u, s
 
 from __future__ import annotations
 
+from typing import Any
+
 import sympy as sp
 
 from mrm_codegen.symbolic import control_law, critic
 from mrm_codegen.symbolic.controller import critic_features, front_end, initial_front_end, measured_ldot
 from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder
-from mrm_codegen.symbolic.layout import JOINT_PARAMS, MEAS, REF, Structure
+from mrm_codegen.symbolic.layout import MEAS, PERIOD, REF, Structure, joint_param_fields
+from mrm_codegen.symbolic.port_layout import Field, Layout
 
 Expr = sp.Expr
 
@@ -31,15 +34,37 @@ Expr = sp.Expr
 #: faster than accuracy improves), wider ones leave a large steady filtered error.
 BOUNDARY_LAYER = 0.1
 
-#: the controller parameters the baseline uses (a subset of JOINT_PARAMS) plus its own two
+#: the declared controller parameters (symbolic/layout.py JOINT_PARAM_FIELDS) the baseline uses; a gain of
+#: the proposed law only is not listed here, so adding one does not touch the baseline
 _USED = ("gear", "motor_inertia", "fb", "fc", "fs", "ftau", "c_F", "e_F10", "c_W", "e_W10", "tau_clamp", "u_max",
          "alpha_e", "alpha_c", "Q", "R", "critic_scale", "critic_width", "velocity_filter_hz", "ldot_filter_hz",
          "friction_eps")
-BASELINE_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
-    *(p for p in JOINT_PARAMS if p[0] in _USED),
-    ("k_r", "Nm", "robust switching gain (docs/baseline.md B1, tuned)"),
-    ("phi_b", "rad/s", "boundary layer of the switching term (docs/baseline.md B1)"),
+#: the baseline's own two parameters, after the shared ones
+_OWN = (
+    Field("k_r", "Nm", "robust switching gain (docs/baseline.md B1, tuned)"),
+    Field("phi_b", "rad/s", "boundary layer of the switching term (docs/baseline.md B1)"),
 )
+
+
+def baseline_joint_param_fields() -> tuple[Field, ...]:
+    """The per-joint scalars of the baseline's ``params``: the used declared ones, then k_r and φ_b."""
+    return (*(f for f in joint_param_fields() if f.name in _USED), *_OWN)
+
+
+#: (name, unit, meaning) of :func:`baseline_joint_param_fields`, for readers that print the table
+BASELINE_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = tuple((f.name, f.unit, f.meaning)
+                                                                for f in baseline_joint_param_fields())
+
+
+def baseline_param_layout(st: Structure) -> Layout:
+    """The baseline's ``params`` port: T, then per joint its scalars and w_c0 (A13, no p-player)."""
+    joints = tuple((*baseline_joint_param_fields(),
+                    Field("w_c0", "1", "initial critic weights (A13, no p-player)", st.n_hidden_c, vector=True,
+                          source="critic"))
+                   for _ in range(st.n))
+    period = Field("T", "s", "controller sampling period", source=PERIOD.source)
+    return Layout("params", "baseline parameters", (period,), joints)
+
 
 BASELINE_DIAG: tuple[tuple[str, str, str], ...] = (
     ("x2", "rad/s", "velocity estimate x_i2"),
@@ -74,14 +99,8 @@ def state_fields(st: Structure) -> list[tuple[str, int, str, str]]:
 
 
 def _ports(st: Structure, with_state: bool):
-    pp = PortBuilder("params", "baseline parameters")
-    T = pp.add("T", "s", "controller sampling period")
-    P = []
-    for i in range(st.n):
-        j = f"j{i + 1}_"
-        s = {name: pp.add(j + name, unit, meaning) for name, unit, meaning in BASELINE_JOINT_PARAMS}
-        s["w_c0"] = pp.add_vector(j + "w_c0", st.n_hidden_c, "1", "initial critic weights (A13, no p-player)")
-        P.append(s)
+    pport, shared, P = baseline_param_layout(st).symbols()
+    T = shared["T"]
     mp = PortBuilder("meas", "measurements")
     m = [{f: mp.add(f"j{i + 1}_{f}", u, d) for f, u, d in MEAS} for i in range(st.n)]
     rp = PortBuilder("ref", "reference sample")
@@ -95,7 +114,7 @@ def _ports(st: Structure, with_state: bool):
                 base = f"j{i + 1}_{f}"
                 fields[f] = [sp_.add(base, unit, meaning)] if size == 1 else sp_.add_vector(base, size, unit, meaning)
             x.append(fields)
-    return T, P, m, r, x, pp.freeze(), mp.freeze(), rp.freeze(), sp_.freeze()
+    return T, P, m, r, x, pport, mp.freeze(), rp.freeze(), sp_.freeze()
 
 
 def _joint(b: Builder, st: Structure, i: int, T: Expr, P: dict, m: dict, r: dict, x: dict):
@@ -168,15 +187,15 @@ def baseline_param_values(spec, k_r: list[float], phi_b: float = BOUNDARY_LAYER)
     from mrm_codegen.symbolic.parameters import critic_game_weights, joint_param_values, scalar_game_value
 
     st = Structure.from_spec(spec)
-    values = [spec.controller.sample_period]
+    joints = []
     for i in range(spec.n):
-        jp = {**joint_param_values(spec, i), "k_r": k_r[i], "phi_b": phi_b}
-        values += [jp[name] for name, _, _ in BASELINE_JOINT_PARAMS]
+        jp: dict[str, Any] = {**joint_param_values(spec, i), "k_r": k_r[i], "phi_b": phi_b}
         if st.critic_init == "game":
             B = 1.0 / (jp["motor_inertia"] * jp["gear"])
             P = scalar_game_value(jp["Q"], jp["R"], B, float("inf"))
-            values += list(critic_game_weights(st.critic_basis, st.n_hidden_c, jp["critic_scale"],
-                                               jp["critic_width"], P, spec.critic.fit_range))
+            jp["w_c0"] = list(critic_game_weights(st.critic_basis, st.n_hidden_c, jp["critic_scale"],
+                                                  jp["critic_width"], P, spec.critic.fit_range))
         else:
-            values += [0.0] * st.n_hidden_c
-    return values
+            jp["w_c0"] = [0.0] * st.n_hidden_c
+        joints.append(jp)
+    return baseline_param_layout(st).vector({"T": spec.controller.sample_period}, joints)

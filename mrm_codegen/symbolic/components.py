@@ -2,7 +2,7 @@
 
 Each function is wired from the equation functions only (no equation is written here), with a
 joint-independent layout: the per-joint parameter block ``jparams`` = [T, the scalars of
-``JOINT_PARAMS``] is an input port, signals carry no ``j<i>_`` prefix, and the NN sizes N_h, N_c are
+``JOINT_PARAM_FIELDS``] is an input port, signals carry no ``j<i>_`` prefix, and the NN sizes N_h, N_c are
 the same for every joint. So one generated function serves every joint; the caller passes joint i's
 slice of the parameters.
 
@@ -30,17 +30,14 @@ import sympy as sp
 
 from mrm_codegen.symbolic import basis, compliance, control_law, critic, identifier, joint_model
 from mrm_codegen.symbolic.ir import Builder, Function, Port, PortBuilder, real
-from mrm_codegen.symbolic.layout import JOINT_PARAMS, MEAS, REF, Structure
+from mrm_codegen.symbolic.layout import MEAS, REF, Structure, joint_param_layout
 
 Expr = sp.Expr
 
 
 def _jparams() -> tuple[Port, dict[str, Expr]]:
-    pb = PortBuilder("jparams", "one joint's parameter block: T, then the per-joint scalars of the step's params")
-    s = {"T": pb.add("T", "s", "controller sampling period T (A14, I3)")}
-    for name, unit, meaning in JOINT_PARAMS:
-        s[name] = pb.add(name, unit, meaning)
-    return pb.freeze(), s
+    port, shared, _ = joint_param_layout().symbols()
+    return port, shared
 
 
 def _port(name: str, desc: str, fields: list[tuple[str, str, str]]) -> tuple[Port, dict[str, Expr]]:

@@ -15,7 +15,7 @@ import sympy as sp
 
 from mrm_codegen.symbolic import basis, compliance, control_law, critic, identifier, joint_model
 from mrm_codegen.symbolic.ir import Builder, Function, Port, PortBuilder, real
-from mrm_codegen.symbolic.layout import DIAG, JOINT_PARAMS, MEAS, REF, Structure
+from mrm_codegen.symbolic.layout import DIAG, MEAS, REF, Structure, joint_param_fields, param_layout
 
 Expr = sp.Expr
 TWO_PI = 2 * sp.pi
@@ -38,19 +38,11 @@ class JointParams:
 
 
 def _param_port(st: Structure) -> tuple[Port, Expr, list[JointParams]]:
-    pb = PortBuilder("params", "run-time parameters (the spec's values are in the generated initializer)")
-    T = pb.add("T", "s", "controller sampling period T (A14, I3)")
-    joints = []
-    for i in range(st.n):
-        j = f"j{i + 1}_"
-        s = {name: pb.add(j + name, unit, meaning) for name, unit, meaning in JOINT_PARAMS}
-        d = st.id_input_dim(i)
-        scale = pb.add_vector(j + "id_scale", d, "SI", "identifier input normalisation (A5)")
-        centres = [pb.add_vector(f"{j}id_c{k}", d, "1", f"identifier RBF centre {k} (34)")
-                   for k in range(st.n_hidden_id)]
-        w_c0 = pb.add_vector(j + "w_c0", st.n_hidden_c, "1", "initial critic weights (A13)")
-        joints.append(JointParams(s, scale, centres, w_c0))
-    return pb.freeze(), T, joints
+    port, shared, per = param_layout(st).symbols()
+    joints = [JointParams({f.name: p[f.name] for f in joint_param_fields()}, p["id_scale"],
+                          [p[f"id_c{k}"] for k in range(st.n_hidden_id)], p["w_c0"])
+              for p in per]
+    return port, shared["T"], joints
 
 
 def _vec_port(name: str, desc: str, fields: Sequence[tuple[str, str, str]], n: int) -> tuple[Port, list[dict]]:

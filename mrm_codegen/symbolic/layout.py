@@ -10,41 +10,61 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mrm_codegen.spec.schema import Spec
+from mrm_codegen.symbolic.port_layout import Field, Layout
 
-#: per-joint scalar parameters: (name, unit, meaning)
-JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
-    ("gear", "1", "gear ratio gamma_i (Table 1)"),
-    ("motor_inertia", "kg*m^2", "motor inertia I_im (Table 1)"),
-    ("fb", "Nm*s/rad", "viscous friction estimate (16)"),
-    ("fc", "Nm", "Coulomb friction estimate (16)"),
-    ("fs", "Nm", "Stribeck friction estimate (16)"),
-    ("ftau", "s^2/rad^2", "Stribeck shape (16)"),
-    ("c_F", "1/Nm", "flexspline stiffening (8)"),
-    ("e_F10", "Nm/rad", "flexspline stiffness at zero torque (8)"),
-    ("c_W", "1/Nm", "wave-generator stiffening (11)"),
-    ("e_W10", "Nm/rad", "wave-generator stiffness at zero torque (11)"),
-    ("tau_clamp", "Nm", "tan-argument clamp torque of (13) (E9)"),
-    ("u_max", "Nm", "motor torque saturation (71)"),
-    ("alpha_e", "1/s", "filtered-error gain (24)"),
-    ("alpha_iv", "1/s", "RISE gain (37)"),
-    ("beta_iv", "1/s", "RISE filter gain (38)"),
-    ("gamma_iv", "1/s^2", "RISE integral gain (38)"),
-    ("eta_iv1", "rad/s^3", "RISE sign gain (38)"),
-    ("P_v", "1", "identifier learning rate (42)"),
-    ("W_bar", "1", "identifier projection radius (42, A6)"),
-    ("alpha_c", "1", "critic learning rate (57)"),
-    ("alpha_a", "1", "u-actor learning rate (67)"),
-    ("alpha_p", "1", "p-actor learning rate (68)"),
-    ("gamma_p", "1", "disturbance attenuation (23)"),
-    ("Q", "Nm^2*s^2/rad^2", "cost weight on l^2 (23)"),
-    ("R", "1/Nm^2", "cost weight on u^2 (23)"),
-    ("critic_scale", "rad/s", "critic centre spacing s (A13)"),
-    ("critic_width", "(rad/s)^2", "critic basis width b (A13)"),
-    ("id_width", "1", "identifier RBF width beta_v (34)"),
-    ("velocity_filter_hz", "Hz", "velocity filter cutoff (docs/plant.md §6)"),
-    ("ldot_filter_hz", "Hz", "l-dot filter cutoff (A9)"),
-    ("friction_eps", "rad/s", "sgn smoothing of u_i1 friction (A14; unused when exact)"),
+#: THE declaration of the per-joint scalar parameters of the ``params`` port, in port order: name (the
+#: C/NumPy identifier after ``j<i>_``), unit, meaning and the spec field its value is read from (a
+#: per-joint spec field gives joint i its i-th value, a scalar one gives every joint the same value).
+#: Adding a gain is one line here (plus its spec field in ``spec/schema.py`` and its doc line); the
+#: controller's port, ``param_values``, the component laws' ``jparams``, the manifest, the fuzz tables and
+#: the spec validation all read it. ``friction_eps``: the smoothing, or 1 when it is 0 (parameters.py).
+JOINT_PARAM_FIELDS: tuple[Field, ...] = (
+    Field("gear", "1", "gear ratio gamma_i (Table 1)", source="model.gear"),
+    Field("motor_inertia", "kg*m^2", "motor inertia I_im (Table 1)", source="model.motor_inertia"),
+    Field("fb", "Nm*s/rad", "viscous friction estimate (16)", source="model.fb"),
+    Field("fc", "Nm", "Coulomb friction estimate (16)", source="model.fc"),
+    Field("fs", "Nm", "Stribeck friction estimate (16)", source="model.fs"),
+    Field("ftau", "s^2/rad^2", "Stribeck shape (16)", source="model.ftau"),
+    Field("c_F", "1/Nm", "flexspline stiffening (8)", source="model.c_F"),
+    Field("e_F10", "Nm/rad", "flexspline stiffness at zero torque (8)", source="model.e_F10"),
+    Field("c_W", "1/Nm", "wave-generator stiffening (11)", source="model.c_W"),
+    Field("e_W10", "Nm/rad", "wave-generator stiffness at zero torque (11)", source="model.e_W10"),
+    Field("tau_clamp", "Nm", "tan-argument clamp torque of (13) (E9)", source="model.tau_clamp"),
+    Field("u_max", "Nm", "motor torque saturation (71)", source="model.u_max"),
+    Field("alpha_e", "1/s", "filtered-error gain (24)", source="gains.alpha_e"),
+    Field("alpha_iv", "1/s", "RISE gain (37)", source="gains.alpha_iv"),
+    Field("beta_iv", "1/s", "RISE filter gain (38)", source="gains.beta_iv"),
+    Field("gamma_iv", "1/s^2", "RISE integral gain (38)", source="gains.gamma_iv"),
+    Field("eta_iv1", "rad/s^3", "RISE sign gain (38)", source="gains.eta_iv1"),
+    Field("P_v", "1", "identifier learning rate (42)", source="gains.P_v"),
+    Field("W_bar", "1", "identifier projection radius (42, A6)", source="gains.W_bar"),
+    Field("alpha_c", "1", "critic learning rate (57)", source="gains.alpha_c"),
+    Field("alpha_a", "1", "u-actor learning rate (67)", source="gains.alpha_a"),
+    Field("alpha_p", "1", "p-actor learning rate (68)", source="gains.alpha_p"),
+    Field("gamma_p", "1", "disturbance attenuation (23)", source="gains.gamma_p"),
+    Field("Q", "Nm^2*s^2/rad^2", "cost weight on l^2 (23)", source="cost.Q"),
+    Field("R", "1/Nm^2", "cost weight on u^2 (23)", source="cost.R"),
+    Field("critic_scale", "rad/s", "critic centre spacing s (A13)", source="critic.scale"),
+    Field("critic_width", "(rad/s)^2", "critic basis width b (A13)", source="critic.width"),
+    Field("id_width", "1", "identifier RBF width beta_v (34)", source="identifier.width"),
+    Field("velocity_filter_hz", "Hz", "velocity filter cutoff (docs/plant.md §6)",
+          source="controller.velocity_filter_hz"),
+    Field("ldot_filter_hz", "Hz", "l-dot filter cutoff (A9)", source="controller.ldot_filter_hz"),
+    Field("friction_eps", "rad/s", "sgn smoothing of u_i1 friction (A14; unused when exact)",
+          source="interpretation.friction_sgn_smoothing"),
 )
+
+#: the sampling period, shared by every joint (the first element of ``params``)
+PERIOD = Field("T", "s", "controller sampling period T (A14, I3)", source="controller.sample_period")
+
+
+def joint_param_fields() -> tuple[Field, ...]:
+    """:data:`JOINT_PARAM_FIELDS`, read when a layout is built (so a test can extend the declaration)."""
+    return JOINT_PARAM_FIELDS
+
+
+#: (name, unit, meaning) of :data:`JOINT_PARAM_FIELDS`, for readers that print the table
+JOINT_PARAMS: tuple[tuple[str, str, str], ...] = tuple((f.name, f.unit, f.meaning) for f in JOINT_PARAM_FIELDS)
 
 MEAS: tuple[tuple[str, str, str], ...] = (
     ("q_link", "rad", "link encoder angle q_i^L"),
@@ -145,3 +165,28 @@ class Structure:
 
     def state_size_per_joint(self) -> int:
         return sum(size for _, size, _, _ in self.state_fields())
+
+
+def param_layout(st: Structure) -> Layout:
+    """The ``params`` port of ``init`` and ``step``: T, then per joint the declared scalars, the identifier
+    input normalisation and RBF centres (A5, dimension :meth:`Structure.id_input_dim`) and w_c0 (A13)."""
+    joints = []
+    for i in range(st.n):
+        d = st.id_input_dim(i)
+        joints.append((
+            *joint_param_fields(),
+            Field("id_scale", "SI", "identifier input normalisation (A5)", d, vector=True,
+                  source="reference.amplitude"),
+            *(Field(f"id_c{k}", "1", f"identifier RBF centre {k} (34)", d, vector=True, source="reference")
+              for k in range(st.n_hidden_id)),
+            Field("w_c0", "1", "initial critic weights (A13)", st.n_hidden_c, vector=True, source="critic"),
+        ))
+    return Layout("params", "run-time parameters (the spec's values are in the generated initializer)",
+                  (PERIOD,), tuple(joints))
+
+
+def joint_param_layout() -> Layout:
+    """The component laws' ``jparams`` port: T and one joint's declared scalars, without the joint prefix
+    (the caller passes joint i's elements of ``params``)."""
+    return Layout("jparams", "one joint's parameter block: T, then the per-joint scalars of the step's params",
+                  (PERIOD, *joint_param_fields()))

@@ -9,26 +9,32 @@ Derived values are computed here, once, from the same symbolic source:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import sympy as sp
 
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic import basis
-from mrm_codegen.symbolic.layout import JOINT_PARAMS, Structure
+from mrm_codegen.symbolic.layout import PERIOD, Structure, joint_param_fields, param_layout
 
-#: the spec field each per-joint scalar parameter of :data:`JOINT_PARAMS` is read from
-#: (``friction_eps``: ``interpretation.friction_sgn_smoothing``, or 1 when that is 0)
-SPEC_FIELD: dict[str, str] = {
-    **{k: f"model.{k}" for k in ("gear", "motor_inertia", "fb", "fc", "fs", "ftau", "c_F", "e_F10", "c_W",
-                                 "e_W10", "tau_clamp", "u_max")},
-    **{k: f"gains.{k}" for k in ("alpha_e", "alpha_iv", "beta_iv", "gamma_iv", "eta_iv1", "P_v", "W_bar",
-                                 "alpha_c", "alpha_a", "alpha_p", "gamma_p")},
-    "Q": "cost.Q", "R": "cost.R", "critic_scale": "critic.scale", "critic_width": "critic.width",
-    "id_width": "identifier.width", "velocity_filter_hz": "controller.velocity_filter_hz",
-    "ldot_filter_hz": "controller.ldot_filter_hz", "friction_eps": "interpretation.friction_sgn_smoothing",
-    "T": "controller.sample_period",
-}
+#: derived per-joint scalars: the rule applied to the spec field's value (``friction_eps`` stands in for the
+#: unused smoothing of the exact sgn, so it is 1 when the smoothing is 0 and the parameter stays > 0)
+_DERIVED: dict[str, Callable[[float], float]] = {"friction_eps": lambda eps: eps if eps > 0 else 1.0}
+
+
+def spec_fields() -> dict[str, str]:
+    """The spec field each per-joint scalar of the layout (and T) is read from, by parameter name."""
+    return {f.name: f.source for f in (PERIOD, *joint_param_fields())}
+
+
+def spec_value(spec: Spec, path: str, i: int) -> float:
+    """The value at dotted ``path`` of ``spec`` for joint ``i`` (0-based): a per-joint field's i-th entry."""
+    v: object = spec
+    for part in path.split("."):
+        v = getattr(v, part)
+    return v[i] if isinstance(v, tuple) else v
 
 
 class InfeasibleGame(ValueError):
@@ -45,12 +51,13 @@ def parameter_source(name: str, st: Structure) -> tuple[str, int | None]:
 
     Derived elements name the field that sets them: an identifier input scale ``id_scale_k`` (|A_j| or
     |A_j| 2π/period, A5) the reference amplitude of the joint it scales."""
-    if name in SPEC_FIELD:
-        return SPEC_FIELD[name], None
+    fields = spec_fields()
+    if name in fields:
+        return fields[name], None
     head, _, base = name.partition("_")
     i = int(head[1:]) - 1
-    if base in SPEC_FIELD:
-        return SPEC_FIELD[base], i
+    if base in fields:
+        return fields[base], i
     if base.startswith("id_scale_"):
         k = int(base.removeprefix("id_scale_"))
         refs = st.id_reference_joints(i)
@@ -112,38 +119,33 @@ def _identifier_centres(spec: Spec, st: Structure, i: int) -> list[list[float]]:
 
 
 def joint_param_values(spec: Spec, i: int) -> dict[str, float]:
-    m, g, c, cr, ctl = spec.model, spec.gains, spec.cost, spec.critic, spec.controller
-    eps = spec.interpretation.friction_sgn_smoothing
-    return {
-        "gear": m.gear[i], "motor_inertia": m.motor_inertia[i], "fb": m.fb[i], "fc": m.fc[i], "fs": m.fs[i],
-        "ftau": m.ftau[i], "c_F": m.c_F[i], "e_F10": m.e_F10[i], "c_W": m.c_W[i], "e_W10": m.e_W10[i],
-        "tau_clamp": m.tau_clamp[i], "u_max": m.u_max[i], "alpha_e": g.alpha_e[i], "alpha_iv": g.alpha_iv[i],
-        "beta_iv": g.beta_iv[i], "gamma_iv": g.gamma_iv[i], "eta_iv1": g.eta_iv1[i], "P_v": g.P_v[i],
-        "W_bar": g.W_bar[i], "alpha_c": g.alpha_c[i], "alpha_a": g.alpha_a[i], "alpha_p": g.alpha_p[i],
-        "gamma_p": g.gamma_p[i], "Q": c.Q[i], "R": c.R[i], "critic_scale": cr.scale, "critic_width": cr.width,
-        "id_width": spec.identifier.width, "velocity_filter_hz": ctl.velocity_filter_hz,
-        "ldot_filter_hz": ctl.ldot_filter_hz, "friction_eps": eps if eps > 0 else 1.0,
-    }
+    """Joint ``i``'s declared scalars (:data:`~mrm_codegen.symbolic.layout.JOINT_PARAM_FIELDS`) from their spec
+    fields."""
+    out = {}
+    for f in joint_param_fields():
+        v = spec_value(spec, f.source, i)
+        out[f.name] = _DERIVED[f.name](v) if f.name in _DERIVED else v
+    return out
 
 
 def param_values(spec: Spec) -> list[float]:
-    """The ``params`` vector in the exact order of the port built by ``controller._param_port``."""
+    """The ``params`` vector in the order of :func:`~mrm_codegen.symbolic.layout.param_layout`."""
     st = Structure.from_spec(spec)
-    values = [spec.controller.sample_period]
+    joints = []
     for i in range(spec.n):
-        jp = joint_param_values(spec, i)
-        values += [jp[name] for name, _, _ in JOINT_PARAMS]
-        values += _identifier_scales(spec, st, i)
-        for centre in _identifier_centres(spec, st, i):
-            values += centre
+        jp: dict[str, Any] = dict(joint_param_values(spec, i))
+        jp["id_scale"] = _identifier_scales(spec, st, i)
+        for k, centre in enumerate(_identifier_centres(spec, st, i)):
+            jp[f"id_c{k}"] = centre
         if st.critic_init == "game":
             B = 1.0 / (jp["motor_inertia"] * jp["gear"])
             try:
                 P = scalar_game_value(jp["Q"], jp["R"], B, jp["gamma_p"])
             except ValueError:
                 raise InfeasibleGame(i, math.sqrt(jp["R"]) / B) from None
-            values += list(critic_game_weights(st.critic_basis, st.n_hidden_c, jp["critic_scale"],
-                                               jp["critic_width"], P, spec.critic.fit_range))
+            jp["w_c0"] = list(critic_game_weights(st.critic_basis, st.n_hidden_c, jp["critic_scale"],
+                                                  jp["critic_width"], P, spec.critic.fit_range))
         else:
-            values += [0.0] * st.n_hidden_c
-    return values
+            jp["w_c0"] = [0.0] * st.n_hidden_c
+        joints.append(jp)
+    return param_layout(st).vector({"T": spec_value(spec, PERIOD.source, 0)}, joints)

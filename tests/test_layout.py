@@ -1,0 +1,127 @@
+"""One layout per port (issue 10): the ports are addressed by name, the ``params`` layout is declared once
+and both its symbols and its numeric vector come from that declaration, and a gain added in that one
+declaration (plus its spec field) reaches every consumer: generated C, NumPy, manifest and fuzz tables."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mrm_codegen.generate import build_files, build_functions, spec_with_joints
+from mrm_codegen.spec import schema
+from mrm_codegen.symbolic import layout
+from mrm_codegen.symbolic.baseline import baseline_param_layout, baseline_param_values, build_baseline_step
+from mrm_codegen.symbolic.layout import Structure, param_layout
+from mrm_codegen.symbolic.parameters import joint_param_values, param_values
+from mrm_codegen.symbolic.port_layout import Field, Layout
+from mrm_codegen.validation import load_valid_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "fuzz"))
+import gen_tables  # noqa: E402
+
+
+def test_ports_are_found_by_name(reference_spec) -> None:
+    step, init, comps = build_functions(reference_spec)
+    assert [step.input_index(p) for p in ("state", "meas", "ref", "params")] == [0, 1, 2, 3]
+    assert step.port("params") is step.inputs[3] and step.port("diag") is step.outputs[2]
+    assert init.port("params").signals == step.port("params").signals
+    assert all(c.port("jparams") is c.inputs[-1] for c in comps)
+    with pytest.raises(KeyError, match="no input port 'nope'"):
+        step.input_index("nope")
+    with pytest.raises(KeyError):
+        step.port("nope")
+
+
+def test_params_symbols_and_vector_share_one_layout(reference_spec) -> None:
+    st = Structure.from_spec(reference_spec)
+    lay = param_layout(st)
+    step, init, _ = build_functions(reference_spec)
+    assert lay.names() == [s.name for s in step.port("params").signals]
+    pv = param_values(reference_spec)
+    assert len(pv) == lay.size == step.port("params").size
+    for i in range(reference_spec.n):
+        jp = joint_param_values(reference_spec, i)
+        for f in layout.JOINT_PARAM_FIELDS:
+            assert pv[lay.slice(f.name, i)] == [jp[f.name]]
+        w_c0 = step.port("params").signals[lay.slice("w_c0", i)]
+        assert [s.name for s in w_c0] == [f"j{i + 1}_w_c0_{k}" for k in range(st.n_hidden_c)]
+    assert pv[lay.slice("T")] == [reference_spec.controller.sample_period]
+    # the baseline's params: a subset of the same declaration, then its own two, from one layout too
+    b_lay = baseline_param_layout(st)
+    b_step = build_baseline_step(st)
+    assert b_lay.names() == [s.name for s in b_step.port("params").signals]
+    bv = baseline_param_values(reference_spec, [0.25] * reference_spec.n)
+    assert len(bv) == b_lay.size and bv[b_lay.slice("k_r", 1)] == [0.25]
+    assert bv[b_lay.slice("alpha_e", 0)] == [reference_spec.gains.alpha_e[0]]
+
+
+def test_layout_rejects_inconsistent_fields() -> None:
+    with pytest.raises(ValueError, match="scalar field"):
+        Layout("p", "", (Field("a", "1", "", 2),))
+    with pytest.raises(ValueError, match="duplicate"):
+        Layout("p", "", (Field("a", "1", ""),), ((Field("b", "1", ""), Field("b", "1", "")),))
+    lay = Layout("p", "", (Field("a", "1", ""),), ((Field("w", "1", "", 2, vector=True),),))
+    with pytest.raises(ValueError, match="1 values, expected 2"):
+        lay.vector({"a": 1.0}, [{"w": [1.0]}])
+    assert lay.vector({"a": 1.0}, [{"w": [2.0, 3.0]}]) == [1.0, 2.0, 3.0]
+    assert lay.names() == ["a", "j1_w_0", "j1_w_1"]
+
+
+#: a made-up per-joint gain (its value is unusual so it can be found in the generated initializers)
+NEW_GAIN = "kappa_test"
+NEW_VALUE = 0.4375
+
+
+@pytest.fixture
+def spec_with_new_gain(monkeypatch, tmp_path):
+    """A new gain declared in the one place (layout.JOINT_PARAM_FIELDS), its spec field in the schema's
+    [gains] table, and a temporary one-joint spec that sets it."""
+    text = spec_with_joints(1).replace("[gains]\n", f"[gains]\n{NEW_GAIN} = {NEW_VALUE}\n", 1)
+    assert f"{NEW_GAIN} = {NEW_VALUE}" in text
+    path = tmp_path / "new_gain.toml"
+    path.write_text(text)
+    gains = dataclasses.make_dataclass(
+        "Gains", [(NEW_GAIN, schema.PerJoint, schema.q("rate", "pos", per_joint=True, ref="test",
+                                                         doc="a new gain (tests/test_layout.py)"))],
+        bases=(schema.Gains,), frozen=True, kw_only=True)
+    monkeypatch.setattr(schema, "Gains", gains)
+    schema._leaf_fields.cache_clear()
+    monkeypatch.setattr(layout, "JOINT_PARAM_FIELDS", (
+        *layout.JOINT_PARAM_FIELDS, Field(NEW_GAIN, "1/s", "a new gain (test)", source=f"gains.{NEW_GAIN}")))
+    yield path
+    monkeypatch.undo()
+    schema._leaf_fields.cache_clear()
+
+
+def test_a_gain_declared_once_reaches_every_consumer(spec_with_new_gain) -> None:
+    spec = load_valid_spec(spec_with_new_gain)
+    assert spec.gains.kappa_test == (NEW_VALUE,)
+    name = f"j1_{NEW_GAIN}"
+    step, init, comps = build_functions(spec)
+    names = [s.name for s in step.port("params").signals]
+    k = names.index(name)
+    pv = param_values(spec)
+    assert pv[k] == NEW_VALUE and len(pv) == len(names)
+    assert all(NEW_GAIN in [s.name for s in c.port("jparams").signals] for c in comps)
+    files = build_files(spec, spec_with_new_gain, "double", shipped=False)
+    header = files["c/mrm_aci.h"].decode()
+    assert f" {name};" in header  # the params struct's named member
+    # NumPy names only the parameters a function reads (the test gain is read by none): its value sits at k
+    ns: dict = {}
+    exec(compile(files["numpy/mrm_aci.py"].decode(), "mrm_aci.py", "exec"), ns)  # noqa: S102 - generated by us
+    defaults = np.asarray(ns["DEFAULT_PARAMS"])
+    assert defaults.shape == (len(names),) and defaults[k] == NEW_VALUE
+    manifest = json.loads(files["manifest.json"])
+    params = [p for f in manifest["functions"] if f["name"] == "step" for p in f["inputs"] if p["name"] == "params"]
+    assert name in [s["name"] for s in params[0]["signals"]]
+    tables = gen_tables.render(step, init, list(comps))
+    assert f'"{name}",' in tables
+    assert gen_tables.param_kind(name) == gen_tables.KIND["pos"]  # its schema check, via its declared source
+    jp_row = tables.split("mrmf_jparams[1][")[1].split("\n")[1]
+    assert str(k) in jp_row.strip("{}, ").split(", ")
