@@ -125,3 +125,31 @@ def test_a_gain_declared_once_reaches_every_consumer(spec_with_new_gain) -> None
     assert gen_tables.param_kind(name) == gen_tables.KIND["pos"]  # its schema check, via its declared source
     jp_row = tables.split("mrmf_jparams[1][")[1].split("\n")[1]
     assert str(k) in jp_row.strip("{}, ").split(", ")
+
+
+def test_every_controller_port_is_its_layout(reference_spec) -> None:
+    """state, meas, ref, u, state_next, diag (and the baseline's) are the layouts' elements, in order."""
+    from mrm_codegen.symbolic.baseline import BASELINE_DIAG, build_baseline_init, state_fields
+    from mrm_codegen.symbolic.layout import DIAG, MEAS, REF, U_FIELDS, joint_signal_layout, state_layout
+
+    st = Structure.from_spec(reference_spec)
+    n = st.n
+    step, init, _ = build_functions(reference_spec)
+    expect = {"state": state_layout(n, st.state_fields()), "state_next": state_layout(n, st.state_fields()),
+              "meas": joint_signal_layout("meas", "", MEAS, n), "ref": joint_signal_layout("ref", "", REF, n),
+              "u": joint_signal_layout("u", "", U_FIELDS, n), "diag": joint_signal_layout("diag", "", DIAG, n)}
+    for name, lay in expect.items():
+        assert [s.name for s in step.port(name).signals] == lay.names(), name
+    assert [s.name for s in init.port("state0").signals] == expect["state"].names()
+    # one record of the dimensions: each joint's state block has Structure.state_size_per_joint() elements
+    assert step.port("state").size == n * st.state_size_per_joint() == expect["state"].size
+    w_c = expect["state"].slice("w_c", 1)
+    assert [s.name for s in step.port("state").signals[w_c]] == [f"j2_w_c_{k}" for k in range(st.n_hidden_c)]
+    # outputs carry the field's meaning unindexed, inputs index vector elements
+    assert step.port("state_next").signals[w_c][0].meaning == "critic weights (57)"
+    assert step.port("state").signals[w_c][0].meaning == "critic weights (57) [0]"
+    b_step, b_init = build_baseline_step(st), build_baseline_init(st)
+    b_state = state_layout(n, state_fields(st))
+    assert [s.name for s in b_step.port("state").signals] == b_state.names()
+    assert [s.name for s in b_init.port("state0").signals] == b_state.names()
+    assert [s.name for s in b_step.port("diag").signals] == joint_signal_layout("diag", "", BASELINE_DIAG, n).names()

@@ -22,8 +22,16 @@ import sympy as sp
 
 from mrm_codegen.symbolic import control_law, critic
 from mrm_codegen.symbolic.controller import critic_features, front_end, initial_front_end, measured_ldot
-from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder
-from mrm_codegen.symbolic.layout import MEAS, PERIOD, REF, Structure, joint_param_fields
+from mrm_codegen.symbolic.ir import Builder, Function
+from mrm_codegen.symbolic.layout import (
+    MEAS,
+    PERIOD,
+    REF,
+    Structure,
+    joint_param_fields,
+    joint_signal_layout,
+    state_layout,
+)
 from mrm_codegen.symbolic.port_layout import Field, Layout
 
 Expr = sp.Expr
@@ -98,23 +106,19 @@ def state_fields(st: Structure) -> list[tuple[str, int, str, str]]:
     return [f for f in st.state_fields() if f[0] in _BASELINE_STATE]
 
 
+def _state_layout(st: Structure, port: str, description: str) -> Layout:
+    return state_layout(st.n, state_fields(st), port, description)
+
+
 def _ports(st: Structure, with_state: bool):
     pport, shared, P = baseline_param_layout(st).symbols()
     T = shared["T"]
-    mp = PortBuilder("meas", "measurements")
-    m = [{f: mp.add(f"j{i + 1}_{f}", u, d) for f, u, d in MEAS} for i in range(st.n)]
-    rp = PortBuilder("ref", "reference sample")
-    r = [{f: rp.add(f"j{i + 1}_{f}", u, d) for f, u, d in REF} for i in range(st.n)]
-    x = []
-    sp_ = PortBuilder("state", "baseline state, per joint")
-    if with_state:
-        for i in range(st.n):
-            fields = {}
-            for f, size, unit, meaning in state_fields(st):
-                base = f"j{i + 1}_{f}"
-                fields[f] = [sp_.add(base, unit, meaning)] if size == 1 else sp_.add_vector(base, size, unit, meaning)
-            x.append(fields)
-    return T, P, m, r, x, pport, mp.freeze(), rp.freeze(), sp_.freeze()
+    mport, _, m = joint_signal_layout("meas", "measurements", MEAS, st.n).symbols()
+    rport, _, r = joint_signal_layout("ref", "reference sample", REF, st.n).symbols()
+    sport, _, xs = _state_layout(st, "state", "baseline state, per joint").symbols()
+    # init has no state input; the step reads it as lists (scalar fields as one-element lists)
+    x = [{k: v if isinstance(v, list) else [v] for k, v in fields.items()} for fields in xs] if with_state else []
+    return T, P, m, r, x, pport, mport, rport, sport
 
 
 def _joint(b: Builder, st: Structure, i: int, T: Expr, P: dict, m: dict, r: dict, x: dict):
@@ -147,37 +151,27 @@ def build_baseline_step(st: Structure) -> Function:
     b = Builder()
     T, P, m, r, x, pport, mport, rport, sport = _ports(st, with_state=True)
     joints = [_joint(b, st, i, T, P[i], m[i], r[i], x[i]) for i in range(st.n)]
-    u_out = PortBuilder("u", "motor torque command")
-    nxt_out = PortBuilder("state_next", "baseline state at the next sample")
-    diag_out = PortBuilder("diag", "diagnostics")
-    for i, (u, _, _) in enumerate(joints):
-        u_out.add(f"j{i + 1}_u", "Nm", "applied motor torque", u)
-    for i, (_, nxt, _) in enumerate(joints):
-        for f, size, unit, meaning in state_fields(st):
-            for k in range(size):
-                nxt_out.add(f"j{i + 1}_{f}" + ("" if size == 1 else f"_{k}"), unit, meaning, nxt[f][k])
-    for i, (_, _, diag) in enumerate(joints):
-        for f, unit, meaning in BASELINE_DIAG:
-            diag_out.add(f"j{i + 1}_{f}", unit, meaning, diag[f])
+    u_out = joint_signal_layout("u", "motor torque command", (("u", "Nm", "applied motor torque"),), st.n).bind(
+        {}, [{"u": u} for u, _, _ in joints])
+    nxt_out = _state_layout(st, "state_next", "baseline state at the next sample").bind({}, [n for _, n, _ in joints])
+    diag_out = joint_signal_layout("diag", "diagnostics", BASELINE_DIAG, st.n).bind({}, [d for _, _, d in joints])
     return b.function("baseline_step", "the 'existing method' baseline (docs/baseline.md B1), one sample",
                       ("(2)", "(13)", "(16)", "(24)", "(32)", "(51)", "(52)", "(55)", "(57)", "(64)", "(71)",
                        "docs/baseline.md B1"),
-                      (sport, mport, rport, pport), (u_out.freeze(), nxt_out.freeze(), diag_out.freeze()))
+                      (sport, mport, rport, pport), (u_out, nxt_out, diag_out))
 
 
 def build_baseline_init(st: Structure) -> Function:
     b = Builder()
     _, P, m, r, _, pport, mport, rport, _ = _ports(st, with_state=False)
-    out = PortBuilder("state0", "initial baseline state")
+    init = []
     for i in range(st.n):
         J = f"j{i + 1}_"
         _, l0, pos = initial_front_end(b, st, J, P[i], m[i], r[i])
-        init = {"w_c": list(P[i]["w_c0"]), "pos_prev": [pos], "vel_filt": [sp.Integer(0)], "l_prev": [l0],
-                "ldot_filt": [sp.Integer(0)]}
-        for f, size, unit, meaning in state_fields(st):
-            for k in range(size):
-                out.add(J + f + ("" if size == 1 else f"_{k}"), unit, meaning, init[f][k])
-    return b.function("baseline_init", "initial baseline state", ("(24)",), (mport, rport, pport), (out.freeze(),))
+        init.append({"w_c": list(P[i]["w_c0"]), "pos_prev": [pos], "vel_filt": [sp.Integer(0)], "l_prev": [l0],
+                     "ldot_filt": [sp.Integer(0)]})
+    out = _state_layout(st, "state0", "initial baseline state").bind({}, init)
+    return b.function("baseline_init", "initial baseline state", ("(24)",), (mport, rport, pport), (out,))
 
 
 def baseline_param_values(spec, k_r: list[float], phi_b: float = BOUNDARY_LAYER) -> list[float]:

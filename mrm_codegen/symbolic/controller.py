@@ -14,8 +14,18 @@ from dataclasses import dataclass
 import sympy as sp
 
 from mrm_codegen.symbolic import basis, compliance, control_law, critic, identifier, joint_model
-from mrm_codegen.symbolic.ir import Builder, Function, Port, PortBuilder, real
-from mrm_codegen.symbolic.layout import DIAG, MEAS, REF, Structure, joint_param_fields, param_layout
+from mrm_codegen.symbolic.ir import Builder, Function, Port, real
+from mrm_codegen.symbolic.layout import (
+    DIAG,
+    MEAS,
+    REF,
+    U_FIELDS,
+    Structure,
+    joint_param_fields,
+    joint_signal_layout,
+    param_layout,
+    state_layout,
+)
 
 Expr = sp.Expr
 TWO_PI = 2 * sp.pi
@@ -46,21 +56,18 @@ def _param_port(st: Structure) -> tuple[Port, Expr, list[JointParams]]:
 
 
 def _vec_port(name: str, desc: str, fields: Sequence[tuple[str, str, str]], n: int) -> tuple[Port, list[dict]]:
-    pb = PortBuilder(name, desc)
-    per = [{f: pb.add(f"j{i + 1}_{f}", unit, meaning) for f, unit, meaning in fields} for i in range(n)]
-    return pb.freeze(), per
+    port, _, per = joint_signal_layout(name, desc, fields, n).symbols()
+    return port, per
+
+
+def _as_lists(fields: dict) -> dict[str, list[Expr]]:
+    """A state block with every field as a list (scalars as one-element lists), as the laws index it."""
+    return {k: v if isinstance(v, list) else [v] for k, v in fields.items()}
 
 
 def _state_port(st: Structure, name: str = "state") -> tuple[Port, list[dict[str, list[Expr]]]]:
-    pb = PortBuilder(name, "controller state, per joint (layout: docs/equations.md)")
-    per = []
-    for i in range(st.n):
-        fields = {}
-        for f, size, unit, meaning in st.state_fields():
-            base = f"j{i + 1}_{f}"
-            fields[f] = [pb.add(base, unit, meaning)] if size == 1 else pb.add_vector(base, size, unit, meaning)
-        per.append(fields)
-    return pb.freeze(), per
+    port, _, per = state_layout(st.n, st.state_fields(), name).symbols()
+    return port, [_as_lists(x) for x in per]
 
 
 def _lowpass_omega(f_hz: Expr) -> Expr:
@@ -266,26 +273,18 @@ def build_step(st: Structure) -> Function:
     state, x = _state_port(st)
     meas, m = _vec_port("meas", "measurements: link/motor encoder angles, motor torque", MEAS, st.n)
     ref, r = _vec_port("ref", "reference trajectory sample", REF, st.n)
-    u_out = PortBuilder("u", "motor torque command (71)")
-    nxt_out = PortBuilder("state_next", "controller state at the next sample")
-    diag_out = PortBuilder("diag", "diagnostics")
     per_joint = [_joint_law(b, st, i, T, P[i], m[i], r, x[i]) for i in range(st.n)]
-    for i, (u, _, _) in enumerate(per_joint):
-        u_out.add(f"j{i + 1}_u", "Nm", "applied motor torque u_i (71)", u)
-    for i, (_, _, nxt) in enumerate(per_joint):
-        for f, size, unit, meaning in st.state_fields():
-            for k in range(size):
-                name = f"j{i + 1}_{f}" + ("" if size == 1 else f"_{k}")
-                nxt_out.add(name, unit, meaning, nxt[f][k])
-    for i, (_, diag, _) in enumerate(per_joint):
-        for f, unit, meaning in DIAG:
-            diag_out.add(f"j{i + 1}_{f}", unit, meaning, diag[f])
+    u_lay = joint_signal_layout("u", "motor torque command (71)", U_FIELDS, st.n)
+    u_out = u_lay.bind({}, [{"u": u} for u, _, _ in per_joint])
+    nxt_out = state_layout(st.n, st.state_fields(), "state_next", "controller state at the next sample").bind(
+        {}, [nxt for _, _, nxt in per_joint])
+    diag_out = joint_signal_layout("diag", "diagnostics", DIAG, st.n).bind({}, [diag for _, diag, _ in per_joint])
     return b.function(
         "step", "one sample of the decentralized ACI controller (docs/controller.md)",
         ("(2)", "(11)", "(13)", "(14)", "(16)", "(21)", "(22)", "(24)", "(32)", "(34)", "(35)", "(36)", "(37)",
          "(38)", "(39)", "(42)", "(50)", "(51)", "(52)", "(55)", "(57)", "(61)", "(62)", "(64)", "(65)", "(66)",
          "(67)", "(68)", "(71)"),
-        (state, meas, ref, params), (u_out.freeze(), nxt_out.freeze(), diag_out.freeze()))
+        (state, meas, ref, params), (u_out, nxt_out, diag_out))
 
 
 def initial_front_end(b: Builder, st: Structure, J: str, P: Mapping[str, Expr], m: dict,
@@ -309,19 +308,17 @@ def build_init(st: Structure) -> Function:
     params, _, P = _param_port(st)
     meas, m = _vec_port("meas", "first measurement sample", MEAS, st.n)
     ref, r = _vec_port("ref", "first reference sample", REF, st.n)
-    out = PortBuilder("state0", "initial controller state")
+    init = []
     for i in range(st.n):
         J = f"j{i + 1}_"
         e0, l0, pos = initial_front_end(b, st, J, P[i].s, m[i], r[i])
-        init = {
+        init.append({
             "xhat_iv": [r[i]["qd_d"] - P[i].alpha_e * e0 if st.identifier_state == "velocity" else sp.Integer(0)],
             "xi_lin": [sp.Integer(0)], "xi_sgn": [sp.Integer(0)],
             "w_iv": [sp.Integer(0)] * st.n_hidden_id, "w_c": list(P[i].w_c0),
             "w_a": [sp.Integer(0)] * st.n_hidden_c, "w_p": [sp.Integer(0)] * st.n_hidden_c,
             "pos_prev": [pos], "vel_filt": [sp.Integer(0)], "l_prev": [l0], "ldot_filt": [sp.Integer(0)],
-        }
-        for f, size, unit, meaning in st.state_fields():
-            for k in range(size):
-                out.add(J + f + ("" if size == 1 else f"_{k}"), unit, meaning, init[f][k])
+        })
+    out = state_layout(st.n, st.state_fields(), "state0", "initial controller state").bind({}, init)
     return b.function("init", "initial controller state (I2)", ("(24)", "I2"), (meas, ref, params),
-                      (out.freeze(),))
+                      (out,))

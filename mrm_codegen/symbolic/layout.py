@@ -7,6 +7,7 @@ C/NumPy identifiers; joints are numbered from 1 (``j1_…``) as in the paper.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from mrm_codegen.spec.schema import Spec
@@ -190,3 +191,21 @@ def joint_param_layout() -> Layout:
     (the caller passes joint i's elements of ``params``)."""
     return Layout("jparams", "one joint's parameter block: T, then the per-joint scalars of the step's params",
                   (PERIOD, *joint_param_fields()))
+
+
+def joint_signal_layout(port: str, description: str, fields: Sequence[tuple[str, str, str]], n: int) -> Layout:
+    """A port of per-joint scalars (MEAS, REF, DIAG, the torque command): ``j<i>_<name>`` for each joint."""
+    block = tuple(Field(name, unit, meaning) for name, unit, meaning in fields)
+    return Layout(port, description, (), (block,) * n)
+
+
+def state_layout(n: int, fields: Sequence[tuple[str, int, str, str]], port: str = "state",
+                 description: str = "controller state, per joint (layout: docs/equations.md)") -> Layout:
+    """A state port from (name, size, unit, meaning) fields (:meth:`Structure.state_fields`): size-1 fields
+    are scalars ``j<i>_<name>``, larger ones vectors ``j<i>_<name>_<k>``."""
+    block = tuple(Field(name, unit, meaning, size, vector=size != 1) for name, size, unit, meaning in fields)
+    return Layout(port, description, (), (block,) * n)
+
+
+#: the torque command port's one field per joint
+U_FIELDS: tuple[tuple[str, str, str], ...] = (("u", "Nm", "applied motor torque u_i (71)"),)

@@ -14,10 +14,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import sympy as sp
 
-from mrm_codegen.symbolic.ir import Port, PortBuilder
+from mrm_codegen.symbolic.ir import Port, PortBuilder, Signal
 
 #: a field's symbols or values: one for a scalar field, a list for a vector field
 Value = sp.Expr | list[sp.Expr]
@@ -103,9 +104,9 @@ class Layout:
         joints = [add(fields, self.prefix(i)) for i, fields in enumerate(self.joints)]
         return pb.freeze(), shared, joints
 
-    def vector(self, shared: Mapping[str, float | Sequence[float]],
-               joints: Sequence[Mapping[str, float | Sequence[float]]]) -> list[float]:
-        """The numeric vector in port order from the values by field name (every field must be given)."""
+    def vector(self, shared: Mapping[str, Any], joints: Sequence[Mapping[str, Any]]) -> list[Any]:
+        """The port's values in port order from the values by field name (every field must be given; a
+        field's value is one number/expression or a sequence of ``size`` of them)."""
         if len(joints) != len(self.joints):
             raise ValueError(f"{self.port}: {len(joints)} joint blocks, expected {len(self.joints)}")
         out: list[float] = []
@@ -113,8 +114,15 @@ class Layout:
             values = shared if j is None else joints[j]
             for f in fields:
                 v = values[f.name]
-                items = list(v) if f.vector else [v]  # type: ignore[arg-type]
+                items = list(v) if isinstance(v, (list, tuple)) else [v]
                 if len(items) != f.size:
                     raise ValueError(f"{self.port}.{self.prefix(j)}{f.name}: {len(items)} values, expected {f.size}")
                 out += items  # type: ignore[arg-type]  # as given: the spec values are already floats
         return out
+
+    def bind(self, shared: Mapping[str, Any], joints: Sequence[Mapping[str, Any]]) -> Port:
+        """An output port with the given expressions in layout order. Each element carries its field's
+        meaning unindexed (as the outputs always have; inputs' vector elements append " [k]")."""
+        signals = [Signal(name, f.unit, f.meaning) for j, fields in self.blocks() for f in fields
+                   for name in f.names(self.prefix(j))]
+        return Port(self.port, self.description, tuple(signals), tuple(self.vector(shared, joints)))
