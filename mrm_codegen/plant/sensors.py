@@ -16,8 +16,8 @@ import sympy as sp
 from mrm_codegen.plant import transmission
 from mrm_codegen.plant.dynamics import param_port, state_port, vector_port
 from mrm_codegen.plant.layout import PlantStructure
-from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder
-from mrm_codegen.symbolic.layout import MEAS
+from mrm_codegen.symbolic.ir import Builder, Function
+from mrm_codegen.symbolic.layout import MEAS, joint_signal_layout
 
 Expr = sp.Expr
 
@@ -37,7 +37,7 @@ def build_sensors(ps: PlantStructure) -> Function:
                                 "held command", ps.n)
     nport, noise = vector_port("noise", "motor torque measurement noise sample", "noise", "Nm", "noise", ps.n)
     pport, P = param_port(ps)
-    out = PortBuilder("meas", "measurements in the controller's layout (symbolic/layout.py MEAS)")
+    per = []
     for i in range(ps.n):
         J = P.joints[i]
         tJ = tau_J[i] if ps.level == "P0" else x[i]["tau_J"]
@@ -49,8 +49,8 @@ def build_sensors(ps: PlantStructure) -> Function:
         if ps.quantised:
             q = b.let(f"j{i + 1}_q_enc", quantise(q, J["link_lsb"]), "docs/plant.md §5", "link encoder")
             theta = b.let(f"j{i + 1}_theta_enc", quantise(theta, J["motor_lsb"]), "docs/plant.md §5", "motor encoder")
-        values = {"q_link": q, "theta_motor": theta, "tau_motor": u_prev[i] + noise[i]}
-        for name, unit, meaning in MEAS:
-            out.add(f"j{i + 1}_{name}", unit, meaning, values[name])
+        per.append({"q_link": q, "theta_motor": theta, "tau_motor": u_prev[i] + noise[i]})
+    out = joint_signal_layout("meas", "measurements in the controller's layout (symbolic/layout.py MEAS)", MEAS,
+                              ps.n).bind({}, per)
     return b.function("plant_sensors", "encoder and current readings of the joint modules (docs/plant.md §5)",
-                      ("(2)", "(4)", "(8)", "(11)", "(14)"), (xport, tport, uport, nport, pport), (out.freeze(),))
+                      ("(2)", "(4)", "(8)", "(11)", "(14)"), (xport, tport, uport, nport, pport), (out,))

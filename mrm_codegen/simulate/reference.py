@@ -11,7 +11,7 @@ import sympy as sp
 
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder
-from mrm_codegen.symbolic.layout import REF
+from mrm_codegen.symbolic.layout import REF, joint_signal_layout
 
 
 def desired_position(t: sp.Expr, amplitude: sp.Expr, offset: sp.Expr, omega: sp.Expr) -> sp.Expr:
@@ -25,15 +25,15 @@ def build_reference(n: int) -> Function:
     t = tp.add("t", "s", "time")
     pp = PortBuilder("ref_params", "trajectory parameters")
     omega = pp.add("omega", "rad/s", "2 pi / period")
-    out = PortBuilder("ref", "reference sample in the controller's layout (symbolic/layout.py REF)")
+    per = []
     for i in range(n):
         A = pp.add(f"j{i + 1}_amplitude", "rad", "amplitude A_i")
         c = pp.add(f"j{i + 1}_offset", "rad", "offset")
         q = desired_position(t, A, c, omega)
-        vals = {"q_d": q, "qd_d": sp.diff(q, t), "qdd_d": sp.diff(q, t, 2)}
-        for name, unit, meaning in REF:
-            out.add(f"j{i + 1}_{name}", unit, meaning, b.share(vals[name]))
-    return b.function("reference", "desired trajectory (E23)", ("E23",), (tp.freeze(), pp.freeze()), (out.freeze(),))
+        per.append({"q_d": q, "qd_d": sp.diff(q, t), "qdd_d": sp.diff(q, t, 2)})
+    out = joint_signal_layout("ref", "reference sample in the controller's layout (symbolic/layout.py REF)", REF,
+                              n).bind({}, [{k: b.share(v) for k, v in vals.items()} for vals in per])
+    return b.function("reference", "desired trajectory (E23)", ("E23",), (tp.freeze(), pp.freeze()), (out,))
 
 
 def reference_param_values(spec: Spec) -> list[float]:
