@@ -24,7 +24,7 @@ from functools import cache
 import sympy as sp
 
 from mrm_codegen.plant import friction, rigid_body, transmission
-from mrm_codegen.plant.layout import PLANT_JOINT_PARAMS, PlantStructure
+from mrm_codegen.plant.layout import PlantStructure, plant_param_layout
 from mrm_codegen.plant.linalg import ldl_solve
 from mrm_codegen.symbolic.ir import Builder, Port, PortBuilder
 from mrm_codegen.symbolic.joint_model import interconnection_torque, motor_side_acceleration
@@ -50,11 +50,8 @@ class PlantParams:
 
 
 def param_port(ps: PlantStructure) -> tuple[Port, PlantParams]:
-    pb = PortBuilder("plant_params", "plant parameters (plant/layout.py: plant_param_values)")
-    g = pb.add("g_perp", "m/s^2", "gravity component in the plane of motion")
-    joints = tuple({name: pb.add(f"j{i + 1}_{name}", unit, meaning) for name, unit, meaning in PLANT_JOINT_PARAMS}
-                   for i in range(ps.n))
-    return pb.freeze(), PlantParams(g, joints)
+    port, shared, joints = plant_param_layout(ps.n).symbols()
+    return port, PlantParams(shared["g_perp"], tuple(joints))
 
 
 def state_port(ps: PlantStructure, name: str = "x", description: str = "plant state") -> tuple[Port, list[dict]]:

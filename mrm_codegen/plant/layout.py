@@ -16,6 +16,7 @@ import sympy as sp
 
 from mrm_codegen.spec import axes
 from mrm_codegen.spec.schema import Spec
+from mrm_codegen.symbolic.port_layout import Field, Layout
 
 #: per-joint plant parameters: (name, unit, meaning)
 PLANT_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = (
@@ -128,7 +129,7 @@ def plant_param_values(spec: Spec) -> list[float]:
     b_J = damping_coefficients(spec)
     s = p.sensors
     torsion_dir = 1.0 if spec.interpretation.torsion_sign == "motor_minus_link" else -1.0
-    values = [g_perp]
+    rows = []
     for i in range(spec.n):
         zl = axes.unit_axis(spec.robot.z_link[i])
         zm = _misaligned(np.array(axes.unit_axis(spec.robot.z_motor[i])), p.links.misalignment)
@@ -145,9 +146,16 @@ def plant_param_values(spec: Spec) -> list[float]:
             "motor_lsb": 2.0 * math.pi / (s.motor_lines * s.quadrature),
             "torsion_dir": torsion_dir,
         }
-        values += [float(row[name]) for name, _, _ in PLANT_JOINT_PARAMS]
-    return values
+        rows.append({k: float(v) for k, v in row.items()})
+    return plant_param_layout(spec.n).vector({"g_perp": g_perp}, rows)
+
+
+def plant_param_layout(n: int) -> Layout:
+    """The plant ``params`` port: g_perp, then per joint :data:`PLANT_JOINT_PARAMS` (symbols and values)."""
+    block = tuple(Field(name, unit, meaning) for name, unit, meaning in PLANT_JOINT_PARAMS)
+    return Layout("plant_params", "plant parameters (plant/layout.py: plant_param_values)",
+                  (Field("g_perp", "m/s^2", "gravity component in the plane of motion"),), (block,) * n)
 
 
 def plant_param_names(n: int) -> list[str]:
-    return ["g_perp"] + [f"j{i + 1}_{name}" for i in range(n) for name, _, _ in PLANT_JOINT_PARAMS]
+    return plant_param_layout(n).names()
