@@ -59,11 +59,6 @@ def baseline_joint_param_fields() -> tuple[Field, ...]:
     return (*(f for f in joint_param_fields() if f.name in _USED), *_OWN)
 
 
-#: (name, unit, meaning) of :func:`baseline_joint_param_fields`, for readers that print the table
-BASELINE_JOINT_PARAMS: tuple[tuple[str, str, str], ...] = tuple((f.name, f.unit, f.meaning)
-                                                                for f in baseline_joint_param_fields())
-
-
 def baseline_param_layout(st: Structure) -> Layout:
     """The baseline's ``params`` port: T, then per joint its scalars and w_c0 (A13, no p-player)."""
     joints = tuple((*baseline_joint_param_fields(),
