@@ -13,6 +13,7 @@ measurement/reference element (contract), the params indices of each joint's ``j
 from __future__ import annotations
 
 import argparse
+import functools
 import pathlib
 import re
 import sys
@@ -22,7 +23,8 @@ from mrm_codegen.generate import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.schema import field_at
 from mrm_codegen.symbolic.ir import Function
-from mrm_codegen.symbolic.parameters import spec_fields  # joint parameter -> the spec field it comes from
+from mrm_codegen.symbolic.layout import Structure, param_layout
+from mrm_codegen.symbolic.port_layout import Layout
 
 HERE = pathlib.Path(__file__).resolve().parent
 OUT = HERE / "mrm_fuzz_tables.h"
@@ -31,22 +33,27 @@ KIND = {"any": 0, "nonneg": 1, "pos": 2}
 _JOINT = re.compile(r"j([0-9]+)_(.+)")
 
 
-def param_kind(name: str) -> int:
-    """Validated sign class of a params element: 0 any finite, 1 >= 0, 2 > 0."""
+@functools.cache
+def _default_layout() -> Layout:
+    return param_layout(Structure.from_spec(load_spec(None)))
+
+
+def param_kind(name: str, layout: Layout | None = None) -> int:
+    """Validated sign class of a params element: 0 any finite, 1 >= 0, 2 > 0 — the layout's ``check`` of a
+    derived value, else the schema check of the spec field the layout names as its source. ``layout``: the
+    params layout the name belongs to (default: that of the shipped spec)."""
     m = _JOINT.fullmatch(name)
-    base = m.group(2) if m else name
-    if base == "friction_eps":  # interpretation.friction_sgn_smoothing, or 1.0 when it is 0 (exact sgn)
-        return KIND["pos"]
-    if re.fullmatch(r"id_scale_[0-9]+", base):  # |A| or |A| omega, 1.0 for a zero amplitude (A5)
-        return KIND["pos"]
-    if re.fullmatch(r"id_c[0-9]+_[0-9]+|w_c0_[0-9]+", base):  # normalised centres, fitted weights
-        return KIND["any"]
-    path = spec_fields().get(base)
-    f = field_at(path) if path else None
+    lay = layout or _default_layout()
+    fields = {n: f for _, block in lay.blocks() for f in block for n in f.names()}
+    f = fields.get(m.group(2) if m else name)
     if f is None:
-        raise KeyError(f"no spec field known for parameter {name!r}: declare it in JOINT_PARAM_FIELDS "
-                       "(symbolic/layout.py)")
-    return KIND[f.metadata.get("check", "any")]
+        raise KeyError(f"{name!r} is not a params element: declare it in JOINT_PARAM_FIELDS (symbolic/layout.py)")
+    if f.check:
+        return KIND[f.check]
+    spec_field = field_at(f.source)
+    if spec_field is None:
+        raise KeyError(f"{name!r}: its source {f.source!r} is no spec field")
+    return KIND[spec_field.metadata.get("check", "any")]
 
 
 def _c_array(ctype: str, name: str, values: list, per_line: int = 12) -> list[str]:
@@ -58,12 +65,16 @@ def _c_array(ctype: str, name: str, values: list, per_line: int = 12) -> list[st
     return lines
 
 
-def render(step: Function, init: Function, comps: list[Function]) -> str:
+def render(step: Function, init: Function, comps: list[Function], layout: Layout | None = None) -> str:
+    """The header text; ``layout``: the params layout of ``step`` (default: that of the shipped spec)."""
     params = step.port("params")
     names = [s.name for s in params.signals]
     n = len({_JOINT.fullmatch(s).group(1) for s in names if _JOINT.fullmatch(s)})
     positive = [cp.index for cp in contract.checked_params(step, init)]
-    kinds = [param_kind(s) for s in names]
+    lay = layout or _default_layout()
+    if lay.names() != names:
+        raise ValueError("the params layout is not that of the step")
+    kinds = [param_kind(s, lay) for s in names]
     for k in positive:
         if kinds[k] != KIND["pos"]:
             raise ValueError(f"{names[k]}: the flat API requires > 0 but the spec allows {kinds[k]}")
@@ -125,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     spec = load_spec(None)
     step, init, comps = build_functions(spec)
-    text = render(step, init, list(comps))
+    text = render(step, init, list(comps), param_layout(Structure.from_spec(spec)))
     if args.check:
         if not OUT.exists() or OUT.read_text() != text:
             print(f"{OUT.name} is stale: run python fuzz/gen_tables.py", file=sys.stderr)

@@ -120,9 +120,10 @@ def test_a_gain_declared_once_reaches_every_consumer(spec_with_new_gain) -> None
     manifest = json.loads(files["manifest.json"])
     params = [p for f in manifest["functions"] if f["name"] == "step" for p in f["inputs"] if p["name"] == "params"]
     assert name in [s["name"] for s in params[0]["signals"]]
-    tables = gen_tables.render(step, init, list(comps))
+    lay = param_layout(Structure.from_spec(spec))
+    tables = gen_tables.render(step, init, list(comps), lay)
     assert f'"{name}",' in tables
-    assert gen_tables.param_kind(name) == gen_tables.KIND["pos"]  # its schema check, via its declared source
+    assert gen_tables.param_kind(name, lay) == gen_tables.KIND["pos"]  # its schema check, via its declared source
     jp_row = tables.split("mrmf_jparams[1][")[1].split("\n")[1]
     assert str(k) in jp_row.strip("{}, ").split(", ")
 

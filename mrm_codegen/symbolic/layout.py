@@ -52,7 +52,7 @@ JOINT_PARAM_FIELDS: tuple[Field, ...] = (
           source="controller.velocity_filter_hz"),
     Field("ldot_filter_hz", "Hz", "l-dot filter cutoff (A9)", source="controller.ldot_filter_hz"),
     Field("friction_eps", "rad/s", "sgn smoothing of u_i1 friction (A14; unused when exact)",
-          source="interpretation.friction_sgn_smoothing"),
+          source="interpretation.friction_sgn_smoothing", check="pos"),
 )
 
 #: the sampling period, shared by every joint (the first element of ``params``)
@@ -176,11 +176,13 @@ def param_layout(st: Structure) -> Layout:
         d = st.id_input_dim(i)
         joints.append((
             *joint_param_fields(),
+            # |A_j| or |A_j| omega, 1 for a zero amplitude (A5): > 0 whatever the amplitude's sign
             Field("id_scale", "SI", "identifier input normalisation (A5)", d, vector=True,
-                  source="reference.amplitude"),
-            *(Field(f"id_c{k}", "1", f"identifier RBF centre {k} (34)", d, vector=True, source="reference")
-              for k in range(st.n_hidden_id)),
-            Field("w_c0", "1", "initial critic weights (A13)", st.n_hidden_c, vector=True, source="critic"),
+                  source="reference.amplitude", check="pos"),
+            *(Field(f"id_c{k}", "1", f"identifier RBF centre {k} (34)", d, vector=True, source="reference",
+                    check="any") for k in range(st.n_hidden_id)),
+            Field("w_c0", "1", "initial critic weights (A13)", st.n_hidden_c, vector=True, source="critic",
+                  check="any"),
         ))
     return Layout("params", "run-time parameters (the spec's values are in the generated initializer)",
                   (PERIOD,), tuple(joints))

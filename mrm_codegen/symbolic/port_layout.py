@@ -37,6 +37,9 @@ class Field:
     #: where the value comes from in the spec (dotted path; per-joint fields are indexed by joint) or how
     #: it is derived; empty for ports whose values are signals, not spec values
     source: str = ""
+    #: the sign class (spec schema ``check``: "pos", "nonneg", "any") of a value that is derived rather than
+    #: read as is; empty: the schema check of ``source`` holds
+    check: str = ""
 
     def names(self, prefix: str = "") -> list[str]:
         if not self.vector:
