@@ -18,7 +18,7 @@ def emit_main(step: Function, *, prefix: str, basename: str, amplitude: Sequence
     The "plant" is ideal tracking (q_link = q_d, no torsion, tau_motor = the last command); the example
     shows the calling sequence, not closed-loop behaviour (that is ``mrm-codegen simulate``).
     """
-    n = step.outputs[0].size
+    n = step.port("u").size
     lit = CPrinter("double").literal
     # ideal tracking: the link follows q_d, the motor the geared link, tau_motor the last command
     set_inputs: list[str] = []

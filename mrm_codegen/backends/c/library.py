@@ -52,7 +52,8 @@ class _Lib(CasadiAbiMixin):
             raise ValueError("step inputs must be (state, meas, ref, params)")
         if [p.name for p in step.outputs] != ["u", "state_next", "diag"]:
             raise ValueError("step outputs must be (u, state_next, diag)")
-        if [p.name for p in init.inputs] != ["meas", "ref", "params"] or init.outputs[0].size != step.inputs[0].size:
+        if ([p.name for p in init.inputs] != ["meas", "ref", "params"]
+                or init.port("state0").size != step.port("state").size):
             raise ValueError("init must be (meas, ref, params) -> state0")
         # divisors of step and init, and the guards of the saturation (71) and the tan clamp (13)
         self.positive = [c.index for c in contract.checked_params(step, init)]
@@ -84,10 +85,10 @@ class _Lib(CasadiAbiMixin):
     def header(self) -> str:
         """``templates/library.h.in`` with the spec's sizes, structs, parameters and functions."""
         step, P, p = self.step, self.P, self.p
-        n_out = step.outputs[0].size + step.outputs[2].size
-        sizes = [("joints", step.outputs[0].size), ("params", self.ports["params"].size),
+        n_out = step.port("u").size + step.port("diag").size
+        sizes = [("joints", step.port("u").size), ("params", self.ports["params"].size),
                  ("state", self.ports["state"].size), ("meas", self.ports["meas"].size),
-                 ("ref", self.ports["ref"].size), ("u", step.outputs[0].size), ("diag", step.outputs[2].size),
+                 ("ref", self.ports["ref"].size), ("u", step.port("u").size), ("diag", step.port("diag").size),
                  ("output", n_out)]
         pos_names = [self.ports["params"].signals[k].name for k in self.positive]
         enum = [f"    {P}{suffix} = {val}{',' if k + 1 < len(STATUS_CODES) else ''}  /* {meaning} */"
@@ -97,7 +98,7 @@ class _Lib(CasadiAbiMixin):
             port = self.ports[name]
             unions += self._union(name, self.n(name), port.signals,
                                   port.description + ("; SI units" if name == "params" else ""))
-        unions += self._union("output", self.n("output"), [*step.outputs[0].signals, *step.outputs[2].signals],
+        unions += self._union("output", self.n("output"), [*step.port("u").signals, *step.port("diag").signals],
                               "step output: u (motor torque command, (71)) then the diagnostics")
         functions = []
         for fn in self.functions:
@@ -109,7 +110,7 @@ class _Lib(CasadiAbiMixin):
             "CHECKED_PARAMS": wrap_comment(["Parameters that must lie in [2^-40, 2^40] (divisors, and the guards "
                                             "u_max, tau_clamp): " + ", ".join(pos_names) + "."]),
             "CONTRACT": contract.header_lines([s.name for s in self.ports["params"].signals], self.default_params,
-                                              step.outputs[0].size, p),
+                                              step.port("u").size, p),
             "CASADI_DOC": self._abi_doc(),
             "SIZES": [f"#define {self.n(what)} {size}" for what, size in sizes],
             "STATUS_ENUM": enum, "UNIONS": unions, "PARAMS_INIT": self.params_initializer(),
