@@ -62,13 +62,18 @@ def _stein(A: arb_mat, Am: np.ndarray) -> tuple[arb_mat, np.ndarray] | None:
     return Pb - A.transpose() * Pb * A, P
 
 
+def _scaled_stein(A: list[list[arb]], r: float) -> tuple[arb_mat, np.ndarray] | None:
+    """:func:`_stein` of Ã = D⁻¹AD/r (the balanced, scaled matrix both certificates test); call inside
+    ``precision(PREC)``."""
+    Am = np.array([[float(v.mid()) for v in row] for row in A])
+    d = _balance(Am)
+    return _stein(_scaled(A, d, r), Am * (d[None, :] / d[:, None]) / r)
+
+
 def certify_radius_below(A: list[list[arb]], r: float) -> bool:
     """ρ(A) < r for every matrix in the balls (Stein certificate, checked in ball arithmetic)."""
     with precision(PREC):
-        Am = np.array([[float(v.mid()) for v in row] for row in A])
-        d = _balance(Am)
-        At = _scaled(A, d, r)
-        res = _stein(At, Am * (d[None, :] / d[:, None]) / r)
+        res = _scaled_stein(A, r)
         if res is None:
             return False
         S, P = res
@@ -79,10 +84,7 @@ def certify_radius_below(A: list[list[arb]], r: float) -> bool:
 def certify_radius_above(A: list[list[arb]], r: float) -> bool:
     """ρ(A) > r for every matrix in the balls: P − ÃᵀPÃ ≻ 0 and vᵀPv < 0 (Ã = A/r, Stein inertia)."""
     with precision(PREC):
-        Am = np.array([[float(v.mid()) for v in row] for row in A])
-        d = _balance(Am)
-        At = _scaled(A, d, r)
-        res = _stein(At, Am * (d[None, :] / d[:, None]) / r)
+        res = _scaled_stein(A, r)
         if res is None:
             return False
         S, P = res
