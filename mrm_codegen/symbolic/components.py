@@ -28,8 +28,9 @@ from collections.abc import Callable
 
 import sympy as sp
 
-from mrm_codegen.symbolic import basis, compliance, control_law, critic, identifier, joint_model
-from mrm_codegen.symbolic.ir import Builder, Function, Port, PortBuilder, real
+from mrm_codegen.symbolic import compliance, control_law, critic, identifier, joint_model
+from mrm_codegen.symbolic.controller import critic_features
+from mrm_codegen.symbolic.ir import Builder, Function, Port, PortBuilder
 from mrm_codegen.symbolic.layout import MEAS, REF, Structure, joint_param_layout
 
 Expr = sp.Expr
@@ -72,19 +73,6 @@ def _out_vector(name: str, desc: str, size: int, unit: str, meaning: str, values
 
 def _input_gain(b: Builder, P: dict[str, Expr]) -> Expr:
     return b.let("B", joint_model.input_gain(P["motor_inertia"], P["gear"]), "(21)", "input gain B_i")
-
-
-def _critic_features(b: Builder, st: Structure, P: dict[str, Expr], l: Expr) -> tuple[list[Expr], list[Expr]]:
-    """σ_ic(l) (A13) and ∇σ_ic(l) by differentiation of the basis, sharing the Gaussians."""
-    ls = real("_l")
-    sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P["critic_scale"], P["critic_width"])
-    grad = basis.gradient(sig, ls)
-    sig = [e.xreplace({ls: l}) for e in sig]
-    grad = [e.xreplace({ls: l}) for e in grad]
-    b.hoist_calls("g_c", sig, "(51)", "critic Gaussian (shared by the basis and its gradient)")
-    sigma = b.let_vector("sigma_c", sig, "(51)", "critic basis (A13)")
-    nabla = b.let_vector("grad_sigma_c", grad, "(52)", "nabla sigma_c, by differentiation")
-    return sigma, nabla
 
 
 def _error_port() -> tuple[Port, Expr]:
@@ -150,7 +138,7 @@ def u2(st: Structure) -> Function:
 
 
 def _value_gradient(b: Builder, st: Structure, P: dict[str, Expr], l: Expr, wc: list[Expr]) -> Expr:
-    _, nabla = _critic_features(b, st, P, l)
+    _, nabla = critic_features(b, st, "", P, l)
     return b.let("grad_J", critic.value_gradient(wc, nabla), "(64)", "dJ/dl (A8)")
 
 
@@ -183,7 +171,7 @@ def grad_sigma_c(st: Structure) -> Function:
     jp, P = _jparams()
     err, l = _error_port()
     b = _start(jp)
-    _, nabla = _critic_features(b, st, P, l)
+    _, nabla = critic_features(b, st, "", P, l)
     out = _out_vector("grad_sigma_c", "gradient of the critic basis at l", st.n_hidden_c, "s/rad",
                       "nabla sigma_c(l) (52)", nabla)
     return b.function("grad_sigma_c", "gradient of the critic basis, by differentiation of (51)", ("(51)", "(52)"),
@@ -217,7 +205,7 @@ def w_c_update(st: Structure) -> Function:
                       ("u_U", "Nm", "torque in the utility (26) (A10)"),
                       ("p_U", "rad/s^2", "disturbance in the utility (26) (A11)")])
     b = _start(jp)
-    _, nabla = _critic_features(b, st, P, cv["l"])
+    _, nabla = critic_features(b, st, "", P, cv["l"])
     psi = b.let_vector("psi_c", critic.critic_regressor(nabla, cv["ldot"]), "(57)", "critic regressor p_ic")
     U = b.let("U", critic.utility(cv["l"], cv["u_U"], cv["p_U"], P["Q"], P["R"], P["gamma_p"]), "(26)", "utility")
     rate = critic.critic_weight_rate(psi, wc, U, P["alpha_c"])
@@ -236,7 +224,7 @@ def _actor_update(st: Structure, name: str, which: str) -> Function:
     wcp, wc = _critic_port(st)
     err, l = _error_port()
     b = _start(jp)
-    sigma, nabla = _critic_features(b, st, P, l)
+    sigma, nabla = critic_features(b, st, "", P, l)
     gJ = b.let("grad_J", critic.value_gradient(wc, nabla), "(64)", "dJ/dl (A8)")
     if which == "u":
         B = _input_gain(b, P)
