@@ -24,6 +24,9 @@ _NP = {"exp": "np.exp", "tan": "np.tan", "atan": "np.arctan", "tanh": "np.tanh",
 
 
 class NumpyPrinter(ArithmeticMixin, NumPyPrinter):
+    ELEMENTARY = tuple(_NP)
+    BACKEND = "NumPy"
+
     def __init__(self) -> None:
         super().__init__({"fully_qualified_modules": False, "order": "none"})
 
@@ -33,40 +36,14 @@ class NumpyPrinter(ArithmeticMixin, NumPyPrinter):
     def call(self, name: str, args: list[sp.Expr]) -> str:
         return f"{_NP[name]}({', '.join(self._print(a) for a in args)})"
 
-    def _print_Symbol(self, expr: sp.Symbol) -> str:
-        return expr.name
-
-    def _print_Function(self, expr: sp.Function) -> str:
-        name = type(expr).__name__
-        if name in _NP:
-            return self.call(name, list(expr.args))
-        raise NotImplementedError(f"no NumPy printing for {name}")
-
-    _print_exp = _print_Function
-    _print_tan = _print_Function
-    _print_atan = _print_Function
-    _print_tanh = _print_Function
-    _print_sin = _print_Function
-    _print_cos = _print_Function
-    _print_log = _print_Function
-
     def _print_Abs(self, expr: sp.Abs) -> str:
         return f"np.abs({self._print(expr.args[0])})"
 
     def _print_sign(self, expr: sp.sign) -> str:
         return f"np.sign({self._print(expr.args[0])})"
 
-    def _nested(self, name: str, args: Sequence[sp.Expr]) -> str:
-        args = list(args)
-        if len(args) == 1:
-            return self._print(args[0])
-        return f"{name}({self._print(args[0])}, {self._nested(name, args[1:])})"
-
-    def _print_Min(self, expr: sp.Min) -> str:
-        return self._nested("np.minimum", sp.ordered(expr.args))
-
-    def _print_Max(self, expr: sp.Max) -> str:
-        return self._nested("np.maximum", sp.ordered(expr.args))
+    def min_max(self) -> tuple[str, str]:
+        return "np.minimum", "np.maximum"
 
 
 def emit_function(fn: Function, name: str, program: Program | None = None) -> str:

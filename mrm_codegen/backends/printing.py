@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import unicodedata
+from collections.abc import Sequence
 
 import numpy as np
 import sympy as sp
@@ -38,8 +39,51 @@ def format_literal(value: sp.Expr | float, precision: str) -> str:
 class ArithmeticMixin:
     """Overrides for SymPy printers (put first in the bases). Subclasses define ``literal``."""
 
+    #: elementary functions a printer maps to its backend's calls (``call``); a printer may extend it
+    ELEMENTARY: tuple[str, ...] = ("exp", "tan", "atan", "tanh", "sin", "cos", "log")
+    #: the backend's name in messages
+    BACKEND = "this backend"
+
     def literal(self, value: sp.Expr | float) -> str:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def call(self, name: str, args: list[sp.Expr]) -> str:  # pragma: no cover - abstract
+        """The backend's call of the elementary function ``name`` (an :data:`ELEMENTARY` name)."""
+        raise NotImplementedError
+
+    def min_max(self) -> tuple[str, str]:  # pragma: no cover - abstract
+        """The backend's two-argument minimum and maximum."""
+        raise NotImplementedError
+
+    def _print_Symbol(self, expr: sp.Symbol) -> str:
+        return expr.name
+
+    def _print_Function(self, expr: sp.Function) -> str:
+        name = type(expr).__name__
+        if name in self.ELEMENTARY:
+            return self.call(name, list(expr.args))
+        raise NotImplementedError(f"no {self.BACKEND} printing for {name}")
+
+    _print_exp = _print_Function
+    _print_tan = _print_Function
+    _print_atan = _print_Function
+    _print_tanh = _print_Function
+    _print_sin = _print_Function
+    _print_cos = _print_Function
+    _print_log = _print_Function
+
+    def _nested(self, name: str, args: Sequence[sp.Expr]) -> str:
+        """Min/Max of several arguments as nested two-argument calls of ``name``."""
+        args = list(args)
+        if len(args) == 1:
+            return self._print(args[0])
+        return f"{name}({self._print(args[0])}, {self._nested(name, args[1:])})"
+
+    def _print_Min(self, expr: sp.Min) -> str:
+        return self._nested(self.min_max()[0], sp.ordered(expr.args))
+
+    def _print_Max(self, expr: sp.Max) -> str:
+        return self._nested(self.min_max()[1], sp.ordered(expr.args))
 
     def power(self, base: str, n: int) -> str:
         """``base`` (a printed symbol) to a positive integer power, as a product."""
@@ -107,9 +151,6 @@ class ArithmeticMixin:
             p = base if abs(n) == 1 else self.power(base, abs(n))
             return p if n > 0 else f"({self.literal(1)}/{p})"
         return self.call("pow", [b, e])
-
-    def call(self, name: str, args: list[sp.Expr]) -> str:  # pragma: no cover - abstract
-        raise NotImplementedError
 
 
 _GREEK = {"α": "alpha", "β": "beta", "γ": "gamma", "δ": "delta", "Δ": "Delta", "ε": "eps", "η": "eta",

@@ -34,43 +34,19 @@ class CPrinter(ArithmeticMixin, C99CodePrinter):
         s = format_literal(value, self.precision)
         return s + ("F" if self.precision == "single" else "")
 
+    BACKEND = "C"
+
     def fname(self, name: str) -> str:
         return _UNARY[name] + ("f" if self.precision == "single" else "")
 
     def call(self, name: str, args: list[sp.Expr]) -> str:
         return f"{self.fname(name)}({', '.join(self._print(a) for a in args)})"
 
-    def _print_Symbol(self, expr: sp.Symbol) -> str:
-        return expr.name
-
-    def _print_Function(self, expr: sp.Function) -> str:
-        name = type(expr).__name__
-        if name in ("exp", "tan", "atan", "tanh", "sin", "cos", "log"):
-            return self.call(name, list(expr.args))
-        raise NotImplementedError(f"no C printing for {name}")
-
-    _print_exp = _print_Function
-    _print_tan = _print_Function
-    _print_atan = _print_Function
-    _print_tanh = _print_Function
-    _print_sin = _print_Function
-    _print_cos = _print_Function
-    _print_log = _print_Function
-
     def _print_Abs(self, expr: sp.Abs) -> str:
         return self.call("fabs", [expr.args[0]])
 
-    def _minmax(self, name: str, args: Sequence[sp.Expr]) -> str:
-        args = list(args)
-        if len(args) == 1:
-            return self._print(args[0])
-        return f"{self.fname(name)}({self._print(args[0])}, {self._minmax(name, args[1:])})"
-
-    def _print_Min(self, expr: sp.Min) -> str:
-        return self._minmax("fmin", sp.ordered(expr.args))
-
-    def _print_Max(self, expr: sp.Max) -> str:
-        return self._minmax("fmax", sp.ordered(expr.args))
+    def min_max(self) -> tuple[str, str]:
+        return self.fname("fmin"), self.fname("fmax")
 
     def _print_sign(self, expr: sp.sign) -> str:
         # branch-free sgn with sgn(0) = 0 (12); a comparison yields int 0/1
