@@ -8,7 +8,8 @@ u_i = sat_umax(u_i1 + u_i,rob + u_i,HJB):
   (γ_ip → ∞, no p̂), the critic trained by (57) with U_i = Q_i l_i² + R_i u_HJB²;
 * no identifier (u_i2 = 0) and no actors.
 
-Everything but the robust term is built from the paper's equation functions. k_r is tuned in the
+Everything but the robust term is built from the paper's equation functions and the blocks the
+proposed law uses (``blocks.py``: front end, critic features, l̇ filter, critic update). k_r is tuned in the
 simulation (``mrm_codegen/simulate/baseline_tuning.py``) so that the baseline's mean |u| is 1.12× the
 proposed method's, the Table 2 ratio; φ_b is fixed (:data:`BOUNDARY_LAYER`).
 The ports mirror the proposed controller's: (state, meas, ref, params) → (u, state_next, diag).
@@ -21,7 +22,15 @@ from typing import Any
 import sympy as sp
 
 from mrm_codegen.symbolic import control_law, critic
-from mrm_codegen.symbolic.controller import critic_features, front_end, initial_front_end, measured_ldot
+from mrm_codegen.symbolic.blocks import (
+    critic_features,
+    critic_weight_step,
+    front_end,
+    initial_front_end,
+    measured_ldot,
+    state_lists,
+    value_gradient,
+)
 from mrm_codegen.symbolic.ir import Builder, Function
 from mrm_codegen.symbolic.layout import (
     MEAS,
@@ -111,8 +120,7 @@ def _ports(st: Structure, with_state: bool):
     mport, _, m = joint_signal_layout("meas", "measurements", MEAS, st.n).symbols()
     rport, _, r = joint_signal_layout("ref", "reference sample", REF, st.n).symbols()
     sport, _, xs = _state_layout(st, "state", "baseline state, per joint").symbols()
-    # init has no state input; the step reads it as lists (scalar fields as one-element lists)
-    x = [{k: v if isinstance(v, list) else [v] for k, v in fields.items()} for fields in xs] if with_state else []
+    x = [state_lists(fields) for fields in xs] if with_state else []  # init has no state input
     return T, P, m, r, x, pport, mport, rport, sport
 
 
@@ -123,19 +131,19 @@ def _joint(b: Builder, st: Structure, i: int, T: Expr, P: dict, m: dict, r: dict
     u_rob = b.let(J + "u_rob", robust_switching_term(l, P["k_r"], P["phi_b"]), "docs/baseline.md B1", "robust term")
     sig_c, grad_c = critic_features(b, st, J, P, l)
     w_c = x["w_c"]
-    gJ = b.let(J + "grad_J", critic.value_gradient(w_c, grad_c), "(64)", "dJ/dl")
+    gJ = value_gradient(b, J, w_c, grad_c)
     u_hjb = b.let(J + "u_hjb", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "HJB term, no p-player")
     u_unsat = b.let(J + "u_unsat", u1 + u_rob + u_hjb, "docs/baseline.md B1", "sum before saturation")
     u = b.let(J + "u", control_law.applied_torque(u1, u_rob, u_hjb, P["u_max"]), "(71)", "applied torque")
     _, ldot_f = measured_ldot(b, J, l, x, P, T)
     ldot = ldot_f if st.ldot_source == "measured" else b.let(J + "ldot_model", B * u_hjb, "(57)",
                                                               "game model without p-player")
-    psi = b.let_vector(J + "psi_c", critic.critic_regressor(grad_c, ldot), "(57)", "critic regressor")
-    U = b.let(J + "U", critic.utility(l, u_hjb if st.utility_u == "u3" else u, sp.Integer(0), P["Q"], P["R"],
-                                      sp.Integer(1)), "(26)", "utility without the p-player")
-    w_c_dot = critic.critic_weight_rate(psi, w_c, U, P["alpha_c"])
+    U, w_c_next = critic_weight_step(b, J, grad_c, ldot, w_c,
+                                     critic.utility(l, u_hjb if st.utility_u == "u3" else u, sp.Integer(0), P["Q"],
+                                                    P["R"], sp.Integer(1)),
+                                     "utility without the p-player", P["alpha_c"], T)
     J_hat = b.let(J + "J_hat", critic.value_estimate(w_c, sig_c), "(55)", "critic value")
-    nxt = {"w_c": [control_law.forward_euler(w, wd, T) for w, wd in zip(w_c, w_c_dot, strict=True)],
+    nxt = {"w_c": w_c_next,
            "pos_prev": [pos], "vel_filt": [x2], "l_prev": [l], "ldot_filt": [ldot_f]}
     diag = {"x2": x2, "e": e, "edot": edot, "l": l, "tau_F_hat": tau_F, "u1": u1, "u_rob": u_rob, "u3": u_hjb,
             "J_hat": J_hat, "U": U, "ldot": ldot, "u_unsat": u_unsat}

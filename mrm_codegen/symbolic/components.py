@@ -1,6 +1,8 @@
 """The component laws of the controller as separate IR functions (issue 3), one joint each.
 
-Each function is wired from the equation functions only (no equation is written here), with a
+Each function is wired from the equation functions and the blocks it shares with ``step``
+(``blocks.py``: torque estimate, model compensation, critic features, value gradient, critic update); no
+equation is written here. Every port is a :class:`~mrm_codegen.symbolic.port_layout.Layout`, with a
 joint-independent layout: the per-joint parameter block ``jparams`` = [T, the scalars of
 ``JOINT_PARAM_FIELDS``] is an input port, signals carry no ``j<i>_`` prefix, and the NN sizes N_h, N_c are
 the same for every joint. So one generated function serves every joint; the caller passes joint i's
@@ -24,33 +26,51 @@ The update laws return the forward-Euler next value at T, exactly as ``step`` do
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import sympy as sp
 
-from mrm_codegen.symbolic import compliance, control_law, critic, identifier, joint_model
-from mrm_codegen.symbolic.controller import critic_features
-from mrm_codegen.symbolic.ir import Builder, Function, Port, PortBuilder
+from mrm_codegen.symbolic import control_law, critic, identifier
+from mrm_codegen.symbolic.blocks import (
+    critic_features,
+    critic_weight_step,
+    euler_step,
+    input_gain,
+    model_compensation,
+    value_gradient,
+    velocity_error,
+)
+from mrm_codegen.symbolic.blocks import torque_estimate as torque_estimate_block
+from mrm_codegen.symbolic.ir import Builder, Function, Port
 from mrm_codegen.symbolic.layout import MEAS, REF, Structure, joint_param_layout
+from mrm_codegen.symbolic.port_layout import Field, Layout
 
 Expr = sp.Expr
 
 
 def _jparams() -> tuple[Port, dict[str, Expr]]:
     port, shared, _ = joint_param_layout().symbols()
-    return port, shared
+    return port, shared  # type: ignore[return-value]  # jparams has scalar fields only
 
 
-def _port(name: str, desc: str, fields: list[tuple[str, str, str]]) -> tuple[Port, dict[str, Expr]]:
-    pb = PortBuilder(name, desc)
-    vals = {f: pb.add(f, unit, meaning) for f, unit, meaning in fields}
-    return pb.freeze(), vals
+def _scalars(fields: Sequence[tuple[str, str, str]]) -> tuple[Field, ...]:
+    return tuple(Field(name, unit, meaning) for name, unit, meaning in fields)
+
+
+def _port(name: str, desc: str, fields: Sequence[tuple[str, str, str]]) -> tuple[Port, dict[str, Expr]]:
+    """An input port of one joint's scalars (no ``j<i>_`` prefix: the components are joint-independent)."""
+    port, values, _ = Layout(name, desc, _scalars(fields)).symbols()
+    return port, values  # type: ignore[return-value]  # scalar fields only
+
+
+def _vector_layout(name: str, desc: str, size: int, unit: str, meaning: str) -> Layout:
+    return Layout(name, desc, (Field(name, unit, meaning, size, vector=True),))
 
 
 def _vector(name: str, desc: str, size: int, unit: str, meaning: str) -> tuple[Port, list[Expr]]:
-    pb = PortBuilder(name, desc)
-    vals = pb.add_vector(name, size, unit, meaning)
-    return pb.freeze(), vals
+    """An input port that is one vector field, elements ``<name>_<k>``."""
+    port, values, _ = _vector_layout(name, desc, size, unit, meaning).symbols()
+    return port, values[name]  # type: ignore[return-value]  # a vector field
 
 
 def _start(jp: Port) -> Builder:
@@ -60,19 +80,11 @@ def _start(jp: Port) -> Builder:
 
 
 def _out(name: str, desc: str, signal: str, unit: str, meaning: str, value: Expr) -> Port:
-    pb = PortBuilder(name, desc)
-    pb.add(signal, unit, meaning, value)
-    return pb.freeze()
+    return Layout(name, desc, (Field(signal, unit, meaning),)).bind({signal: value}, [])
 
 
 def _out_vector(name: str, desc: str, size: int, unit: str, meaning: str, values: list[Expr]) -> Port:
-    pb = PortBuilder(name, desc)
-    pb.add_vector(name, size, unit, meaning, values)
-    return pb.freeze()
-
-
-def _input_gain(b: Builder, P: dict[str, Expr]) -> Expr:
-    return b.let("B", joint_model.input_gain(P["motor_inertia"], P["gear"]), "(21)", "input gain B_i")
+    return _vector_layout(name, desc, size, unit, meaning).bind({name: values}, [], indexed=True)
 
 
 def _error_port() -> tuple[Port, Expr]:
@@ -88,13 +100,7 @@ def torque_estimate(st: Structure) -> Function:
     jp, P = _jparams()
     meas, m = _port("meas", "this joint's measurements", list(MEAS))
     b = _start(jp)
-    delta = b.let("delta", compliance.total_torsion(m["q_link"], m["theta_motor"], P["gear"], st.torsion_sign),
-                  "(2)", f"total torsion, E7 sign '{st.torsion_sign}'")
-    tau_W = compliance.wave_generator_torque(m["tau_motor"])
-    limit = b.let("tan_limit", compliance.tan_clamp_limit(P["c_F"], P["tau_clamp"]), "(13)", "E9 clamp")
-    tau_F = b.let("tau_F", compliance.joint_torque_estimate(delta, tau_W, P["gear"], P["c_F"], P["e_F10"],
-                                                            P["c_W"], P["e_W10"], limit),
-                  "(13)", "joint torque estimate (E5, E9)")
+    tau_F = torque_estimate_block(b, st, "", P, m, name="tau_F")
     out = _out("torque", "joint torque estimate", "tau_F_hat", "Nm", "joint torque estimate (13)", tau_F)
     return b.function("torque_estimate", "joint torque estimate from the two encoders and the motor torque (13)",
                       ("(2)", "(11)", "(13)", "(14)"), (meas, jp), (out,))
@@ -107,13 +113,9 @@ def u1(st: Structure) -> Function:
                     ("tau_F_hat", "Nm", "joint torque estimate (13)")])
     ref, r = _port("ref", "this joint's reference sample", list(REF))
     b = _start(jp)
-    B = _input_gain(b, P)
-    edot = b.let("edot", control_law.tracking_error(v["x2"], r["qd_d"]), "(24)", "velocity error")
-    smoothing = P["friction_eps"] if st.friction_smoothing else None
-    F_hat = b.let("F_hat", joint_model.nominal_friction(v["x2"], P["fb"], P["fc"], P["fs"], P["ftau"], smoothing),
-                  "(16)", "nominal friction at x_i2")
-    u = b.let("u_i1", control_law.model_compensation(F_hat, v["tau_F_hat"], P["gear"], B, r["qdd_d"], edot,
-                                                     P["alpha_e"]), "(32)", "model compensation u_i1")
+    B = input_gain(b, "", P)
+    edot = velocity_error(b, "", v["x2"], r["qd_d"])
+    _, u = model_compensation(b, st, "", P, v["x2"], v["tau_F_hat"], B, r["qdd_d"], edot, name="u_i1")
     out = _out("u1", "model compensation", "u1", "Nm", "model compensation u_i1 (32)", u)
     return b.function("u1", "model compensation u_i1 (32)", ("(16)", "(21)", "(24)", "(32)"), (vel, ref, jp), (out,))
 
@@ -128,7 +130,7 @@ def u2(st: Structure) -> Function:
                       ("xi_lin", "rad/s^2", "RISE integral, linear part (38)"),
                       ("xi_sgn", "rad/s^2", "RISE integral, sgn part (38)")])
     b = _start(jp)
-    B = _input_gain(b, P)
+    B = input_gain(b, "", P)
     nn = b.let("nn_iv", identifier.nn_output(wv, sv), "(36)", "identifier NN output")
     u = b.let("u_i2", control_law.learning_compensation(nn, rv["e_iv"], rv["xi_lin"], rv["xi_sgn"], P["alpha_iv"],
                                                         B, st.u2_sgn),
@@ -139,7 +141,7 @@ def u2(st: Structure) -> Function:
 
 def _value_gradient(b: Builder, st: Structure, P: dict[str, Expr], l: Expr, wc: list[Expr]) -> Expr:
     _, nabla = critic_features(b, st, "", P, l)
-    return b.let("grad_J", critic.value_gradient(wc, nabla), "(64)", "dJ/dl (A8)")
+    return value_gradient(b, "", wc, nabla)
 
 
 def u3(st: Structure) -> Function:
@@ -147,7 +149,7 @@ def u3(st: Structure) -> Function:
     err, l = _error_port()
     wcp, wc = _critic_port(st)
     b = _start(jp)
-    B = _input_gain(b, P)
+    B = input_gain(b, "", P)
     gJ = _value_gradient(b, st, P, l, wc)
     u = b.let("u_i3", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "zero-sum control")
     out = _out("u3", "zero-sum control", "u3", "Nm", "zero-sum control u_i3 (64)", u)
@@ -187,8 +189,7 @@ def w_iv_update(st: Structure) -> Function:
                       [("xhat_dot", "rad/s^2", "identifier rate (36)"), ("e_iv", "rad/s", "identifier error (37)")])
     b = _start(jp)
     rate = identifier.identifier_weight_rate(P["P_v"], dv, iv["xhat_dot"], iv["e_iv"])
-    euler = [control_law.forward_euler(x, xd, P["T"]) for x, xd in zip(wv, rate, strict=True)]
-    step = b.let_vector("w_iv_euler", euler, "(42)", "identifier weight Euler step")
+    step = b.let_vector("w_iv_euler", euler_step(wv, rate, P["T"]), "(42)", "identifier weight Euler step")
     nxt = identifier.ball_projection(step, P["W_bar"])
     out = _out_vector("w_iv_next", "identifier weights at the next sample", st.n_hidden_id, "rad/s^2",
                       "identifier weights (42)", nxt)
@@ -206,10 +207,9 @@ def w_c_update(st: Structure) -> Function:
                       ("p_U", "rad/s^2", "disturbance in the utility (26) (A11)")])
     b = _start(jp)
     _, nabla = critic_features(b, st, "", P, cv["l"])
-    psi = b.let_vector("psi_c", critic.critic_regressor(nabla, cv["ldot"]), "(57)", "critic regressor p_ic")
-    U = b.let("U", critic.utility(cv["l"], cv["u_U"], cv["p_U"], P["Q"], P["R"], P["gamma_p"]), "(26)", "utility")
-    rate = critic.critic_weight_rate(psi, wc, U, P["alpha_c"])
-    nxt = [control_law.forward_euler(x, xd, P["T"]) for x, xd in zip(wc, rate, strict=True)]
+    _, nxt = critic_weight_step(b, "", nabla, cv["ldot"], wc,
+                                critic.utility(cv["l"], cv["u_U"], cv["p_U"], P["Q"], P["R"], P["gamma_p"]),
+                                "utility", P["alpha_c"], P["T"])
     out = _out_vector("w_c_next", "critic weights at the next sample", st.n_hidden_c, "1", "critic weights (57)", nxt)
     return b.function("w_c_update", "critic weight update (57), Euler step", ("(26)", "(51)", "(52)", "(57)"),
                       (wcp, crit, jp), (out,))
@@ -225,9 +225,9 @@ def _actor_update(st: Structure, name: str, which: str) -> Function:
     err, l = _error_port()
     b = _start(jp)
     sigma, nabla = critic_features(b, st, "", P, l)
-    gJ = b.let("grad_J", critic.value_gradient(wc, nabla), "(64)", "dJ/dl (A8)")
+    gJ = value_gradient(b, "", wc, nabla)
     if which == "u":
-        B = _input_gain(b, P)
+        B = input_gain(b, "", P)
         target = b.let("u3_critic", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "zero-sum control")
         e = b.let("e_a", critic.actor_u_error(wa, sigma, target), "(66)", "u-actor error")
         rate = critic.actor_weight_rate(sigma, e, P["alpha_a"])
@@ -237,7 +237,7 @@ def _actor_update(st: Structure, name: str, which: str) -> Function:
         e = b.let("e_p", critic.actor_p_error(wa, sigma, target), "(66)", "p-actor error")
         rate = critic.actor_weight_rate(sigma, e, P["alpha_p"])
         eqs = ("(51)", "(52)", "(62)", "(65)", "(66)", "(68)")
-    nxt = [control_law.forward_euler(x, xd, P["T"]) for x, xd in zip(wa, rate, strict=True)]
+    nxt = euler_step(wa, rate, P["T"])
     out = _out_vector(f"{wap.name}_next", f"{which}-actor weights at the next sample", st.n_hidden_c, unit,
                       f"{which}-actor weights {eq}", nxt)
     return b.function(name, f"{which}-actor weight update {eq}, Euler step", eqs, (wap, wcp, err, jp), (out,))

@@ -1,19 +1,32 @@
-"""The decentralized ACI controller as IR functions: ``init``, ``step`` and the component laws.
+"""The decentralized ACI controller as IR functions: ``init`` and ``step`` (the component laws are
+``components.py``).
 
 ``step``: (state, measurements, reference, parameters) → (torque command, next state, diagnostics)
 for an n-joint stack, n copies of the per-joint law (the identifier of joint i also sees the
 reference of the lower joints, A2). The sample order is that of docs/controller.md, with the errata applied in
-the equation functions this module calls; no equation is written here, only wired.
+the equation functions this module calls; no equation is written here, only wired. The pieces the baseline
+and the component laws share with it (front end, critic features, l̇ filter, critic update) are
+``blocks.py``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import sympy as sp
 
-from mrm_codegen.symbolic import basis, compliance, control_law, critic, identifier, joint_model
+from mrm_codegen.symbolic import basis, control_law, critic, identifier, joint_model
+from mrm_codegen.symbolic.blocks import (
+    critic_features,
+    critic_weight_step,
+    euler_step,
+    front_end,
+    initial_front_end,
+    measured_ldot,
+    state_lists,
+    value_gradient,
+)
 from mrm_codegen.symbolic.ir import Builder, Function, Port, real
 from mrm_codegen.symbolic.layout import (
     DIAG,
@@ -28,7 +41,6 @@ from mrm_codegen.symbolic.layout import (
 )
 
 Expr = sp.Expr
-TWO_PI = 2 * sp.pi
 
 
 @dataclass
@@ -60,18 +72,9 @@ def _vec_port(name: str, desc: str, fields: Sequence[tuple[str, str, str]], n: i
     return port, per
 
 
-def _as_lists(fields: dict) -> dict[str, list[Expr]]:
-    """A state block with every field as a list (scalars as one-element lists), as the laws index it."""
-    return {k: v if isinstance(v, list) else [v] for k, v in fields.items()}
-
-
 def _state_port(st: Structure, name: str = "state") -> tuple[Port, list[dict[str, list[Expr]]]]:
     port, _, per = state_layout(st.n, st.state_fields(), name).symbols()
-    return port, [_as_lists(x) for x in per]
-
-
-def _lowpass_omega(f_hz: Expr) -> Expr:
-    return TWO_PI * f_hz
+    return port, [state_lists(x) for x in per]
 
 
 def _identifier_basis(b: Builder, st: Structure, i: int, P: JointParams, refs: list[dict], x_id: Expr,
@@ -98,82 +101,6 @@ def _identifier_basis(b: Builder, st: Structure, i: int, P: JointParams, refs: l
     dsigma = b.let_vector(f"j{i + 1}_dsigma_iv{tag}", [e.xreplace({xs: x_id}) for e in dsig_exprs], "(42)",
                           "sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34)")
     return sigma, dsigma
-
-
-@dataclass
-class FrontEnd:
-    """Steps 1–4 of docs/controller.md for one joint: what the proposed law and the baseline
-    (docs/baseline.md B1) share."""
-
-    B: Expr
-    pos: Expr
-    x2: Expr
-    e: Expr
-    edot: Expr
-    l: Expr
-    tau_F: Expr
-    F_hat: Expr
-    u1: Expr
-
-
-def front_end(b: Builder, st: Structure, i: int, T: Expr, P: Mapping[str, Expr], m: dict, r: dict,
-              x: dict[str, list[Expr]]) -> FrontEnd:
-    """Velocity estimate, (24), (2)/(11)/(13)/(14) with E5/E7/E9, (16) and (32) for joint ``i``."""
-    J = f"j{i + 1}_"
-    B = b.let(J + "B", joint_model.input_gain(P["motor_inertia"], P["gear"]), "(21)", "input gain B_i")
-    # 1. measurements and velocity estimate (docs/plant.md §6)
-    if st.velocity_source == "link":
-        pos = m["q_link"]
-    else:
-        pos = b.let(J + "pos_motor", m["theta_motor"] / P["gear"], "(2)", "motor angle on the link side")
-    v_raw = b.let(J + "v_raw", (pos - x["pos_prev"][0]) / T, "docs/plant.md §6", "differenced velocity")
-    x2 = b.let(J + "x2", control_law.first_order_lowpass(x["vel_filt"][0], v_raw,
-                                                         _lowpass_omega(P["velocity_filter_hz"]), T),
-               "docs/plant.md §6", "filtered velocity x_i2")
-    # 2. filtered error (24)
-    e = b.let(J + "e", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "position error")
-    edot = b.let(J + "edot", control_law.tracking_error(x2, r["qd_d"]), "(24)", "velocity error")
-    l = b.let(J + "l", control_law.filtered_error(e, edot, P["alpha_e"]), "(24)", "filtered error")
-    # 3. joint torque estimate (2), (11), (13), (14)
-    delta = b.let(J + "delta", compliance.total_torsion(m["q_link"], m["theta_motor"], P["gear"], st.torsion_sign),
-                  "(2)", f"total torsion, E7 sign '{st.torsion_sign}'")
-    tau_W = compliance.wave_generator_torque(m["tau_motor"])
-    limit = b.let(J + "tan_limit", compliance.tan_clamp_limit(P["c_F"], P["tau_clamp"]), "(13)", "E9 clamp")
-    tau_F = b.let(J + "tau_F_hat", compliance.joint_torque_estimate(delta, tau_W, P["gear"], P["c_F"], P["e_F10"],
-                                                                    P["c_W"], P["e_W10"], limit),
-                  "(13)", "joint torque estimate (E5, E9)")
-    if "tauF" in st.ablations:  # docs/baseline.md B2: no joint-torque feedback
-        tau_F = sp.Integer(0)
-    # 4. model compensation (32)
-    smoothing = P["friction_eps"] if st.friction_smoothing else None
-    F_hat = b.let(J + "F_hat", joint_model.nominal_friction(x2, P["fb"], P["fc"], P["fs"], P["ftau"], smoothing),
-                  "(16)", "nominal friction at x_i2")
-    u1 = b.let(J + "u1", control_law.model_compensation(F_hat, tau_F, P["gear"], B, r["qdd_d"], edot, P["alpha_e"]),
-               "(32)", "model compensation u_i1")
-    return FrontEnd(B, pos, x2, e, edot, l, tau_F, F_hat, u1)
-
-
-def critic_features(b: Builder, st: Structure, J: str, P: Mapping[str, Expr], l: Expr) -> tuple[list[Expr], list[Expr]]:
-    """Critic basis σ_ic(l) (A13) and ∇σ_ic(l) (52) by differentiation, sharing their exp calls."""
-    ls = real("_l")
-    sig = basis.critic_basis(ls, st.critic_basis, st.n_hidden_c, P["critic_scale"], P["critic_width"])
-    grad = basis.gradient(sig, ls)
-    sig = [e.xreplace({ls: l}) for e in sig]
-    b.hoist_calls(J + "g_c", sig, "(51)", "critic Gaussian (shared by the basis and its gradient)")
-    sig_c = b.let_vector(J + "sigma_c", sig, "(51)", "critic basis (A13)")
-    grad_c = b.let_vector(J + "grad_sigma_c", [e.xreplace({ls: l}) for e in grad], "(52)",
-                          "nabla sigma_c, by differentiation")
-    return sig_c, grad_c
-
-
-def measured_ldot(b: Builder, J: str, l: Expr, x: dict[str, list[Expr]], P: Mapping[str, Expr],
-                  T: Expr) -> tuple[Expr, Expr]:
-    """A9 (a): differenced l through the first-order low-pass; returns (raw, filtered)."""
-    ldot_raw = b.let(J + "ldot_raw", (l - x["l_prev"][0]) / T, "(57)", "differenced l (A9a)")
-    ldot_filt = b.let(J + "ldot_lp", control_law.first_order_lowpass(x["ldot_filt"][0], ldot_raw,
-                                                                     _lowpass_omega(P["ldot_filter_hz"]), T),
-                      "(57)", "filtered l-dot (A9a)")
-    return ldot_raw, ldot_filt
 
 
 def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: dict, refs: list[dict],
@@ -203,7 +130,7 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     # 7. zero-sum part (64), (65); actors (61), (62)
     sig_c, grad_c = critic_features(b, st, J, P.s, l)
     w_c, w_a, w_p = x["w_c"], x["w_a"], x["w_p"]
-    gJ = b.let(J + "grad_J", critic.value_gradient(w_c, grad_c), "(64)", "dJ/dl (A8)")
+    gJ = value_gradient(b, J, w_c, grad_c)
     u3_c = b.let(J + "u3_critic", control_law.zero_sum_control(gJ, P.R, B), "(64)", "zero-sum control")
     p_c = b.let(J + "p_critic", control_law.worst_case_disturbance(gJ, P.gamma_p), "(65)", "worst-case p")
     u3_a = b.let(J + "u3_actor", identifier.nn_output(w_a, sig_c), "(61)", "u-actor output (A12)")
@@ -221,9 +148,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     xhat_dot = b.let(J + "xhat_dot", identifier.identifier_rate(nn, u_iv, delta_iv), "(36)", "identifier rate")
     dxi_lin, dxi_sgn = identifier.rise_integral_rates(e_iv, P.alpha_iv, P.beta_iv, P.gamma_iv, P.eta_iv1)
     w_iv_dot = identifier.identifier_weight_rate(P.P_v, dsigma, xhat_dot, e_iv)
-    w_iv_step = b.let_vector(J + "w_iv_euler", [control_law.forward_euler(w, wd, T)
-                                                for w, wd in zip(x["w_iv"], w_iv_dot, strict=True)],
-                             "(42)", "identifier weight Euler step")
+    w_iv_step = b.let_vector(J + "w_iv_euler", euler_step(x["w_iv"], w_iv_dot, T), "(42)",
+                             "identifier weight Euler step")
     w_iv_next = identifier.ball_projection(w_iv_step, P.W_bar)
     # critic regressor: l-dot source (A9)
     _, ldot_filt = measured_ldot(b, J, l, x, P.s, T)
@@ -234,11 +160,9 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     else:  # A9c: the game model l̇ = B û3 + p̂
         ldot = B * u3 + p_hat
     ldot = b.let(J + "ldot", ldot, "(57)", f"l-dot in the critic regressor (A9 {st.ldot_source})")
-    psi = b.let_vector(J + "psi_c", critic.critic_regressor(grad_c, ldot), "(57)", "critic regressor p_ic")
     u_pen = u3 if st.utility_u == "u3" else u
-    U = b.let(J + "U", critic.utility(l, u_pen, p_hat, P.Q, P.R, P.gamma_p), "(26)",
-              f"utility (A10 {st.utility_u}, A11 {st.utility_p})")
-    w_c_dot = critic.critic_weight_rate(psi, w_c, U, P.alpha_c)
+    U, w_c_next = critic_weight_step(b, J, grad_c, ldot, w_c, critic.utility(l, u_pen, p_hat, P.Q, P.R, P.gamma_p),
+                                     f"utility (A10 {st.utility_u}, A11 {st.utility_p})", P.alpha_c, T)
     e_a = b.let(J + "e_a", critic.actor_u_error(w_a, sig_c, u3_c), "(66)", "u-actor error")
     e_p = b.let(J + "e_p", critic.actor_p_error(w_p, sig_c, p_c), "(66)", "p-actor error")
     w_a_dot = critic.actor_weight_rate(sig_c, e_a, P.alpha_a)
@@ -251,9 +175,9 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
         "xi_lin": [euler(x["xi_lin"][0], dxi_lin, T)],
         "xi_sgn": [euler(x["xi_sgn"][0], dxi_sgn, T)],
         "w_iv": w_iv_next,
-        "w_c": [euler(w, wd, T) for w, wd in zip(w_c, w_c_dot, strict=True)],
-        "w_a": [euler(w, wd, T) for w, wd in zip(w_a, w_a_dot, strict=True)],
-        "w_p": [euler(w, wd, T) for w, wd in zip(w_p, w_p_dot, strict=True)],
+        "w_c": w_c_next,
+        "w_a": euler_step(w_a, w_a_dot, T),
+        "w_p": euler_step(w_p, w_p_dot, T),
         "pos_prev": [pos],
         "vel_filt": [x2],
         "l_prev": [l],
@@ -285,16 +209,6 @@ def build_step(st: Structure) -> Function:
          "(38)", "(39)", "(42)", "(50)", "(51)", "(52)", "(55)", "(57)", "(61)", "(62)", "(64)", "(65)", "(66)",
          "(67)", "(68)", "(71)"),
         (state, meas, ref, params), (u_out, nxt_out, diag_out))
-
-
-def initial_front_end(b: Builder, st: Structure, J: str, P: Mapping[str, Expr], m: dict,
-                      r: dict) -> tuple[Expr, Expr, Expr]:
-    """First sample, robot at rest (x_i2 = 0): (24) e_i(0), l_i(0) and the velocity source's position."""
-    e0 = b.let(J + "e0", control_law.tracking_error(m["q_link"], r["q_d"]), "(24)", "initial error")
-    l0 = b.let(J + "l0", control_law.filtered_error(e0, -r["qd_d"], P["alpha_e"]), "(24)",
-               "initial filtered error at rest")
-    pos = m["q_link"] if st.velocity_source == "link" else m["theta_motor"] / P["gear"]
-    return e0, l0, pos
 
 
 def build_init(st: Structure) -> Function:

@@ -123,9 +123,10 @@ class Layout:
                 out += items  # type: ignore[arg-type]  # as given: the spec values are already floats
         return out
 
-    def bind(self, shared: Mapping[str, Any], joints: Sequence[Mapping[str, Any]]) -> Port:
+    def bind(self, shared: Mapping[str, Any], joints: Sequence[Mapping[str, Any]], indexed: bool = False) -> Port:
         """An output port with the given expressions in layout order. Each element carries its field's
-        meaning unindexed (as the outputs always have; inputs' vector elements append " [k]")."""
-        signals = [Signal(name, f.unit, f.meaning) for j, fields in self.blocks() for f in fields
-                   for name in f.names(self.prefix(j))]
+        meaning unindexed (as the controller's outputs always have; inputs' vector elements append " [k]"),
+        or, with ``indexed``, indexed like an input (the component laws' vector outputs)."""
+        signals = [Signal(name, f.unit, f"{f.meaning} [{k}]" if indexed and f.vector else f.meaning)
+                   for j, fields in self.blocks() for f in fields for k, name in enumerate(f.names(self.prefix(j)))]
         return Port(self.port, self.description, tuple(signals), tuple(self.vector(shared, joints)))
