@@ -34,7 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mrm_codegen.backends import accuracy as acc  # noqa: E402
-from mrm_codegen.generate import build_files, build_functions, spec_with_joints  # noqa: E402
+from mrm_codegen.generate import build_files, spec_with_joints  # noqa: E402
+from mrm_codegen.pipeline.build import build_functions  # noqa: E402
 from mrm_codegen.spec import load_spec  # noqa: E402
 
 CFLAGS = ["-std=c99", "-O2"]
@@ -210,8 +211,6 @@ def step_cost(files: dict[str, bytes], spec, step, work: Path) -> tuple[float, f
 
 def scaling(ns: list[int]) -> list[dict]:
     """Generation time (IR build / lowering + printing + budgets, in-process) and C size per n."""
-    import mrm_codegen.generate as g
-
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in ns:
@@ -221,14 +220,9 @@ def scaling(ns: list[int]) -> list[dict]:
             t0 = time.perf_counter()
             step, init, comps = build_functions(spec)
             t_ir = time.perf_counter() - t0
-            orig = g.build_functions
-            g.build_functions = lambda _s, _r=(step, init, comps): _r  # time the rest without rebuilding the IR
-            try:
-                t1 = time.perf_counter()
-                files = build_files(spec, path, "both", shipped=False)
-                t_rest = time.perf_counter() - t1
-            finally:
-                g.build_functions = orig
+            t1 = time.perf_counter()  # the rest: the pipeline's cache hands build_files the functions just built
+            files = build_files(spec, path, "both", shipped=False)
+            t_rest = time.perf_counter() - t1
             c = files["c/mrm_aci.c"]
             ir, ns = step_cost(files, spec, step, Path(tmp) / f"n{n}")
             body = c.decode()

@@ -19,7 +19,7 @@ import re
 import sys
 
 from mrm_codegen.backends import contract
-from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.schema import field_at
 from mrm_codegen.symbolic.ir import Function

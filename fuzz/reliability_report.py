@@ -20,7 +20,7 @@ import numpy as np
 
 from mrm_codegen.backends import contract
 from mrm_codegen.backends.toolchain import compile_shared
-from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
 

@@ -25,13 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, budget, c, contract, numpy_backend
-from mrm_codegen.backends.schedule import Program, lower
+from mrm_codegen.backends import accuracy, budget, c, contract
+from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
+from mrm_codegen.pipeline import build
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
-from mrm_codegen.symbolic.components import build_components
-from mrm_codegen.symbolic.controller import build_init, build_step
 from mrm_codegen.symbolic.ir import Function
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
@@ -56,11 +55,6 @@ def _precisions(precision: str) -> list[str]:
 def _sig2(x: float) -> float:
     """Two significant digits: the budgets are estimates, and fewer digits keep them machine-stable."""
     return float(f"{x:.2g}")
-
-
-def build_functions(spec: Spec) -> tuple[Function, Function, list[Function]]:
-    st = Structure.from_spec(spec)
-    return build_step(st), build_init(st), build_components(st)
 
 
 def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Spec, module: types.ModuleType,
@@ -177,9 +171,10 @@ def _port_json(port, budgets: list[dict] | None = None) -> dict:
 def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> dict[str, bytes]:
     """Every generated file (relative path → bytes), manifest included."""
     precs = _precisions(precision)
-    step, init, comps = build_functions(spec)
-    fns = [init, step, *comps]
-    programs = {fn.name: lower(fn) for fn in fns}
+    st = Structure.from_spec(spec)
+    init, step = build.controller_functions(st)
+    fns = build.library_functions(st)
+    programs = build.programs(st)
     defaults = param_values(spec)
     checked = contract.checked_params(step, init)
     sha = spec_sha256(spec_file)
@@ -187,7 +182,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
               f"sha256 {sha[:16]}...). Do not edit; regenerate with `mrm-codegen generate`."]
     files: dict[str, str] = {}
     for prec in precs:
-        lib = c.emit_controller_library(step, init, comps, defaults, prec, banner=banner, programs=programs)
+        lib = build.controller_library(st, defaults, prec, banner)
         files.update({f"c/{name}": text for name, text in lib.items()})
     first = precs[0]
     files["c/main.c"] = c.emit_main(step, prefix=PREFIX[first], basename=FILE_BASE[first],
@@ -197,7 +192,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
     single = FILE_BASE["single"] if "single" in precs else None
     files["c/Makefile"] = c.emit_makefile(bases, single)
     files["c/CMakeLists.txt"] = c.emit_cmake(bases, single)
-    np_text = numpy_backend.emit_module(fns, NUMPY_PREFIX, banner, defaults, programs)
+    np_text = build.numpy_module(st, NUMPY_PREFIX, banner, defaults)
     files[f"numpy/{BASENAME}.py"] = np_text
 
     module = types.ModuleType(f"_{BASENAME}_budget")

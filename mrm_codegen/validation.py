@@ -19,7 +19,8 @@ Why not in the loader: which parameters divide is a property of the IR and of th
 (``friction_eps`` divides only with sgn smoothing on; the identifier scales |A|·2π/period are derived
 values), so a declaration in the schema would either duplicate ``param_values`` or go stale for some
 switch combination, and ``spec/`` is the bottom of the pipeline (it must not import symbolic/ or
-backends/). The price is building the IR once per controller structure (about 1 s, cached).
+backends/). The price is building the IR once per controller structure (about 1 s), which the command
+then reuses: the functions come from the pipeline's cache (:mod:`mrm_codegen.pipeline.build`).
 """
 
 from __future__ import annotations
@@ -30,9 +31,9 @@ from typing import Any
 
 from mrm_codegen.backends import contract
 from mrm_codegen.errors import SpecError
+from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.spec import loader, schema
 from mrm_codegen.spec.schema import Spec
-from mrm_codegen.symbolic.controller import build_init, build_step
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import InfeasibleGame, param_values, parameter_source
 
@@ -55,7 +56,8 @@ def parse_valid_spec(raw: bytes | str, source: str = "<text>") -> Spec:
 
 @cache
 def _checked(st: Structure) -> tuple[contract.CheckedParam, ...]:
-    return contract.checked_params(build_step(st), build_init(st))
+    init, step = controller_functions(st)  # the pipeline's cache: the command reuses these functions
+    return contract.checked_params(step, init)
 
 
 def check_parameters(spec: Spec, source: str, data: dict[str, Any] | None = None) -> None:

@@ -25,16 +25,18 @@ PACKAGE = ROOT / "mrm_codegen"
 
 #: The layers, lowest first. A unit is a subpackage or a top-level module of ``mrm_codegen`` ("" the package
 #: itself: ``__version__``). A module may import its own unit and any unit of a lower layer; units of the
-#: same layer are peers and may not import each other. Derived from the code (issue 10): ``validation`` and
-#: ``output`` sit above the back ends because one spec check includes the input contract (``backends.contract``);
-#: ``pipeline`` is the shared build of the controller functions and the C library (issue 10, deliverable 4)
-#: that generate, simulate and verify will use.
+#: same layer are peers and may not import each other. Derived from the code (issue 10): ``pipeline`` is the
+#: shared build of the controller functions and the C library (issue 10, deliverable 4) that validation,
+#: generate, simulate and verify use, so it sits below them; ``validation`` and ``output`` sit above the back
+#: ends because one spec check includes the input contract (``backends.contract``) and the checked parameters
+#: of the built functions.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("", "errors", "progress", "specs"),
     ("spec",),
     ("symbolic",),
     ("backends", "plant"),
-    ("validation", "output", "pipeline"),
+    ("pipeline",),
+    ("validation", "output"),
     ("simulate", "generate"),
     ("verify",),
     ("cli",),

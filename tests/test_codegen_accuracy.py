@@ -27,7 +27,8 @@ from hypothesis import strategies as hst
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends import budget
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED, build_functions
+from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.evaluate import Evaluator
 from mrm_codegen.symbolic.parameters import param_values

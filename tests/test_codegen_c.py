@@ -15,7 +15,7 @@ import pytest
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends.c import emit_c_core
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as hst
 
 from mrm_codegen.backends import accuracy as acc
-from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.layout import JOINT_PARAMS
 

@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends import budget
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import joint_param_values, param_values
 

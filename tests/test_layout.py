@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrm_codegen.generate import build_files, build_functions, spec_with_joints
+from mrm_codegen.generate import build_files, spec_with_joints
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import schema
 from mrm_codegen.symbolic import layout
 from mrm_codegen.symbolic.baseline import baseline_param_layout, baseline_param_values, build_baseline_step

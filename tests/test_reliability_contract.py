@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 from mrm_codegen.backends import contract
 from mrm_codegen.backends.toolchain import compile_shared
-from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,8 +11,8 @@ from tests_paths import SPECS
 
 from mrm_codegen.backends import numpy_backend
 from mrm_codegen.generate import build_files
+from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.simulate.generated import proposed_library
-from mrm_codegen.simulate.scenario import controller_functions
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from mrm_codegen.backends.c import STATUS_CODES, emit_c_core
 from mrm_codegen.backends.toolchain import compile_shared
+from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.plant import PlantStructure, build_outputs, build_rk4, build_sensors
 from mrm_codegen.plant.model import TRUTH_FIELDS
 from mrm_codegen.simulate.divergence import (
@@ -33,7 +34,7 @@ from mrm_codegen.simulate.generated import controller_c, controller_numpy
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.python_loop import assemble_log
 from mrm_codegen.simulate.reference import build_reference
-from mrm_codegen.simulate.scenario import Scenario, controller_functions
+from mrm_codegen.simulate.scenario import Scenario
 from mrm_codegen.symbolic.layout import Structure
 
 LOOP_TEMPLATE = r"""

@@ -1,12 +1,12 @@
 """The generated controllers, as the simulation uses them.
 
-The proposed controller is built exactly as ``mrm-codegen generate`` builds it — the C library by
-:func:`mrm_codegen.backends.c.emit_controller_library`, the function generate uses (called through its
-flat API ``mrm_aci_init`` / ``mrm_aci_step``, status codes checked), and the NumPy module by
-:func:`mrm_codegen.backends.numpy_backend.emit_module` — but in memory, for the structure at hand
-(ablations, other specs). For the shipped reference spec the text equals ``generated/`` apart from the
-banner (``tests/test_simulate_generated.py`` checks it). The baseline (not a generated product)
-goes through the same printers, function by function.
+The proposed controller is built exactly as ``mrm-codegen generate`` builds it, by the same pipeline
+(:mod:`mrm_codegen.pipeline.build`): the C library of :func:`~mrm_codegen.pipeline.build.controller_library`
+(called through its flat API ``mrm_aci_init`` / ``mrm_aci_step``, status codes checked) and the NumPy module
+of :func:`~mrm_codegen.pipeline.build.numpy_module` — but in memory, for the structure at hand (ablations,
+other specs). For the shipped reference spec the text equals ``generated/`` apart from the banner
+(``tests/test_simulate_generated.py`` checks it). The baseline (not a generated product) goes through the
+same printers, function by function (:func:`~mrm_codegen.pipeline.build.controller_cores`).
 """
 
 from __future__ import annotations
@@ -15,9 +15,7 @@ from collections.abc import Callable
 from functools import cache
 
 from mrm_codegen.backends import c, numpy_backend
-from mrm_codegen.backends.schedule import lower
-from mrm_codegen.simulate.scenario import controller_functions
-from mrm_codegen.symbolic.components import build_components
+from mrm_codegen.pipeline import build
 from mrm_codegen.symbolic.layout import Structure
 
 BASENAME, PREFIX = c.LIBRARY_NAMES["double"]
@@ -61,33 +59,24 @@ static int ctrl_step(const double* state, const double* meas, const double* ref,
 """
 
 
-@cache
 def proposed_library(st: Structure, default_params: tuple[float, ...]) -> dict[str, str]:
     """``mrm_aci.h`` / ``mrm_aci.c`` in double precision, as ``generate`` writes them."""
-    init, step = controller_functions(st, "proposed")
-    comps = build_components(st)
-    programs = {fn.name: lower(fn) for fn in (init, step, *comps)}
-    return c.emit_controller_library(step, init, comps, list(default_params), "double", banner=BANNER,
-                                     programs=programs)
+    return build.controller_library(st, default_params, "double", BANNER)
 
 
 def controller_c(st: Structure, method: str, default_params: tuple[float, ...]) -> tuple[dict[str, str], str]:
     """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop."""
     if method == "proposed":
         return proposed_library(st, default_params), FLAT_GLUE
-    init, step = controller_functions(st, method)
-    text = c.emit_c_core(init, "ctrl_init_core", static=True) + "\n" + c.emit_c_core(step, "ctrl_step_core",
-                                                                                       static=True)
-    return {}, text + CORE_GLUE
+    return {}, build.controller_cores(st, method, ("ctrl_init_core", "ctrl_step_core")) + CORE_GLUE
 
 
 @cache
 def controller_numpy(st: Structure, method: str) -> tuple[Callable, Callable]:
     """(init, step) of the NumPy printing of the method (the generated module's functions for "proposed")."""
-    init, step = controller_functions(st, method)
+    init, step = build.controller_functions(st, method)
     if method == "proposed":
-        fns = [init, step, *build_components(st)]
-        text = numpy_backend.emit_module(fns, PREFIX, BANNER, [0.0] * step.port("params").size)
+        text = build.numpy_module(st, PREFIX, BANNER, [0.0] * step.port("params").size)
     else:
         text = "import numpy as np\n\n" + numpy_backend.emit_function(init, PREFIX + init.name) + "\n" \
             + numpy_backend.emit_function(step, PREFIX + step.name)

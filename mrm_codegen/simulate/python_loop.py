@@ -12,12 +12,13 @@ from functools import cache
 
 import numpy as np
 
+from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.plant import PlantStructure, build_outputs, build_rk4, build_sensors
 from mrm_codegen.plant.model import TRUTH_FIELDS
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.simulate.reference import build_reference
-from mrm_codegen.simulate.scenario import Scenario, controller_functions
+from mrm_codegen.simulate.scenario import Scenario
 from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
 from mrm_codegen.symbolic.evaluate import Evaluator
 from mrm_codegen.symbolic.layout import Structure

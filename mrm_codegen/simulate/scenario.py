@@ -10,6 +10,7 @@ from functools import cache
 import numpy as np
 
 from mrm_codegen.errors import UserError
+from mrm_codegen.pipeline.build import METHODS
 from mrm_codegen.plant import PlantStructure, build_gravity, plant_param_values
 from mrm_codegen.plant import collisions as col
 from mrm_codegen.simulate.pyfunc import compile_python
@@ -17,12 +18,8 @@ from mrm_codegen.simulate.reference import reference_param_values
 from mrm_codegen.spec.loader import plant_substeps
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic import baseline
-from mrm_codegen.symbolic.controller import build_init, build_step
-from mrm_codegen.symbolic.ir import Function
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
-
-METHODS = ("proposed", "baseline")
 
 
 @dataclass(frozen=True)
@@ -52,16 +49,6 @@ class Scenario:
     @property
     def duration(self) -> float:
         return self.K * self.T
-
-
-@cache
-def controller_functions(st: Structure, method: str) -> tuple[Function, Function]:
-    """(init, step) IR functions of the method."""
-    if method == "proposed":
-        return build_init(st), build_step(st)
-    if method == "baseline":
-        return baseline.build_baseline_init(st), baseline.build_baseline_step(st)
-    raise UserError(f"method = {method!r}: expected one of {', '.join(METHODS)}")
 
 
 @cache

@@ -1,9 +1,10 @@
 """Access to the symbolic model the code is generated from: the controller IR, its parameter values and
 the quantities the conditions are stated in.
 
-Everything the verifier evaluates is taken from :func:`mrm_codegen.symbolic.controller.build_step` (the
-same IR the C/NumPy backends print) and :func:`mrm_codegen.symbolic.parameters.param_values` (the same
-numbers the generated initializer holds), so a condition speaks for the generated code.
+Everything the verifier evaluates is taken from :func:`mrm_codegen.pipeline.build.controller_functions` (the
+same IR functions, from the same cache, that ``generate`` prints and ``simulate`` runs) and
+:func:`mrm_codegen.symbolic.parameters.param_values` (the same numbers the generated initializer holds), so
+a condition speaks for the generated code.
 """
 
 from __future__ import annotations
@@ -14,9 +15,9 @@ from functools import cached_property
 
 import sympy as sp
 
+from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.spec.schema import Spec
-from mrm_codegen.symbolic.controller import build_init, build_step
-from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.ir import Function, Port
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 
@@ -38,11 +39,11 @@ class ControllerModel:
 
     @cached_property
     def step(self) -> Function:
-        return build_step(self.structure)
+        return controller_functions(self.structure)[1]
 
     @cached_property
     def init(self) -> Function:
-        return build_init(self.structure)
+        return controller_functions(self.structure)[0]
 
     @cached_property
     def step_casadi(self):
@@ -69,11 +70,9 @@ class ControllerModel:
         """Per-joint parameter ``name`` of joint ``joint`` (0-based)."""
         return self.param_by_name[f"j{joint + 1}_{name}"]
 
-    def port(self, name: str):
-        for p in (*self.step.inputs, *self.step.outputs):
-            if p.name == name:
-                return p
-        raise KeyError(name)
+    def port(self, name: str) -> Port:
+        """The step's input or output port ``name``."""
+        return self.step.port(name)
 
     def input_symbol(self, port: str, name: str) -> sp.Symbol:
         p = self.port(port)

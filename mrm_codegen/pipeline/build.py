@@ -1,0 +1,114 @@
+"""The one build of the controller: its IR functions, their lowering, the C library and the NumPy module.
+
+``generate`` (the ``generated/`` folder), ``simulate`` (the compiled and the Python loops), ``verify`` (the
+step and init it evaluates), ``validation`` (the parameters the generated ``check_params`` holds) and the
+fuzz tables all take the controller from here, so they build the same functions the same way, and a
+command builds them once: every builder is cached per controller structure, method and parameter
+declaration (:func:`mrm_codegen.symbolic.layout.joint_param_fields`, part of the key so that a declaration
+extended at run time, as ``tests/test_layout.py`` does, never meets functions built before it).
+
+| what | function | methods |
+|---|---|---|
+| ``init``, ``step`` | :func:`controller_functions` | proposed, baseline (docs/baseline.md B1) |
+| the component laws | :func:`component_functions` | proposed |
+| ``[init, step, *components]`` in the library's order | :func:`library_functions` | proposed |
+| their schedules (lowering) | :func:`programs` | proposed |
+| the C library ``mrm_aci{,_f32}.{h,c}`` | :func:`controller_library` | proposed |
+| the NumPy module | :func:`numpy_module` | proposed |
+| the baseline's C functions for the compiled loop | :func:`controller_cores` | any |
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from functools import cache
+
+from mrm_codegen.backends import c, numpy_backend
+from mrm_codegen.backends.schedule import Program, lower
+from mrm_codegen.errors import UserError
+from mrm_codegen.spec.schema import Spec
+from mrm_codegen.symbolic import baseline
+from mrm_codegen.symbolic.components import build_components
+from mrm_codegen.symbolic.controller import build_init, build_step
+from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.layout import Structure, joint_param_fields
+from mrm_codegen.symbolic.port_layout import Field
+
+#: the controllers the tool builds: the paper's and the "existing method" baseline (docs/baseline.md B1)
+METHODS = ("proposed", "baseline")
+
+_Declared = tuple[Field, ...]
+
+
+@cache
+def _functions(st: Structure, method: str, declared: _Declared) -> tuple[Function, Function]:
+    if method == "proposed":
+        return build_init(st), build_step(st)
+    if method == "baseline":
+        return baseline.build_baseline_init(st), baseline.build_baseline_step(st)
+    raise UserError(f"method = {method!r}: expected one of {', '.join(METHODS)}")
+
+
+def controller_functions(st: Structure, method: str = "proposed") -> tuple[Function, Function]:
+    """(init, step) IR functions of ``method``, built once per structure and declaration."""
+    return _functions(st, method, joint_param_fields())
+
+
+@cache
+def _components(st: Structure, declared: _Declared) -> tuple[Function, ...]:
+    return tuple(build_components(st))
+
+
+def component_functions(st: Structure) -> tuple[Function, ...]:
+    """The proposed law's component functions (``symbolic/components.py``), in the manifest's order."""
+    return _components(st, joint_param_fields())
+
+
+def library_functions(st: Structure) -> list[Function]:
+    """``[init, step, *components]``: the functions of the generated library, in its order."""
+    return [*controller_functions(st), *component_functions(st)]
+
+
+@cache
+def _programs(st: Structure, declared: _Declared) -> Mapping[str, Program]:
+    return {fn.name: lower(fn) for fn in library_functions(st)}
+
+
+def programs(st: Structure) -> Mapping[str, Program]:
+    """The schedule of each library function by name (lowered once; every printer of a command reuses it)."""
+    return _programs(st, joint_param_fields())
+
+
+@cache
+def _library(st: Structure, default_params: tuple[float, ...], precision: str, banner: tuple[str, ...],
+             declared: _Declared) -> dict[str, str]:
+    init, step = controller_functions(st)
+    return c.emit_controller_library(step, init, component_functions(st), list(default_params), precision,
+                                     banner=banner, programs=programs(st))
+
+
+def controller_library(st: Structure, default_params: Sequence[float], precision: str,
+                       banner: Sequence[str] = ()) -> dict[str, str]:
+    """The C library of one precision (``c.LIBRARY_NAMES``): header and source text by file name, with
+    ``default_params`` in its initializer. ``generate`` writes it, ``simulate`` compiles it."""
+    return _library(st, tuple(default_params), precision, tuple(banner), joint_param_fields())
+
+
+def numpy_module(st: Structure, prefix: str, banner: Sequence[str], default_params: Sequence[float]) -> str:
+    """The NumPy module of the library functions (same names and input order as the C ABI)."""
+    return numpy_backend.emit_module(library_functions(st), prefix, list(banner), list(default_params),
+                                     programs(st))
+
+
+def controller_cores(st: Structure, method: str, names: tuple[str, str]) -> str:
+    """C text of ``method``'s init and step as two static self-contained functions named ``names``
+    (the compiled loop's controller when it is not the generated library, i.e. the baseline)."""
+    init, step = controller_functions(st, method)
+    return c.emit_c_core(init, names[0], static=True) + "\n" + c.emit_c_core(step, names[1], static=True)
+
+
+def build_functions(spec: Spec) -> tuple[Function, Function, list[Function]]:
+    """(step, init, components) of the proposed controller for ``spec``."""
+    st = Structure.from_spec(spec)
+    init, step = controller_functions(st)
+    return step, init, list(component_functions(st))
