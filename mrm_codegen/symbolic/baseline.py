@@ -36,6 +36,7 @@ from mrm_codegen.symbolic.layout import (
     MEAS,
     PERIOD,
     REF,
+    U_FIELDS,
     Structure,
     joint_param_fields,
     joint_signal_layout,
@@ -154,7 +155,8 @@ def build_baseline_step(st: Structure) -> Function:
     b = Builder()
     T, P, m, r, x, pport, mport, rport, sport = _ports(st, with_state=True)
     joints = [_joint(b, st, i, T, P[i], m[i], r[i], x[i]) for i in range(st.n)]
-    u_out = joint_signal_layout("u", "motor torque command", (("u", "Nm", "applied motor torque"),), st.n).bind(
+    # the torque command has the proposed law's layout (the loops and the plant read either through it)
+    u_out = joint_signal_layout("u", "motor torque command (71)", U_FIELDS, st.n).bind(
         {}, [{"u": u} for u, _, _ in joints])
     nxt_out = _state_layout(st, "state_next", "baseline state at the next sample").bind({}, [n for _, n, _ in joints])
     diag_out = joint_signal_layout("diag", "diagnostics", BASELINE_DIAG, st.n).bind({}, [d for _, _, d in joints])
