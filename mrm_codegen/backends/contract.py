@@ -131,7 +131,7 @@ def checked_params(step: Function, init: Function) -> tuple[CheckedParam, ...]:
         raise ValueError("step and init must share the params port")
     why: dict[int, list[str]] = {}
     for fn in (step, init):
-        for k, eq in divisor_sites(fn, fn.input_index("params")).items():
+        for k, eq in divisor_sites(fn, "params").items():
             why.setdefault(k, [f"a divisor in {eq}"])
     for k in guard_indices(names):
         why.setdefault(k, []).append(GUARD_WHY[names[k].split("_", 1)[1]])

@@ -247,20 +247,17 @@ def _equation_of(meaning: str) -> str:
     return f"({tags[-1]})" if tags else ""
 
 
-def divisor_parameters(fn: Function, port: int) -> list[int]:
-    """Indices of ``fn.inputs[port]`` elements that appear in a denominator (the wrapper requires > 0)."""
-    return sorted(divisor_sites(fn, port))
-
-
-def divisor_sites(fn: Function, port: int) -> dict[int, str]:
-    """Each ``fn.inputs[port]`` element that appears in a denominator → the equation of its first one.
+def divisor_sites(fn: Function, port: str = "params") -> dict[int, str]:
+    """Each element of the input port ``port`` (by name) that appears in a denominator → the equation of
+    its first one. The one finder of parameter-only denominators in the package: its list, with the
+    guards, is :func:`mrm_codegen.backends.contract.checked_params`.
 
     A denominator's parameters are its direct parameter symbols plus those of any parameter-only IR
     intermediate in it (e.g. B_i = 1/(I_im γ_i) in 1/B_i). Parameters inside state-dependent
     intermediates are not followed (a centre may be negative); those denominators are bounded away
     from 0 by construction (W̄ in max(‖w‖, W̄) is a direct symbol, ψᵀψ + 1 ≥ 1).
     """
-    params = {s: k for k, s in enumerate(fn.inputs[port].values)}
+    params = {s: k for k, s in enumerate(fn.inputs[fn.input_index(port)].values)}
     param_only: dict[sp.Symbol, set[sp.Symbol]] = {}
     for a in fn.body:
         deps: set[sp.Symbol] = set()
