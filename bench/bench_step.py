@@ -33,8 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mrm_codegen.backends import accuracy as acc  # noqa: E402
 from mrm_codegen.generate import build_files, build_functions, spec_with_joints  # noqa: E402
+from mrm_codegen.pipeline.inputs import n_draws, physical_inputs  # noqa: E402
 from mrm_codegen.spec import load_spec  # noqa: E402
 
 CFLAGS = ["-std=c99", "-O2"]
@@ -183,7 +183,7 @@ def step_cost(files: dict[str, bytes], spec, step, work: Path) -> tuple[float, f
     work.mkdir()
     for name in ("mrm_aci.c", "mrm_aci.h"):
         (work / name).write_bytes(files[f"c/{name}"])
-    x = [a[0] for a in acc.physical_inputs(step, spec, np.random.default_rng(1).random((1, acc.n_draws(step))))]
+    x = [a[0] for a in physical_inputs(step, spec, np.random.default_rng(1).random((1, n_draws(step))))]
     arrays = "\n".join(_c_array(f"a{k}", v) for k, v in enumerate(x))
     sizes = [p.size for p in step.outputs]
     (work / "h.c").write_text(
@@ -252,7 +252,7 @@ def main() -> int:
     manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
     calls = next(f for f in manifest["functions"] if f["name"] == "step")["transcendental_calls"]
     rng = np.random.default_rng(1)
-    x = [a[0] for a in acc.physical_inputs(step, spec, rng.random((1, acc.n_draws(step))))]
+    x = [a[0] for a in physical_inputs(step, spec, rng.random((1, n_draws(step))))]
     results: dict[str, dict] = {}
     with tempfile.TemporaryDirectory(prefix="mrm-bench-") as tmp:
         work = Path(tmp)

@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, budget, c, contract, numpy_backend
+from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, numpy_backend
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.errors import UserError
+from mrm_codegen.pipeline import inputs
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.components import build_components
@@ -68,11 +69,11 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
     """Per function, output port and signal: the rounding-error budget of each precision and the
     float32 error measured by running the generated NumPy code in float32 against float64.
 
-    A signal whose every input the contract declares (:func:`budget.declared_inputs`: meas/ref ranges,
+    A signal whose every input the contract declares (:func:`inputs.declared_inputs`: meas/ref ranges,
     the spec's parameters) gets ``double_bound``/``single_bound``, a bound over the whole contract
-    (:func:`budget.bound_over_box`). Any other signal (it depends on the state, which the contract
+    (:func:`box_bound.bound_over_box`). Any other signal (it depends on the state, which the contract
     admits with any finite value, or on a component's internal inputs) gets ``double_sampled``/
-    ``single_sampled``: the largest bound at ``BUDGET_SAMPLES`` physical inputs (:func:`budget.sample_inputs`,
+    ``single_sampled``: the largest bound at ``BUDGET_SAMPLES`` physical inputs (:func:`inputs.sample_inputs`,
     fixed seed) — an estimate, not a bound. Bounds and estimates are rounded up to two digits;
     ``single_measured`` (to nearest) is measured at those samples and at the worst points of the bounds.
     """
@@ -81,9 +82,9 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
     precs = [("double", accuracy.U_DOUBLE)] + ([("single", accuracy.U_SINGLE)] if single else [])
     out: dict[str, list[list[dict]]] = {}
     for fn in fns:
-        draws = rng.random((BUDGET_SAMPLES, accuracy.n_draws(fn)))
-        ins = budget.sample_inputs(fn, spec, draws, pv)
-        decl = budget.declared_inputs(fn, spec, pv)
+        draws = rng.random((BUDGET_SAMPLES, inputs.n_draws(fn)))
+        ins = inputs.sample_inputs(fn, spec, draws, pv)
+        decl = inputs.declared_inputs(fn, spec, pv)
         sampled = {name: budget.point_bounds(fn, ins, u) for name, u in precs}
         where = {sym: (p, k) for p, port in enumerate(fn.inputs) for k, sym in enumerate(port.values)}
         worst: list[list[np.ndarray]] = []  # inputs at the worst points of the single bounds
@@ -94,7 +95,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
                 e: dict[str, float] = {}
                 if budget.dependencies(fn, expr) <= set(decl):
                     for name, u in precs:
-                        r = budget.bound_over_box(fn, expr, decl, u)
+                        r = box_bound.bound_over_box(fn, expr, decl, u)
                         e[f"{name}_bound"] = budget.round_up(r.bound)
                         if name == "single" and r.best_point:
                             x = [a[:1].copy() for a in ins]
@@ -250,7 +251,8 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
                       "*_bound: an upper bound over the whole input contract (mrm_codegen.backends.contract."
                       "INPUTS for meas/ref), given only to signals that depend on nothing else; computed by "
                       "mrm_codegen.backends.budget: interval rounding-error analysis in mean-value form "
-                      "(no term dropped) maximised by branch and bound over the contract box, assuming IEEE "
+                      "(no term dropped) maximised by branch and bound over the contract box "
+                      "(mrm_codegen.backends.box_bound), assuming IEEE "
                       "round to nearest and libm exp/tan/atan/tanh within 4 ulp. *_sampled: the largest "
                       "such bound at the samples below: an estimate, NOT a bound over the inputs (the signal "
                       "depends on the state, which the contract admits with any finite value, or on a "
@@ -259,7 +261,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
                       "the bounds (float64 elementary functions rounded to float, so it does not depend on "
                       "the machine). docs/accuracy.md explains it.",
             "samples": BUDGET_SAMPLES, "seed": BUDGET_SEED,
-            "inputs": "mrm_codegen.backends.budget.sample_inputs: physical_inputs at the spec's parameters "
+            "inputs": "mrm_codegen.pipeline.inputs.sample_inputs: physical_inputs at the spec's parameters "
                       "(joint 1 for the component laws)",
             "summary": {},
         },

@@ -46,22 +46,12 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 BACKENDS_SEE = frozenset({"mrm_codegen.symbolic.ir", "mrm_codegen.errors"})
 
 #: (importer, imported) → why it is still allowed. Remove an entry when its import is gone.
-EXCEPTIONS: dict[tuple[str, str], str] = {
-    ("mrm_codegen.backends.accuracy", "mrm_codegen.spec.schema"):
-        "accuracy's error budget reads parameter values and ranges from the spec; pending the one Layout per "
-        "port (issue 10 deliverable 1), which gives them as numbers with the port",
-    ("mrm_codegen.backends.accuracy", "mrm_codegen.symbolic.layout"): "as above (the parameter layout)",
-    ("mrm_codegen.backends.accuracy", "mrm_codegen.symbolic.parameters"): "as above (the parameter values)",
-    ("mrm_codegen.backends.budget", "mrm_codegen.spec.schema"): "as above (budget builds on accuracy)",
-    ("mrm_codegen.backends.budget", "mrm_codegen.symbolic.parameters"): "as above (budget builds on accuracy)",
-}
+EXCEPTIONS: dict[tuple[str, str], str] = {}
 
 MAX_LINES = 400
 
 #: module (relative to the repository) → why it is still longer than MAX_LINES
 OVERSIZE: dict[str, str] = {
-    "mrm_codegen/backends/budget.py": "float32 error budget of every function; follows the accuracy interpreter "
-                                      "rework (issue 10 deliverable 2)",
     "mrm_codegen/spec/loader.py": "one line over: the validating loader's field checks; shrinks when the parameter "
                                   "layout moves to one Layout (issue 10 deliverable 1)",
 }

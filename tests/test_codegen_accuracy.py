@@ -9,7 +9,7 @@ where ε(x) is the first-order rounding-error bound of the same expressions at t
 (:func:`mrm_codegen.backends.accuracy.error_bound`): the formula's conditioning at x times u, so an
 ill-conditioned sample (a subtraction of nearly equal encoder angles, tan near the E9 clamp, a sgn
 argument within rounding of 0) gets a wide tolerance and a well-conditioned one a tight one. Nothing
-is loosened per test. Inputs are physical (:func:`~mrm_codegen.backends.accuracy.physical_inputs`).
+is loosened per test. Inputs are physical (:func:`~mrm_codegen.pipeline.inputs.physical_inputs`).
 """
 
 from __future__ import annotations
@@ -25,9 +25,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hst
 
 from mrm_codegen.backends import accuracy as acc
-from mrm_codegen.backends import budget
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
 from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED, build_functions
+from mrm_codegen.pipeline.inputs import n_draws, physical_inputs, sample_inputs
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.evaluate import Evaluator
 from mrm_codegen.symbolic.parameters import param_values
@@ -62,7 +62,7 @@ def ctx(tmp_path_factory) -> Ctx:
 
 def _sample(ctx: Ctx, name: str, draws: list[float], joint: int) -> list[np.ndarray]:
     fn = ctx.fns[name]
-    return [a[0] for a in acc.physical_inputs(fn, ctx.spec, np.array([draws]), joint=joint)]
+    return [a[0] for a in physical_inputs(fn, ctx.spec, np.array([draws]), joint=joint)]
 
 
 def _oracle(fn, inputs) -> list[np.ndarray]:
@@ -86,7 +86,7 @@ NAMES = ["init", "step", "torque_estimate", "u1", "u2", "u3", "p_hat", "grad_sig
          "w_a_update", "w_p_update"]
 _SPEC = load_spec(None)
 _STEP, _INIT, _COMPS = build_functions(_SPEC)
-_SIZES = {f.name: acc.n_draws(f) for f in (_STEP, _INIT, *_COMPS)}
+_SIZES = {f.name: n_draws(f) for f in (_STEP, _INIT, *_COMPS)}
 
 
 def _draws(name: str):
@@ -144,8 +144,8 @@ def test_float32_budget_in_manifest_holds_for_the_c_code(ctx):
     params = param_values(ctx.spec)
     for entry in ctx.manifest["functions"]:
         fn = ctx.fns[entry["name"]]
-        draws = rng.random((BUDGET_SAMPLES, acc.n_draws(fn)))  # same stream as generate.error_budgets
-        x = budget.sample_inputs(fn, ctx.spec, draws, params)
+        draws = rng.random((BUDGET_SAMPLES, n_draws(fn)))  # same stream as generate.error_budgets
+        x = sample_inputs(fn, ctx.spec, draws, params)
         got = ctx.c["single"](fn.name, *x)
         ref64 = ctx.c["double"](fn.name, *x)
         for k, port in enumerate(entry["outputs"]):
@@ -179,7 +179,7 @@ def test_mutation_smoke(ctx):
     text = (GEN / "c" / "mrm_aci.c").read_text()
     header = (GEN / "c" / "mrm_aci.h").read_text()
     rng = np.random.default_rng(7)
-    x = acc.physical_inputs(fn, ctx.spec, rng.random((12, acc.n_draws(fn))))
+    x = physical_inputs(fn, ctx.spec, rng.random((12, n_draws(fn))))
     # two more samples that exercise the run-time cap of the E9 clamp (c_F tau_clamp far above the spec
     # limit, torsion at ±10 mrad so the clamp is active), or its literals could not be detected
     names = {sig.name: (p, k) for p, port in enumerate(fn.inputs) for k, sig in enumerate(port.signals)}

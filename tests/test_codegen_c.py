@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends.c import emit_c_core
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
 from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.inputs import n_draws, physical_inputs, sample_inputs
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
 
@@ -177,7 +177,7 @@ def flat(request, fns, cache):
 
 def _physical(flat: Flat, fns, seed: int = 3):
     rng = np.random.default_rng(seed)
-    x = acc.physical_inputs(fns["step"], load_spec(None), rng.random((1, acc.n_draws(fns["step"]))))
+    x = physical_inputs(fns["step"], load_spec(None), rng.random((1, n_draws(fns["step"]))))
     state, meas, ref, _ = (np.ascontiguousarray(a[0], dtype=flat.t) for a in x)
     return state, meas, ref
 
@@ -205,7 +205,7 @@ def test_emit_c_core_outputs_may_alias_inputs(fns, tmp_path):
     lib = compile_shared({"s.c": emit_c_core(fn, "core_step")}, "core_step", flags=[*WARN, "-O2"],
                          cache_dir=tmp_path)
     gen = GeneratedC(lib, [fn], prefix="core_", suffix="")
-    x = [np.ascontiguousarray(a[0]) for a in acc.physical_inputs(fn, load_spec(None),
+    x = [np.ascontiguousarray(a[0]) for a in physical_inputs(fn, load_spec(None),
                                                                  np.random.default_rng(5).random((1, 227)))]
     u, nxt, diag = gen("step", *x)
     D = ctypes.POINTER(ctypes.c_double)
@@ -299,7 +299,7 @@ def test_casadi_external_loads_every_function(fns, cache):
         for i, p in enumerate(fn.inputs):
             sp_ = f.sparsity_in(i)
             assert sp_.size1() == p.size and sp_.size2() == 1 and sp_.is_dense()
-        x = acc.physical_inputs(fn, spec, rng.random((1, acc.n_draws(fn))))
+        x = physical_inputs(fn, spec, rng.random((1, n_draws(fn))))
         x = [a[0] for a in x]
         got = f(*x)
         got = [got] if len(fn.outputs) == 1 else got
@@ -317,7 +317,7 @@ def test_casadi_abi_null_arguments(fns, cache):
     sz = [ctypes.c_longlong() for _ in range(4)]
     assert lib.mrm_u3_work(*[ctypes.byref(s) for s in sz]) == 0
     assert [s.value for s in sz] == [3, 1, 0, 1]
-    jp = np.ascontiguousarray(acc.physical_inputs(fn, load_spec(None), np.full((1, acc.n_draws(fn)), 0.7))[2][0])
+    jp = np.ascontiguousarray(physical_inputs(fn, load_spec(None), np.full((1, n_draws(fn)), 0.7))[2][0])
     out = np.zeros(1)
     w = np.zeros(sz[3].value)
     arg = (D * 3)(None, None, jp.ctypes.data_as(D))
@@ -354,7 +354,7 @@ def test_casadi_external_f32_is_the_float_library(fns, cache):
         f = casadi.external(f"{prefix}{name}", str(lib))
         assert [f.name_in(i) for i in range(f.n_in())] == [p.name for p in fn.inputs]
         assert [f.name_out(i) for i in range(f.n_out())] == [p.name for p in fn.outputs]
-        x = acc.physical_inputs(fn, spec, rng.random((8, acc.n_draws(fn))))
+        x = physical_inputs(fn, spec, rng.random((8, n_draws(fn))))
         got = _external_outputs(f, x)
         ref = flat.gen(name, *x)  # float32 _eval on the inputs rounded to float
         for g, r in zip(got, ref, strict=True):
@@ -382,7 +382,6 @@ def test_casadi_external_f32_within_the_single_budget(fns, cache):
     casadi = pytest.importorskip("casadi")
     import json
 
-    from mrm_codegen.backends import budget as bud
     from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
 
     libs = {prec: compile_shared(_sources(LIBS[prec][0]), f"{LIBS[prec][0]}_casadi",
@@ -394,8 +393,8 @@ def test_casadi_external_f32_within_the_single_budget(fns, cache):
     rng = np.random.default_rng(BUDGET_SEED)
     for entry in manifest["functions"]:
         fn = fns[entry["name"]]
-        draws = rng.random((BUDGET_SAMPLES, acc.n_draws(fn)))
-        x = bud.sample_inputs(fn, spec, draws, param_values(spec))
+        draws = rng.random((BUDGET_SAMPLES, n_draws(fn)))
+        x = sample_inputs(fn, spec, draws, param_values(spec))
         f32, f64 = (_external_outputs(casadi.external(entry["c_symbol"][prec], str(libs[prec])), x)
                     for prec in ("single", "double"))
         for k, port in enumerate(entry["outputs"]):
@@ -425,7 +424,7 @@ def test_casadi_abi_f32_null_arguments_and_work_sizes(fns, cache, name):
     ptr = ctypes.sizeof(ctypes.c_void_p)
     assert [v.value for v in szb] == [len(fn.inputs) * ptr, len(fn.outputs) * ptr, 0, 0]
     x = [np.ascontiguousarray(a[0]) for a in
-         acc.physical_inputs(fn, load_spec(None), np.random.default_rng(3).random((1, acc.n_draws(fn))))]
+         physical_inputs(fn, load_spec(None), np.random.default_rng(3).random((1, n_draws(fn))))]
     x0 = [np.zeros_like(x[0]), *x[1:]]  # input 0 is never a parameter vector (NULL params divide by 0)
     entry = getattr(lib, f"{prefix}{name}")
 
@@ -488,7 +487,7 @@ def test_emit_c_core_is_self_contained(fns, prec, tmp_path):
     assert compile_shared({"core.c": src}, "core", flags=flags, cache_dir=tmp_path) == lib  # cached
     base, prefix, extra = LIBS[prec]
     full = compile_shared(_sources(base), base, flags=[*WARN, *extra, "-O2"], cache_dir=tmp_path)
-    x = [a[0] for a in acc.physical_inputs(fn, load_spec(None), np.full((1, acc.n_draws(fn)), 0.3))]
+    x = [a[0] for a in physical_inputs(fn, load_spec(None), np.full((1, n_draws(fn)), 0.3))]
     (tau,) = GeneratedC(lib, [fn], prec, prefix="plant_", suffix="")("torque_estimate", *x)
     (tau_lib,) = GeneratedC(full, [fn], prec, prefix=prefix)("torque_estimate", *x)
     assert np.isfinite(tau).all() and np.array_equal(tau, tau_lib)

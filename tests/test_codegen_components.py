@@ -11,6 +11,7 @@ from hypothesis import strategies as hst
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.inputs import n_draws, physical_inputs
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.layout import JOINT_PARAMS
 
@@ -29,10 +30,10 @@ def _next(env_out, j, field, size):
 
 
 @settings(max_examples=12, deadline=None)
-@given(draws=hst.lists(hst.floats(0.0, 1.0), min_size=acc.n_draws(STEP), max_size=acc.n_draws(STEP)))
+@given(draws=hst.lists(hst.floats(0.0, 1.0), min_size=n_draws(STEP), max_size=n_draws(STEP)))
 def test_components_reproduce_the_step(draws):
     assert SPEC.interpretation.utility_u == "u3" and SPEC.interpretation.utility_p == "critic"
-    x = [a[0] for a in acc.physical_inputs(STEP, SPEC, np.array([draws]))]
+    x = [a[0] for a in physical_inputs(STEP, SPEC, np.array([draws]))]
     env = acc.mp_intermediates(STEP, x)
     outs = acc.mp_evaluate(STEP, x)
     for port, vals in zip(STEP.outputs, outs, strict=True):

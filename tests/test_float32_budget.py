@@ -28,6 +28,7 @@ from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends import budget
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
 from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.inputs import declared_inputs, n_draws, sample_inputs
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import joint_param_values, param_values
 
@@ -47,7 +48,7 @@ def _bounded_signals() -> list[tuple[str, int, int]]:
     """(function, output port, signal) of every signal whose inputs the contract declares."""
     out = []
     for fn in FNS.values():
-        decl = budget.declared_inputs(fn, SPEC, PARAMS)
+        decl = declared_inputs(fn, SPEC, PARAMS)
         for k, port in enumerate(fn.outputs):
             for j, expr in enumerate(port.values):
                 if budget.dependencies(fn, expr) <= set(decl) and any(
@@ -71,7 +72,7 @@ def ctx(tmp_path_factory):
     budgets = {(f["name"], k, j): s["error_budget"] for f in manifest["functions"]
                for k, port in enumerate(f["outputs"]) for j, s in enumerate(port["signals"])}
     # the other inputs of init/step (the state): any value, the bounded signals do not depend on it
-    base = {name: [a[0] for a in budget.sample_inputs(fn, SPEC, np.full((1, acc.n_draws(fn)), 0.5), PARAMS)]
+    base = {name: [a[0] for a in sample_inputs(fn, SPEC, np.full((1, n_draws(fn)), 0.5), PARAMS)]
             for name, fn in FNS.items()}
     return {"libs": libs, "budgets": budgets, "base": base}
 
@@ -159,7 +160,7 @@ def test_torque_estimate_worst_case_within_budget(ctx, prec):
 
 def _box(name: str, k: int, j: int) -> tuple[list[tuple[int, int]], np.ndarray, np.ndarray]:
     fn = FNS[name]
-    decl = budget.declared_inputs(fn, SPEC, PARAMS)
+    decl = declared_inputs(fn, SPEC, PARAMS)
     where = {s: (p, i) for p, port in enumerate(fn.inputs) for i, s in enumerate(port.values)}
     dims = sorted((s for s in budget.dependencies(fn, fn.outputs[k].values[j]) if decl[s].source == "contract"),
                   key=str)
@@ -216,7 +217,7 @@ def test_a_bound_only_where_the_contract_declares_every_input(ctx):
     assert "NOT a bound" in manifest["error_budget"]["method"]
     for f in manifest["functions"]:
         fn = FNS[f["name"]]
-        decl = set(budget.declared_inputs(fn, SPEC, PARAMS))
+        decl = set(declared_inputs(fn, SPEC, PARAMS))
         for k, port in enumerate(f["outputs"]):
             kinds = set()
             for j, s in enumerate(port["signals"]):

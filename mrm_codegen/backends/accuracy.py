@@ -1,4 +1,4 @@
-"""Accuracy of generated code: a high-precision oracle, rounding-error bounds, physical input samples.
+"""Accuracy of generated code: a high-precision oracle and rounding-error bounds.
 
 - :func:`mp_evaluate` evaluates an IR function with mpmath at 50 digits: the math, independent of
   every printer (the oracle the generated C and NumPy are compared with).
@@ -8,25 +8,20 @@
   and propagates its operands' bounds through its derivative (|∂f/∂x|·εₓ); sgn jumps (bound 2) only
   where its argument is within its own bound of 0. Tolerances built on it are therefore justified by
   the conditioning of each formula at each sample, not tuned to pass.
-- :func:`physical_inputs` maps uniform draws in [0, 1] to physically meaningful inputs of any
-  generated function (reference on the spec's trajectory range, encoder readings consistent with a
-  bounded torsion, weights in their operating range, the spec's parameters scaled by [1/2, 2]).
+
+The inputs are given as numbers (a back end never sees the spec): the physical samples the tests and the
+manifest's budgets use come from :mod:`mrm_codegen.pipeline.inputs`.
 """
 
 from __future__ import annotations
 
-import math
-import re
 from collections.abc import Sequence
 
 import mpmath
 import numpy as np
 import sympy as sp
 
-from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.ir import Function
-from mrm_codegen.symbolic.layout import Structure, param_layout
-from mrm_codegen.symbolic.parameters import joint_param_values, param_values
 
 U_DOUBLE = 2.0**-53
 U_SINGLE = 2.0**-24
@@ -235,148 +230,3 @@ def tolerance(bound: np.ndarray, reference: np.ndarray, u: float) -> np.ndarray:
     """rtol·|ref| + atol with rtol = 4u (the final rounding, twice) and atol = 2·bound: the factor 2
     covers the second-order terms the first-order analysis drops."""
     return 4 * u * np.abs(reference) + 2 * bound
-
-
-# ---------------------------------------------------------------------------------------------
-# physical inputs
-
-_JOINT = re.compile(r"^j(\d+)_(.+)$")
-_VEC = re.compile(r"^(w_iv|w_c|w_a|w_p|sigma_iv|dsigma_iv|grad_sigma_c|w_c0|id_scale|id_c\d+)_(\d+)$")
-
-
-def n_draws(fn: Function) -> int:
-    """Uniform draws :func:`physical_inputs` consumes per sample (one per input element)."""
-    return sum(p.size for p in fn.inputs)
-
-
-class _Joint:
-    """Physical scales of one joint from the spec."""
-
-    def __init__(self, spec: Spec, i: int, w_c0: Sequence[float]) -> None:
-        r = spec.reference
-        self.p = joint_param_values(spec, i)
-        omega = 2 * math.pi / r.period
-        self.A = abs(r.amplitude[i]) + 1e-3
-        self.off = r.offset[i]
-        self.qd = self.A * omega
-        self.qdd = self.A * omega**2
-        self.v = 2 * self.qd + 0.5  # velocities (rad/s): reference plus tracking transients
-        pj = self.p
-        self.torsion = 1.5 * math.atan(pj["c_F"] * pj["tau_clamp"]) / (pj["c_F"] * pj["e_F10"])
-        self.w_c = 3 * max(max((abs(x) for x in w_c0), default=0.0), 1e-6)
-
-
-def physical_inputs(fn: Function, spec: Spec, draws: np.ndarray, joint: int = 0,
-                    params: Sequence[float] | None = None) -> list[np.ndarray]:
-    """Inputs of ``fn`` (arrays (batch, size) per port) from uniform ``draws`` (batch, n_draws(fn)).
-
-    Signals of the step/init are matched by name (``j<i>_<field>``); component signals (no joint
-    prefix) use joint ``joint``'s scales and parameters. Each element uses its own draw d ∈ [0, 1]
-    (d = 0.5 maps to the centre of its range, e.g. exactly 0 for symmetric ranges). ``params`` is
-    ``param_values(spec)`` when the caller has it already (it is slow to recompute).
-    """
-    d = np.atleast_2d(np.asarray(draws, dtype=np.float64))
-    if d.shape[1] != n_draws(fn):
-        raise ValueError(f"{fn.name}: {d.shape[1]} draws, expected {n_draws(fn)}")
-    pv = list(params) if params is not None else param_values(spec)
-    w_c0_of = _w_c0_blocks(spec, pv)
-    joints = [_Joint(spec, i, w_c0_of[i]) for i in range(spec.n)]
-    cols: dict[str, np.ndarray] = {}
-    offsets = {}
-    k = 0
-    for port in fn.inputs:
-        offsets[port.name] = k
-        k += port.size
-
-    def sym(lo: float, hi: float, x: np.ndarray) -> np.ndarray:
-        return lo + (hi - lo) * x
-
-    def scale(x: np.ndarray) -> np.ndarray:  # parameters: the spec value times 2^[-1, 1]
-        return np.exp2(2 * x - 1)
-
-    order = sorted(range(len(fn.inputs)), key=lambda j: ("params", "jparams", "ref", "meas").index(
-        fn.inputs[j].name) if fn.inputs[j].name in ("params", "jparams", "ref", "meas") else 9)
-    out: list[np.ndarray | None] = [None] * len(fn.inputs)
-    for pi in order:
-        port = fn.inputs[pi]
-        arr = np.empty((d.shape[0], port.size))
-        for k, sig in enumerate(port.signals):
-            x = d[:, offsets[port.name] + k]
-            m = _JOINT.match(sig.name)
-            i, field = (int(m.group(1)) - 1, m.group(2)) if m else (joint, sig.name)
-            if port.name == "params":
-                base = pv[k]
-                arr[:, k] = base * scale(x) if base != 0 else 0.0
-            elif port.name == "jparams":
-                base = spec.controller.sample_period if field == "T" else joints[i].p[field]
-                arr[:, k] = base * scale(x)
-            else:
-                arr[:, k] = _physical(field, joints[i], x, cols, i, spec)
-            cols[f"{i}:{field}"] = arr[:, k]
-        out[pi] = arr
-    return [a for a in out if a is not None]
-
-
-def _w_c0_blocks(spec: Spec, pv: Sequence[float]) -> list[list[float]]:
-    """w_c0 of each joint from the params vector, where the params layout puts it."""
-    layout = param_layout(Structure.from_spec(spec))
-    return [list(pv[layout.slice("w_c0", i)]) for i in range(spec.n)]
-
-
-def _physical(field: str, J: _Joint, x: np.ndarray, cols: dict, i: int, spec: Spec) -> np.ndarray:
-    m = _VEC.match(field)
-    base = m.group(1) if m else field
-    s = lambda r: r * (2 * x - 1)  # noqa: E731 - symmetric range [-r, r]
-    p = J.p
-    if base == "q_d":
-        return J.off + s(J.A)
-    if base == "qd_d":
-        return s(J.qd)
-    if base == "qdd_d":
-        return s(J.qdd)
-    if base == "q_link":
-        q_d = cols.get(f"{i}:q_d", J.off)
-        return q_d + s(0.05)
-    if base == "theta_motor":
-        q = cols.get(f"{i}:q_link", J.off)
-        sign = 1.0 if spec.interpretation.torsion_sign == "motor_minus_link" else -1.0
-        return p["gear"] * (q + sign * s(J.torsion))
-    if base == "tau_motor":
-        return s(1.2 * p["u_max"])
-    if base in ("xhat_iv", "x2", "vel_filt"):
-        return s(J.v)
-    if base == "pos_prev":
-        if spec.interpretation.velocity_source == "link":
-            pos = cols.get(f"{i}:q_link", J.off)
-        else:
-            pos = cols.get(f"{i}:theta_motor", p["gear"] * J.off) / p["gear"]
-        return pos - spec.controller.sample_period * s(J.v)
-    if base in ("xi_lin", "xhat_dot"):
-        return s(100.0)
-    if base == "xi_sgn":
-        return s(10.0)
-    if base == "w_iv":
-        return s(0.5 * p["W_bar"])
-    if base == "w_c":
-        return s(J.w_c)
-    if base == "w_a":
-        return s(0.5 * p["u_max"])
-    if base == "w_p":
-        return s(1.0)
-    if base in ("l_prev", "l"):
-        return s(J.v * 0.3)
-    if base in ("ldot_filt", "ldot"):
-        return s(5.0)
-    if base == "tau_F_hat":
-        return s(p["tau_clamp"])
-    if base == "sigma_iv":
-        return x
-    if base == "dsigma_iv":
-        return s(3.0)
-    if base == "e_iv":
-        return s(0.05)
-    if base == "u_U":
-        return s(p["u_max"])
-    if base == "p_U":
-        return s(1.0)
-    raise KeyError(f"no physical range for signal {field!r}")

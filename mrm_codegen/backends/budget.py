@@ -26,28 +26,21 @@ rounds no more often than the IR node it comes from (products and quotients are 
 products may be reassociated by the CSE; each is counted with as many roundings as the IR has, or more).
 Every endpoint computed here in double is widened outward and every error rounded up.
 
-:func:`bound_over_box` maximises it by branch and bound: sub-boxes are split along their relatively
-widest side, largest bound first; the result is the maximum over the final partition, an upper bound
-over the whole box however early the search stops (stopping early only makes it looser).
+Its maximum over a box of inputs is :func:`mrm_codegen.backends.box_bound.bound_over_box`; the box is
+given as numbers, never as a spec.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from decimal import ROUND_CEILING, Decimal
 
 import numpy as np
 import sympy as sp
 
-from mrm_codegen.backends import contract
-from mrm_codegen.backends.accuracy import LIB_U, U_DOUBLE, U_SINGLE, physical_inputs
-from mrm_codegen.spec.schema import Spec
+from mrm_codegen.backends.accuracy import LIB_U, U_DOUBLE, U_SINGLE
 from mrm_codegen.symbolic.ir import Function
-from mrm_codegen.symbolic.parameters import joint_param_values
 
 #: relative outward widening of an enclosure endpoint after an arithmetic operation (numpy's double
 #: arithmetic is correctly rounded, 2^-53; the rest is slack) and after a libm call (a few ulp)
@@ -295,43 +288,7 @@ def evaluate(fn: Function, env: Mapping[sp.Symbol, Node], exprs: Sequence[sp.Exp
 
 
 # ---------------------------------------------------------------------------------------------
-# the declared inputs
-
-
-@dataclass(frozen=True)
-class Declared:
-    """An input element's declared values: the interval ``[lo, hi]`` (``lo == hi`` for a parameter)."""
-
-    lo: float
-    hi: float
-    source: str  # "contract" (a meas/ref range of contract.INPUTS) or "params" (the spec's value)
-
-
-_JOINT_FIELD = re.compile(r"^j(\d+)_(.+)$")
-
-
-def declared_inputs(fn: Function, spec: Spec, params: Sequence[float], joint: int = 0) -> dict[sp.Symbol, Declared]:
-    """Every input element of ``fn`` the contract declares: meas/ref elements with their physical range
-    (:data:`contract.INPUTS`), parameters at the spec's values. A component law's joint-free signals
-    are joint ``joint``'s. Other inputs (the state, a component's internal signals) are absent: the
-    contract admits any finite state."""
-    ranges = {(r.port, r.field): r for r in contract.INPUTS}
-    joints = [joint_param_values(spec, i) for i in range(spec.n)]
-    out: dict[sp.Symbol, Declared] = {}
-    for port in fn.inputs:
-        for k, (sig, sym) in enumerate(zip(port.signals, port.values, strict=True)):
-            m = _JOINT_FIELD.match(sig.name)
-            i, field = (int(m.group(1)) - 1, m.group(2)) if m else (joint, sig.name)
-            if port.name == "params":
-                v = float(params[k])
-                out[sym] = Declared(v, v, "params")
-            elif port.name == "jparams":
-                v = spec.controller.sample_period if field == "T" else float(joints[i][field])
-                out[sym] = Declared(v, v, "params")
-            elif (port.name, field) in ranges:
-                b = ranges[(port.name, field)].bound(joints[i])
-                out[sym] = Declared(-b, b, "contract")
-    return out
+# inputs and points
 
 
 def input_error(lo: np.ndarray, hi: np.ndarray, is_param: bool, u: float) -> np.ndarray:
@@ -343,19 +300,6 @@ def input_error(lo: np.ndarray, hi: np.ndarray, is_param: bool, u: float) -> np.
         v = np.asarray(lo, dtype=np.float64)
         return np.abs(v.astype(np.float32).astype(np.float64) - v)  # exact: Sterbenz
     return u * _mag(np.asarray(lo), np.asarray(hi)) + ETA[u] / 2
-
-
-def _env(decl: Mapping[sp.Symbol, Declared], dims: Sequence[sp.Symbol], lo: np.ndarray, hi: np.ndarray,
-         u: float) -> dict[sp.Symbol, Node]:
-    env: dict[sp.Symbol, Node] = {}
-    for s, d in decl.items():
-        if s in dims:
-            k = dims.index(s)
-            env[s] = (lo[:, k], hi[:, k], input_error(lo[:, k], hi[:, k], False, u))
-        elif d.source == "params":
-            v = np.asarray(d.lo)
-            env[s] = (v, v, input_error(v, v, True, u))
-    return env
 
 
 def dependencies(fn: Function, expr: sp.Expr) -> set[sp.Symbol]:
@@ -375,86 +319,6 @@ def dependencies(fn: Function, expr: sp.Expr) -> set[sp.Symbol]:
         else:
             stack.extend(defs[s].free_symbols)
     return out
-
-
-@dataclass(frozen=True)
-class BoxBound:
-    bound: float  # upper bound of the error over the whole box
-    best_point: dict[sp.Symbol, float]  # the sub-box centre with the largest bound at a point
-    best_at_point: float  # the bound there: the true supremum lies in [best_at_point, bound]
-    boxes: int  # sub-boxes evaluated
-    stop: str  # "tight" (bound within rtol of best_at_point), "stalled" or "budget"
-
-
-def bound_over_box(fn: Function, expr: sp.Expr, decl: Mapping[sp.Symbol, Declared], u: float,
-                   rtol: float = 0.05, stall: float = 0.01, min_boxes: int = 2000, max_boxes: int = 200_000,
-                   batch: int = 512) -> BoxBound:
-    """Best-first branch and bound of the error bound of ``expr`` over the declared box of its inputs.
-
-    Each round halves the ``batch`` sub-boxes with the largest bound along their relatively widest
-    side. It stops when the largest bound is within ``rtol`` of the largest bound at a sub-box centre
-    ("tight"), when it fell by less than ``stall`` (relative) while the number of sub-boxes doubled
-    (checked from ``min_boxes`` on, "stalled": a thin region of large error, e.g. the edge of the tan
-    clamp of the torque estimate between the two encoder angles, which sub-box centres rarely hit), or
-    after ``max_boxes``. In every case the result is the maximum over a partition of the box: an upper
-    bound over all of it.
-    """
-    dims = sorted((s for s in dependencies(fn, expr) if decl[s].source == "contract"), key=str)
-    lo0 = np.array([[decl[s].lo for s in dims]], dtype=np.float64).reshape(1, len(dims))
-    hi0 = np.array([[decl[s].hi for s in dims]], dtype=np.float64).reshape(1, len(dims))
-    width0 = np.where(hi0 - lo0 > 0, hi0 - lo0, 1.0)
-
-    def upper(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        (_, _, err), = evaluate(fn, _env(decl, dims, lo, hi, u), [expr], u)
-        return np.broadcast_to(err, (lo.shape[0],)).astype(np.float64)
-
-    pool_lo, pool_hi, pool_u = lo0, hi0, upper(lo0, hi0)
-    # lower bounds: the bound at the centre and (few dimensions) at the corners of the box
-    cands = [(lo0[0] + hi0[0]) / 2]
-    if len(dims) <= 8:
-        cands += [np.where(np.array(bits, dtype=bool), hi0[0], lo0[0]) for bits in itertools.product(
-            (0, 1), repeat=len(dims))]
-    pts = np.array(cands).reshape(len(cands), len(dims))
-    at = upper(pts, pts)
-    best_pt, best_l = pts[int(np.argmax(at))], float(np.max(at))
-    n, checkpoint, stop = 1 + len(cands), (min_boxes, math.inf), "tight"
-    while dims:
-        top = float(np.max(pool_u))
-        if top <= (1 + rtol) * best_l:
-            stop = "tight"
-            break
-        if n >= max_boxes:
-            stop = "budget"
-            break
-        if n >= checkpoint[0]:
-            if top >= (1 - stall) * checkpoint[1]:
-                stop = "stalled"
-                break
-            checkpoint = (2 * n, top)
-        order = np.argsort(-pool_u, kind="stable")
-        take = order[:batch]
-        take = take[pool_u[take] > (1 + rtol) * best_l]
-        keep = np.setdiff1d(np.arange(len(pool_u)), take)
-        lo, hi = pool_lo[take], pool_hi[take]
-        rows = np.arange(len(take))
-        d = np.argmax((hi - lo) / width0, axis=1)
-        mid = (lo[rows, d] + hi[rows, d]) / 2
-        left_hi, right_lo = hi.copy(), lo.copy()
-        left_hi[rows, d] = mid
-        right_lo[rows, d] = mid
-        new_lo, new_hi = np.concatenate([lo, right_lo]), np.concatenate([left_hi, hi])
-        new_u = upper(new_lo, new_hi)
-        c = (new_lo + new_hi) / 2
-        cu = upper(c, c)
-        k = int(np.argmax(cu))
-        if cu[k] > best_l:
-            best_l, best_pt = float(cu[k]), c[k]
-        n += 2 * len(new_u)
-        pool_lo = np.concatenate([pool_lo[keep], new_lo])
-        pool_hi = np.concatenate([pool_hi[keep], new_hi])
-        pool_u = np.concatenate([pool_u[keep], new_u])
-    return BoxBound(float(np.max(pool_u)), {s: float(v) for s, v in zip(dims, best_pt, strict=True)}, best_l,
-                    n, stop)
 
 
 def point_bounds(fn: Function, inputs: Sequence[np.ndarray], u: float, params_ports: Sequence[str] = (
@@ -481,15 +345,3 @@ def round_up(x: float, digits: int = 2) -> float:
     d = Decimal(x)  # exact, and so are scaleb and to_integral_value
     shift = d.adjusted() - (digits - 1)
     return float(d.scaleb(-shift).to_integral_value(ROUND_CEILING).scaleb(shift))  # nearest: still >= x
-
-
-def sample_inputs(fn: Function, spec: Spec, draws: np.ndarray, params: Sequence[float]) -> list[np.ndarray]:
-    """:func:`accuracy.physical_inputs` at the spec's parameters (their draws set to 1/2, which maps to
-    the spec's value exactly), so that the samples see the library the contract describes."""
-    d = np.array(draws, dtype=np.float64)
-    k = 0
-    for port in fn.inputs:
-        if port.name in ("params", "jparams"):
-            d[:, k:k + port.size] = 0.5
-        k += port.size
-    return physical_inputs(fn, spec, d, params=params)
