@@ -30,7 +30,7 @@ from typing import Any
 
 from mrm_codegen.backends import contract
 from mrm_codegen.errors import SpecError
-from mrm_codegen.spec import loader, schema
+from mrm_codegen.spec import loader, relations, schema
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.controller import build_init, build_step
 from mrm_codegen.symbolic.layout import Structure
@@ -66,7 +66,7 @@ def check_parameters(spec: Spec, source: str, data: dict[str, Any] | None = None
         values = param_values(spec)
     except InfeasibleGame as exc:
         i = exc.joint
-        raise SpecError(loader.joint_path(data, "gains.gamma_p", i), spec.gains.gamma_p[i],
+        raise SpecError(relations.joint_path(data, "gains.gamma_p", i), spec.gains.gamma_p[i],
                         f"gamma_p > sqrt(R)/B = {exc.threshold:.6g} for critic_init = 'game' (the scalar game "
                         "of the A13 initialisation exists)", source=source) from None
     lo, hi = contract.DIVISOR_RANGE
@@ -88,5 +88,5 @@ def _field_value(spec: Spec, data: dict[str, Any] | None, field: str, joint: int
         node = getattr(node, part)
     f = schema.field_at(field)
     if joint is not None and f is not None and f.metadata.get("per_joint"):
-        return loader.joint_path(data, field, joint), node[joint]
+        return relations.joint_path(data, field, joint), node[joint]
     return field, node

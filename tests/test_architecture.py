@@ -51,10 +51,7 @@ EXCEPTIONS: dict[tuple[str, str], str] = {}
 MAX_LINES = 400
 
 #: module (relative to the repository) → why it is still longer than MAX_LINES
-OVERSIZE: dict[str, str] = {
-    "mrm_codegen/spec/loader.py": "one line over: the validating loader's field checks; shrinks when the parameter "
-                                  "layout moves to one Layout (issue 10 deliverable 1)",
-}
+OVERSIZE: dict[str, str] = {}
 
 
 # --------------------------------------------------------------------------------------------------

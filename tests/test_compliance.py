@@ -126,7 +126,7 @@ def test_torsion_sign_switch_E7():
 def test_13_tan_cap_is_consistent_with_the_loader_limit():
     """E9: for every valid spec (c_F τ_clamp ≤ TAN_PRODUCT_MAX) the cap is inactive, and the cap itself is
     a float32 number below π/2 with a positive float32 tan (atanf of a huge product is not)."""
-    from mrm_codegen.spec.loader import TAN_PRODUCT_MAX
+    from mrm_codegen.spec.relations import TAN_PRODUCT_MAX
 
     cap = float(C.TAN_ARG_MAX)
     assert math.atan(TAN_PRODUCT_MAX) < cap < math.pi / 2

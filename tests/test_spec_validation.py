@@ -28,7 +28,8 @@ from mrm_codegen.cli import main
 from mrm_codegen.errors import SpecError
 from mrm_codegen.spec import load_spec, parse_spec
 from mrm_codegen.spec.dump import dump_spec, toml_value
-from mrm_codegen.spec.loader import MAX_SPEC_BYTES, TAN_PRODUCT_MAX, spec_from_dict
+from mrm_codegen.spec.loader import MAX_SPEC_BYTES, spec_from_dict
+from mrm_codegen.spec.relations import TAN_PRODUCT_MAX
 from mrm_codegen.spec.schema import field_at, iter_fields
 from mrm_codegen.spec.units import UNITS
 from mrm_codegen.validation import load_valid_spec, parse_valid_spec

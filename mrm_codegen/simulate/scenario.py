@@ -14,7 +14,7 @@ from mrm_codegen.plant import PlantStructure, build_gravity, plant_param_values
 from mrm_codegen.plant import collisions as col
 from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.simulate.reference import reference_param_values
-from mrm_codegen.spec.loader import plant_substeps
+from mrm_codegen.spec.relations import plant_substeps
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic import baseline
 from mrm_codegen.symbolic.controller import build_init, build_step

@@ -21,6 +21,8 @@ Validation policy (what is an error and what is not, so the rule stays principle
 5. *What the commands support*: the arm is planar (all link axes parallel), because the simulated
    plant is (:mod:`mrm_codegen.spec.axes`; lift this rule when spatial arms are simulated).
 
+Items 3 to 5 relate several fields of the built spec: :mod:`mrm_codegen.spec.relations`.
+
 The rules that need the controller's derived parameter vector and IR (every parameter the generated
 ``check_params`` holds to [2^-40, 2^40]) sit one layer up, in :mod:`mrm_codegen.validation`, whose
 :func:`~mrm_codegen.validation.load_valid_spec` is the one entry point of every command.
@@ -45,11 +47,8 @@ from pathlib import Path
 from typing import Any
 
 from mrm_codegen.errors import SpecError
-from mrm_codegen.spec import axes, schema, units
-
-#: E9: largest c_F·τ_clamp; arctan of it stays below the tan-argument cap of (13)
-#: (``symbolic.compliance.TAN_ARG_MAX`` = π/2 − 2⁻¹³, tan ≈ 8192), which float32 resolves.
-TAN_PRODUCT_MAX = 8000.0
+from mrm_codegen.spec import schema, units
+from mrm_codegen.spec.relations import FLT_MAX, FLT_MIN, check_relations
 
 DEFAULT_SPEC = "reference.toml"
 #: how errors name the shipped default (its absolute path differs between checkouts and installs)
@@ -57,14 +56,9 @@ DEFAULT_SOURCE = f"{DEFAULT_SPEC} (shipped default)"
 
 #: Shipped specs are ~5 KB; the cap keeps a wrong path (a log, an image, /dev/zero) from being parsed.
 MAX_SPEC_BYTES = 1 << 20
-#: Normal IEEE-754 single range: the float32 build must hold every controller parameter and divisor.
-FLT_MIN = 1.1754943508222875e-38
-FLT_MAX = 3.4028234663852886e38
 #: |z| = 1 within this: (17) uses z_mi^T z_lj as a cosine; 1e-6 is far below the 0.01 rad misalignment
 #: the plant models, and loose enough for axes typed with 7 significant digits.
 UNIT_TOL = 1e-6
-#: Plant RK4 sub-steps per controller sample; beyond this a simulation cannot finish (dt typo, e.g. "50 ns").
-MAX_SUBSTEPS = 1_000_000
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
@@ -167,7 +161,7 @@ def spec_from_dict(data: dict[str, Any], source: str = "<document>") -> schema.S
                         + ", ".join(f"[{f.name}]" for f in dataclasses.fields(schema.Spec)), source=source)
     n = _peek_n(data, source)
     spec = _build(schema.Spec, data, "", n, source)
-    _check_physics(spec, data, source)
+    check_relations(spec, data, source)
     return spec
 
 
@@ -318,84 +312,3 @@ def _number(meta: typing.Mapping[str, Any], raw: Any, path: str, source: str) ->
 
 def _ref(meta: typing.Mapping[str, Any]) -> str:
     return f"; {meta['ref']}" if meta.get("ref") else ""
-
-
-def joint_path(data: dict[str, Any] | None, dotted: str, i: int) -> str:
-    """Path of joint i's value: ``x[i]`` if the spec wrote a list, ``x`` if it wrote one broadcast scalar
-    (``x[i]`` when there is no document, e.g. a spec built in code)."""
-    if data is None:
-        return f"{dotted}[{i}]"
-    node: Any = data
-    for part in dotted.split("."):
-        node = node.get(part) if isinstance(node, dict) else None
-    return f"{dotted}[{i}]" if isinstance(node, list) else dotted
-
-
-def plant_substeps(T: float, dt: float) -> int | None:
-    """RK4 steps of ``dt`` per controller period ``T`` (zero-order hold), or None when dt does not divide
-    T to 1e-9 relative. The one rule for the loader and the simulation's timing."""
-    ratio = T / dt
-    n = round(ratio)
-    if dt > T or n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
-        return None
-    return n
-
-
-def _check_divisor(value: float, lo: float, hi: float, path: str, what: str, source: str) -> None:
-    if not lo <= value <= hi:
-        raise SpecError(path, value, f"{what} in [{lo:.3g}, {hi:.3g}]", source=source)
-
-
-def _check_physics(spec: schema.Spec, data: dict[str, Any], source: str) -> None:
-    """Relations between fields that single-field checks cannot see (policy items 3 and 4)."""
-    m, tc = spec.model, spec.plant.compliance
-    for i in range(spec.n):
-        # Divisors of the controller, held to the float32 range the generated float build computes in.
-        _check_divisor(m.motor_inertia[i] * m.gear[i], FLT_MIN, FLT_MAX, joint_path(data, "model.motor_inertia", i),
-                       "I_im*gear (B_i = 1/(I_im gear), (21))", source)
-        _check_divisor(m.c_F[i] * m.e_F10[i], FLT_MIN, FLT_MAX, joint_path(data, "model.e_F10", i),
-                       "c_F*e_F10 ((8) and (13) divide by it)", source)
-        _check_divisor(m.c_W[i] * m.e_W10[i], FLT_MIN, FLT_MAX, joint_path(data, "model.e_W10", i),
-                       "c_W*e_W10 ((11) divides by it)", source)
-        _check_divisor(2.0 * spec.gains.gamma_p[i] ** 2, FLT_MIN, FLT_MAX, joint_path(data, "gains.gamma_p", i),
-                       "2*gamma_p^2 ((65) divides by it)", source)
-        # E9: the tan clamp of (13) must stay resolvable in float32 (compliance.TAN_PRODUCT_MAX).
-        if not m.c_F[i] * m.tau_clamp[i] <= TAN_PRODUCT_MAX:
-            raise SpecError(joint_path(data, "model.tau_clamp", i), m.tau_clamp[i],
-                            f"c_F*tau_clamp <= {TAN_PRODUCT_MAX:g} (the tan argument of (13) stays below pi/2 "
-                            f"in float32, E9; here c_F = {m.c_F[i]:g} 1/Nm)", source=source)
-        # The plant runs in double only.
-        _check_divisor(tc.c_F[i] * tc.e_F10[i], 2.3e-308, 1.7e308, joint_path(data, "plant.compliance.e_F10", i),
-                       "c_F*e_F10 ((8) divides by it)", source)
-        _check_divisor(tc.c_W[i] * tc.e_W10[i], 2.3e-308, 1.7e308, joint_path(data, "plant.compliance.e_W10", i),
-                       "c_W*e_W10 ((11) divides by it)", source)
-    for name in ("amplitude", "duration", "gap"):
-        lo, hi = getattr(spec.plant.collisions, name)
-        if lo > hi:
-            raise SpecError(f"plant.collisions.{name}", [lo, hi], "[min, max] with min <= max", source=source)
-    T, dt = spec.controller.sample_period, spec.plant.dt
-    ratio = T / dt
-    if plant_substeps(T, dt) is None:
-        raise SpecError("plant.dt", dt, f"a divisor of controller.sample_period = {T:g} s", source=source)
-    if ratio > MAX_SUBSTEPS:
-        raise SpecError("plant.dt", dt, f"at most {MAX_SUBSTEPS} plant steps per controller period {T:g} s",
-                        source=source)
-    nyquist = 0.5 / T
-    for name in ("velocity_filter_hz", "ldot_filter_hz"):
-        f = getattr(spec.controller, name)
-        if f >= nyquist:
-            raise SpecError(f"controller.{name}", f, f"a cutoff below the Nyquist frequency {nyquist:g} Hz",
-                            source=source)
-    if spec.reference.duration < T:
-        raise SpecError("reference.duration", spec.reference.duration, "at least one sample period", source=source)
-    _check_planar(spec, source)
-
-
-def _check_planar(spec: schema.Spec, source: str) -> None:
-    """Every command refuses a non-planar arm: simulate's plant is planar, and generate/verify must not
-    accept a spec that simulate refuses (one validation). Lift this rule when spatial arms are simulated."""
-    i = axes.first_non_parallel(spec.robot.z_link)
-    if i is not None:
-        raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),
-                        "a direction parallel to robot.z_link[0]: the arm must be planar (the simulated plant "
-                        "is a planar arm, docs/simulation.md)", source=source)

@@ -62,7 +62,7 @@ def wave_generator_torque(tau_motor: Expr) -> Expr:
 
 #: Largest tan argument of (13): π/2 − 2⁻¹³ (tan ≈ 8192). Far enough below π/2 that float32 cannot
 #: round it past π/2 (where tan changes sign); the loader requires c_F τ_clamp ≤ 8000
-#: (``spec.loader.TAN_PRODUCT_MAX``), so for a valid spec the limit below is arctan(c_F τ_clamp) and
+#: (``spec.relations.TAN_PRODUCT_MAX``), so for a valid spec the limit below is arctan(c_F τ_clamp) and
 #: this cap only guards run-time parameter edits.
 TAN_ARG_MAX = (sp.pi / 2 - sp.Rational(1, 8192)).evalf(17)  # one literal in the generated code
 
