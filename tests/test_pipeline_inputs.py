@@ -17,7 +17,7 @@ from mrm_codegen.symbolic.parameters import param_values
 SPEC = load_spec(None)
 ST = Structure.from_spec(SPEC)
 STEP, INIT, COMPS = build_functions(SPEC)
-LAYOUTS = inputs._layouts(ST)
+LAYOUTS = inputs.input_layouts(ST)
 
 
 def test_fields_of_the_step_come_from_its_layouts():

@@ -52,7 +52,7 @@ def n_draws(fn: Function) -> int:
 # which field each input element is
 
 
-def _layouts(st: Structure) -> dict[str, list[Layout]]:
+def input_layouts(st: Structure) -> dict[str, list[Layout]]:
     """The declared layouts of the input ports, by port name: the step's (joint blocks ``j<i>_``) and the
     component laws' (one joint, no prefix: the joint block as shared fields)."""
     state = state_layout(st.n, st.state_fields())
@@ -115,7 +115,7 @@ def physical_inputs(fn: Function, spec: Spec, draws: np.ndarray, joint: int = 0,
     pv = list(params) if params is not None else param_values(spec)
     lay = param_layout(st)
     joints = [_Joint(spec, i, pv[lay.slice("w_c0", i)]) for i in range(spec.n)]
-    layouts = _layouts(st)
+    layouts = input_layouts(st)
     cols: dict[tuple[int, str], np.ndarray] = {}
     offsets = {}
     k = 0
@@ -230,7 +230,7 @@ def declared_inputs(fn: Function, spec: Spec, params: Sequence[float], joint: in
     contract admits any finite state."""
     ranges = {(r.port, r.field): r for r in contract.INPUTS}
     joints = [joint_param_values(spec, i) for i in range(spec.n)]
-    layouts = _layouts(Structure.from_spec(spec))
+    layouts = input_layouts(Structure.from_spec(spec))
     out: dict[sp.Symbol, Declared] = {}
     for port in fn.inputs:
         for k, ((j, field), sym) in enumerate(zip(port_fields(port, layouts), port.values, strict=True)):
