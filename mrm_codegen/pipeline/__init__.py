@@ -1,1 +1,1 @@
-"""The shared build every command uses: controller IR functions, their lowering, the C library, the inputs."""
+"""The shared build between the spec and the commands: IR functions, libraries and numeric inputs."""
