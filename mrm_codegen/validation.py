@@ -25,13 +25,12 @@ then reuses: the functions come from the pipeline's cache (:mod:`mrm_codegen.pip
 
 from __future__ import annotations
 
-from functools import cache
 from pathlib import Path
 from typing import Any
 
 from mrm_codegen.backends import contract
 from mrm_codegen.errors import SpecError
-from mrm_codegen.pipeline.build import controller_functions
+from mrm_codegen.pipeline.build import checked_params
 from mrm_codegen.spec import loader, relations, schema
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.layout import Structure
@@ -54,12 +53,6 @@ def parse_valid_spec(raw: bytes | str, source: str = "<text>") -> Spec:
     return spec
 
 
-@cache
-def _checked(st: Structure) -> tuple[contract.CheckedParam, ...]:
-    init, step = controller_functions(st)  # the pipeline's cache: the command reuses these functions
-    return contract.checked_params(step, init)
-
-
 def check_parameters(spec: Spec, source: str, data: dict[str, Any] | None = None) -> None:
     """The rules on the parameter vector (see the module docstring). ``data``, the parsed document,
     only shapes the field paths of messages (``cost.R`` for a broadcast scalar, ``cost.R[1]`` for a list)."""
@@ -72,7 +65,7 @@ def check_parameters(spec: Spec, source: str, data: dict[str, Any] | None = None
                         f"gamma_p > sqrt(R)/B = {exc.threshold:.6g} for critic_init = 'game' (the scalar game "
                         "of the A13 initialisation exists)", source=source) from None
     lo, hi = contract.DIVISOR_RANGE
-    for cp in _checked(st):
+    for cp in checked_params(st):  # the pipeline's cache: the command reuses the functions
         value = values[cp.index]
         if lo <= value <= hi:
             continue

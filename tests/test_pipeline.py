@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from tests_paths import SPECS
 
-from mrm_codegen import generate, validation
+from mrm_codegen import generate
 from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline import build
 from mrm_codegen.simulate import generated as sim_generated
@@ -18,7 +18,7 @@ from mrm_codegen.verify.model import ControllerModel
 
 
 def _clear() -> None:
-    for f in (build._functions, build._components, build._programs, build._library, validation._checked):
+    for f in (build._functions, build._components, build._programs, build._library, build._checked):
         f.cache_clear()
 
 

@@ -16,6 +16,7 @@ extended at run time, as ``tests/test_layout.py`` does, never meets functions bu
 | the C library ``mrm_aci{,_f32}.{h,c}`` | :func:`controller_library` | proposed |
 | the NumPy module | :func:`numpy_module` | proposed |
 | the baseline's C functions for the compiled loop | :func:`controller_cores` | any |
+| the parameters ``check_params`` holds to its range | :func:`checked_params` | proposed |
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from functools import cache
 
-from mrm_codegen.backends import c, numpy_backend
+from mrm_codegen.backends import c, contract, numpy_backend
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec.schema import Spec
@@ -105,6 +106,18 @@ def controller_cores(st: Structure, method: str, names: tuple[str, str]) -> str:
     (the compiled loop's controller when it is not the generated library, i.e. the baseline)."""
     init, step = controller_functions(st, method)
     return c.emit_c_core(init, names[0], static=True) + "\n" + c.emit_c_core(step, names[1], static=True)
+
+
+@cache
+def _checked(st: Structure, declared: _Declared) -> tuple[contract.CheckedParam, ...]:
+    init, step = controller_functions(st)
+    return contract.checked_params(step, init)
+
+
+def checked_params(st: Structure) -> tuple[contract.CheckedParam, ...]:
+    """The proposed controller's parameters held to ``contract.DIVISOR_RANGE`` (:func:`contract.checked_params`
+    of its step and init), found once: the spec validation refuses a spec on them, the manifest lists them."""
+    return _checked(st, joint_param_fields())
 
 
 def build_functions(spec: Spec) -> tuple[Function, Function, list[Function]]:
