@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=_seconds, default=None,
                      help="length of the experiment in seconds (default: the spec's reference.duration, "
                           "80 s in the shipped specs)")
+    sim.add_argument("--precision", choices=("double", "single"), default="double",
+                     help="controller precision: double, or single (the float32 generated library, on the same "
+                          "double plant; the baseline stays double) (default: %(default)s)")
     _quiet(sim)
 
     chk = _command(sub, "spec", "validate a spec and print it in SI units",
@@ -225,7 +228,7 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "simulate":
             from mrm_codegen.simulate import run_simulate
 
-            return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet)
+            return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet, args.precision)
     except UserError as exc:
         sys.stderr.write(f"mrm-codegen: error: {_one_line(str(exc))}\n")
         return exc.exit_code

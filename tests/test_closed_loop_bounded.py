@@ -12,11 +12,14 @@ Recovers, with the design's own time scales as the yardstick:
 * position: the excursion is transient — where a pulse moved |e| beyond twice the steady band, |e| at the
   next pulse (≥ 2.5 s later) is below half of that peak. The design returns e through l = ė + α_e e → 0,
   i.e. with the time constant 1/α_e = 2 s (e^{−2.5/2} = 0.29 < 0.5).
+Both precisions of the generated library (double, and float32 on the same double plant: issue 11 item 5)
+must meet the same bounds.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from closed_loop_cases import with_collisions, with_friction_mismatch
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
@@ -29,12 +32,13 @@ DURATION = 9.0
 GAP = (2.5, 4.0)
 
 
+@pytest.mark.parametrize("precision", ["double", "single"])
 @settings(max_examples=8, deadline=None)
 @example(seed=0, amp_max=0.5, fr=(0.0, -1.0, -1.0, 0.0))  # its last pulse ends 0.76 s before the run does
 @given(st.integers(0, 2**31 - 1), st.floats(0.2, 0.5), st.tuples(*[st.floats(-1.0, 1.0)] * 4))
-def test_bounded_and_recovers(seed, amp_max, fr):
+def test_bounded_and_recovers(precision, seed, amp_max, fr):
     spec = with_friction_mismatch(with_collisions(start=1.0, gap=GAP, amplitude=(0.2, amp_max), seed=seed), fr)
-    log = run_c(make_scenario(spec, "proposed", DURATION), log_every=4)
+    log = run_c(make_scenario(spec, "proposed", DURATION), log_every=4, precision=precision)
     assert len(log.collisions) >= 2
     after = log.t >= 1.0
     assert np.max(np.abs(log.e[after])) < 5e-3

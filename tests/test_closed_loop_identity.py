@@ -6,12 +6,15 @@ With forward Euler the per-sample identity is exact algebra (u unsaturated, u2 w
 The second bracket is the only plant-dependent part; for the first-order velocity filter it telescopes
 to α_e T (x2[k] − x2[0])/a, a = ωT/(1 + ωT), so |c[k] − c[0]| ≤ α_e (1/ω + T) max|x2| + O(T) reference term:
 a bound from the filter, not from the data. (The e term telescopes because Σ T v_raw = q_L[k] − q_L[0].)
+The exact identity is a claim about double rounding (1e-10); the filter-lag bound is a property of the
+loop and holds for the float32 library too (issue 11 item 5), so that test runs both precisions.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from functools import cache
 
 import numpy as np
 import pytest
@@ -22,10 +25,15 @@ from mrm_codegen.simulate.closed_loop import run_closed_loop
 from mrm_codegen.simulate.metrics import identity_drift
 
 
+@cache
+def _run(precision: str):
+    spec = without_saturation(with_collisions(start=0.3, gap=(0.4, 0.8)))
+    return spec, run_closed_loop(spec, duration=3.0, log_every=1, precision=precision)
+
+
 @pytest.fixture(scope="module")
 def run():
-    spec = without_saturation(with_collisions(start=0.3, gap=(0.4, 0.8)))
-    return spec, run_closed_loop(spec, duration=3.0, log_every=1)
+    return _run("double")
 
 
 def _predicted_drift(spec, log, joint):
@@ -49,9 +57,10 @@ def test_identity_exact_along_run(run, joint):
     np.testing.assert_allclose(identity_drift(log, joint), _predicted_drift(spec, log, joint), rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("precision", ["double", "single"])
 @pytest.mark.parametrize("joint", [0, 1])
-def test_identity_drift_bounded_by_filter_lag(run, joint):
-    spec, log = run
+def test_identity_drift_bounded_by_filter_lag(precision, joint):
+    spec, log = _run(precision)
     T = spec.controller.sample_period
     a = spec.gains.alpha_e[joint]
     omega = 2 * math.pi * spec.controller.velocity_filter_hz

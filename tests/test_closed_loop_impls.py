@@ -12,6 +12,14 @@ Tolerances:
   the loops see different quantisation noise: agreement then is at the level of the closed loop's
   response to encoder noise. Observed: ≤ 6e-5 rad (5 link counts). Bound: 2.5e-4 rad (≈ 20 counts,
   a quarter of the steady |e| bound 1e-3 rad of the run), and mean |e| within 25 %.
+* the float32 library (``precision="single"``) in the same loop, same plant — ideal sensors: every sample
+  rounds meas, ref, params and state to float (relative 2^-24 = 6e-8); the largest input is the motor angle
+  θ_M ≈ γ q ≈ 80 rad, whose rounding (5e-6 rad) is seen through (2)/(13) as a torque-estimate error, and the
+  filters and integrators accumulate such roundings. Observed: ≤ 4e-6 Nm in u (1e-5 of max |u|), 1.5e-7 rad
+  in q over 0.2 s. Bounds: 1e-4 Nm and 2e-6 rad — 25× and 13× the observed, and still a tenth of one link
+  encoder count (1.2e-5 rad), so a float32 library that lost a term would fail. The state is not compared
+  element-wise: values that cross zero (û3, p̂) have no useful relative error in float32. Quantised
+  encoders: the same bounds as double (the loops diverge at the count level either way; observed 3.6e-5 rad).
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from mrm_codegen.simulate.python_loop import run_python
 from mrm_codegen.simulate.scenario import make_scenario
 
 DURATION = 0.2
+F32_DU, F32_DQ = 1e-4, 2e-6  # Nm, rad: float32 library vs the reference, ideal sensors (module docstring)
 
 
 def _scenarios(draws, quantised: bool):
@@ -53,6 +62,9 @@ def test_generated_controllers_match_symbolic_ideal_sensors(draws):
             assert np.max(np.abs(other.u - r.u)) <= 1e-6
             assert np.max(np.abs(other.q - r.q)) <= 1e-9
             assert np.max(np.abs(other.state - r.state) / (1 + np.abs(r.state))) <= 1e-6
+        c32 = run_c(s, precision="single")
+        assert np.max(np.abs(c32.u - r.u)) <= F32_DU
+        assert np.max(np.abs(c32.q - r.q)) <= F32_DQ
         assert np.max(np.abs(r.d_c)) > 0 or not s.pulses  # collisions really happened
 
 
@@ -62,7 +74,7 @@ def test_generated_controllers_match_symbolic_quantised():
     ref = run_python(scens, "symbolic")
     npy = run_python(scens, "numpy")
     for s, r, n in zip(scens, ref, npy, strict=True):
-        for other in (n, run_c(s)):
+        for other in (n, run_c(s), run_c(s, precision="single")):
             assert np.max(np.abs(other.q - r.q)) <= 2.5e-4
             m_r, m_o = np.mean(np.abs(r.e), axis=0), np.mean(np.abs(other.e), axis=0)
             np.testing.assert_allclose(m_o, m_r, rtol=0.25)

@@ -80,6 +80,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     (("--method", "best"), "--method"),
     (("--duration", "-1"), "duration"),
     (("--duration", "nan"), "duration"),
+    (("--precision", "half"), "--precision"),
     (("--spec", str(SPECS / "does-not-exist.toml")), "does-not-exist"),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, args, needle):
@@ -128,3 +129,22 @@ def test_refuses_to_replace_a_foreign_folder(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is not mrm-codegen simulation output" in err[0]
     assert sorted(p.name for p in out.iterdir()) == ["thesis.tex"] and (out / "thesis.tex").read_text() == "precious"
+
+
+def test_single_precision_runs_the_float32_library(tmp_path, sim_out):
+    """``--precision single``: the proposed method runs the float32 library, recorded in metrics.json and
+    table2.md; the default (double) run records nothing new, so its files are as before the option."""
+    out = tmp_path / "f32"
+    assert main(["simulate", "--out", str(out), "--method", "proposed", "--duration", "6", "--quiet",
+                 "--precision", "single"]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["settings"]["controller_precision"]["proposed"].startswith("single")
+    assert "float32" in (out / "table2.md").read_text()
+    assert "controller_precision" not in json.loads((sim_out / "metrics.json").read_text())["settings"]
+    assert "float32" not in (sim_out / "table2.md").read_text()
+    # a different controller, the same plant and experiment: close, not equal (the loop is chaotic at the
+    # count level, docs/simulation.md), and within the paper's steady bound like double
+    double = json.loads((sim_out / "metrics.json").read_text())["methods"]["proposed"]
+    for j, m in doc["methods"]["proposed"].items():
+        assert m["steady_max_abs_e"] < 2e-3
+        assert m["mean_abs_u_mNm"] == pytest.approx(double[j]["mean_abs_u_mNm"], rel=0.05)

@@ -2,7 +2,9 @@
 
 Runs the chosen methods through the compiled loop (each also collision-free, for the Fig. 5 analogue and
 the recovery band), and writes, atomically (temporary folder, then one rename): ``metrics.json``,
-``table2.md`` and the PNG figures.
+``table2.md`` and the PNG figures. ``precision="single"`` runs the proposed method (and its ablations) with
+the float32 generated library ``mrm_f32_*`` on the same double plant; the baseline (not a generated product)
+stays double and is tuned against the double proposed run, so it is the same in both precisions.
 
 A run that diverges on a valid spec is a result: its entry in metrics.json is
 ``{"diverged": {"t_s", "joint", "reason"}}`` instead of the metrics, the other runs are reported as usual,
@@ -57,10 +59,16 @@ def _write_atomic(out: Path, shown: str, doc: dict, table2: str, writer) -> None
     output.replace_folder(out, shown, RECORD, fill)
 
 
+#: the controller precisions of ``--precision`` (the generated libraries' names: ``backends.c.LIBRARY_NAMES``)
+PRECISIONS = ("double", "single")
+
+
 def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", duration: float | None = None,
-                 quiet: bool = False) -> int:
+                 quiet: bool = False, precision: str = "double") -> int:
     if method not in SELECT:
         raise UserError(f"--method {method!r}: expected one of {', '.join(SELECT)}")
+    if precision not in PRECISIONS:
+        raise UserError(f"--precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise UserError(f"--duration {duration!r}: expected a positive, finite number of seconds")
     out = Path(out_dir)
@@ -71,6 +79,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
 
     scen = {}
+    prec: dict[str, str] = {}  # controller precision of each run
     tuning = None
     diverged: dict[str, Divergence] = {}
     for name, m, abl in runs:
@@ -85,6 +94,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                 continue
             gains = tuning.gains
         # the collision-free twin of the proposed run gives the Fig. 5 analogue
+        prec[name] = precision if m == "proposed" else "double"
         scen[name] = (make_scenario(spec, m, duration, abl, None, gains),
                       make_scenario(collision_free(spec), m, duration, abl, None, gains) if name == "proposed"
                       else None)
@@ -95,13 +105,13 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         for name, (s, s_free) in scen.items():
             bar.set_postfix_str(name)
             try:
-                logs[name] = run_scenario(s, "c", LOG_EVERY, bar.update)
+                logs[name] = run_scenario(s, "c", LOG_EVERY, bar.update, prec[name])
             except SimulationDiverged as exc:
                 diverged[name] = dataclasses.replace(exc.divergence, method=name)
                 continue
             if s_free is not None:
                 try:
-                    clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update)
+                    clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update, prec[name])
                 except SimulationDiverged as exc:
                     clean_diverged[name] = exc.divergence
     results, checks, measured = {}, {}, {}
@@ -128,6 +138,12 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         "recovery": "time after the pulse end until |e|, |edot| stay inside the steady band for the dwell",
         "collisions": [[p.t0, p.duration, p.joint, p.amplitude] for p in first.pulses],
     }
+    note = None
+    if precision != "double":  # recorded only when not the default, so a double run's files stay as they were
+        settings["controller_precision"] = {"proposed": "single (float32 library mrm_f32_*, double plant)",
+                                            "baseline": "double"}
+        note = ("Controller precision: the proposed method and its ablations run the **float32** generated "
+                "library (mrm_f32_*) on the same double plant; the baseline runs in double.")
     if tuning is not None:
         settings["baseline"] = {"k_r_Nm": list(tuning.gains), "phi_b_rad_s": BOUNDARY_LAYER,
                                 "target_mean_abs_u_Nm": list(tuning.target_mean_abs_u),
@@ -137,10 +153,11 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
 
-    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks),
+    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks, note),
                   lambda tmp: write_figures(tmp, logs, clean, quiet))
     if not quiet:
-        print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s -> {out}")
+        what = "" if precision == "double" else f" ({precision} precision)"
+        print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s{what} -> {out}")
     for name, _, _ in runs:
         if name in diverged:
             sys.stderr.write(f"mrm-codegen: simulate: {diverged[name].line()}\n")

@@ -5,6 +5,7 @@
 ``controller_impl``: ``"c"`` — plant, controller and loop compiled from the IR (fast path);
 ``"numpy"`` — the generated NumPy controller with the Python plant; ``"symbolic"`` — the controller
 evaluated from its SymPy expressions (the reference), Python plant. All three run the same loop.
+``precision="single"`` (with ``"c"``) runs the float32 generated library on the same double plant.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def as_spec(spec: Spec | str | Path | None) -> Spec:
 def run_closed_loop(spec: Spec | str | Path | None, method: str = "proposed", duration: float | None = None,
                     ablations: Sequence[str] = (), controller_impl: str = "c", seed: int | None = None, *,
                     baseline_gains: Sequence[float] | None = None, log_every: int = 1, quantised: bool = True,
-                    progress: Callable[[int], None] | None = None) -> SimulationLog:
+                    progress: Callable[[int], None] | None = None, precision: str = "double") -> SimulationLog:
     """One closed-loop run of the paper's experiment on the reference plant (docs/plant.md).
 
     ``seed`` replaces the spec's collision seed. For ``method="baseline"`` without ``baseline_gains`` the
@@ -41,4 +42,4 @@ def run_closed_loop(spec: Spec | str | Path | None, method: str = "proposed", du
         baseline_gains = tune_baseline(sp_, duration, seed).gains
     s = make_scenario(sp_, method, duration, tuple(ablations), seed,
                       None if baseline_gains is None else tuple(baseline_gains), quantised)
-    return run_scenario(s, controller_impl, log_every, progress)
+    return run_scenario(s, controller_impl, log_every, progress, precision)

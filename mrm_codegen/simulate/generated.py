@@ -2,7 +2,8 @@
 
 The proposed controller is built exactly as ``mrm-codegen generate`` builds it — the C library by
 :func:`mrm_codegen.backends.c.emit_controller_library`, the function generate uses (called through its
-flat API ``mrm_aci_init`` / ``mrm_aci_step``, status codes checked), and the NumPy module by
+flat API ``mrm_aci_init`` / ``mrm_aci_step``, status codes checked; or the float32 library through
+``mrm_f32_aci_init`` / ``mrm_f32_aci_step``), and the NumPy module by
 :func:`mrm_codegen.backends.numpy_backend.emit_module` — but in memory, for the structure at hand
 (ablations, other specs). For the shipped reference spec the text equals ``generated/`` apart from the
 banner (``tests/test_simulate_generated.py`` checks it). The baseline (not a generated product)
@@ -16,6 +17,7 @@ from functools import cache
 
 from mrm_codegen.backends import c, numpy_backend
 from mrm_codegen.backends.schedule import lower
+from mrm_codegen.errors import UserError
 from mrm_codegen.simulate.scenario import controller_functions
 from mrm_codegen.symbolic.components import build_components
 from mrm_codegen.symbolic.layout import Structure
@@ -23,7 +25,8 @@ from mrm_codegen.symbolic.layout import Structure
 BASENAME, PREFIX = c.LIBRARY_NAMES["double"]
 BANNER = ("Built in memory by mrm-codegen simulate with the generate pipeline.",)
 
-#: glue giving the loop template ctrl_init/ctrl_step over the generated flat API
+#: glue giving the loop template ctrl_init/ctrl_step over the generated flat API (double: the loop's vectors
+#: are the library's unions)
 FLAT_GLUE = r"""
 #include "mrm_aci.h"
 static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
@@ -45,6 +48,57 @@ static int ctrl_step(const double* state, const double* meas, const double* ref,
 }
 """
 
+#: the same glue over the float32 library: the plant and the loop stay double; every value crosses the
+#: controller's boundary rounded to float, as on a float32 MCU reading its sensors and parameters. The
+#: controller state lives in the loop as double but is always a float's value (float -> double -> float is
+#: exact), so the controller sees exactly its own float32 state from sample to sample.
+FLAT_GLUE_F32 = r"""
+#include "mrm_aci_f32.h"
+static void to_f32(float* dst, const double* src, int n)
+{
+    for (int i = 0; i < n; ++i) dst[i] = (float)src[i];
+}
+static void to_f64(double* dst, const float* src, int n)
+{
+    for (int i = 0; i < n; ++i) dst[i] = (double)src[i];
+}
+static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
+{
+    mrm_f32_params p;
+    mrm_f32_meas m;
+    mrm_f32_ref r;
+    mrm_f32_state s;
+    to_f32(p.v, params, MRM_F32_N_PARAMS);
+    to_f32(m.v, meas, MRM_F32_N_MEAS);
+    to_f32(r.v, ref, MRM_F32_N_REF);
+    const int status = mrm_f32_aci_init(&p, &m, &r, &s);
+    to_f64(state, s.v, MRM_F32_N_STATE);
+    return status;
+}
+static int ctrl_step(const double* state, const double* meas, const double* ref, const double* params,
+                     double* u, double* state_next, double* diag)
+{
+    mrm_f32_params p;
+    mrm_f32_meas m;
+    mrm_f32_ref r;
+    mrm_f32_state s;
+    mrm_f32_output out;
+    to_f32(p.v, params, MRM_F32_N_PARAMS);
+    to_f32(m.v, meas, MRM_F32_N_MEAS);
+    to_f32(r.v, ref, MRM_F32_N_REF);
+    to_f32(s.v, state, MRM_F32_N_STATE);
+    const int status = mrm_f32_aci_step(&p, &s, &m, &r, &out);
+    to_f64(state_next, s.v, MRM_F32_N_STATE);
+    to_f64(u, out.v, N);
+    to_f64(diag, out.v + N, N_DIAG);
+    return status;
+}
+"""
+
+#: the glue of each precision of the generated library (the keys of ``c.LIBRARY_NAMES``)
+GLUE = {"double": FLAT_GLUE, "single": FLAT_GLUE_F32}
+PRECISIONS = tuple(GLUE)
+
 #: glue for functions printed one by one (the baseline): they cannot fail
 CORE_GLUE = r"""
 static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
@@ -62,19 +116,28 @@ static int ctrl_step(const double* state, const double* meas, const double* ref,
 
 
 @cache
-def proposed_library(st: Structure, default_params: tuple[float, ...]) -> dict[str, str]:
-    """``mrm_aci.h`` / ``mrm_aci.c`` in double precision, as ``generate`` writes them."""
+def proposed_library(st: Structure, default_params: tuple[float, ...], precision: str = "double"
+                     ) -> dict[str, str]:
+    """``mrm_aci.h`` / ``mrm_aci.c`` (double) or ``mrm_aci_f32.h`` / ``.c`` (single), as ``generate`` writes
+    them."""
     init, step = controller_functions(st, "proposed")
     comps = build_components(st)
     programs = {fn.name: lower(fn) for fn in (init, step, *comps)}
-    return c.emit_controller_library(step, init, comps, list(default_params), "double", banner=BANNER,
+    return c.emit_controller_library(step, init, comps, list(default_params), precision, banner=BANNER,
                                      programs=programs)
 
 
-def controller_c(st: Structure, method: str, default_params: tuple[float, ...]) -> tuple[dict[str, str], str]:
-    """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop."""
+def controller_c(st: Structure, method: str, default_params: tuple[float, ...], precision: str = "double"
+                 ) -> tuple[dict[str, str], str]:
+    """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop. ``precision``
+    selects the generated library (the baseline, not a generated product, is double only)."""
+    if precision not in GLUE:
+        raise UserError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
     if method == "proposed":
-        return proposed_library(st, default_params), FLAT_GLUE
+        return proposed_library(st, default_params, precision), GLUE[precision]
+    if precision != "double":
+        raise UserError(f"precision = {precision!r}: the {method} controller is simulated in double only "
+                        "(only the proposed controller is generated in float32)")
     init, step = controller_functions(st, method)
     text = c.emit_c_core(init, "ctrl_init_core", static=True) + "\n" + c.emit_c_core(step, "ctrl_step_core",
                                                                                        static=True)

@@ -94,9 +94,10 @@ def _passes(value: Any, bound: float | None) -> str:
 
 
 def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any] | None = None,
-                    checks: dict[str, Any] | None = None) -> str:
+                    checks: dict[str, Any] | None = None, note: str | None = None) -> str:
     """``methods`` and ``checks`` as in metrics.json; ``measured`` the sensor-based metrics
-    (:func:`mrm_codegen.simulate.metrics.measured_metrics`) per method, or None."""
+    (:func:`mrm_codegen.simulate.metrics.measured_metrics`) per method, or None; ``note`` a paragraph
+    under the title (e.g. which controller precision ran)."""
     joints = sorted({j for m in methods.values() if isinstance(m, dict) for j in m if j.startswith("joint")},
                     key=lambda s: int(s[5:]))
     sources = [(TRUTH, methods)] + ([(SENSORS, measured)] if measured else [])
@@ -123,7 +124,7 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
              "quantised link encoder, ė from its velocity estimate x_i2. The paper's platform measured ė from "
              "its encoders, so its Table 2 compares best with the sensor columns. The plant is this project's "
              "reference plant (docs/plant.md), not the paper's: compare the relative changes, not absolute "
-             "values.", "", row(main_heads), "|" + "---|" * len(main_heads)]
+             "values.", "", *([note, ""] if note else []), row(main_heads), "|" + "---|" * len(main_heads)]
     for name in ("baseline", "proposed"):
         if name not in methods:
             continue

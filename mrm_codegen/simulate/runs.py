@@ -16,13 +16,22 @@ from mrm_codegen.simulate.scenario import Scenario
 IMPLS = ("c", "numpy", "symbolic")
 
 
+def _check_precision(controller_impl: str, precision: str) -> None:
+    if precision != "double":
+        raise UserError(f"precision = {precision!r} with controller_impl = {controller_impl!r}: the float32 "
+                        "controller is the compiled one; expected controller_impl = 'c'")
+
+
 def run_scenario(s: Scenario, controller_impl: str = "c", log_every: int = 1,
-                 progress: Callable[[int], None] | None = None) -> SimulationLog:
+                 progress: Callable[[int], None] | None = None, precision: str = "double") -> SimulationLog:
+    """``precision`` ("double" or "single": the float32 library) applies to the compiled controller only."""
     # the loops are imported here: loading either costs the C or NumPy back end, needed only when run
     if controller_impl == "c":
         from mrm_codegen.simulate.c_loop import run_c
 
-        return run_c(s, log_every=log_every, chunk=max(1, round(1.0 / s.T)), progress=progress)
+        return run_c(s, log_every=log_every, chunk=max(1, round(1.0 / s.T)), progress=progress,
+                     precision=precision)
+    _check_precision(controller_impl, precision)
     if controller_impl in ("numpy", "symbolic"):
         from mrm_codegen.simulate.python_loop import run_python
 
@@ -31,11 +40,13 @@ def run_scenario(s: Scenario, controller_impl: str = "c", log_every: int = 1,
 
 
 def run_many(scenarios: Sequence[Scenario], controller_impl: str = "c", log_every: int = 1,
-             workers: int = 2, progress: Callable[[int], None] | None = None) -> list[SimulationLog]:
+             workers: int = 2, progress: Callable[[int], None] | None = None, precision: str = "double"
+             ) -> list[SimulationLog]:
     """Independent scenarios in parallel. The compiled loop releases the GIL (ctypes), so threads use
     both cores; the Python paths run each batch of same-structure scenarios vectorised instead.
     ``progress(k)`` is called with the samples done, from whichever thread did them."""
     if controller_impl != "c":
+        _check_precision(controller_impl, precision)
         from mrm_codegen.simulate.python_loop import run_python
 
         batch = len(scenarios)  # one step of the vectorised loop advances every scenario
@@ -45,6 +56,6 @@ def run_many(scenarios: Sequence[Scenario], controller_impl: str = "c", log_ever
         from mrm_codegen.simulate.c_loop import compiled_loop, library_defaults
 
         for s in scenarios:
-            compiled_loop(s.st, s.ps, s.method, library_defaults(s))
+            compiled_loop(s.st, s.ps, s.method, library_defaults(s), precision)
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(lambda s: run_scenario(s, "c", log_every, progress), scenarios))
+        return list(pool.map(lambda s: run_scenario(s, "c", log_every, progress, precision), scenarios))
