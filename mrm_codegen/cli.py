@@ -1,4 +1,4 @@
-"""Command-line interface: ``mrm-codegen {generate,verify,simulate,spec}``.
+"""Command-line interface: ``mrm-codegen {generate,verify,simulate,fmu,spec}``.
 
 User errors (bad spec, bad arguments, unwritable output) print one line to stderr and exit 2;
 ``verify`` exits 1 when a required condition is not PROVED. The help texts are plain text (the module
@@ -140,6 +140,17 @@ def build_parser() -> argparse.ArgumentParser:
                           "double plant; the baseline stays double) (default: %(default)s)")
     _quiet(sim)
 
+    fmu = _command(sub, "fmu", "build an FMI 2.0 co-simulation FMU of the controller",
+                   "Build the generated controller library (the C of `generate`) with an FMI 2.0 co-simulation "
+                   "wrapper and its modelDescription.xml (every port element with name, unit and description) "
+                   "into <model>.fmu with the binary for this host (binaries/linux64). The FMI headers come from "
+                   "the PyPI package fmpy. docs/fmu.md describes the variables and the timing.")
+    fmu.add_argument("--spec", default=None, help=SPEC_HELP)
+    fmu.add_argument("--out", default="fmu", help="output folder (default: %(default)s)")
+    fmu.add_argument("--precision", choices=("double", "single"), default="double",
+                     help="the controller library inside the FMU: double, or single (float32; the FMI "
+                          "variables stay Real) (default: %(default)s)")
+
     chk = _command(sub, "spec", "validate a spec and print it in SI units",
                    "Validate a spec and print it as TOML in SI units (it reads back to the same spec).")
     chk.add_argument("--spec", default=None, help=SPEC_HELP)
@@ -225,6 +236,10 @@ def _run(argv: Sequence[str] | None) -> int:
             from mrm_codegen.verify import run_verify
 
             return run_verify(args.spec, args.out, quiet=args.quiet)
+        if args.command == "fmu":
+            from mrm_codegen.fmu import run_fmu
+
+            return run_fmu(args.spec, args.out, args.precision)
         if args.command == "simulate":
             from mrm_codegen.simulate import run_simulate
 

@@ -78,6 +78,7 @@ RECORDS = {
     "generate": Record("manifest.json", ("generator", "name"), "mrm-codegen", "mrm-codegen output"),
     "verify": Record("report.json", ("tool", "name"), VERIFY_NAME, "an mrm-codegen verify report", nested=True),
     "simulate": Record("metrics.json", ("settings", "mrm_codegen_version"), None, "mrm-codegen simulation output"),
+    "fmu": Record("fmu.json", ("generator", "name"), "mrm-codegen", "an mrm-codegen FMU output"),
 }
 
 

@@ -35,7 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("symbolic",),
     ("backends", "plant"),
     ("validation", "output", "pipeline"),
-    ("simulate", "generate"),
+    ("simulate", "generate", "fmu"),
     ("verify",),
     ("cli",),
     ("__main__",),

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-COMMANDS = ("generate", "verify", "simulate", "spec")
+COMMANDS = ("generate", "verify", "simulate", "fmu", "spec")
 #: commands that run long enough to need --quiet
 LONG = ("verify", "simulate")
 
@@ -64,5 +64,5 @@ def test_bare_command_prints_usage_and_a_hint():
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("mrm-codegen: error: no command given")
-    assert "usage: mrm-codegen [-h] [--version] {generate,verify,simulate,spec}" in lines[0]
+    assert "usage: mrm-codegen [-h] [--version] {generate,verify,simulate,fmu,spec}" in lines[0]
     assert "try 'mrm-codegen --help'" in lines[0] and "Traceback" not in r.stderr

@@ -28,6 +28,7 @@ COMMANDS: dict[str, list[str]] = {
     "generate": ["generate", "--out", "{out}", "--precision", "double"],
     "verify": ["verify", "--out", "{out}"],
     "simulate": ["simulate", "--out", "{out}", "--duration", "0.05", "--method", "proposed", "--quiet"],
+    "fmu": ["fmu", "--out", "{out}"],
 }
 
 
