@@ -49,6 +49,8 @@ CLI_CASES: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("nan --duration", ("simulate", "--duration", "nan"), "argument --duration"),
     ("inf --duration", ("simulate", "--duration", "inf"), "argument --duration"),
     ("text --duration", ("simulate", "--duration", "long"), "argument --duration"),
+    ("bad simulate --precision", ("simulate", "--precision", "both"), "argument --precision: invalid choice: 'both'"),
+    ("bad fmu --precision", ("fmu", "--precision", "half"), "argument --precision: invalid choice: 'half'"),
     ("--spec missing file", ("spec", "--spec", "{dir}/missing.toml"), "<file> = "),
     ("--spec a directory", ("spec", "--spec", "{dir}"), "not a directory"),
     ("--spec empty string", ("spec", "--spec", ""), "<file> = "),
@@ -57,13 +59,15 @@ CLI_CASES: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("generate, malformed --spec", ("generate", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
     ("simulate, malformed --spec", ("simulate", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
     ("verify, malformed --spec", ("verify", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
+    ("fmu, malformed --spec", ("fmu", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
 )
 #: The malformed spec substituted for ``{bad}``.
 BAD_SPEC = "nan_gain.toml"
 #: Subcommands whose implementation may not exist yet (built in parallel); their cases are skipped then.
 OPTIONAL_MODULES = {"generate": ("mrm_codegen.generate", "run_generate"),
                     "simulate": ("mrm_codegen.simulate", "run_simulate"),
-                    "verify": ("mrm_codegen.verify", "run_verify")}
+                    "verify": ("mrm_codegen.verify", "run_verify"),
+                    "fmu": ("mrm_codegen.fmu", "run_fmu")}
 
 
 @dataclass(frozen=True)
