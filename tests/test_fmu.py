@@ -10,6 +10,10 @@
   identical: the tolerance is 0 for the double library and for the float32 one;
 * a communication step of several samples holds the inputs for those samples; one that is not a whole
   number of samples is an fmi2Error (fmpy raises);
+* in closed loop: the FMU, stepped through fmpy's FMI 2.0 API, controls the reference plant in the Python
+  loop (ideal sensors, collisions, friction mismatch) and the trajectory matches the same loop with the
+  generated NumPy controller to the tolerances of tests/test_closed_loop_impls.py (1e-6 Nm, 1e-9 rad: the
+  two evaluate the same operations up to rounding);
 * the wrapper compiles warning-free with ``-Wall -Wextra -Wpedantic -Werror`` under gcc and clang.
 """
 
@@ -156,6 +160,64 @@ def test_fmpy_simulation_equals_the_host_library(built, hold):
     assert np.ptp(u_host, axis=0).min() > 1e-3  # the command really moved (Nm)
 
 
+class _FmuController:
+    """(init, step) in the shape of :func:`mrm_codegen.simulate.python_loop.controller_python` over the FMU:
+    at t_k the loop sets meas and ref, runs doStep(t_k, T) and applies the outputs at once (they are the
+    command computed from the inputs at t_k), as the generated library is called in the loop. The
+    controller state is the FMU's own; the loop's copy is a placeholder."""
+
+    def __init__(self, path, n_state: int) -> None:
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Slave
+
+        md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables if v.type == "Real"}
+        self.ins = [self.vr[f"{p}.{s.name}"] for p in ("meas", "ref") for s in STEP.port(p).signals]
+        self.outs = [self.vr[f"{p}.{s.name}"] for p in ("u", "diag") for s in STEP.port(p).signals]
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName="controller")
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.n_state, self.k = n_state, 0
+
+    def init(self, meas, ref, params):
+        return [np.zeros((len(meas), self.n_state))]
+
+    def step(self, state, meas, ref, params):
+        self.fmu.setReal(self.ins, list(np.concatenate([meas[0], ref[0]])))
+        self.fmu.doStep(currentCommunicationPoint=self.k * T, communicationStepSize=T)
+        self.k += 1
+        out = np.array(self.fmu.getReal(self.outs))
+        n_u = STEP.port("u").size
+        return out[None, :n_u], state, out[None, n_u:]
+
+
+def test_the_fmu_controls_the_plant_as_the_library_does(built, monkeypatch):
+    from closed_loop_cases import with_collisions, with_friction_mismatch
+
+    from mrm_codegen.simulate import python_loop
+    from mrm_codegen.simulate.scenario import make_scenario
+
+    precision, _, path = built
+    if precision != "double":
+        pytest.skip("the NumPy reference is double; the float32 FMU equals the float32 library (above)")
+    spec = with_friction_mismatch(with_collisions(start=0.02, gap=(0.04, 0.08), seed=3), (0.5, -0.5, 0.5, -0.5))
+    s = make_scenario(spec, "proposed", 0.2, quantised=False)
+    ref = python_loop.run_python([s], "numpy")[0]
+    ctrl = _FmuController(path, STEP.port("state").size)
+    monkeypatch.setattr(python_loop, "controller_python", lambda st, method, impl: (ctrl.init, ctrl.step))
+    got = python_loop.run_python([s], "numpy")[0]
+    ctrl.fmu.terminate()
+    ctrl.fmu.freeInstance()
+    assert ctrl.k == s.K and len(s.pulses) >= 2
+    assert np.max(np.abs(got.u - ref.u)) <= 1e-6
+    assert np.max(np.abs(got.q - ref.q)) <= 1e-9
+    np.testing.assert_allclose(got.diag, ref.diag, rtol=1e-6, atol=1e-9)
+    assert np.max(np.abs(ref.d_c)) > 0  # the collisions acted
+
+
 def test_a_step_that_is_not_whole_samples_is_an_error(built):
     _, _, path = built
     with pytest.raises(Exception, match="fmi2DoStep"):
@@ -183,3 +245,13 @@ def test_missing_fmpy_is_a_one_line_error(monkeypatch):
     monkeypatch.setattr(fmu_mod.util, "find_spec", lambda name: None)
     with pytest.raises(UserError, match="pip install fmpy"):
         fmu_mod.fmi_headers()
+
+
+def test_refuses_a_folder_that_is_not_its_own(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "NOTES.txt").write_text("mine")
+    assert main(["fmu", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not an mrm-codegen FMU output" in err[0]
+    assert (out / "NOTES.txt").read_text() == "mine" and not (out / "mrm_aci.fmu").exists()
