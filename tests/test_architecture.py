@@ -42,8 +42,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 
 #: Outside their own package the back ends import only these modules: ``symbolic/ir.py`` says back ends never
-#: see the spec, so a back end is given a ``Function`` and numbers, not a ``Spec``.
-BACKENDS_SEE = frozenset({"mrm_codegen.symbolic.ir", "mrm_codegen.errors"})
+#: see the spec, so a back end is given a ``Function`` and numbers, not a ``Spec``. The IR contract is the
+#: Function (``ir``), its closed operator set (``operators``) and the interpreter base every consumer derives
+#: its rules from (``interpret``).
+BACKENDS_SEE = frozenset({"mrm_codegen.symbolic.ir", "mrm_codegen.symbolic.operators",
+                          "mrm_codegen.symbolic.interpret", "mrm_codegen.errors"})
 
 #: (importer, imported) → why it is still allowed. Remove an entry when its import is gone.
 EXCEPTIONS: dict[tuple[str, str], str] = {

@@ -151,20 +151,17 @@ def test_jacobians_match_sympy_and_finite_differences(ref_step, ref_step_casadi,
 
 
 def _all_nodes_function() -> Function:
+    """One expression per operator of the IR's set (every other node is refused when a Function is built)."""
     b = Builder()
     pb = PortBuilder("x", "inputs")
     x, y, z = (pb.add(n, "1", n) for n in ("x", "y", "z"))
     exprs = [
-        sp.Rational(1, 3) * x + sp.pi * y - sp.E * z + sp.Float(0.1),
-        x**3 + y**-2 + sp.sqrt(z**2 + 1) + 1 / sp.sqrt(x**2 + 2) + (z**2 + 1) ** sp.Rational(3, 2),
-        sp.exp(x) * sp.log(y**2 + 1) + sp.sin(x) * sp.cos(y) + sp.tan(z / 4),
-        sp.asin(x / 10) + sp.acos(y / 10) + sp.atan(z) + sp.atan2(y, x),
-        sp.sinh(x) + sp.cosh(y) + sp.tanh(z) + sp.Abs(x - y) + sp.sign(z),
-        sp.floor(3 * x) + sp.ceiling(3 * y),
+        sp.Rational(1, 3) * x + sp.pi * y - 3 * z + sp.Float(0.1),
+        x**3 + y**-2 + sp.sqrt(z**2 + 1),
+        sp.exp(x) * sp.sin(x) * sp.cos(y) + sp.tan(z / 4),
+        sp.atan(z) + sp.tanh(z) + sp.Abs(x - y) + sp.sign(z),
+        sp.floor(3 * x),
         sp.Min(x, y, z) + sp.Max(x, 2 * y),
-        sp.Piecewise((x, x > y), (y**2, sp.And(y >= z, sp.Not(sp.Eq(x, 0)))), (z, True)),
-        sp.Piecewise((1, sp.Or(x < -0.5, sp.Ne(y, y))), (sp.Integer(2), x <= 0.5), (3, True)),
-        (y**2 + 1) ** x,
     ]
     out = PortBuilder("f", "outputs")
     for k, e in enumerate(exprs):
@@ -180,6 +177,28 @@ def test_every_supported_node_translates_exactly():
         x = rng.uniform(-2, 2, size=3)
         expected = Evaluator(fn)(x)[0]
         np.testing.assert_allclose(_casadi_eval(cf, [x])[0], expected, rtol=1e-13, atol=1e-13)
+
+
+def test_nodes_outside_the_ir_translate_exactly():
+    """The translator's extensions (verify/ translates the plant's torsion, not an IR Function), against
+    SymPy's own NumPy evaluation: the same float64 operations, so 1e-13 is a few ulp of values up to ten."""
+    x, y, z = (real(n) for n in ("x", "y", "z"))
+    exprs = [
+        -sp.E * z + (z**2 + 1) ** sp.Rational(3, 2) + 1 / sp.sqrt(x**2 + 2) + sp.log(y**2 + 1),
+        sp.asin(x / 10) + sp.acos(y / 10) + sp.atan2(y, x) + sp.sinh(x) + sp.cosh(y) + sp.ceiling(3 * y),
+        sp.Piecewise((x, x > y), (y**2, sp.And(y >= z, sp.Not(sp.Eq(x, 0)))), (z, True)),
+        sp.Piecewise((1, sp.Or(x < -0.5, sp.Ne(y, y))), (sp.Integer(2), x <= 0.5), (3, True)),
+        (y**2 + 1) ** x,
+    ]
+    sx = ca.SX.sym("v", 3)
+    t = ExprTranslator({x: sx[0], y: sx[1], z: sx[2]})
+    cf = ca.Function("ext", [sx], [ca.vertcat(*[t(e) for e in exprs])])
+    want = sp.lambdify((x, y, z), exprs, "numpy")
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        v = rng.uniform(-2, 2, size=3)
+        np.testing.assert_allclose(_casadi_eval(cf, [v])[0], np.array(want(*v), dtype=float), rtol=1e-13,
+                                   atol=1e-13)
 
 
 def test_unsupported_node_is_rejected():

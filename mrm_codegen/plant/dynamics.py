@@ -182,11 +182,14 @@ def rhs(b: Builder, ps: PlantStructure, P: PlantParams, x: Sequence[dict[str, Ex
 
 
 def spring_energy(tau: Expr, J: dict[str, Expr]) -> Expr:
-    """W(τ) = ∫_0^τ s C(s) ds, the energy stored in the elastic transmission (P1)."""
+    """W(τ) = ∫_0^τ s C(s) ds, the energy stored in the elastic transmission (P1).
+
+    The generic antiderivative (``conds="none"``): SymPy's case split on c_W, e_W10, gear ≠ 0 would be a
+    Piecewise, outside the IR's operators, and the spec requires all three positive."""
     s = sp.Symbol("_s", positive=True)
     c = transmission.compliance(s, *_compliance_args(J))
     t = sp.Symbol("_t", positive=True)
-    w = sp.integrate(s * c, (s, 0, t))
+    w = sp.integrate(s * c, (s, 0, t), conds="none")
     return w.subs(t, sp.Abs(tau))
 
 

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from mrm_codegen.symbolic.operators import check_expressions
+
 
 @dataclass(frozen=True)
 class Signal:
@@ -55,6 +57,13 @@ class Function:
     inputs: tuple[Port, ...]
     outputs: tuple[Port, ...]
     body: tuple[Assignment, ...]
+
+    def __post_init__(self) -> None:
+        # the closed operator set: a node no consumer has a rule for is refused here, where it is built
+        check_expressions(self.name, [
+            *((f"assignment {a.target} ({a.equation})", a.expr) for a in self.body),
+            *((f"output {p.name}[{k}] ({sig.name})", v) for p in self.outputs
+              for k, (sig, v) in enumerate(zip(p.signals, p.values, strict=True)))])
 
     def input_symbols(self) -> list[sp.Symbol]:
         return [s for p in self.inputs for s in p.values]  # type: ignore[misc]
