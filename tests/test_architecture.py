@@ -63,8 +63,6 @@ MAX_LINES = 400
 
 #: module (relative to the repository) → why it is still longer than MAX_LINES
 OVERSIZE: dict[str, str] = {
-    "mrm_codegen/backends/budget.py": "float32 error budget of every function; follows the accuracy interpreter "
-                                      "rework (issue 10 deliverable 2)",
     "mrm_codegen/spec/loader.py": "one line over: the validating loader's field checks; shrinks when the parameter "
                                   "layout moves to one Layout (issue 10 deliverable 1)",
 }

@@ -24,6 +24,7 @@ import numpy as np
 import sympy as sp
 
 from mrm_codegen.spec.schema import Spec
+from mrm_codegen.symbolic.interpret import Interpreter, unary
 from mrm_codegen.symbolic.ir import Function
 from mrm_codegen.symbolic.layout import Structure, param_layout
 from mrm_codegen.symbolic.parameters import joint_param_values, param_values
@@ -41,73 +42,64 @@ _ETA = {U_DOUBLE: 2.0**-1074, U_SINGLE: 2.0**-149}
 # oracle
 
 
+class _Mp(Interpreter[mpmath.mpf]):
+    """The IR's operators in mpmath at the working precision (the caller's ``workdps``)."""
+
+    NAME = "mp oracle"
+
+    def op_Number(self, e: sp.Expr) -> mpmath.mpf:
+        if e.is_Integer:
+            return mpmath.mpf(int(e))
+        if e.is_Rational:
+            return mpmath.mpf(int(e.p)) / int(e.q)  # type: ignore[attr-defined]
+        if e.is_Float:
+            return mpmath.mpf(str(e))
+        return +mpmath.pi  # the one NumberSymbol of the operator set, at the working precision
+
+    def op_Add(self, e: sp.Add) -> mpmath.mpf:
+        return mpmath.fsum([self(a) for a in e.args])
+
+    def op_Mul(self, e: sp.Mul) -> mpmath.mpf:
+        return mpmath.fprod([self(a) for a in e.args])
+
+    def op_Pow(self, e: sp.Pow) -> mpmath.mpf:
+        b, x = self(e.base), self(e.exp)
+        if e.exp.is_Integer:
+            return b ** int(e.exp)
+        if e.exp == sp.Rational(1, 2):
+            return mpmath.sqrt(b)
+        return mpmath.power(b, x)
+
+    op_Abs = unary(abs)
+    op_floor = unary(mpmath.floor)
+    op_sign = unary(lambda x: mpmath.mpf(mpmath.sign(x)))
+
+    def op_Min(self, e: sp.Min) -> mpmath.mpf:
+        return min(self(a) for a in e.args)
+
+    def op_Max(self, e: sp.Max) -> mpmath.mpf:
+        return max(self(a) for a in e.args)
+
+    op_exp, op_log, op_sin, op_cos = unary(mpmath.exp), unary(mpmath.log), unary(mpmath.sin), unary(mpmath.cos)
+    op_tan, op_atan, op_tanh = unary(mpmath.tan), unary(mpmath.atan), unary(mpmath.tanh)
+
+
+def _mp_inputs(inputs: Sequence[Sequence[float]]) -> list[list[mpmath.mpf]]:
+    return [[mpmath.mpf(float(v)) for v in vals] for vals in inputs]
+
+
 def mp_evaluate(fn: Function, inputs: Sequence[Sequence[float]], dps: int = 50) -> list[list[mpmath.mpf]]:
     """Outputs of ``fn`` for one sample (one 1-D sequence per input port), evaluated at ``dps`` digits."""
     with mpmath.workdps(dps):
-        env: dict[sp.Symbol, mpmath.mpf] = {}
-        for port, vals in zip(fn.inputs, inputs, strict=True):
-            for sym, v in zip(port.values, vals, strict=True):
-                env[sym] = mpmath.mpf(float(v))
-        for a in fn.body:
-            env[a.target] = _mp(a.expr, env, {})
-        return [[_mp(sp.sympify(v), env, {}) for v in p.values] for p in fn.outputs]
+        return _Mp().run(fn, _mp_inputs(inputs))
 
 
 def mp_intermediates(fn: Function, inputs: Sequence[Sequence[float]], dps: int = 50) -> dict[str, mpmath.mpf]:
     """Every input and IR intermediate of ``fn`` by name, for one sample, at ``dps`` digits."""
     with mpmath.workdps(dps):
-        env: dict[sp.Symbol, mpmath.mpf] = {}
-        for port, vals in zip(fn.inputs, inputs, strict=True):
-            for sym, v in zip(port.values, vals, strict=True):
-                env[sym] = mpmath.mpf(float(v))
-        for a in fn.body:
-            env[a.target] = _mp(a.expr, env, {})
-        return {str(k): v for k, v in env.items()}
-
-
-def _mp(e: sp.Expr, env: dict, memo: dict):
-    if e in memo:
-        return memo[e]
-    if e.is_Symbol:
-        r = env[e]
-    elif e.is_Integer:
-        r = mpmath.mpf(int(e))
-    elif e.is_Rational:
-        r = mpmath.mpf(int(e.p)) / int(e.q)
-    elif e.is_Float:
-        r = mpmath.mpf(str(e))
-    elif e is sp.pi:
-        r = +mpmath.pi
-    elif e is sp.E:
-        r = mpmath.e
-    else:
-        args = [_mp(a, env, memo) for a in e.args]
-        if e.is_Add:
-            r = mpmath.fsum(args)
-        elif e.is_Mul:
-            r = mpmath.fprod(args)
-        elif e.is_Pow:
-            b, x = args
-            if e.exp.is_Integer:
-                r = b ** int(e.exp)
-            elif e.exp == sp.Rational(1, 2):
-                r = mpmath.sqrt(b)
-            else:
-                r = mpmath.power(b, x)
-        elif isinstance(e, sp.Abs):
-            r = abs(args[0])
-        elif isinstance(e, sp.sign):
-            r = mpmath.mpf(mpmath.sign(args[0]))
-        elif isinstance(e, sp.Min):
-            r = min(args)
-        elif isinstance(e, sp.Max):
-            r = max(args)
-        else:
-            name = type(e).__name__
-            r = {"exp": mpmath.exp, "tan": mpmath.tan, "atan": mpmath.atan, "tanh": mpmath.tanh,
-                 "sin": mpmath.sin, "cos": mpmath.cos, "log": mpmath.log}[name](args[0])
-    memo[e] = r
-    return r
+        ev = _Mp()
+        ev.run(fn, _mp_inputs(inputs))
+        return {str(k): v for k, v in ev.env.items()}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -129,39 +121,42 @@ def error_bound(fn: Function, inputs: Sequence[np.ndarray], u: float, input_rel:
     ``inputs`` are arrays (batch, size) per input port; ``input_rel`` is the relative error each input
     carries (u for inputs rounded to single precision, else 0).
     """
-    eta = _ETA.get(u, 0.0)
     batch = np.asarray(inputs[0]).reshape(-1, fn.inputs[0].size).shape[0]
-    env: dict[sp.Symbol, tuple[np.ndarray, np.ndarray]] = {}
+    ins = []
     for port, arr in zip(fn.inputs, inputs, strict=True):
         a = np.asarray(arr, dtype=np.float64).reshape(batch, port.size)
-        for k, sym in enumerate(port.values):
-            env[sym] = (a[:, k], input_rel * np.abs(a[:, k]))
+        ins.append([(a[:, k], input_rel * np.abs(a[:, k])) for k in range(port.size)])
     with np.errstate(all="ignore"):
-        for asg in fn.body:
-            env[asg.target] = _bound(asg.expr, env, {}, u, eta)
-        vals, errs = [], []
-        for p in fn.outputs:
-            pairs = [_bound(sp.sympify(v), env, {}, u, eta) for v in p.values]
-            vals.append(np.stack([np.broadcast_to(v, (batch,)) for v, _ in pairs], axis=-1))
-            errs.append(np.stack([np.broadcast_to(e, (batch,)) for _, e in pairs], axis=-1))
+        outs = _Bound(u, _ETA.get(u, 0.0)).run(fn, ins)
+        vals = [np.stack([np.broadcast_to(v, (batch,)) for v, _ in pairs], axis=-1) for pairs in outs]
+        errs = [np.stack([np.broadcast_to(e, (batch,)) for _, e in pairs], axis=-1) for pairs in outs]
     return vals, errs
 
 
-def _bound(e: sp.Expr, env: dict, memo: dict, u: float, eta: float):
-    if e in memo:
-        return memo[e]
-    if e.is_Symbol:
-        r = env[e]
-    elif e.is_number:
-        r = _const(e, u)
-    elif e.is_Add:
-        terms = [_bound(a, env, memo, u, eta) for a in e.args]
+class _Bound(Interpreter[tuple]):
+    """(value, first-order error bound) of each node in unit roundoff ``u`` (see the module)."""
+
+    NAME = "error bound"
+    FOLD_NUMBERS = True  # a numeric factor is one literal, rounded once, as the printers write it
+
+    def __init__(self, u: float, eta: float) -> None:
+        super().__init__()
+        self.u, self.eta = u, eta
+
+    def op_Number(self, e: sp.Expr) -> tuple:
+        return _const(e, self.u)
+
+    def op_Add(self, e: sp.Add) -> tuple:
+        u, eta = self.u, self.eta
+        terms = [self(a) for a in e.args]
         v = sum(t[0] for t in terms)
         mag = sum(np.abs(t[0]) for t in terms)
-        r = (v, sum(t[1] for t in terms) + (len(terms) - 1) * (u * mag + eta))
-    elif e.is_Mul:
+        return (v, sum(t[1] for t in terms) + (len(terms) - 1) * (u * mag + eta))
+
+    def op_Mul(self, e: sp.Mul) -> tuple:
+        u, eta = self.u, self.eta
         numeric = sp.Mul(*[a for a in e.args if a.is_number])
-        factors = [_bound(a, env, memo, u, eta) for a in e.args if not a.is_number]
+        factors = [self(a) for a in e.args if not a.is_number]
         if abs(numeric) != 1:
             factors.append(_const(numeric, u))
         elif numeric == -1:
@@ -171,57 +166,66 @@ def _bound(e: sp.Expr, env: dict, memo: dict, u: float, eta: float):
         for k, (_, fe) in enumerate(factors):
             err = err + fe * _product([np.abs(f[0]) for j, f in enumerate(factors) if j != k])
         n_round = sum(1 for f in factors if not (np.isscalar(f[0]) and abs(f[0]) == 1.0)) - 1
-        r = (v, err + max(n_round, 0) * (u * np.abs(v) + eta))
-    elif e.is_Pow:
-        b, be = _bound(e.base, env, memo, u, eta)
+        return (v, err + max(n_round, 0) * (u * np.abs(v) + eta))
+
+    def op_Pow(self, e: sp.Pow) -> tuple:
+        u, eta = self.u, self.eta
+        b, be = self(e.base)
         x = e.exp
         if x.is_Integer:
             n = int(x)
             v = b**n
             m = abs(n)
             deriv = m * np.abs(b) ** (n - 1)
-            r = (v, deriv * be + (m - 1 if n > 0 else m) * (u * np.abs(v) + eta))
-        elif x == sp.Rational(1, 2):
+            return (v, deriv * be + (m - 1 if n > 0 else m) * (u * np.abs(v) + eta))
+        if x == sp.Rational(1, 2):
             v = np.sqrt(b)
             prop = np.where(b > 0, be / (2 * np.sqrt(np.where(b > 0, b, 1.0))), np.inf)
-            r = (v, np.minimum(prop, np.sqrt(be)) + u * np.abs(v) + eta)
-        else:
-            raise NotImplementedError(f"error bound of {e}")
-    elif isinstance(e, sp.Abs):
-        a, ae = _bound(e.args[0], env, memo, u, eta)
-        r = (np.abs(a), ae)
-    elif isinstance(e, sp.sign):
-        a, ae = _bound(e.args[0], env, memo, u, eta)
-        r = (np.sign(a), np.where((ae == 0) | (np.abs(a) > ae), 0.0, 2.0))
-    elif isinstance(e, (sp.Min, sp.Max)):
-        parts = [_bound(a, env, memo, u, eta) for a in e.args]
+            return (v, np.minimum(prop, np.sqrt(be)) + u * np.abs(v) + eta)
+        raise NotImplementedError(f"error bound of {e}")
+
+    def op_Abs(self, e: sp.Abs) -> tuple:
+        a, ae = self(e.args[0])
+        return (np.abs(a), ae)
+
+    def op_sign(self, e: sp.sign) -> tuple:
+        a, ae = self(e.args[0])
+        return (np.sign(a), np.where((ae == 0) | (np.abs(a) > ae), 0.0, 2.0))
+
+    def op_floor(self, e: sp.floor) -> tuple:
+        # exact in floating point; the exact argument lies within ae of a, so floor jumps at most by
+        # the integers between a - ae and a + ae
+        a, ae = self(e.args[0])
+        v = np.floor(a)
+        return (v, np.maximum(np.floor(a + ae) - v, v - np.floor(a - ae)))
+
+    def op_Min(self, e: sp.Expr) -> tuple:  # and Max
+        parts = [self(a) for a in e.args]
         f = np.minimum if isinstance(e, sp.Min) else np.maximum
         v = parts[0][0]
         err = parts[0][1]
         for pv, pe in parts[1:]:
             v = f(v, pv)
             err = np.maximum(err, pe)
-        r = (v, err)
-    else:
-        a, ae = _bound(e.args[0], env, memo, u, eta)
+        return (v, err)
+
+    op_Max = op_Min
+
+    def op_exp(self, e: sp.Expr) -> tuple:  # and every other library call: f(a), |f'(a)|·ae, its rounding
+        a, ae = self(e.args[0])
         name = type(e).__name__
-        if name == "exp":
-            v = np.exp(a)
-            prop = np.abs(v) * np.expm1(ae)
-        elif name == "tan":
-            v = np.tan(a)
-            prop = (1 + v * v) * ae
-        elif name == "atan":
-            v = np.arctan(a)
-            prop = ae / (1 + a * a)
-        elif name == "tanh":
-            v = np.tanh(a)
-            prop = (1 - v * v) * ae
-        else:
-            raise NotImplementedError(f"error bound of {name}")
-        r = (v, prop + LIB_U * u * np.abs(v) + eta)
-    memo[e] = r
-    return r
+        v = _LIBM[name](a)
+        prop = {"exp": lambda: np.abs(v) * np.expm1(ae), "log": lambda: ae / np.abs(a),
+                "sin": lambda: np.abs(np.cos(a)) * ae, "cos": lambda: np.abs(np.sin(a)) * ae,
+                "tan": lambda: (1 + v * v) * ae, "atan": lambda: ae / (1 + a * a),
+                "tanh": lambda: (1 - v * v) * ae}[name]()
+        return (v, prop + LIB_U * self.u * np.abs(v) + self.eta)
+
+    op_log = op_sin = op_cos = op_tan = op_atan = op_tanh = op_exp
+
+
+_LIBM = {"exp": np.exp, "log": np.log, "sin": np.sin, "cos": np.cos, "tan": np.tan, "atan": np.arctan,
+         "tanh": np.tanh}
 
 
 def _product(xs: list) -> np.ndarray | float:

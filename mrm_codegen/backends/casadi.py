@@ -5,8 +5,8 @@ expression trees of the IR body, never written by hand, and is used for Jacobian
 (``mrm_codegen.verify``) and as the CasADi CodeGenerator baseline. Inputs and outputs are named as
 the IR ports, one dense column vector per port.
 
-Supported SymPy nodes: numbers (Integer, Rational, Float, π, E, ±∞), Symbol, Add, Mul, Pow, exp, log,
-sin, cos, tan, asin, acos, atan, atan2, sinh, cosh, tanh, Abs, sign, floor, ceiling, Min, Max,
+Supported SymPy nodes: one rule per operator of the IR (:mod:`mrm_codegen.symbolic.operators`) and,
+for expressions that are not IR Functions, E, ±∞, asin, acos, atan2, sinh, cosh, ceiling and
 Piecewise with relational/boolean conditions. Anything else raises :class:`TypeError` naming it, so a
 new operator in the symbolic source cannot be silently mistranslated.
 
@@ -22,14 +22,14 @@ from collections.abc import Callable, Mapping, Sequence
 import casadi as ca
 import sympy as sp
 
+from mrm_codegen.symbolic.interpret import Interpreter
 from mrm_codegen.symbolic.ir import Function
 
 SX = ca.SX
 
-_UNARY: dict[type, Callable[[SX], SX]] = {
-    sp.exp: ca.exp, sp.log: ca.log, sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan,
-    sp.asin: ca.asin, sp.acos: ca.acos, sp.atan: ca.atan, sp.sinh: ca.sinh, sp.cosh: ca.cosh,
-    sp.tanh: ca.tanh, sp.Abs: ca.fabs, sp.sign: ca.sign, sp.floor: ca.floor, sp.ceiling: ca.ceil,
+#: outside the IR's operator set: for expressions that are not IR Functions (tests, verify/'s plant torsion)
+_EXTRA_UNARY: dict[type, Callable[[SX], SX]] = {
+    sp.asin: ca.asin, sp.acos: ca.acos, sp.sinh: ca.sinh, sp.cosh: ca.cosh, sp.ceiling: ca.ceil,
 }
 
 _RELATIONAL: dict[type, Callable[[SX, SX], SX]] = {
@@ -39,34 +39,72 @@ _RELATIONAL: dict[type, Callable[[SX, SX], SX]] = {
 }
 
 
-class ExprTranslator:
-    """Translate SymPy expressions to CasADi SX, given the SX value of every free symbol.
+class ExprTranslator(Interpreter[SX]):
+    """Translate SymPy expressions to CasADi SX, given the SX value of every free symbol: one rule per
+    IR operator, and :meth:`extension` for the nodes of non-IR expressions.
 
     Sub-expressions are memoised, so a node shared by several assignments is built once.
     """
 
+    NAME = "to_casadi"
+
     def __init__(self, env: Mapping[sp.Symbol, SX] | None = None) -> None:
-        self.env: dict[sp.Basic, SX] = dict(env or {})
-        self._memo: dict[sp.Basic, SX] = {}
+        super().__init__()
+        for k, v in (env or {}).items():
+            self.bind(k, v)
 
-    def bind(self, symbol: sp.Symbol, value: SX) -> None:
-        self.env[symbol] = value
+    def op_Number(self, e: sp.Expr) -> SX:
+        return SX(float(e))
 
-    def __call__(self, expr: sp.Basic | float | int) -> SX:
-        e = sp.sympify(expr)
-        hit = self._memo.get(e)
-        if hit is None:
-            hit = self._translate(e)
-            self._memo[e] = hit
-        return hit
+    def op_Add(self, e: sp.Add) -> SX:
+        return _fold(lambda a, b: a + b, [self(a) for a in e.args])
 
-    def _translate(self, e: sp.Basic) -> SX:  # noqa: C901 - one branch per node kind
-        if e.is_Symbol:
-            try:
-                return self.env[e]
-            except KeyError:
-                raise KeyError(f"to_casadi: free symbol {e} has no value (not an input or an earlier "
-                               "assignment)") from None
+    def op_Mul(self, e: sp.Mul) -> SX:
+        return self._mul(e)
+
+    def op_Pow(self, e: sp.Pow) -> SX:
+        return self._pow(e)
+
+    def op_Min(self, e: sp.Min) -> SX:
+        return _fold(ca.fmin, [self(a) for a in e.args])
+
+    def op_Max(self, e: sp.Max) -> SX:
+        return _fold(ca.fmax, [self(a) for a in e.args])
+
+    def _unary(self, f: Callable[[SX], SX], e: sp.Basic) -> SX:
+        return f(self(e.args[0]))
+
+    def op_exp(self, e: sp.Expr) -> SX:
+        return self._unary(ca.exp, e)
+
+    def op_log(self, e: sp.Expr) -> SX:
+        return self._unary(ca.log, e)
+
+    def op_sin(self, e: sp.Expr) -> SX:
+        return self._unary(ca.sin, e)
+
+    def op_cos(self, e: sp.Expr) -> SX:
+        return self._unary(ca.cos, e)
+
+    def op_tan(self, e: sp.Expr) -> SX:
+        return self._unary(ca.tan, e)
+
+    def op_atan(self, e: sp.Expr) -> SX:
+        return self._unary(ca.atan, e)
+
+    def op_tanh(self, e: sp.Expr) -> SX:
+        return self._unary(ca.tanh, e)
+
+    def op_Abs(self, e: sp.Expr) -> SX:
+        return self._unary(ca.fabs, e)
+
+    def op_sign(self, e: sp.Expr) -> SX:
+        return self._unary(ca.sign, e)
+
+    def op_floor(self, e: sp.Expr) -> SX:
+        return self._unary(ca.floor, e)
+
+    def extension(self, e: sp.Basic) -> SX:  # noqa: C901 - one branch per node kind
         if e is sp.true:
             return SX(1.0)
         if e is sp.false:
@@ -79,23 +117,6 @@ class ExprTranslator:
             if e is sp.S.NegativeInfinity:
                 return SX(-ca.inf)
             return SX(float(e))
-        if e.is_Add:
-            args = [self(a) for a in e.args]
-            out = args[0]
-            for a in args[1:]:
-                out = out + a
-            return out
-        if e.is_Mul:
-            return self._mul(e)
-        if e.is_Pow:
-            return self._pow(e)
-        if isinstance(e, (sp.Min, sp.Max)):
-            op = ca.fmin if isinstance(e, sp.Min) else ca.fmax
-            args = [self(a) for a in e.args]
-            out = args[0]
-            for a in args[1:]:
-                out = op(out, a)
-            return out
         if isinstance(e, sp.atan2):
             return ca.atan2(self(e.args[0]), self(e.args[1]))
         if isinstance(e, sp.Piecewise):
@@ -110,7 +131,7 @@ class ExprTranslator:
             return _fold(ca.logic_or, [self(a) for a in e.args])
         if isinstance(e, sp.Not):
             return ca.logic_not(self(e.args[0]))
-        for kind, fn in _UNARY.items():
+        for kind, fn in _EXTRA_UNARY.items():
             if isinstance(e, kind):
                 return fn(self(e.args[0]))
         raise TypeError(f"to_casadi: unsupported SymPy node {type(e).__name__}: {e}")
@@ -185,15 +206,11 @@ def casadi_outputs(fn: Function, inputs: Sequence[SX]) -> list[SX]:
     """
     if len(inputs) != len(fn.inputs):
         raise ValueError(f"{fn.name}: {len(inputs)} inputs given, {len(fn.inputs)} ports")
-    tr = ExprTranslator()
     for port, x in zip(fn.inputs, inputs, strict=True):
         if x.numel() != port.size:
             raise ValueError(f"{fn.name}: input {port.name} has {x.numel()} elements, expected {port.size}")
-        for k, s in enumerate(port.values):
-            tr.bind(s, x[k])  # type: ignore[arg-type]
-    for a in fn.body:
-        tr.bind(a.target, tr(a.expr))
-    return [ca.vertcat(*[tr(v) for v in port.values]) if port.size else SX(0, 1) for port in fn.outputs]
+    outs = ExprTranslator().run(fn, [[x[k] for k in range(x.numel())] for x in inputs])
+    return [ca.vertcat(*o) if o else SX(0, 1) for o in outs]
 
 
 def to_casadi(fn: Function) -> ca.Function:

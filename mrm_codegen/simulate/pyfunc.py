@@ -17,7 +17,8 @@ import numpy as np
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.interpret import walk
+from mrm_codegen.symbolic.ir import Assignment, Function, Port
 
 PyFunc = Callable[..., list[np.ndarray]]
 
@@ -27,20 +28,26 @@ def _ident(sym: sp.Symbol) -> str:
 
 
 def python_source(fn: Function) -> str:
+    """The function's Python text: the walk of :func:`~mrm_codegen.symbolic.interpret.walk`, each
+    expression printed by SymPy's NumPy printer (checked against the IR operator set by tests/test_ir_closed.py)."""
     printer = NumPyPrinter({"fully_qualified_modules": True, "allow_unknown_functions": False})
     names = {s: sp.Symbol(_ident(s)) for s in fn.input_symbols()}
     names.update({a.target: sp.Symbol(_ident(a.target)) for a in fn.body})
     args = ", ".join(f"in_{p.name}" for p in fn.inputs)
     lines = [f"def {fn.name}({args}):"]
-    for p in fn.inputs:
-        for k, s in enumerate(p.values):
-            lines.append(f"    {_ident(s)} = in_{p.name}[..., {k}]")  # type: ignore[arg-type]
-    for a in fn.body:
+    outs: list[str] = []
+
+    def load(p: int, k: int, sym: sp.Symbol) -> None:
+        lines.append(f"    {_ident(sym)} = in_{fn.inputs[p].name}[..., {k}]")
+
+    def assign(a: Assignment) -> None:
         lines.append(f"    {_ident(a.target)} = {printer.doprint(a.expr.xreplace(names))}  # {a.equation}")
-    outs = []
-    for p in fn.outputs:
+
+    def output(p: Port) -> None:
         vals = ", ".join(printer.doprint(sp.sympify(v).xreplace(names)) for v in p.values)
         outs.append(f"_stack([{vals}])")
+
+    walk(fn, load, assign, output)
     lines.append(f"    return [{', '.join(outs)}]")
     return "\n".join(lines) + "\n"
 

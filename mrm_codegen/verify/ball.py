@@ -21,6 +21,8 @@ import casadi as ca
 import sympy as sp
 from flint import arb, ctx, fmpq
 
+from mrm_codegen.symbolic.interpret import Compiler
+
 ArbFn = Callable[..., arb]
 
 
@@ -73,10 +75,9 @@ def _truth(x: arb) -> bool:
     return s != 0
 
 
-_UNARY: dict[type, Callable[[arb], arb]] = {
-    sp.exp: arb.exp, sp.log: arb.log, sp.sin: arb.sin, sp.cos: arb.cos, sp.tan: arb.tan,
-    sp.asin: arb.asin, sp.acos: arb.acos, sp.atan: arb.atan, sp.sinh: arb.sinh, sp.cosh: arb.cosh,
-    sp.tanh: arb.tanh, sp.Abs: abs, sp.sign: lambda x: arb(sign_of(x)),
+#: outside the IR's operator set: for expressions of verify/ that are not IR Functions
+_EXTRA_UNARY: dict[type, Callable[[arb], arb]] = {
+    sp.asin: arb.asin, sp.acos: arb.acos, sp.sinh: arb.sinh, sp.cosh: arb.cosh,
 }
 
 
@@ -89,95 +90,127 @@ def compile_sympy(expr: sp.Basic, symbols: Sequence[sp.Symbol]) -> ArbFn:
 def compile_program(exprs: Sequence[sp.Basic], symbols: Sequence[sp.Symbol]) -> Callable[..., list[arb]]:
     """``f(*balls) -> [ball per expression]``: the expressions as one straight-line program over their
     distinct sub-expressions (each shared node, e.g. an ``exp`` in f and in ∂f/∂x, evaluated once)."""
-    slots: dict[sp.Basic, int] = {s: k for k, s in enumerate(symbols)}
-    code: list[Callable[[list[arb]], arb]] = []
-
-    def slot(e: sp.Basic) -> int:
-        k = slots.get(e)
-        if k is None:
-            fn = _node(e, slot)
-            k = len(symbols) + len(code)
-            code.append(fn)
-            slots[e] = k
-        return k
-
-    outs = [slot(sp.sympify(e)) for e in exprs]
-
-    def run(*xs: arb) -> list[arb]:
-        if len(xs) != len(symbols):
-            raise ValueError(f"ball program: {len(xs)} arguments, {len(symbols)} symbols")
-        v: list[arb] = list(xs)
-        for fn in code:
-            v.append(fn(v))
-        return [v[k] for k in outs]
-
-    return run
+    rules = _BallRules(symbols)
+    return rules.program([rules(sp.sympify(e)) for e in exprs])
 
 
-def _node(e: sp.Basic, slot: Callable[[sp.Basic], int]) -> Callable[[list[arb]], arb]:  # noqa: C901
-    if e.is_Symbol:
-        raise KeyError(f"ball: free symbol {e} not bound")
-    if e.is_Number or e.is_NumberSymbol:
-        c = _number(e)
-        return lambda v: c
-    if e.is_Add or e.is_Mul:
-        ks = [slot(a) for a in e.args]
-        if e.is_Add:
-            return lambda v: _sum(v[k] for k in ks)
-        return lambda v: _prod(v[k] for k in ks)
-    if e.is_Pow:
-        b = slot(e.base)
+def _minmax(pick: Callable[[arb, arb], arb]) -> Callable[..., arb]:
+    def f(*xs: arb) -> arb:
+        out = xs[0]
+        for x in xs[1:]:
+            out = pick(out, x)
+        return out
+    return f
+
+
+class _BallRules(Compiler):
+    """The IR's operators in ball arithmetic: each rule emits one step of the program."""
+
+    NAME = "ball"
+
+    def op_Number(self, e: sp.Expr) -> int:
+        return self.constant(_number(e))
+
+    def op_Add(self, e: sp.Add) -> int:
+        return self.emit(lambda *xs: _sum(xs), *[self(a) for a in e.args])
+
+    def op_Mul(self, e: sp.Mul) -> int:
+        return self.emit(lambda *xs: _prod(xs), *[self(a) for a in e.args])
+
+    def op_Pow(self, e: sp.Pow) -> int:
+        b = self(e.base)
         ex = e.exp
         if ex.is_Integer:
             n = int(ex)
             if n == 2:
-                return lambda v: v[b] * v[b]
+                return self.emit(lambda x: x * x, b)
             if n >= 0:
-                return lambda v: v[b] ** n
-            return lambda v: 1 / v[b] ** (-n)
+                return self.emit(lambda x: x**n, b)
+            return self.emit(lambda x: 1 / x ** (-n), b)
         if ex == sp.S.Half:
-            return lambda v: v[b].sqrt()
-        p = slot(ex)
-        return lambda v: v[b] ** v[p]
-    if isinstance(e, (sp.Min, sp.Max)):
-        ks = [slot(a) for a in e.args]
-        pick = arb.min if isinstance(e, sp.Min) else arb.max
+            return self.emit(lambda x: x.sqrt(), b)
+        return self.emit(lambda x, p: x**p, b, self(ex))  # other exponents: derivatives of verify/'s forms
 
-        def minmax(v: list[arb]) -> arb:
-            out = v[ks[0]]
-            for k in ks[1:]:
-                out = pick(out, v[k])
-            return out
-        return minmax
-    if isinstance(e, sp.Piecewise):
-        branches = [(slot(val), _condition(c, slot)) for val, c in e.args]
+    def op_Min(self, e: sp.Min) -> int:
+        return self.emit(_minmax(arb.min), *[self(a) for a in e.args])
 
-        def piecewise(v: list[arb]) -> arb:
-            for k, cond in branches:
-                if cond(v):
-                    return v[k]
+    def op_Max(self, e: sp.Max) -> int:
+        return self.emit(_minmax(arb.max), *[self(a) for a in e.args])
+
+    def _unary(self, f: Callable[[arb], arb], e: sp.Basic) -> int:
+        return self.emit(f, self(e.args[0]))
+
+    def op_exp(self, e: sp.Expr) -> int:
+        return self._unary(arb.exp, e)
+
+    def op_log(self, e: sp.Expr) -> int:
+        return self._unary(arb.log, e)
+
+    def op_sin(self, e: sp.Expr) -> int:
+        return self._unary(arb.sin, e)
+
+    def op_cos(self, e: sp.Expr) -> int:
+        return self._unary(arb.cos, e)
+
+    def op_tan(self, e: sp.Expr) -> int:
+        return self._unary(arb.tan, e)
+
+    def op_atan(self, e: sp.Expr) -> int:
+        return self._unary(arb.atan, e)
+
+    def op_tanh(self, e: sp.Expr) -> int:
+        return self._unary(arb.tanh, e)
+
+    def op_Abs(self, e: sp.Expr) -> int:
+        return self._unary(abs, e)
+
+    def op_sign(self, e: sp.Expr) -> int:
+        return self._unary(lambda x: arb(sign_of(x)), e)
+
+    def op_floor(self, e: sp.Expr) -> int:
+        return self._unary(arb.floor, e)  # a ball straddling an integer encloses both floors
+
+    def op_Symbol(self, e: sp.Symbol) -> int:
+        if e in self.env:
+            return self.env[e]
+        raise KeyError(f"ball: free symbol {e} not bound")
+
+    def extension(self, e: sp.Basic) -> int:
+        if e.is_Number or e.is_NumberSymbol:  # E and the like
+            return self.constant(_number(e))
+        if isinstance(e, sp.Piecewise):
+            return self._piecewise(e)
+        for kind, fn in _EXTRA_UNARY.items():
+            if isinstance(e, kind):
+                return self._unary(fn, e)
+        raise TypeError(f"ball: unsupported SymPy node {type(e).__name__}: {e}")
+
+    def _piecewise(self, e: sp.Piecewise) -> int:
+        slots: list[int] = []
+        tests: list[Callable[[arb], bool] | None] = []
+        for val, c in e.args:
+            slots.append(self(val))
+            if c is sp.true:
+                tests.append(None)
+                slots.append(self.constant(arb(0)))
+            elif isinstance(c, sp.Rel):
+                slots.append(self(c.lhs - c.rhs))
+                tests.append(_RELATION[type(c)])
+            else:
+                raise TypeError(f"ball: unsupported condition {c}")
+
+        def piecewise(*v: arb) -> arb:
+            for k, test in enumerate(tests):
+                if test is None or test(sign_of(v[2 * k + 1])):
+                    return v[2 * k]
             raise Undecided("Piecewise: no branch applies")
-        return piecewise
-    for kind, fn in _UNARY.items():
-        if isinstance(e, kind):
-            a = slot(e.args[0])
-            return lambda v, fn=fn: fn(v[a])
-    raise TypeError(f"ball: unsupported SymPy node {type(e).__name__}: {e}")
+        return self.emit(piecewise, *slots)
 
 
-def _condition(c: sp.Basic, slot: Callable[[sp.Basic], int]) -> Callable[[list[arb]], bool]:
-    if c is sp.true:
-        return lambda v: True
-    if isinstance(c, sp.Rel):
-        d = slot(c.lhs - c.rhs)
-        rel = type(c)
-
-        def test(v: list[arb]) -> bool:
-            s = sign_of(v[d])
-            return {sp.StrictLessThan: s < 0, sp.LessThan: s <= 0, sp.StrictGreaterThan: s > 0,
-                    sp.GreaterThan: s >= 0, sp.Eq: s == 0, sp.Ne: s != 0}[rel]
-        return test
-    raise TypeError(f"ball: unsupported condition {c}")
+_RELATION: dict[type, Callable[[int], bool]] = {
+    sp.StrictLessThan: lambda s: s < 0, sp.LessThan: lambda s: s <= 0, sp.StrictGreaterThan: lambda s: s > 0,
+    sp.GreaterThan: lambda s: s >= 0, sp.Eq: lambda s: s == 0, sp.Ne: lambda s: s != 0,
+}
 
 
 def _sum(items) -> arb:
