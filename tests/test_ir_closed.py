@@ -11,13 +11,15 @@ from flint import arb
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends.accuracy import _Bound, _Mp
+from mrm_codegen.backends.c.printer import CPrinter
 from mrm_codegen.backends.casadi import ExprTranslator, to_casadi
 from mrm_codegen.backends.interval import _Interval
+from mrm_codegen.backends.numpy_backend import NumpyPrinter
 from mrm_codegen.plant import PlantStructure
 from mrm_codegen.plant.layout import plant_param_values
 from mrm_codegen.plant.model import build_energy, build_gravity, build_outputs, build_rk4
 from mrm_codegen.plant.sensors import build_sensors
-from mrm_codegen.simulate.pyfunc import compile_python
+from mrm_codegen.simulate.pyfunc import compile_python, python_source
 from mrm_codegen.simulate.reference import build_reference
 from mrm_codegen.symbolic.baseline import build_baseline_init, build_baseline_step
 from mrm_codegen.symbolic.components import build_components
@@ -128,6 +130,45 @@ def test_an_operator_added_without_rules_fails_every_consumer(monkeypatch):
         assert "sinh" not in rules_of(cls), name
         with pytest.raises(TypeError, match=rf"^{cls.__name__}: no rule for the IR operator\(s\) sinh$"):
             makers[cls]()
+
+
+PROBES = {"Add": X + 1, "Mul": 3 * X, "Pow": X**3, "exp": sp.exp(X), "log": sp.log(X), "sin": sp.sin(X),
+          "cos": sp.cos(X), "tan": sp.tan(X), "atan": sp.atan(X), "tanh": sp.tanh(X), "Abs": sp.Abs(X),
+          "sign": sp.sign(X), "floor": sp.floor(X), "Min": sp.Min(X, 1), "Max": sp.Max(X, 1)}
+_LIBM = ("exp", "log", "sin", "cos", "tan", "tanh")
+#: what each printer must write for the probe's operator (its own call, in its precision)
+PRINTED = {
+    "C double": {**{f: f + "(" for f in _LIBM}, "atan": "atan(", "Abs": "fabs(", "floor": "floor(",
+                 "Min": "fmin(", "Max": "fmax(", "Pow": "(x*x*x)"},
+    "C single": {**{f: f + "f(" for f in _LIBM}, "atan": "atanf(", "Abs": "fabsf(", "floor": "floorf(",
+                 "Min": "fminf(", "Max": "fmaxf(", "Pow": "(x*x*x)"},
+    "NumPy module": {**{f: f"np.{f}(" for f in _LIBM}, "atan": "np.arctan(", "Abs": "np.abs(", "sign": "np.sign(",
+                     "floor": "np.floor(", "Min": "np.minimum(", "Max": "np.maximum(", "Pow": "(x*x*x)"},
+    "pyfunc": {**{f: f"numpy.{f}(" for f in _LIBM}, "atan": "numpy.arctan(", "Abs": "abs(",
+               "sign": "numpy.sign(", "floor": "numpy.floor(", "Min": "numpy.minimum", "Max": "numpy.maximum",
+               "Pow": "**3"},
+}
+
+
+def _printers() -> dict[str, object]:
+    return {"C double": CPrinter("double").doprint, "C single": CPrinter("single").doprint,
+            "NumPy module": NumpyPrinter().doprint,
+            "pyfunc": lambda e: python_source(_one(e, "output")).splitlines()[-1]}
+
+
+def test_the_probes_cover_the_declared_operators():
+    assert set(PROBES) | {"Symbol", "Number"} == set(OPERATORS)
+
+
+@pytest.mark.parametrize("printer", list(PRINTED))
+def test_each_printer_writes_every_declared_operator_with_its_own_call(printer):
+    """The printers keep SymPy's code printers for the text; their operators are checked here against the
+    declared set: every operator prints, elementary calls in the printer's precision and namespace."""
+    doprint = _printers()[printer]
+    for kind, e in PROBES.items():
+        text = doprint(e)  # type: ignore[operator]
+        want = PRINTED[printer].get(kind)
+        assert want is None or want in text, (printer, kind, text)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.symbolic.ir import Function
 
 _NP = {"exp": "np.exp", "tan": "np.tan", "atan": "np.arctan", "tanh": "np.tanh", "sqrt": "np.sqrt",
-       "sin": "np.sin", "cos": "np.cos", "log": "np.log", "pow": "np.power"}
+       "sin": "np.sin", "cos": "np.cos", "log": "np.log", "pow": "np.power", "floor": "np.floor"}
 
 
 class NumpyPrinter(ArithmeticMixin, NumPyPrinter):

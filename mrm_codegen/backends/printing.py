@@ -72,6 +72,11 @@ class ArithmeticMixin:
     _print_cos = _print_Function
     _print_log = _print_Function
 
+    def _print_floor(self, expr: sp.floor) -> str:
+        # the backend's own call (SymPy's C printer writes the double floor in float code, its NumPy
+        # printer a bare floor)
+        return self.call("floor", list(expr.args))
+
     def _nested(self, name: str, args: Sequence[sp.Expr]) -> str:
         """Min/Max of several arguments as nested two-argument calls of ``name``."""
         args = list(args)

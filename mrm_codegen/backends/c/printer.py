@@ -17,7 +17,8 @@ from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.symbolic.ir import Function
 
 _UNARY = {"exp": "exp", "tan": "tan", "atan": "atan", "tanh": "tanh", "sqrt": "sqrt", "sin": "sin",
-          "cos": "cos", "log": "log", "pow": "pow", "fabs": "fabs", "fmin": "fmin", "fmax": "fmax"}
+          "cos": "cos", "log": "log", "pow": "pow", "fabs": "fabs", "fmin": "fmin", "fmax": "fmax",
+          "floor": "floor"}
 
 
 class CPrinter(ArithmeticMixin, C99CodePrinter):
