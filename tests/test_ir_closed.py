@@ -10,6 +10,7 @@ import sympy as sp
 from flint import arb
 
 from mrm_codegen.backends import accuracy as acc
+from mrm_codegen.backends import budget
 from mrm_codegen.backends.accuracy import _Bound, _Mp
 from mrm_codegen.backends.c.printer import CPrinter
 from mrm_codegen.backends.casadi import ExprTranslator, to_casadi
@@ -215,6 +216,7 @@ def test_the_consumers_agree_on_the_plant_functions(reference_spec, level):
     for fn in (build_rk4(ps), build_outputs(ps), build_sensors(ps), build_energy(ps), build_gravity(ps)):
         ins = _plant_inputs(fn, reference_spec, rng, 8)
         _, bounds = acc.error_bound(fn, ins, acc.U_DOUBLE)
+        interval = budget.point_bounds(fn, ins, acc.U_DOUBLE)  # the interval rules at points
         got = {"pyfunc": compile_python(fn)(*ins), "Evaluator": Evaluator(fn)(*ins)}
         cf = to_casadi(fn)
         got["CasADi"] = _casadi(cf, ins)
@@ -229,6 +231,10 @@ def test_the_consumers_agree_on_the_plant_functions(reference_spec, level):
                 for name, outs in got.items():
                     err = np.abs(outs[k][b] - ref)
                     assert np.all(err <= tol), (fn.name, name, fn.outputs[k].name, err.max(), tol)
+                # the interval bound is a rigorous bound (no factor 2 needed) for code that rounds like
+                # the IR; 4u|exact| covers the oracle's decimal reading of a Float literal
+                err = np.abs(got["Evaluator"][k][b] - ref)
+                assert np.all(err <= interval[k][b] + 4 * acc.U_DOUBLE * np.abs(ref)), (fn.name, "interval")
                 # the ball: its enclosure within the same tolerance (the oracle reads a Float literal as
                 # its decimal digits, the ball as its binary value, which the printers write)
                 for j, ball in zip(range(len(port)), balls, strict=False):

@@ -280,7 +280,8 @@ class _Interval(Interpreter[Node]):
             elif name in ("sin", "cos"):
                 # |f'| <= 1: the mean value form around the midpoint, within [-1, 1]
                 f = np.sin if name == "sin" else np.cos
-                mid, rad = f((lo + hi) / 2), (hi - lo) / 2
+                # the radius also covers the roundings of the midpoint and of (hi - lo) / 2
+                mid, rad = f((lo + hi) / 2), (hi - lo) / 2 + 2.0**-51 * _mag(lo, hi) + _TINY
                 vlo, vhi = np.maximum(mid - rad, -1.0), np.minimum(mid + rad, 1.0)
                 prop, size = err, np.minimum(_mag(vlo, vhi) + err, 1.0)
             else:
