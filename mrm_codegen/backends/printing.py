@@ -16,6 +16,8 @@ from collections.abc import Sequence
 import numpy as np
 import sympy as sp
 
+from mrm_codegen.symbolic.operators import ELEMENTARY
+
 
 def format_literal(value: sp.Expr | float, precision: str) -> str:
     """Round-trip literal of ``value`` rounded once to ``precision`` ("double" or "single"), no suffix."""
@@ -39,8 +41,9 @@ def format_literal(value: sp.Expr | float, precision: str) -> str:
 class ArithmeticMixin:
     """Overrides for SymPy printers (put first in the bases). Subclasses define ``literal``."""
 
-    #: elementary functions a printer maps to its backend's calls (``call``); a printer may extend it
-    ELEMENTARY: tuple[str, ...] = ("exp", "tan", "atan", "tanh", "sin", "cos", "log")
+    #: elementary functions a printer maps to its backend's calls (``call``): the IR's
+    #: (:data:`~mrm_codegen.symbolic.operators.ELEMENTARY`); a printer may extend it
+    ELEMENTARY: tuple[str, ...] = ELEMENTARY
     #: the backend's name in messages
     BACKEND = "this backend"
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.operators import ELEMENTARY, kind_of
 
 _IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
@@ -73,7 +74,7 @@ class Program:
         counts: dict[str, int] = {}
         for s in self.steps:
             for node in sp.preorder_traversal(s.expr):
-                if isinstance(node, sp.Function) and not isinstance(node, (sp.Min, sp.Max, sp.Abs, sp.sign)):
+                if kind_of(node) in ELEMENTARY:
                     counts[type(node).__name__] = counts.get(type(node).__name__, 0) + 1
         return dict(sorted(counts.items()))
 
