@@ -62,8 +62,7 @@ def emit_function(fn: Function, name: str, program: Program | None = None) -> st
     for ld in prog.loads:
         L.append(f"    {ld.name} = {ins[ld.port]}[..., {ld.index}]")
     for s in prog.steps:
-        tag = " ".join(t for t in (s.equation, s.note) if t)
-        L.append(f"    {s.name} = {pr.doprint(s.expr)}  # {ascii_text(tag)}")
+        L.append(f"    {s.name} = {pr.doprint(s.expr)}  # {ascii_text(s.tag)}")
     outs = []
     for k, p in enumerate(fn.outputs):
         o = f"out_{k}"

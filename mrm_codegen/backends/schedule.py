@@ -53,6 +53,11 @@ class Step:
     note: str
     kind: str  # "body" (an IR assignment), "cse" (shared subexpression), "output" (compound output value)
 
+    @property
+    def tag(self) -> str:
+        """The step's comment: its equation and note."""
+        return " ".join(t for t in (self.equation, self.note) if t)
+
 
 @dataclass(frozen=True)
 class Store:

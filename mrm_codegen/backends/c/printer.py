@@ -114,8 +114,7 @@ def emit_function_body(prog: Program, precision: str, in_names: Sequence[str], o
                 lines.append(f"{indent}{out_names[st.port]}[{st.index}] = {pr.doprint(st.value)};")
     for s in prog.steps:
         load(uses(s.expr))
-        tag = " ".join(t for t in (s.equation, s.note) if t)
-        lines.append(f"{indent}const {ct} {s.name} = {pr.doprint(s.expr)};  {comment(tag)}")
+        lines.append(f"{indent}const {ct} {s.name} = {pr.doprint(s.expr)};  {comment(s.tag)}")
         for st in early.get(s.name, ()):
             lines.append(f"{indent}{out_names[st.port]}[{st.index}] = {s.name};")
     for st in late:
