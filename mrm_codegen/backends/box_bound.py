@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from mrm_codegen.backends.budget import Node, dependencies, evaluate, input_error
+from mrm_codegen.backends.budget import dependencies, input_error
+from mrm_codegen.backends.interval import Node, evaluate
 from mrm_codegen.symbolic.ir import Function
 
 
