@@ -16,6 +16,8 @@ from collections.abc import Sequence
 import numpy as np
 import sympy as sp
 
+from mrm_codegen.symbolic.operators import ELEMENTARY
+
 
 def format_literal(value: sp.Expr | float, precision: str) -> str:
     """Round-trip literal of ``value`` rounded once to ``precision`` ("double" or "single"), no suffix."""
@@ -39,8 +41,9 @@ def format_literal(value: sp.Expr | float, precision: str) -> str:
 class ArithmeticMixin:
     """Overrides for SymPy printers (put first in the bases). Subclasses define ``literal``."""
 
-    #: elementary functions a printer maps to its backend's calls (``call``); a printer may extend it
-    ELEMENTARY: tuple[str, ...] = ("exp", "tan", "atan", "tanh", "sin", "cos", "log")
+    #: elementary functions a printer maps to its backend's calls (``call``): the IR's
+    #: (:data:`~mrm_codegen.symbolic.operators.ELEMENTARY`); a printer may extend it
+    ELEMENTARY: tuple[str, ...] = ELEMENTARY
     #: the backend's name in messages
     BACKEND = "this backend"
 
@@ -71,6 +74,11 @@ class ArithmeticMixin:
     _print_sin = _print_Function
     _print_cos = _print_Function
     _print_log = _print_Function
+
+    def _print_floor(self, expr: sp.floor) -> str:
+        # the backend's own call (SymPy's C printer writes the double floor in float code, its NumPy
+        # printer a bare floor)
+        return self.call("floor", list(expr.args))
 
     def _nested(self, name: str, args: Sequence[sp.Expr]) -> str:
         """Min/Max of several arguments as nested two-argument calls of ``name``."""

@@ -2,8 +2,9 @@
 
 The proposed controller is built exactly as ``mrm-codegen generate`` builds it, by the same pipeline
 (:mod:`mrm_codegen.pipeline.build`): the C library of :func:`~mrm_codegen.pipeline.build.controller_library`
-(called through its flat API ``mrm_aci_init`` / ``mrm_aci_step``, status codes checked) and the NumPy module
-of :func:`~mrm_codegen.pipeline.build.numpy_module` — but in memory, for the structure at hand (ablations,
+(called through its flat API ``mrm_aci_init`` / ``mrm_aci_step``, status codes checked; or the float32
+library through ``mrm_f32_aci_init`` / ``mrm_f32_aci_step``) and the NumPy module of
+:func:`~mrm_codegen.pipeline.build.numpy_module` — but in memory, for the structure at hand (ablations,
 other specs). For the shipped reference spec the text equals ``generated/`` apart from the banner
 (``tests/test_simulate_generated.py`` checks it). The baseline (not a generated product) goes through the
 same printers, function by function (:func:`~mrm_codegen.pipeline.build.controller_cores`).
@@ -15,13 +16,15 @@ from collections.abc import Callable
 from functools import cache
 
 from mrm_codegen.backends import c, numpy_backend
+from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline import build
 from mrm_codegen.symbolic.layout import Structure
 
 BASENAME, PREFIX = c.LIBRARY_NAMES["double"]
 BANNER = ("Built in memory by mrm-codegen simulate with the generate pipeline.",)
 
-#: glue giving the loop template ctrl_init/ctrl_step over the generated flat API
+#: glue giving the loop template ctrl_init/ctrl_step over the generated flat API (double: the loop's vectors
+#: are the library's unions)
 FLAT_GLUE = r"""
 #include "mrm_aci.h"
 static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
@@ -43,6 +46,57 @@ static int ctrl_step(const double* state, const double* meas, const double* ref,
 }
 """
 
+#: the same glue over the float32 library: the plant and the loop stay double; every value crosses the
+#: controller's boundary rounded to float, as on a float32 MCU reading its sensors and parameters. The
+#: controller state lives in the loop as double but is always a float's value (float -> double -> float is
+#: exact), so the controller sees exactly its own float32 state from sample to sample.
+FLAT_GLUE_F32 = r"""
+#include "mrm_aci_f32.h"
+static void to_f32(float* dst, const double* src, int n)
+{
+    for (int i = 0; i < n; ++i) dst[i] = (float)src[i];
+}
+static void to_f64(double* dst, const float* src, int n)
+{
+    for (int i = 0; i < n; ++i) dst[i] = (double)src[i];
+}
+static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
+{
+    mrm_f32_params p;
+    mrm_f32_meas m;
+    mrm_f32_ref r;
+    mrm_f32_state s;
+    to_f32(p.v, params, MRM_F32_N_PARAMS);
+    to_f32(m.v, meas, MRM_F32_N_MEAS);
+    to_f32(r.v, ref, MRM_F32_N_REF);
+    const int status = mrm_f32_aci_init(&p, &m, &r, &s);
+    to_f64(state, s.v, MRM_F32_N_STATE);
+    return status;
+}
+static int ctrl_step(const double* state, const double* meas, const double* ref, const double* params,
+                     double* u, double* state_next, double* diag)
+{
+    mrm_f32_params p;
+    mrm_f32_meas m;
+    mrm_f32_ref r;
+    mrm_f32_state s;
+    mrm_f32_output out;
+    to_f32(p.v, params, MRM_F32_N_PARAMS);
+    to_f32(m.v, meas, MRM_F32_N_MEAS);
+    to_f32(r.v, ref, MRM_F32_N_REF);
+    to_f32(s.v, state, MRM_F32_N_STATE);
+    const int status = mrm_f32_aci_step(&p, &s, &m, &r, &out);
+    to_f64(state_next, s.v, MRM_F32_N_STATE);
+    to_f64(u, out.v, N);
+    to_f64(diag, out.v + N, N_DIAG);
+    return status;
+}
+"""
+
+#: the glue of each precision of the generated library (the keys of ``c.LIBRARY_NAMES``)
+GLUE = {"double": FLAT_GLUE, "single": FLAT_GLUE_F32}
+PRECISIONS = tuple(GLUE)
+
 #: glue for functions printed one by one (the baseline): they cannot fail
 CORE_GLUE = r"""
 static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
@@ -59,15 +113,24 @@ static int ctrl_step(const double* state, const double* meas, const double* ref,
 """
 
 
-def proposed_library(st: Structure, default_params: tuple[float, ...]) -> dict[str, str]:
-    """``mrm_aci.h`` / ``mrm_aci.c`` in double precision, as ``generate`` writes them."""
-    return build.controller_library(st, default_params, "double", BANNER)
+def proposed_library(st: Structure, default_params: tuple[float, ...], precision: str = "double"
+                     ) -> dict[str, str]:
+    """``mrm_aci.h`` / ``mrm_aci.c`` (double) or ``mrm_aci_f32.h`` / ``.c`` (single), as ``generate`` writes
+    them."""
+    return build.controller_library(st, default_params, precision, BANNER)
 
 
-def controller_c(st: Structure, method: str, default_params: tuple[float, ...]) -> tuple[dict[str, str], str]:
-    """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop."""
+def controller_c(st: Structure, method: str, default_params: tuple[float, ...], precision: str = "double"
+                 ) -> tuple[dict[str, str], str]:
+    """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop. ``precision``
+    selects the generated library (the baseline, not a generated product, is double only)."""
+    if precision not in GLUE:
+        raise UserError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
     if method == "proposed":
-        return proposed_library(st, default_params), FLAT_GLUE
+        return proposed_library(st, default_params, precision), GLUE[precision]
+    if precision != "double":
+        raise UserError(f"precision = {precision!r}: the {method} controller is simulated in double only "
+                        "(only the proposed controller is generated in float32)")
     return {}, build.controller_cores(st, method, ("ctrl_init_core", "ctrl_step_core")) + CORE_GLUE
 
 
