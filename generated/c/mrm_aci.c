@@ -103,12 +103,15 @@ static const long long int mrm_sp_153[157] = {
 
 /* 1 when every element is finite. x*0 is 0 for finite x and NaN for NaN and +-inf, so the sum
  * is 0 exactly when all are finite; four partial sums keep the adds independent (branch-free,
- * about 2 instructions per element instead of ~6 for isfinite). */
+ * about 2 instructions per element instead of ~6 for isfinite). The unrolled loop's bound m is
+ * computed first: with `k + 4 <= n` arm-none-eabi-gcc 12 at -O3 warns that the remainder loop
+ * overflows (-Waggressive-loop-optimizations, a false positive that -Werror makes fatal). */
 static int mrm_all_finite(const double* v, int n)
 {
     double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    const int m = n - n % 4;
     int k = 0;
-    for (; k + 4 <= n; k += 4) {
+    for (; k < m; k += 4) {
         s0 += v[k] * 0.0;
         s1 += v[k + 1] * 0.0;
         s2 += v[k + 2] * 0.0;

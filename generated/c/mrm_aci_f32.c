@@ -100,12 +100,15 @@ static const long long int mrm_f32_sp_153[157] = {
 
 /* 1 when every element is finite. x*0 is 0 for finite x and NaN for NaN and +-inf, so the sum
  * is 0 exactly when all are finite; four partial sums keep the adds independent (branch-free,
- * about 2 instructions per element instead of ~6 for isfinite). */
+ * about 2 instructions per element instead of ~6 for isfinite). The unrolled loop's bound m is
+ * computed first: with `k + 4 <= n` arm-none-eabi-gcc 12 at -O3 warns that the remainder loop
+ * overflows (-Waggressive-loop-optimizations, a false positive that -Werror makes fatal). */
 static int mrm_f32_all_finite(const float* v, int n)
 {
     float s0 = 0.0F, s1 = 0.0F, s2 = 0.0F, s3 = 0.0F;
+    const int m = n - n % 4;
     int k = 0;
-    for (; k + 4 <= n; k += 4) {
+    for (; k < m; k += 4) {
         s0 += v[k] * 0.0F;
         s1 += v[k + 1] * 0.0F;
         s2 += v[k + 2] * 0.0F;
