@@ -113,6 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--out", default="generated", help="output folder (default: %(default)s)")
     gen.add_argument("--precision", choices=("double", "single", "both"), default="both",
                      help="C floating-point precision: double, single (float32) or both (default: %(default)s)")
+    gen.add_argument("--target", choices=("host", "cortex-m4f", "cortex-m7"), default="host",
+                     help="also write a CMake toolchain file and Makefile rules for arm-none-eabi-gcc "
+                          "(cortex-m4f: the float32 library; cortex-m7: both) (default: %(default)s)")
 
     ver = _command(sub, "verify", "verify the paper's gain and stability conditions",
                    "Evaluate every condition of the paper (Theorems 1-3, Properties 1-3, the sampled-data loop) "
@@ -217,7 +220,7 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "generate":
             from mrm_codegen.generate import run_generate
 
-            return run_generate(args.spec, args.out, args.precision)
+            return run_generate(args.spec, args.out, args.precision, args.target)
         if args.command == "verify":
             from mrm_codegen.verify import run_verify
 

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, budget, c, contract, numpy_backend
+from mrm_codegen.backends import accuracy, budget, c, contract, cross, numpy_backend
+from mrm_codegen.backends.c import targets
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
@@ -174,9 +175,22 @@ def _port_json(port, budgets: list[dict] | None = None) -> dict:
     return {"name": port.name, "size": port.size, "description": port.description, "signals": signals}
 
 
-def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> dict[str, bytes]:
-    """Every generated file (relative path → bytes), manifest included."""
+def _target(name: str, precs: list[str]) -> targets.Target | None:
+    if name not in targets.TARGETS:
+        raise UserError(f"--target = {name!r}: expected one of {', '.join(targets.TARGETS)}")
+    t = targets.TARGETS[name]
+    if t is not None and not set(t.precisions) & set(precs):
+        raise UserError(f"--target {name} runs the {' or '.join(t.precisions)} library only: "
+                        f"expected --precision {'single or both' if t.precisions == ('single',) else 'any'}")
+    return t
+
+
+def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, target: str = "host"
+                ) -> dict[str, bytes]:
+    """Every generated file (relative path → bytes), manifest included; ``target`` adds its build files
+    (:mod:`mrm_codegen.backends.c.targets`) and a ``target`` entry to the manifest."""
     precs = _precisions(precision)
+    tgt = _target(target, precs)
     step, init, comps = build_functions(spec)
     fns = [init, step, *comps]
     programs = {fn.name: lower(fn) for fn in fns}
@@ -197,6 +211,9 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
     single = FILE_BASE["single"] if "single" in precs else None
     files["c/Makefile"] = c.emit_makefile(bases, single)
     files["c/CMakeLists.txt"] = c.emit_cmake(bases, single)
+    libraries = [(p, FILE_BASE[p]) for p in precs]
+    if tgt is not None:
+        files.update({f"c/{name}": text for name, text in targets.target_files(tgt, libraries).items()})
     np_text = numpy_backend.emit_module(fns, NUMPY_PREFIX, banner, defaults, programs)
     files[f"numpy/{BASENAME}.py"] = np_text
 
@@ -266,6 +283,8 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
         "functions": [],
         "files": {},
     }
+    if tgt is not None:
+        manifest["target"] = targets.target_manifest(tgt, libraries)
     for fn in fns:
         b = budgets[fn.name]
         manifest["functions"].append({
@@ -305,16 +324,19 @@ def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:
     output.replace_folder(out, shown, RECORD, fill)
 
 
-def run_generate(spec_path: str | None, out_dir: str, precision: str) -> int:
-    _precisions(precision)
+def run_generate(spec_path: str | None, out_dir: str, precision: str, target: str = "host") -> int:
+    tgt = _target(target, _precisions(precision))
     out = Path(out_dir)
     output.check_out(out, str(out_dir), RECORD)  # before any work: fail in well under a second
+    if tgt is not None:
+        cross.cross_gcc(f"--target {target}")  # a missing toolchain: one line naming the package
     spec = load_valid_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    files = build_files(spec, spec_file, precision, shipped=spec_path is None)
+    files = build_files(spec, spec_file, precision, shipped=spec_path is None, target=target)
     write_atomic(out, files, out_dir)
+    where = "" if tgt is None else f", target {target}"
     sys.stdout.write(f"mrm-codegen: wrote {len(files)} files to {out_dir} (spec '{spec.meta.name}', "
-                     f"precision {precision})\n")
+                     f"precision {precision}{where})\n")
     return 0
 
 

@@ -1,0 +1,126 @@
+"""The cross toolchain (arm-none-eabi-gcc, newlib) and QEMU: finding them, compiling for a Cortex-M target,
+reading the objects back (symbols, disassembly, sizes, stack) and running a program under emulation.
+
+A missing tool is a :class:`UserError` naming the Debian package that ships it, so that
+``generate --target`` prints one line and exits 2 instead of a traceback.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import re
+import shutil
+import subprocess
+from collections.abc import Mapping, Sequence
+
+from mrm_codegen.backends.c.targets import CFLAGS, CROSS_PREFIX, PACKAGES, Target
+from mrm_codegen.errors import UserError
+
+
+def tool(name: str, package: str, what: str) -> str:
+    path = shutil.which(name)
+    if path is None:
+        raise UserError(f"{what}: {name} not found; install the Debian package {package}")
+    return path
+
+
+def cross_gcc(what: str) -> str:
+    """arm-none-eabi-gcc, after checking that newlib's libm is there (a bare compiler links no math)."""
+    gcc = tool(f"{CROSS_PREFIX}gcc", PACKAGES["gcc"], what)
+    libm = subprocess.run([gcc, "-print-file-name=libm.a"], capture_output=True, text=True).stdout.strip()
+    if not pathlib.Path(libm).is_absolute() or not pathlib.Path(libm).exists():
+        raise UserError(f"{what}: newlib's libm.a not found for {CROSS_PREFIX}gcc; install the Debian package "
+                        f"{PACKAGES['libm']}")
+    return gcc
+
+
+def binutil(name: str, what: str) -> str:
+    return tool(f"{CROSS_PREFIX}{name}", PACKAGES["gcc"], what)
+
+
+def qemu(what: str) -> str:
+    return tool("qemu-system-arm", PACKAGES["qemu"], what)
+
+
+def toolchain_version(what: str = "cross toolchain") -> str:
+    """The first line of ``arm-none-eabi-gcc --version`` (Debian's carries the package version)."""
+    out = subprocess.run([cross_gcc(what), "--version"], capture_output=True, text=True).stdout
+    return out.splitlines()[0].strip()
+
+
+def _run(cmd: Sequence[str], cwd: pathlib.Path) -> str:
+    res = subprocess.run(list(cmd), capture_output=True, text=True, cwd=cwd)
+    if res.returncode != 0:
+        raise RuntimeError(f"failed: {' '.join(cmd)}\n{res.stdout}{res.stderr}")
+    return res.stdout
+
+
+def compile_object(t: Target, source: pathlib.Path, out: pathlib.Path, extra: Sequence[str] = ()) -> pathlib.Path:
+    """``<source>`` → ``<out>`` with the target's flags (those of its Makefile) plus ``extra``."""
+    gcc = cross_gcc(t.name)
+    _run([gcc, *t.arch_flags, *CFLAGS, *extra, f"-I{source.parent}", "-c", str(source), "-o", str(out)],
+         out.parent)
+    return out
+
+
+def link(t: Target, objects: Sequence[pathlib.Path], script: pathlib.Path, out: pathlib.Path,
+         extra: Sequence[str] = ()) -> pathlib.Path:
+    """A bare-metal program: the project's startup and linker script, newlib's libm and libc (for errno),
+    no C runtime start files (the startup sets up memory and the FPU)."""
+    gcc = cross_gcc(t.name)
+    _run([gcc, *t.arch_flags, "-nostartfiles", "--specs=nosys.specs", f"-T{script}", "-Wl,--gc-sections",
+          *extra, *map(str, objects), "-lm", "-lc", "-lgcc", "-o", str(out)], out.parent)
+    return out
+
+
+def undefined_symbols(obj: pathlib.Path) -> list[str]:
+    out = _run([binutil("nm", "nm"), "--undefined-only", "--format=posix", str(obj)], obj.parent)
+    return sorted({line.split()[0] for line in out.splitlines() if line.strip()})
+
+
+def disassembly(obj: pathlib.Path) -> str:
+    return _run([binutil("objdump", "objdump"), "-d", "--no-show-raw-insn", str(obj)], obj.parent)
+
+
+#: the run-time helpers of software double arithmetic: ARM EABI (__aeabi_dadd, __aeabi_f2d, __aeabi_i2d,
+#: __aeabi_cdcmple, ...) and libgcc's generic names (__adddf3, __muldf3, __extendsfdf2, __truncdfsf2, ...)
+_SOFT_DOUBLE = re.compile(r"^__aeabi_(?:d\w+|f2d|u?i2d|u?l2d|cd\w+)$|^__(?!aeabi)\w*df\w*$")
+#: the double functions of math.h a float library must not call (it calls their f-suffixed forms)
+_DOUBLE_LIBM = frozenset("exp expm1 log log1p pow sqrt sin cos tan asin acos atan atan2 sinh cosh tanh fabs "
+                         "floor ceil fmod fmin fmax hypot cbrt erf".split())
+#: VFP arithmetic and conversions; with a d register operand they work on a double
+_VFP_ARITH = re.compile(r"^v(?:add|sub|mul|nmul|div|fma|fms|fnma|fnms|mla|mls|nmla|nmls|neg|abs|sqrt|cmp|cmpe"
+                        r"|cvt\w*|rint\w*|max\w*|min\w*|sel\w*)\b")
+_D_REGISTER = re.compile(r"\bd(?:[0-9]|[12][0-9]|3[01])\b")
+
+
+def hidden_double(obj: pathlib.Path) -> list[str]:
+    """What in ``obj`` computes in double, one line per finding: soft-double helpers and double libm
+    functions among its undefined symbols, and double-precision VFP instructions (an ``.f64`` type or
+    an arithmetic instruction on a d register) in its disassembly. Moves and loads of d registers are
+    not findings: the compiler saves and copies pairs of float registers through them."""
+    found = [f"undefined symbol {s}" for s in undefined_symbols(obj) if _SOFT_DOUBLE.match(s) or s in _DOUBLE_LIBM]
+    for line in disassembly(obj).splitlines():
+        parts = line.strip().split("\t")
+        if len(parts) < 2 or not parts[0].endswith(":"):
+            continue
+        mnemonic, operands = parts[1].strip(), " ".join(parts[2:])
+        if ".f64" in mnemonic or (_VFP_ARITH.match(mnemonic) and _D_REGISTER.search(operands)):
+            found.append(f"instruction {parts[0]} {mnemonic} {operands}".rstrip())
+    return found
+
+
+def run_qemu(t: Target, elf: pathlib.Path, timeout: float = 120.0, extra: Sequence[str] = ()) -> str:
+    """Run ``elf`` on ``t``'s QEMU board with semihosting (its console is stdout); the program's exit
+    status (semihosting SYS_EXIT) is QEMU's. Returns stdout; raises RuntimeError on a non-zero exit."""
+    cmd = [qemu(t.name), "-M", t.qemu_machine, "-nographic", "-monitor", "none", "-serial", "none",
+           "-semihosting-config", "enable=on,target=native", *extra, "-kernel", str(elf)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    if res.returncode != 0:
+        raise RuntimeError(f"QEMU exit {res.returncode}: {' '.join(cmd)}\n{res.stdout[-2000:]}{res.stderr}")
+    return res.stdout
+
+
+def write_sources(folder: pathlib.Path, files: Mapping[str, str]) -> None:
+    for name, text in files.items():
+        (folder / name).write_text(text, encoding="utf-8")

@@ -1,0 +1,38 @@
+"""Shared by the Cortex-M tests: the committed C library, the tools they need and when to skip."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from mrm_codegen.backends.c import targets
+
+ROOT = Path(__file__).resolve().parents[1]
+CDIR = ROOT / "generated" / "c"
+LIBRARIES = [("double", "mrm_aci"), ("single", "mrm_aci_f32")]
+M4F = targets.TARGETS["cortex-m4f"]
+M7 = targets.TARGETS["cortex-m7"]
+
+
+def require(*tools: str) -> None:
+    """Skip when a tool is missing, with its name; on CI (.ci/run sets MRM_CODEGEN_REQUIRE_CROSS, after
+    installing the packages) fail instead, so that these tests cannot silently stop running there."""
+    missing = [t for t in tools if shutil.which(t) is None]
+    if not missing:
+        return
+    msg = f"{', '.join(missing)} not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"
+    if os.environ.get("MRM_CODEGEN_REQUIRE_CROSS"):
+        pytest.fail(msg)
+    pytest.skip(msg)
+
+
+def copy_library(dest: Path) -> Path:
+    """The committed generated/c (headers and sources) in ``dest``."""
+    dest.mkdir(parents=True, exist_ok=True)
+    for p in sorted(CDIR.iterdir()):
+        if p.suffix in (".c", ".h") and p.name != "main.c":
+            shutil.copy(p, dest / p.name)
+    return dest
