@@ -74,6 +74,7 @@ def link(t: Target, objects: Sequence[pathlib.Path], script: pathlib.Path, out: 
 
 
 def undefined_symbols(obj: pathlib.Path) -> list[str]:
+    """The symbols ``obj`` uses but does not define (what it calls in libm, libgcc, libc)."""
     out = _run([binutil("nm", "nm"), "--undefined-only", "--format=posix", str(obj)], obj.parent)
     return sorted({line.split()[0] for line in out.splitlines() if line.strip()})
 
@@ -94,20 +95,54 @@ _VFP_ARITH = re.compile(r"^v(?:add|sub|mul|nmul|div|fma|fms|fnma|fnms|mla|mls|nm
 _D_REGISTER = re.compile(r"\bd(?:[0-9]|[12][0-9]|3[01])\b")
 
 
-def hidden_double(obj: pathlib.Path) -> list[str]:
-    """What in ``obj`` computes in double, one line per finding: soft-double helpers and double libm
-    functions among its undefined symbols, and double-precision VFP instructions (an ``.f64`` type or
-    an arithmetic instruction on a d register) in its disassembly. Moves and loads of d registers are
-    not findings: the compiler saves and copies pairs of float registers through them."""
-    found = [f"undefined symbol {s}" for s in undefined_symbols(obj) if _SOFT_DOUBLE.match(s) or s in _DOUBLE_LIBM]
-    for line in disassembly(obj).splitlines():
-        parts = line.strip().split("\t")
+def _is_double_symbol(name: str) -> bool:
+    return bool(_SOFT_DOUBLE.match(name)) or name in _DOUBLE_LIBM
+
+
+_FUNCTION = re.compile(r"^[0-9a-f]+ <([^>]+)>:$")
+_TARGET = re.compile(r"<([^>+]+)(?:\+0x[0-9a-f]+)?>")
+
+
+def hidden_double(path: pathlib.Path) -> dict[str, list[str]]:
+    """What in an object or program computes in double, per function (one line per finding): calls of
+    soft-double helpers and double libm functions (relocations of an object, ``bl <target>`` of a linked
+    program) and double-precision VFP instructions (an ``.f64`` type, or an arithmetic instruction on a
+    d register). Moves, loads and pushes of d registers are not findings: the compiler saves and copies
+    pairs of float registers through them. Functions without a finding are left out."""
+    out = _run([binutil("objdump", "objdump"), "-dr", "--no-show-raw-insn", str(path)], path.parent)
+    found: dict[str, set[str]] = {}
+    fn = "?"
+    for raw in out.splitlines():
+        line = raw.strip()
+        m = _FUNCTION.match(line)
+        if m:
+            fn = m.group(1)
+            continue
+        parts = line.split("\t")
+        if len(parts) >= 2 and " R_ARM_" in parts[0]:  # a relocation of the instruction above
+            if _is_double_symbol(parts[-1].strip()):
+                found.setdefault(fn, set()).add(f"call {parts[-1].strip()}")
+            continue
         if len(parts) < 2 or not parts[0].endswith(":"):
             continue
         mnemonic, operands = parts[1].strip(), " ".join(parts[2:])
-        if ".f64" in mnemonic or (_VFP_ARITH.match(mnemonic) and _D_REGISTER.search(operands)):
-            found.append(f"instruction {parts[0]} {mnemonic} {operands}".rstrip())
-    return found
+        t = _TARGET.search(operands)
+        if mnemonic.startswith("b") and t and _is_double_symbol(t.group(1)):
+            found.setdefault(fn, set()).add(f"call {t.group(1)}")
+        elif ".f64" in mnemonic or (_VFP_ARITH.match(mnemonic) and _D_REGISTER.search(operands.split(";")[0])):
+            found.setdefault(fn, set()).add(f"instruction {mnemonic} {operands}".rstrip())
+    return {name: sorted(v) for name, v in found.items()}
+
+
+def defined_symbols(path: pathlib.Path) -> dict[str, tuple[str, int]]:
+    """name → (type letter, size) of the symbols ``path`` defines (arm-none-eabi-nm -S)."""
+    out = _run([binutil("nm", "nm"), "--defined-only", "-S", "--format=posix", str(path)], path.parent)
+    symbols = {}
+    for line in out.splitlines():
+        f = line.split()
+        if len(f) >= 2:
+            symbols[f[0]] = (f[1], int(f[3], 16) if len(f) >= 4 else 0)
+    return symbols
 
 
 def run_qemu(t: Target, elf: pathlib.Path, timeout: float = 120.0, extra: Sequence[str] = ()) -> str:
