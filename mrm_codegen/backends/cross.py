@@ -13,6 +13,9 @@ import shutil
 import subprocess
 from collections.abc import Mapping, Sequence
 
+import numpy as np
+
+from mrm_codegen.backends.c.firmware import INPUT, OUTPUT, FirmwareRun, decode_outputs, encode_inputs, firmware_files
 from mrm_codegen.backends.c.targets import CFLAGS, CROSS_PREFIX, PACKAGES, Target
 from mrm_codegen.errors import UserError
 
@@ -145,12 +148,14 @@ def defined_symbols(path: pathlib.Path) -> dict[str, tuple[str, int]]:
     return symbols
 
 
-def run_qemu(t: Target, elf: pathlib.Path, timeout: float = 120.0, extra: Sequence[str] = ()) -> str:
-    """Run ``elf`` on ``t``'s QEMU board with semihosting (its console is stdout); the program's exit
-    status (semihosting SYS_EXIT) is QEMU's. Returns stdout; raises RuntimeError on a non-zero exit."""
+def run_qemu(t: Target, elf: pathlib.Path, cwd: pathlib.Path, timeout: float = 120.0,
+             extra: Sequence[str] = ()) -> str:
+    """Run ``elf`` on ``t``'s QEMU board with semihosting (files relative to ``cwd``, console on stdout);
+    the program's exit status (semihosting SYS_EXIT) is QEMU's. Returns stdout; raises RuntimeError on a
+    non-zero exit."""
     cmd = [qemu(t.name), "-M", t.qemu_machine, "-nographic", "-monitor", "none", "-serial", "none",
            "-semihosting-config", "enable=on,target=native", *extra, "-kernel", str(elf)]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=cwd)
     if res.returncode != 0:
         raise RuntimeError(f"QEMU exit {res.returncode}: {' '.join(cmd)}\n{res.stdout[-2000:]}{res.stderr}")
     return res.stdout
@@ -159,3 +164,28 @@ def run_qemu(t: Target, elf: pathlib.Path, timeout: float = 120.0, extra: Sequen
 def write_sources(folder: pathlib.Path, files: Mapping[str, str]) -> None:
     for name, text in files.items():
         (folder / name).write_text(text, encoding="utf-8")
+
+
+def build_firmware(t: Target, cdir: pathlib.Path, basename: str, prefix: str, work: pathlib.Path,
+                   extra: Sequence[str] = ()) -> pathlib.Path:
+    """The test firmware (:mod:`mrm_codegen.backends.c.firmware`) for library ``basename`` of the C folder
+    ``cdir``, built in ``work`` with the target's flags and -Werror; returns the ELF. The objects are
+    kept (``<name>.o``, with ``-fstack-usage`` files ``<name>.su`` and call graphs ``<name>.ci``)."""
+    work.mkdir(parents=True, exist_ok=True)
+    for suffix in (".c", ".h"):
+        shutil.copy(cdir / f"{basename}{suffix}", work / f"{basename}{suffix}")
+    write_sources(work, firmware_files(t, basename, prefix))
+    flags = ["-Werror", "-fstack-usage", "-fcallgraph-info=su", *extra]
+    objects = [compile_object(t, work / f"{name}.c", work / f"{name}.o", flags)
+               for name in (basename, "fw_main", "fw_startup")]
+    return link(t, objects, work / "fw.ld", work / "fw.elf", [f"-Wl,-Map={work / 'fw.map'}"])
+
+
+def run_firmware(t: Target, elf: pathlib.Path, sizes: dict[str, int], meas: np.ndarray, ref: np.ndarray,
+                 state: np.ndarray | None = None, timeout: float = 120.0) -> FirmwareRun:
+    """Stream ``meas``/``ref`` (and, for replay, ``state``) per step through the firmware on QEMU."""
+    work = elf.parent
+    (work / INPUT).write_bytes(encode_inputs(meas, ref, state))
+    (work / OUTPUT).unlink(missing_ok=True)
+    run_qemu(t, elf, work, timeout)
+    return decode_outputs((work / OUTPUT).read_bytes(), meas.shape[0], sizes, state is not None)

@@ -42,7 +42,10 @@ def controller_python(st: Structure, method: str, impl: str):
 
 
 def run_python(scens: Sequence[Scenario], controller_impl: str = "numpy", log_every: int = 1,
-               progress: Callable[[int], None] | None = None) -> list[SimulationLog]:
+               progress: Callable[[int], None] | None = None,
+               record: list[tuple[np.ndarray, np.ndarray]] | None = None) -> list[SimulationLog]:
+    """``record``, when given, receives the controller's inputs (meas, ref) of every sample, each of
+    shape (batch, size) (:mod:`mrm_codegen.simulate.record`)."""
     s0 = scens[0]
     for s in scens:
         if (s.st, s.ps, s.method, s.K, s.n_sub, s.T, s.h) != (s0.st, s0.ps, s0.method, s0.K, s0.n_sub, s0.T, s0.h):
@@ -79,6 +82,8 @@ def run_python(scens: Sequence[Scenario], controller_impl: str = "numpy", log_ev
         if C is None:
             C = init(meas, ref, CP)[0]
         u, C_next, diag = step(C, meas, ref, CP)
+        if record is not None:
+            record.append((np.array(meas), np.array(ref)))
         if k % log_every == 0:
             j = k // log_every
             lg["u"][:, j], lg["diag"][:, j], lg["state"][:, j], lg["x"][:, j], lg["ref"][:, j] = u, diag, C, X, ref
