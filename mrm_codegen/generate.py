@@ -285,6 +285,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
     }
     if tgt is not None:
         manifest["target"] = targets.target_manifest(tgt, libraries)
+        manifest["target"]["resources"] = _target_resources(tgt, spec, step, files, precs)
     for fn in fns:
         b = budgets[fn.name]
         manifest["functions"].append({
@@ -304,6 +305,22 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
     manifest["files"] = {name: hashlib.sha256(data[name]).hexdigest() for name in sorted(data)}
     data["manifest.json"] = (json.dumps(manifest, indent=2, ensure_ascii=False) + "\n").encode("utf-8")
     return data
+
+
+def _target_resources(t: targets.Target, spec: Spec, step: Function, files: Mapping[str, str], precs: list[str]
+                      ) -> dict[str, dict]:
+    """The resource report of each library the target runs (backends/resources.py), its instructions per
+    step counted over the spec's reference with ideal tracking (no simulation needed)."""
+    from mrm_codegen.backends import resources
+    from mrm_codegen.backends.c.firmware import ideal_tracking_inputs
+
+    meas, ref = ideal_tracking_inputs(step, spec.reference.amplitude, spec.reference.offset, spec.reference.period,
+                                      spec.model.gear, spec.controller.sample_period, resources.COUNT_STEPS)
+    sources = {name.removeprefix("c/"): text for name, text in files.items()
+               if name.startswith("c/") and name.endswith((".c", ".h"))}
+    libs = [(FILE_BASE[p], PREFIX[p], "double" if p == "double" else "float") for p in precs if p in t.precisions]
+    sizes = {name: step.port(name).size for name in ("state", "u", "diag")}
+    return resources.target_resources(t, sources, libs, sizes, meas, ref, spec.controller.sample_period)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -328,8 +345,9 @@ def run_generate(spec_path: str | None, out_dir: str, precision: str, target: st
     tgt = _target(target, _precisions(precision))
     out = Path(out_dir)
     output.check_out(out, str(out_dir), RECORD)  # before any work: fail in well under a second
-    if tgt is not None:
-        cross.cross_gcc(f"--target {target}")  # a missing toolchain: one line naming the package
+    if tgt is not None:  # a missing tool: one line naming its Debian package, before any work
+        cross.cross_gcc(f"--target {target}")
+        cross.qemu(f"--target {target} (the instruction count of the resource report)")
     spec = load_valid_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
     files = build_files(spec, spec_file, precision, shipped=spec_path is None, target=target)

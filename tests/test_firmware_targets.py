@@ -96,8 +96,8 @@ def test_cli_targets_are_the_table():
 
 def test_generate_target_adds_only_its_files(tmp_path):
     """``--target cortex-m4f``: the host files byte for byte, plus the toolchain file and the Makefile
-    rules, and the manifest's ``target`` entry."""
-    require("arm-none-eabi-gcc")
+    rules, and the manifest's ``target`` entry with the resource report of the float32 library."""
+    require("arm-none-eabi-gcc", "qemu-system-arm")
     out = tmp_path / "gen"
     assert cli.main(["generate", "--out", str(out), "--target", "cortex-m4f"]) == 0
     extra = {"c/toolchain-cortex-m4f.cmake", "c/cortex-m4f.mk"}
@@ -110,6 +110,9 @@ def test_generate_target_adds_only_its_files(tmp_path):
     assert m["target"]["name"] == "cortex-m4f" and m["target"]["libraries"] == ["c/mrm_aci_f32.c"]
     assert m["target"]["arch_flags"] == list(M4F.arch_flags)
     assert set(m["files"]) >= extra
+    r = m["target"]["resources"]["mrm_aci_f32"]  # tests/test_firmware_resources.py checks the measurements
+    assert set(m["target"]["resources"]) == {"mrm_aci_f32"}
+    assert r["linked"]["flash_bytes"] > 0 and r["stack"]["step_bytes"] > 0 and r["step"]["instructions_max"] > 0
 
 
 def test_missing_toolchain_is_one_line_naming_the_package(tmp_path, monkeypatch, capsys):
@@ -129,3 +132,15 @@ def test_m4f_refuses_a_double_only_generation(tmp_path, capsys):
 def test_toolchain_version_is_read():
     require("arm-none-eabi-gcc")
     assert cross.toolchain_version().startswith("arm-none-eabi-gcc")
+
+
+def test_missing_qemu_is_one_line_naming_the_package(tmp_path, monkeypatch, capsys):
+    """With the cross compiler but no QEMU (the resource report counts instructions on it)."""
+    require("arm-none-eabi-gcc")
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "arm-none-eabi-gcc").symlink_to(shutil.which("arm-none-eabi-gcc"))
+    monkeypatch.setenv("PATH", str(bin_dir))
+    assert cli.main(["generate", "--out", str(tmp_path / "gen"), "--target", "cortex-m4f"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "qemu-system-arm not found" in err, err

@@ -167,14 +167,14 @@ def write_sources(folder: pathlib.Path, files: Mapping[str, str]) -> None:
 
 
 def build_firmware(t: Target, cdir: pathlib.Path, basename: str, prefix: str, work: pathlib.Path,
-                   extra: Sequence[str] = ()) -> pathlib.Path:
+                   real: str = "float", extra: Sequence[str] = ()) -> pathlib.Path:
     """The test firmware (:mod:`mrm_codegen.backends.c.firmware`) for library ``basename`` of the C folder
     ``cdir``, built in ``work`` with the target's flags and -Werror; returns the ELF. The objects are
     kept (``<name>.o``, with ``-fstack-usage`` files ``<name>.su`` and call graphs ``<name>.ci``)."""
     work.mkdir(parents=True, exist_ok=True)
     for suffix in (".c", ".h"):
         shutil.copy(cdir / f"{basename}{suffix}", work / f"{basename}{suffix}")
-    write_sources(work, firmware_files(t, basename, prefix))
+    write_sources(work, firmware_files(t, basename, prefix, real))
     flags = ["-Werror", "-fstack-usage", "-fcallgraph-info=su", *extra]
     objects = [compile_object(t, work / f"{name}.c", work / f"{name}.o", flags)
                for name in (basename, "fw_main", "fw_startup")]
@@ -182,10 +182,12 @@ def build_firmware(t: Target, cdir: pathlib.Path, basename: str, prefix: str, wo
 
 
 def run_firmware(t: Target, elf: pathlib.Path, sizes: dict[str, int], meas: np.ndarray, ref: np.ndarray,
-                 state: np.ndarray | None = None, timeout: float = 120.0) -> FirmwareRun:
-    """Stream ``meas``/``ref`` (and, for replay, ``state``) per step through the firmware on QEMU."""
+                 state: np.ndarray | None = None, real: str = "float", timeout: float = 120.0,
+                 extra: Sequence[str] = ()) -> FirmwareRun:
+    """Stream ``meas``/``ref`` (and, for replay, ``state``) per step through the firmware on QEMU (the
+    library's C type ``real``); ``extra`` QEMU options."""
     work = elf.parent
-    (work / INPUT).write_bytes(encode_inputs(meas, ref, state))
+    (work / INPUT).write_bytes(encode_inputs(meas, ref, state, real))
     (work / OUTPUT).unlink(missing_ok=True)
-    run_qemu(t, elf, work, timeout)
-    return decode_outputs((work / OUTPUT).read_bytes(), meas.shape[0], sizes, state is not None)
+    run_qemu(t, elf, work, timeout, extra)
+    return decode_outputs((work / OUTPUT).read_bytes(), meas.shape[0], sizes, state is not None, real)
