@@ -104,3 +104,18 @@ def test_instruction_count_of_a_known_loop(tmp_path):
     assert counts == [203], counts
     # bx lr 3, movs 1, subs 1 x 100, bne taken 3 x 99 and untaken 1, bl 3
     assert cycles == [3 + 1 + 100 + 3 * 99 + 1 + 3], cycles
+
+
+def test_docs_resource_section_measured_the_committed_sources():
+    """docs/embedded.md's resource section names the sha256 prefixes of the generated/c it measured; a
+    regenerated library makes it stale (run `python tools/firmware_report.py --write`)."""
+    import hashlib
+
+    from firmware_cases import ROOT
+
+    text = (ROOT / "docs" / "embedded.md").read_text()
+    begin = text.index("<!-- BEGIN resources")
+    section = text[begin:text.index("<!-- END resources -->")]
+    for p in sorted(CDIR.glob("mrm_aci*.[ch]")):
+        stamp = f"`{p.name}` {hashlib.sha256(p.read_bytes()).hexdigest()[:16]}"
+        assert stamp in section, f"resources of docs/embedded.md stale for {p.name}: tools/firmware_report.py --write"

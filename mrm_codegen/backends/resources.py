@@ -193,8 +193,9 @@ def cross_address(elf: pathlib.Path, name: str) -> int:
 # ------------------------------------------------------------------------------------------ report
 
 #: functions newlib's tanf reaches only for |x| >= 2^7 * pi/2 (Payne-Hanek argument reduction); the
-#: generated code clamps every tan argument below pi/2 (E9, docs/decisions.md), so the stack without
-#: them is the one the controller can use; the bound over every path is reported too
+#: generated code clamps its tan argument to at most fl(atan(c_F tau_clamp)) <= 1.5706743 < pi/2 (E9,
+#: docs/decisions.md; NaN inputs are refused before), so the stack without them is the one the
+#: controller can reach; the bound over every path is reported too
 LARGE_ARGUMENT_ONLY = frozenset({"__kernel_rem_pio2f", "__kernel_rem_pio2"})
 
 
