@@ -18,13 +18,15 @@ M7 = targets.TARGETS["cortex-m7"]
 
 
 def require(*tools: str) -> None:
-    """Skip when a tool is missing, with its name; on CI (.ci/run sets MRM_CODEGEN_REQUIRE_CROSS, after
-    installing the packages) fail instead, so that these tests cannot silently stop running there."""
+    """Skip when a tool is missing, with its name. For the cross tools (arm-none-eabi-*, qemu-system-arm)
+    on CI (.ci/run sets MRM_CODEGEN_REQUIRE_CROSS after installing their packages) fail instead, so that
+    these tests cannot silently stop running there; make and cmake skip as in the other C tests."""
     missing = [t for t in tools if shutil.which(t) is None]
     if not missing:
         return
     msg = f"{', '.join(missing)} not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"
-    if os.environ.get("MRM_CODEGEN_REQUIRE_CROSS"):
+    cross = [t for t in missing if t.startswith(("arm-none-eabi-", "qemu-system-"))]
+    if cross and os.environ.get("MRM_CODEGEN_REQUIRE_CROSS"):
         pytest.fail(msg)
     pytest.skip(msg)
 
