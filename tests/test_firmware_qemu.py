@@ -121,3 +121,16 @@ def test_the_linked_firmware_has_no_double(case):
     assert cross.hidden_double(case["elf"]) == {}
     defined = cross.defined_symbols(case["elf"])
     assert "expf" in defined and not [s for s in defined if s.startswith("__aeabi_d") or s.endswith("df3")]
+
+
+def test_the_stack_the_run_reached_is_within_the_call_graph_bound(case):
+    """The startup paints the free RAM; the depth the 1,000 steps reached (startup, main, library, libm)
+    is at most the call-graph bound from the reset handler (tan argument clamped as the code does)."""
+    from mrm_codegen.backends import stack
+
+    elf = case["elf"]
+    calls, frames, _ = stack.call_graph(elf)
+    su = stack.stack_usage(sorted(elf.parent.glob("*.su")))
+    clamped = {f: set() if f == "__kernel_rem_pio2f" else calls[f] - {"__kernel_rem_pio2f"} for f in calls}
+    bound, _ = stack.worst_stack("Reset_Handler", clamped, frames, su)
+    assert 512 < case["run"].stack_used <= bound, (case["run"].stack_used, bound)

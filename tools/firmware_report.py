@@ -84,7 +84,9 @@ def section() -> str:
               f"its tan argument to at most 1.5706743 < pi/2 (E9), so newlib's Payne-Hanek reduction "
               f"(`__kernel_rem_pio2f`, only for |x| >= 2^7 pi/2) is unreachable and the worst reachable is "
               f"{_kib(st['step_bytes_tan_argument_clamped'])} "
-              f"({' → '.join(st['step_path_tan_argument_clamped'])}); init {st['init_bytes']} B.",
+              f"({' → '.join(st['step_path_tan_argument_clamped'])}); init {st['init_bytes']} B. The whole test "
+              f"run (startup, main, 1,000 steps) reached {st['whole_run_measured_bytes']} B of stack in the "
+              f"painted RAM, within its call-graph bound of {st['whole_run_bound_tan_argument_clamped']} B.",
               f"- flash <= 24 kB: **{'met' if met['flash'] else 'not met'}**, {li['flash_bytes']} B "
               f"(library code {li['library_code_bytes']} B, newlib code {li['newlib_code_bytes']} B, the rest "
               f"constants: default parameters, libm tables). The whole library object is larger "

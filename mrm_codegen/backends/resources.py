@@ -229,6 +229,13 @@ def resource_report(t: Target, elf: pathlib.Path, library: str, prefix: str, mea
     clamped = {f: (set() if f in LARGE_ARGUMENT_ONLY else calls[f] - LARGE_ARGUMENT_ONLY) for f in calls}
     step_stack_clamped, path_clamped = worst_stack(entries[0], clamped, frames, su)
     init_stack, init_path = worst_stack(entries[1], calls, frames, su)
+    # the bound from the reset handler (startup + main + the library) against the depth the run reached
+    # in the painted RAM: the static analysis must not undercount
+    su_all = stack_usage(sorted(work.glob("*.su")))
+    run_bound, _ = worst_stack("Reset_Handler", clamped, frames, su_all)
+    measured = cross.run_firmware(t, elf, sizes, meas, ref, real=real).stack_used
+    if measured > run_bound:
+        raise ValueError(f"stack: the run reached {measured} bytes, the call-graph bound is {run_bound}")
     count = count_step_instructions(t, elf, meas, ref, f"{prefix}fw_mark", sizes, real)
     budget = period_s * t.clock_hz
     return {
@@ -253,6 +260,9 @@ def resource_report(t: Target, elf: pathlib.Path, library: str, prefix: str, mea
             "step_bytes": step_stack, "step_path": step_path,
             "step_bytes_tan_argument_clamped": step_stack_clamped, "step_path_tan_argument_clamped": path_clamped,
             "init_bytes": init_stack, "init_path": init_path, "recursion": False,
+            "whole_run_measured_bytes": measured, "whole_run_bound_tan_argument_clamped": run_bound,
+            "whole_run": "the test firmware from its reset handler (startup, main and the library): the depth "
+                         "reached, read from RAM painted before main, against the call-graph bound",
         },
         "libm": libm,
         "step": {

@@ -40,12 +40,14 @@ def firmware_files(t: Target, basename: str, prefix: str, real: str) -> dict[str
 @dataclass(frozen=True)
 class FirmwareRun:
     """What the firmware wrote: ``state0`` (init), per step the free-running ``status`` and ``u``, with
-    replay ``u_replay``, ``state_next``, ``diag`` (the step from the given state), and ``state_final``."""
+    replay ``u_replay``, ``state_next``, ``diag`` (the step from the given state), ``state_final`` and
+    ``stack_used`` (bytes of stack the whole run reached, measured by the painted RAM)."""
 
     state0: np.ndarray
     status: np.ndarray
     u: np.ndarray
     state_final: np.ndarray
+    stack_used: int
     u_replay: np.ndarray | None = None
     state_next: np.ndarray | None = None
     diag: np.ndarray | None = None
@@ -68,15 +70,15 @@ def decode_outputs(raw: bytes, steps: int, sizes: dict[str, int], replay: bool, 
     ns, nu, nd = sizes["state"], sizes["u"], sizes["diag"]
     per = 1 + nu + ((nu + ns + nd) if replay else 0)
     words = np.frombuffer(raw, dtype=stream_dtype(real))
-    if words.size != ns + steps * per + ns:
-        raise ValueError(f"firmware output: {words.size} words, expected {ns + steps * per + ns}")
+    if words.size != ns + steps * per + ns + 1:
+        raise ValueError(f"firmware output: {words.size} words, expected {ns + steps * per + ns + 1}")
     rec = words[ns:ns + steps * per].reshape(steps, per)
     run = FirmwareRun(state0=words[:ns].copy(), status=rec[:, :1].copy().view("<u4")[:, 0], u=rec[:, 1:1 + nu].copy(),
-                      state_final=words[-ns:].copy())
+                      state_final=words[-ns - 1:-1].copy(), stack_used=int(words[-1:].copy().view("<u4")[0]))
     if not replay:
         return run
     o = 1 + nu
-    return FirmwareRun(run.state0, run.status, run.u, run.state_final, u_replay=rec[:, o:o + nu].copy(),
+    return FirmwareRun(run.state0, run.status, run.u, run.state_final, run.stack_used, u_replay=rec[:, o:o + nu].copy(),
                        state_next=rec[:, o + nu:o + nu + ns].copy(), diag=rec[:, o + nu + ns:].copy())
 
 
