@@ -47,10 +47,10 @@ from eva_driver import PRECISIONS, Driver, component_driver, flat_driver, larges
 GENERATED = ROOT / "generated"
 RECORD = ROOT / "docs" / "eva"
 #: The state box of the recorded analyses, per precision: every state element without a bound of its
-#: own (eva_driver.state_boxes) and every internal input of a component law in [-S, S]. Both are far
-#: beyond the states of the simulated experiment; the float library has 2^-(1024-128) of the double's
-#: range, and at S = 1e4 its (42) and (57) products can overflow (docs/reliability.md).
-STATE_BOUND: dict[str, float] = {"double": 1e6, "single": 1e3}
+#: own (eva_driver.state_boxes) and every internal input of a component law in [-S, S]. Each is a
+#: power of ten at which Eva leaves no unexplained alarm: the double step has 2 at 1e40; the float step
+#: 10 more at 1e4, all in the critic update (57) (cse * psi_c; docs/reliability.md).
+STATE_BOUND: dict[str, float] = {"double": 1e20, "single": 1e3}
 #: Eva's options: every kind of alarm on (non-finite floats included), the bounded loops of the wrapper
 #: (mrm_all_finite, check_params) unrolled so the status of each check stays exact.
 EVA_OPTIONS: tuple[str, ...] = (
