@@ -87,3 +87,18 @@ def test_eva_finds_a_division_by_zero_on_an_unsafe_box() -> None:
     flagged = {source[a.line - 1].strip() for a in result.alarms
                if a.kind == "non-finite double value" and a.file == "generated/c/mrm_aci.c"}
     assert any("(1.0/c_F)" in text for text in flagged), flagged
+
+
+@needs_frama_c
+def test_the_tan_model_checks_that_its_argument_is_capped() -> None:
+    """The libm model of tan holds only on the E9 cap; with a narrower cap in the model's assertion,
+    Eva must report it unproved (the generated clamp lets the argument reach 1.19 rad)."""
+    eva = load_tool("eva")
+    (driver, S), = [(d, s) for d, s in eva.drivers(eva.STATE_BOUND, beyond=False) if d.name == "torque_estimate_double"]
+    cap = "-1.5706742564823966 <= x <= 1.5706742564823966"
+    assert cap in driver.text
+    narrow = eva.Driver(driver.name, driver.precision, driver.function, driver.source,
+                        driver.text.replace(cap, "-1.0 <= x <= 1.0"), driver.boxes)
+    result = eva.run_one(narrow, S, None)
+    assert not result.unsound
+    assert [a.kind for a in result.alarms] == ["libm model assertion tan_argument_capped unknown"]

@@ -135,8 +135,10 @@ BEYOND = "_any_finite_state"
 ALARM = re.compile(r"\[eva:alarm\] (?P<file>[^\s:]+):(?P<line>\d+): Warning: *\n\s+(?P<kind>[^\n]+?)\.\s*"
                    r"(?:\n\s*)?assert (?P<assertion>[^;]+);")
 #: a user assertion of a libm model that Eva could not prove (its status "unknown" or "invalid")
-ASSERTION = re.compile(r"\[eva:alarm\] (?P<file>[^\s:]+):(?P<line>\d+): Warning: *(?P<name>[^\n]*?)"
+ASSERTION = re.compile(r"\[eva:alarm\] (?P<file>[^\s:]+):(?P<line>\d+): Warning: *\n?\s*"
                        r"assertion(?: '(?P<label>\w+)')? got status (?P<status>unknown|invalid)")
+#: Eva's own count of the assertions it did not prove: a cross-check of the parsed alarms
+UNPROVED = re.compile(r"Assertions\s+\d+ valid\s+(?P<unknown>\d+) unknown\s+(?P<invalid>\d+) invalid")
 SHOW = re.compile(r"\[eva\] [^\n]*: *\n?\s*Frama_C_show_each_(?P<what>\w+):\s*(?P<value>[^\n]+)")
 
 
@@ -154,6 +156,9 @@ def parse(log: str, result: Result, workdir: Path) -> None:
         prev = result.shown.get(m["what"])
         value = m["value"].strip()
         result.shown[m["what"]] = value if prev in (None, value) else f"{prev}; {value}"
+    counted = sum(int(m["unknown"]) + int(m["invalid"]) for m in UNPROVED.finditer(log))
+    if counted != sum(1 for a in result.alarms if a.kind.startswith("libm model assertion")):
+        result.unsound.append(f"Eva counts {counted} unproved assertions, the log parse found another number")
     for pattern in UNSOUND:
         result.unsound += [m.group(1) for m in pattern.finditer(log)]
     if "Frama_C_show_each_" not in log:
