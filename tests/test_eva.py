@@ -57,6 +57,23 @@ def test_normalisation_bound_decides_both_ways() -> None:
     assert not missing["holds"], "an output Eva did not show must not count as bounded"
 
 
+def test_weight_step_bound_is_the_peak_of_the_normalised_regressor() -> None:
+    """|T a (U + psi.w) psi_k / (1 + |psi|^2)^2| <= T a (0.3248 |U| + ||w||/4): sampled psi never beat it,
+    and the decision flips when the limit is below the bound."""
+    import numpy as np
+    critic = load_tool("eva").eva_critic
+    rng = np.random.default_rng(3)
+    T, a, U, w = 2.5e-4, 0.85, 7.0, np.array([3.0, -1.0, 0.5, 2.0, -4.0])
+    b = critic.update_bound(T, a, abs(U), float(np.linalg.norm(w)), 3.4e38)
+    worst = 0.0
+    for scale in (1e-3, 0.3, 0.577, 1.0, 3.0, 1e3):
+        for _ in range(2000):
+            psi = rng.normal(size=5) * scale
+            worst = max(worst, float(np.max(np.abs(T * a * (U + psi @ w) * psi / (1 + psi @ psi) ** 2))))
+    assert b["holds"] and worst <= b["step_max"] and worst > 0.25 * b["step_max"]
+    assert not critic.update_bound(T, a, abs(U), float(np.linalg.norm(w)), b["step_max"] / 2)["holds"]
+
+
 @needs_frama_c
 def test_eva_proves_the_torque_estimate_over_the_contract_box() -> None:
     eva = load_tool("eva")

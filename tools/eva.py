@@ -44,13 +44,15 @@ sys.path.insert(0, str(ROOT / "tools"))
 import eva_critic  # noqa: E402
 from eva_driver import PRECISIONS, Driver, component_driver, flat_driver, largest  # noqa: E402
 
+from mrm_codegen.backends.contract import joint_params  # noqa: E402
+
 GENERATED = ROOT / "generated"
 RECORD = ROOT / "docs" / "eva"
 #: The state box of the recorded analyses, per precision: every state element without a bound of its
-#: own (eva_driver.state_boxes) and every internal input of a component law in [-S, S]. Each is a
-#: power of ten at which Eva leaves no unexplained alarm: the double step has 2 at 1e40; the float step
-#: 10 more at 1e4, all in the critic update (57) (cse * psi_c; docs/reliability.md).
-STATE_BOUND: dict[str, float] = {"double": 1e20, "single": 1e3}
+#: own (eva_driver.state_boxes) and every internal input of a component law in [-S, S]. Each is the
+#: largest power of ten tried at which Eva leaves no unexplained alarm: the double step has 2 at 1e40;
+#: the float step at 1e5 squares the projected weights of (42) (docs/reliability.md).
+STATE_BOUND: dict[str, float] = {"double": 1e20, "single": 1e4}
 #: Eva's options: every kind of alarm on (non-finite floats included), the bounded loops of the wrapper
 #: (mrm_all_finite, check_params) unrolled so the status of each check stays exact.
 EVA_OPTIONS: tuple[str, ...] = (
@@ -205,30 +207,55 @@ def sha256(path: Path) -> str:
 
 
 
+def critic_inputs(r: Result, flat: Sequence[Result]) -> tuple[float, float, float] | None:
+    """(|l|, |ldot|, |U|) bounds a run's critic update sees: Eva's enclosures from the flat-API runs
+    of its precision, or a component law's own input box; None for another run."""
+    if "l" in r.shown:
+        return tuple(max(eva_critic.magnitude(f.shown[k]) for f in flat) for k in ("l", "ldot", "U"))
+    if "critic" in r.boxes:  # w_c_update: critic = (l, ldot, U, ...), each in its box
+        b = max(abs(x) for x in r.boxes["critic"])
+        return (b, b, b)
+    return None
+
+
 def explain(results: Sequence[Result], keep: Path | None) -> list[dict]:
-    """Decide every alarm of the contract-box runs that eva_critic knows (the (57) normalisation):
-    one split analysis per precision and joint; an alarm is explained when its bound holds."""
+    """Decide every alarm of the contract-box runs that eva_critic knows, the (57) critic update's:
+    its normalisation (1 + psi^T psi)^2 by a split analysis of grad_sigma_c, its weight step
+    cse * psi_c,k by a bound that holds for any psi; an alarm is explained when its bound holds."""
     names, values = default_params()
     fn = next(f for f in manifest()["functions"] if f["name"] == "grad_sigma_c")
-    out = []
-    for precision, (ctype, *_) in PRECISIONS.items():
-        flat = [r for r in results if r.precision == precision and not r.beyond and "l" in r.shown]
-        joints = {}
-        for r in flat:
-            for a in r.alarms:
-                j = eva_critic.normalisation_joint(ROOT / a.file, a.line, a.assertion)
+    found: dict[tuple, list[Alarm]] = {}
+    for r in results:
+        flat = [f for f in results if f.precision == r.precision and not f.beyond and "l" in f.shown]
+        seen = None if r.beyond else critic_inputs(r, flat)
+        for a in r.alarms if seen is not None else []:
+            for rule, find in (("normalisation", eva_critic.normalisation_joint),
+                               ("weight step", eva_critic.update_joint)):
+                j = find(ROOT / a.file, a.line, a.assertion)
                 if j is not None:
-                    joints.setdefault(j, []).append(a)
-        for joint in sorted(joints):
-            l_max = max(eva_critic.magnitude(r.shown["l"]) for r in flat)
-            ldot_max = max(eva_critic.magnitude(r.shown["ldot"]) for r in flat)
+                    found.setdefault((rule, r.precision, j, seen, r.state_bound), []).append(a)
+    out = []
+    for (rule, precision, joint, (l_max, ldot_max, u_max), S), alarms in sorted(found.items()):
+        ctype = PRECISIONS[precision][0]
+        if rule == "normalisation":
             b = eva_critic.bound(precision, ctype, joint, l_max, ldot_max, fn, names, values,
                                  lambda d: analyse(d, keep)[0])
-            b["precision"] = precision
-            for a in joints[joint]:
-                a.explained = "(57) normalisation bounded: tools/eva_critic.py" if b["holds"] else ""
-            out.append(b)
+        else:
+            jp = joint_params(names, values, joint - 1)
+            n_wc = sum(1 for n in manifest_state_names() if n.startswith(f"j{joint}_w_c_"))
+            b = eva_critic.update_bound(values[names.index("T")], jp["alpha_c"], u_max, n_wc**0.5 * S,
+                                        largest(ctype))
+            b["joint"] = joint
+        b["precision"], b["rule"] = precision, rule
+        for a in alarms:
+            a.explained = f"(57) {rule} bounded: tools/eva_critic.py" if b["holds"] else ""
+        out.append(b)
     return out
+
+
+def manifest_state_names() -> list[str]:
+    step = next(f for f in manifest()["functions"] if f["name"] == "step")
+    return [s["name"] for s in next(p for p in step["inputs"] if p["name"] == "state")["signals"]]
 
 
 def record(results: Sequence[Result], bounds: Sequence[dict]) -> dict:
@@ -282,10 +309,16 @@ def markdown(rec: dict) -> str:
             at = ", ".join(str(x) for x in ls[:10]) + (" ..." if len(ls) > 10 else "")
             L.append(f"- `{r['name']}`: {len(lines)} × {kind}, `{file}` lines {at}"
                      + (f"; explained: {why}" if why else ""))
-    L += ["", "## The (57) normalisation, split", ""]
+    L += ["", "## The (57) critic update: normalisation (split) and weight step", ""]
     for b in rec["critic_normalisation"]:
+        if b["rule"] == "weight step":
+            L.append(f"- {b['precision']}, joint {b['joint']}, weight step: |U| <= {_fmt(b['U_max'])} (Eva), "
+                     f"||w_c|| <= {_fmt(b['w_c_norm_max'])} (state box); |cse * psi_c,k| <= {_fmt(b['step_max'])}: "
+                     f"{'holds' if b['holds'] else 'DOES NOT HOLD'}")
+            continue
         L.append(f"- {b['precision']}, joint {b['joint']}: |l| <= {_fmt(b['l_max'])}, |ldot| <= {_fmt(b['ldot_max'])} "
-                 f"(Eva, step runs); {b['pieces']} pieces, {b['split_alarms']} alarms; max |grad_sigma_c| = "
+                 f"(Eva's enclosure, or the input box); {b['pieces']} pieces, {b['split_alarms']} alarms; "
+                 "max |grad_sigma_c| = "
                  f"{', '.join(_fmt(g) for g in b['grad_sigma_c_max'])}; (1 + psi^T psi)^2 <= "
                  f"{_fmt(b['normalisation_square_max'])} vs {_fmt(b['largest_finite'])}: "
                  f"{'holds' if b['holds'] else 'DOES NOT HOLD'}")
@@ -340,8 +373,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{r.name:<34} S={r.state_bound:<8.3g} alarms={len(r.alarms):<4} explained={done:<3} {r.seconds:5.1f} s  "
               f"{'; '.join(f'{k} ∈ {v}' for k, v in r.shown.items() if k in ('status', 'u'))[:70]}{flag}")
     for b in bounds:
-        print(f"(57) normalisation, {b['precision']} joint {b['joint']}: (1 + psi^T psi)^2 <= "
-              f"{b['normalisation_square_max']:.3g} (largest {b['largest_finite']:.3g}): {b['holds']}")
+        value = b.get("normalisation_square_max", b.get("step_max"))
+        print(f"(57) {b['rule']}, {b['precision']} joint {b['joint']}: <= {value:.3g}: {b['holds']}")
     rec = record(results, bounds)
     print(f"over the contract box: {rec['contract_alarms']} alarms, {rec['unexplained_alarms']} unexplained")
     if args.write:

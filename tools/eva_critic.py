@@ -39,14 +39,13 @@ SQUARE = re.compile(r"/\((?P<x>cse[0-9]+)\*(?P=x)\)")
 
 
 def magnitude(value: str) -> float:
-    """The largest |x| of an Eva value-set text (``[a .. b]``, ``{a; b}``), with the print margin;
-    ``inf`` when the text holds none or any other form."""
-    m = VALUE.search(value)
-    if m is None:
-        return float("inf")
-    parts = [m["lo"], m["hi"]] if m["set"] is None else [p for p in m["set"].split(";") if p.strip()]
+    """The largest |x| of an Eva value-set text (``[a .. b]``, ``{a; b}``, several of them joined by
+    ``; `` when the joints differ), with the print margin; ``inf`` when the text holds none."""
+    parts: list[str] = []
+    for m in VALUE.finditer(value):
+        parts += [m["lo"], m["hi"]] if m["set"] is None else [p for p in m["set"].split(";") if p.strip()]
     try:
-        return max(abs(float(p)) for p in parts) * (1.0 + MARGIN)
+        return max(abs(float(p)) for p in parts) * (1.0 + MARGIN) if parts else float("inf")
     except ValueError:
         return float("inf")
 
@@ -57,12 +56,38 @@ def normalisation_joint(source: Path, line: int, assertion: str) -> int | None:
     m = re.fullmatch(r"\\is_finite\(\\mul_(?:float|double)\((cse[0-9]+), \1\)\)", assertion)
     if m is None or not 0 < line <= len(lines) or f"/({m[1]}*{m[1]})" not in lines[line - 1]:
         return None
-    definition = re.compile(rf"const (?:float|double) {m[1]} = 1\.0F? \+ \((j[0-9]+)_psi_c_0\*\1_psi_c_0\)")
+    # the step names a joint's signals j<i>_...; a component law (joint 1's jparams) does not
+    definition = re.compile(rf"const (?:float|double) {m[1]} = 1\.0F? \+ \(((?:j[0-9]+_)?)psi_c_0\*\1psi_c_0\)")
     for text in lines:
         d = definition.search(text)
         if d:
-            return int(d[1][1:])
+            return int(d[1][1:-1]) if d[1] else 1
     return None
+
+
+def update_joint(source: Path, line: int, assertion: str) -> int | None:
+    """The joint (1-based) whose (57) weight step ``cse * psi_c,k`` an alarm is on, or None: cse is
+    ``T*j<i>_alpha_c*(j<i>_U + psi_c^T w_c)/(n*n)`` with n the normalisation."""
+    m = re.fullmatch(r"\\is_finite\(\\mul_(?:float|double)\((cse[0-9]+), (j[0-9]+)_psi_c_[0-9]+\)\)", assertion)
+    if m is None:
+        return None
+    definition = re.compile(rf"const (?:float|double) {m[1]} = T\*{m[2]}_alpha_c\*\({m[2]}_U \+ {m[2]}_psi_c_0\*"
+                            rf"{m[2]}_w_c_0 .*\)/\((cse[0-9]+)\*\1\);")
+    lines = source.read_text().splitlines()
+    if not 0 < line <= len(lines) or not any(definition.search(t) for t in lines):
+        return None
+    return int(m[2][1:])
+
+
+#: max over t >= 0 of t / (1 + t^2)^2 (at t^2 = 1/3), and of s / (1 + s)^2 (at s = 1)
+PEAK_T, PEAK_S = 9.0 / (16.0 * 3.0**0.5), 0.25
+
+
+def update_bound(T: float, alpha_c: float, u_max: float, w_c_norm: float, limit: float) -> dict:
+    """|T alpha_c (U + psi^T w_c) psi_k / (1 + psi^T psi)^2| <= T alpha_c (PEAK_T |U| + PEAK_S ||w_c||)
+    for every psi (|psi_k| <= |psi|, Cauchy-Schwarz), whatever bound psi itself has."""
+    value = T * alpha_c * (PEAK_T * u_max + PEAK_S * w_c_norm) * (1.0 + MARGIN)
+    return {"U_max": u_max, "w_c_norm_max": w_c_norm, "step_max": value, "holds": value < limit}
 
 
 def pieces(ctype: str, limit: float) -> list[tuple[float, float]]:

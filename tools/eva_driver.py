@@ -201,9 +201,9 @@ def flat_driver(precision: str, function: str, n_joints: int, names: Sequence[st
         analysed = f"{prefix}aci_init + {prefix}aci_step"
     L += ["    Frama_C_show_each_status(status);"]
     if function != "init":
-        # u, and the two signals the critic normalisation (57) is bounded with (docs/reliability.md)
+        # u, and the signals the critic update (57) is bounded with (eva_critic, docs/reliability.md)
         L += [f"    Frama_C_show_each_{what}(o.f.j{j + 1}_{what});"
-              for what in ("u", "l", "ldot") for j in range(n_joints)]
+              for what in ("u", "l", "ldot", "U") for j in range(n_joints)]
     L += ["    return status;", "}", ""]
     return Driver(f"{function}_{precision}", precision, analysed, source, "\n".join(L), boxes)
 
