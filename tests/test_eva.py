@@ -3,7 +3,7 @@
 The recorded result (docs/eva/report.json) must belong to the committed generated/ C and hold no
 unexplained alarm; Eva itself must prove a small function alarm-free over its contract box and must
 find the alarm of a deliberately unsafe box (so a run that reports 0 alarms is not 0 by construction).
-The full analysis (about 50 s on 2 cores) runs in CI through ``python tools/eva.py``.
+The full analysis (1-2 min on 2 cores) runs in CI through ``python tools/eva.py``.
 """
 
 from __future__ import annotations
