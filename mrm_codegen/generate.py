@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, box_bound, budget, c, contract
+from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross
+from mrm_codegen.backends.c import targets
 from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline import build, inputs
@@ -168,9 +169,22 @@ def _port_json(port, budgets: list[dict] | None = None) -> dict:
     return {"name": port.name, "size": port.size, "description": port.description, "signals": signals}
 
 
-def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> dict[str, bytes]:
-    """Every generated file (relative path → bytes), manifest included."""
+def _target(name: str, precs: list[str]) -> targets.Target | None:
+    if name not in targets.TARGETS:
+        raise UserError(f"--target = {name!r}: expected one of {', '.join(targets.TARGETS)}")
+    t = targets.TARGETS[name]
+    if t is not None and not set(t.precisions) & set(precs):
+        raise UserError(f"--target {name} runs the {' or '.join(t.precisions)} library only: "
+                        f"expected --precision {'single or both' if t.precisions == ('single',) else 'any'}")
+    return t
+
+
+def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, target: str = "host"
+                ) -> dict[str, bytes]:
+    """Every generated file (relative path → bytes), manifest included; ``target`` adds its build files
+    (:mod:`mrm_codegen.backends.c.targets`) and a ``target`` entry to the manifest."""
     precs = _precisions(precision)
+    tgt = _target(target, precs)
     st = Structure.from_spec(spec)
     init, step = build.controller_functions(st)
     fns = build.library_functions(st)
@@ -192,6 +206,9 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
     single = FILE_BASE["single"] if "single" in precs else None
     files["c/Makefile"] = c.emit_makefile(bases, single)
     files["c/CMakeLists.txt"] = c.emit_cmake(bases, single)
+    libraries = [(p, FILE_BASE[p]) for p in precs]
+    if tgt is not None:
+        files.update({f"c/{name}": text for name, text in targets.target_files(tgt, libraries).items()})
     np_text = build.numpy_module(st, NUMPY_PREFIX, banner, defaults)
     files[f"numpy/{BASENAME}.py"] = np_text
 
@@ -262,6 +279,9 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
         "functions": [],
         "files": {},
     }
+    if tgt is not None:
+        manifest["target"] = targets.target_manifest(tgt, libraries)
+        manifest["target"]["resources"] = _target_resources(tgt, spec, step, files, precs)
     for fn in fns:
         b = budgets[fn.name]
         manifest["functions"].append({
@@ -283,6 +303,22 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
     return data
 
 
+def _target_resources(t: targets.Target, spec: Spec, step: Function, files: Mapping[str, str], precs: list[str]
+                      ) -> dict[str, dict]:
+    """The resource report of each library the target runs (backends/resources.py), its instructions per
+    step counted over the spec's reference with ideal tracking (no simulation needed)."""
+    from mrm_codegen.backends import resources
+    from mrm_codegen.backends.c.firmware import ideal_tracking_inputs
+
+    meas, ref = ideal_tracking_inputs(step, spec.reference.amplitude, spec.reference.offset, spec.reference.period,
+                                      spec.model.gear, spec.controller.sample_period, resources.COUNT_STEPS)
+    sources = {name.removeprefix("c/"): text for name, text in files.items()
+               if name.startswith("c/") and name.endswith((".c", ".h"))}
+    libs = [(FILE_BASE[p], PREFIX[p], "double" if p == "double" else "float") for p in precs if p in t.precisions]
+    sizes = {name: step.port(name).size for name in ("state", "u", "diag")}
+    return resources.target_resources(t, sources, libs, sizes, meas, ref, spec.controller.sample_period)
+
+
 # ---------------------------------------------------------------------------------------------
 # atomic output
 
@@ -301,16 +337,20 @@ def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:
     output.replace_folder(out, shown, RECORD, fill)
 
 
-def run_generate(spec_path: str | None, out_dir: str, precision: str) -> int:
-    _precisions(precision)
+def run_generate(spec_path: str | None, out_dir: str, precision: str, target: str = "host") -> int:
+    tgt = _target(target, _precisions(precision))
     out = Path(out_dir)
     output.check_out(out, str(out_dir), RECORD)  # before any work: fail in well under a second
+    if tgt is not None:  # a missing tool: one line naming its Debian package, before any work
+        cross.cross_gcc(f"--target {target}")
+        cross.qemu(f"--target {target} (the instruction count of the resource report)")
     spec = load_valid_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    files = build_files(spec, spec_file, precision, shipped=spec_path is None)
+    files = build_files(spec, spec_file, precision, shipped=spec_path is None, target=target)
     write_atomic(out, files, out_dir)
+    where = "" if tgt is None else f", target {target}"
     sys.stdout.write(f"mrm-codegen: wrote {len(files)} files to {out_dir} (spec '{spec.meta.name}', "
-                     f"precision {precision})\n")
+                     f"precision {precision}{where})\n")
     return 0
 
 
