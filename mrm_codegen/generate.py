@@ -188,7 +188,8 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool) -> d
               f"sha256 {sha[:16]}...). Do not edit; regenerate with `mrm-codegen generate`."]
     files: dict[str, str] = {}
     for prec in precs:
-        lib = c.emit_controller_library(step, init, comps, defaults, prec, banner=banner, programs=programs)
+        lib = c.emit_controller_library(step, init, comps, defaults, prec, degraded=inputs.degraded_rule(spec),
+                                        banner=banner, programs=programs)
         files.update({f"c/{name}": text for name, text in lib.items()})
     first = precs[0]
     files["c/main.c"] = c.emit_main(step, prefix=PREFIX[first], basename=FILE_BASE[first],

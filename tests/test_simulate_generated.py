@@ -11,7 +11,8 @@ from tests_paths import SPECS
 
 from mrm_codegen.backends import numpy_backend
 from mrm_codegen.generate import build_files
-from mrm_codegen.simulate.generated import proposed_library
+from mrm_codegen.pipeline.inputs import degraded_rule
+from mrm_codegen.simulate.generated import LibraryValues, proposed_library
 from mrm_codegen.simulate.scenario import controller_functions
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
@@ -29,7 +30,8 @@ def _generated() -> dict[str, str]:
 
 def test_c_library_is_the_generated_one():
     gen = _generated()
-    lib = proposed_library(Structure.from_spec(reference()), tuple(param_values(reference())))
+    values = LibraryValues(tuple(param_values(reference())), degraded_rule(reference()))
+    lib = proposed_library(Structure.from_spec(reference()), values)
     for name in ("mrm_aci.h", "mrm_aci.c"):
         assert _strip_banner(lib[name]) == _strip_banner(gen[f"c/{name}"]), name
 

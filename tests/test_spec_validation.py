@@ -576,6 +576,11 @@ def valid_documents(draw: st.DrawFn) -> dict[str, Any]:
     c_F = c_F if isinstance(c_F, list) else [c_F] * n
     # a factor below 1: c * (x / c) may round above x
     doc["model"]["tau_clamp"] = [draw(st.floats(1e-6, 0.999)) * TAN_PRODUCT_MAX / c for c in c_F]
+    # the degraded mode's safe torque is a command the saturation (71) could give: |u_safe| <= u_max
+    u_max = doc["model"]["u_max"]
+    u_max = u_max if isinstance(u_max, list) else [u_max] * n
+    fraction = st.one_of(st.just(0.0), st.floats(1e-6, 1.0), st.floats(-1.0, -1e-6))  # float32 normal range
+    doc["degraded"]["safe_torque"] = [draw(fraction) * u for u in u_max]
     T = draw(st.sampled_from([1e-4, 2.5e-4, 5e-4, 1e-3]))
     doc["controller"]["sample_period"] = T
     doc["plant"]["dt"] = T / draw(st.integers(1, 50))

@@ -8,7 +8,8 @@ take arrays and boxes. This module is given the spec and makes them:
   function (reference on the spec's trajectory range, encoder readings consistent with a bounded torsion,
   weights in their operating range, the spec's parameters scaled by [1/2, 2]);
 - :func:`sample_inputs`: the same at the spec's parameters (the samples of the manifest's budgets);
-- :func:`declared_inputs`: the box the input contract declares (meas/ref ranges, the spec's parameters).
+- :func:`declared_inputs`: the box the input contract declares (meas/ref ranges, the spec's parameters);
+- :func:`degraded_rule`: the numbers of the flat API's degraded mode (the spec's ``[degraded]`` table).
 
 Which field of the paper an input element is comes from the port layouts (:mod:`mrm_codegen.symbolic.layout`),
 not from its name: a layout lists every element with its joint and field, and a component law's port that
@@ -25,11 +26,13 @@ import sympy as sp
 
 from mrm_codegen.backends import contract
 from mrm_codegen.backends.box_bound import Declared
+from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.ir import Function, Port
 from mrm_codegen.symbolic.layout import (
     MEAS,
     REF,
+    SAMPLE_MEMORY_FIELDS,
     Structure,
     joint_param_layout,
     joint_signal_layout,
@@ -245,3 +248,15 @@ def declared_inputs(fn: Function, spec: Spec, params: Sequence[float], joint: in
                 b = ranges[(port.name, field)].bound(joints[i])
                 out[sym] = Declared(-b, b, "contract")
     return out
+
+
+def degraded_rule(spec: Spec) -> DegradedRule:
+    """K, R and u_safe of the generated flat API's degraded mode (``backends/degraded.py``), and where the
+    sample memory it re-seeds on resume sits in the state (``SAMPLE_MEMORY_FIELDS``)."""
+    d = spec.degraded
+    st = Structure.from_spec(spec)
+    layout = state_layout(st.n, st.state_fields())
+    resume = sorted(k for i in range(st.n) for name in SAMPLE_MEMORY_FIELDS
+                    for k in range(*layout.slice(name, i).indices(layout.size)))
+    return DegradedRule(hold_periods=d.hold_periods, ramp_periods=d.ramp_periods,
+                        safe_torque=tuple(float(v) for v in d.safe_torque), resume_state=tuple(resume))

@@ -20,6 +20,7 @@ import numpy as np
 
 from mrm_codegen.backends.c import STATUS_CODES, emit_c_core
 from mrm_codegen.backends.toolchain import compile_shared
+from mrm_codegen.pipeline.inputs import degraded_rule
 from mrm_codegen.plant import PlantStructure, build_outputs, build_rk4, build_sensors
 from mrm_codegen.plant.model import TRUTH_FIELDS
 from mrm_codegen.simulate.divergence import (
@@ -31,7 +32,7 @@ from mrm_codegen.simulate.divergence import (
     locate_status,
     status_reason,
 )
-from mrm_codegen.simulate.generated import controller_c, controller_numpy
+from mrm_codegen.simulate.generated import LibraryValues, controller_c, controller_numpy
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.python_loop import assemble_log
 from mrm_codegen.simulate.reference import build_reference
@@ -108,8 +109,15 @@ long mrm_sim_run(long k0, long k1, long n_sub, double T, double h,
 """
 
 
-def loop_sources(st: Structure, ps: PlantStructure, method: str, default_params: tuple[float, ...],
+def loop_sources(st: Structure, ps: PlantStructure, method: str, values: LibraryValues,
                  precision: str = "double") -> dict[str, str]:
+    extra, ctrl = controller_c(st, method, values, precision)
+    return {**extra, "sim.c": plant_c(st, ps, method, precision) + ctrl + LOOP_TEMPLATE}
+
+
+def plant_c(st: Structure, ps: PlantStructure, method: str, precision: str = "double") -> str:
+    """The loop file's head (sizes) and the plant, sensor and reference functions; the controller glue and a
+    loop follow it (this module's loop, or the fault-injection loop of :mod:`.fault_loop`)."""
     init, step = controller_functions(st, method)
     fns = {"plant_rk4": build_rk4(ps), "plant_outputs": build_outputs(ps), "plant_sensors": build_sensors(ps),
            "reference": build_reference(ps.n)}
@@ -123,8 +131,7 @@ def loop_sources(st: Structure, ps: PlantStructure, method: str, default_params:
             "#include <math.h>", "#include <string.h>", ""]
     head += [f"#define {k} {v}" for k, v in sizes.items()]
     body = [emit_c_core(fn, sym, "double", static=True) for sym, fn in fns.items()]
-    extra, ctrl = controller_c(st, method, default_params, precision)
-    return {**extra, "sim.c": "\n".join(head) + "\n\n" + "\n".join(body) + ctrl + LOOP_TEMPLATE}
+    return "\n".join(head) + "\n\n" + "\n".join(body)
 
 
 _D = ctypes.POINTER(ctypes.c_double)
@@ -132,10 +139,10 @@ _L = ctypes.POINTER(ctypes.c_long)
 
 
 @cache
-def compiled_loop(st: Structure, ps: PlantStructure, method: str, default_params: tuple[float, ...],
+def compiled_loop(st: Structure, ps: PlantStructure, method: str, values: LibraryValues,
                   precision: str = "double") -> Callable:
     tag = f"mrm_sim_{method}_{ps.level}" + ("" if precision == "double" else f"_{precision}")
-    lib = ctypes.CDLL(str(compile_shared(loop_sources(st, ps, method, default_params, precision), tag)))
+    lib = ctypes.CDLL(str(compile_shared(loop_sources(st, ps, method, values, precision), tag)))
     f = lib.mrm_sim_run
     f.restype = ctypes.c_long
     f.argtypes = ([ctypes.c_long] * 3 + [ctypes.c_double] * 2 + [_D] * 4 + [_L] + [_D] * 6 + [ctypes.c_long]
@@ -144,10 +151,13 @@ def compiled_loop(st: Structure, ps: PlantStructure, method: str, default_params
     return f
 
 
-def library_defaults(s: Scenario) -> tuple[float, ...]:
-    """The parameter values printed into the generated library's initializer (proposed method only; the
-    run itself passes its parameters at run time, so other methods compile once per structure)."""
-    return tuple(float(v) for v in s.ctrl_params) if s.method == "proposed" else ()
+def library_defaults(s: Scenario) -> LibraryValues:
+    """The values printed into the generated library: the params initializer and the degraded rule (proposed
+    method only; the run itself passes its parameters at run time, so other methods compile once per
+    structure)."""
+    if s.method != "proposed":
+        return LibraryValues((), None)
+    return LibraryValues(tuple(float(v) for v in s.ctrl_params), degraded_rule(s.spec))
 
 
 def _p(a: np.ndarray | None):

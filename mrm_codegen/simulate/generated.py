@@ -13,9 +13,11 @@ goes through the same printers, function by function.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import cache
 
 from mrm_codegen.backends import c, numpy_backend
+from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.backends.schedule import lower
 from mrm_codegen.errors import UserError
 from mrm_codegen.simulate.scenario import controller_functions
@@ -115,26 +117,36 @@ static int ctrl_step(const double* state, const double* meas, const double* ref,
 """
 
 
+@dataclass(frozen=True)
+class LibraryValues:
+    """The numbers printed into the generated library as ``generate`` prints them: the params initializer
+    and the degraded mode's rule (``None`` with the baseline, which has no generated library)."""
+
+    params: tuple[float, ...]
+    degraded: DegradedRule | None
+
+
 @cache
-def proposed_library(st: Structure, default_params: tuple[float, ...], precision: str = "double"
-                     ) -> dict[str, str]:
+def proposed_library(st: Structure, values: LibraryValues, precision: str = "double") -> dict[str, str]:
     """``mrm_aci.h`` / ``mrm_aci.c`` (double) or ``mrm_aci_f32.h`` / ``.c`` (single), as ``generate`` writes
     them."""
+    if values.degraded is None:
+        raise ValueError("the generated library needs the spec's degraded rule")
     init, step = controller_functions(st, "proposed")
     comps = build_components(st)
     programs = {fn.name: lower(fn) for fn in (init, step, *comps)}
-    return c.emit_controller_library(step, init, comps, list(default_params), precision, banner=BANNER,
-                                     programs=programs)
+    return c.emit_controller_library(step, init, comps, list(values.params), precision, degraded=values.degraded,
+                                     banner=BANNER, programs=programs)
 
 
-def controller_c(st: Structure, method: str, default_params: tuple[float, ...], precision: str = "double"
+def controller_c(st: Structure, method: str, values: LibraryValues, precision: str = "double"
                  ) -> tuple[dict[str, str], str]:
     """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop. ``precision``
     selects the generated library (the baseline, not a generated product, is double only)."""
     if precision not in GLUE:
         raise UserError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
     if method == "proposed":
-        return proposed_library(st, default_params, precision), GLUE[precision]
+        return proposed_library(st, values, precision), GLUE[precision]
     if precision != "double":
         raise UserError(f"precision = {precision!r}: the {method} controller is simulated in double only "
                         "(only the proposed controller is generated in float32)")

@@ -202,6 +202,8 @@ def _build(cls: type, data: object, prefix: str, n: int, source: str) -> Any:
     values: dict[str, Any] = {}
     for name, f in fields.items():
         path = f"{prefix}{name}"
+        if name not in data and dataclasses.is_dataclass(hints[name]) and f.default_factory is not dataclasses.MISSING:
+            data = {**data, name: {}}  # an optional table ([degraded]): every field at its default
         if name not in data:
             if f.default is dataclasses.MISSING:
                 what = "a table" if dataclasses.is_dataclass(hints[name]) else "a value"

@@ -74,6 +74,10 @@ def check_relations(spec: schema.Spec, data: dict[str, Any] | None, source: str)
                        "c_F*e_F10 ((8) divides by it)", source)
         _check_divisor(tc.c_W[i] * tc.e_W10[i], 2.3e-308, 1.7e308, joint_path(data, "plant.compliance.e_W10", i),
                        "c_W*e_W10 ((11) divides by it)", source)
+        # The degraded mode's safe torque reaches the motor as is: it must be a command (71) could give.
+        if not abs(spec.degraded.safe_torque[i]) <= m.u_max[i]:
+            raise SpecError(joint_path(data, "degraded.safe_torque", i), spec.degraded.safe_torque[i],
+                            f"|safe_torque| <= model.u_max = {m.u_max[i]:g} Nm (the saturation (71))", source=source)
     for name in ("amplitude", "duration", "gap"):
         lo, hi = getattr(spec.plant.collisions, name)
         if lo > hi:

@@ -12,7 +12,7 @@ line naming the field.  Field metadata:
 ``ref``      the equation / erratum / ambiguity id the field belongs to (traceability).
 
 After loading, per-joint fields are ``tuple[float, ...]`` of length n, everything in SI. Numbers in the
-sections of :data:`CONTROLLER_SECTIONS` reach the generated parameter struct, so the loader also holds
+sections of :data:`CONTROLLER_SECTIONS` reach the generated parameter or degraded-mode struct, so the loader also holds
 them to the normal float32 range (the generator emits a float32 build).
 """
 
@@ -263,6 +263,22 @@ class Plant:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Degraded:
+    """The degraded mode of the generated flat API (``mrm_aci_step_degraded``, docs/reliability.md
+    "Degraded mode") [PROP]: the torque command while the step reports an error status. Hold the last
+    good command for K periods (a glitch of a few samples must not drop the load), then ramp linearly to
+    the safe torque over R periods (a controlled stop, then a torque-off safe state: no energy put in
+    without valid measurements). Optional table; the defaults are the shipped behaviour."""
+
+    hold_periods: int = integer(0, 1_000_000, default=40,
+                                doc="K: periods the last good torque is held (40 = 10 ms at 4 kHz)")
+    ramp_periods: int = integer(1, 1_000_000, default=400,
+                                doc="R: periods of the linear ramp to safe_torque (400 = 100 ms at 4 kHz)")
+    safe_torque: PerJoint = q("torque", "any", per_joint=True, default=0.0,
+                              doc="motor torque after the ramp, |safe_torque_i| <= u_max_i (0: torque off)")
+
+
+@dataclass(frozen=True, kw_only=True)
 class Spec:
     meta: Meta = field(metadata={})
     robot: Robot = field(metadata={})
@@ -276,6 +292,8 @@ class Spec:
     interpretation: Interpretation = field(metadata={})
     reference: Reference = field(metadata={})
     plant: Plant = field(metadata={})
+    #: optional: a spec without the table gets the defaults
+    degraded: Degraded = field(default_factory=Degraded, metadata={})
 
     @property
     def n(self) -> int:
@@ -285,7 +303,7 @@ class Spec:
 #: Sections whose numbers reach the generated controller's parameter struct (``symbolic/parameters.py``);
 #: the loader holds them to the normal float32 range because the generator also emits a float32 build.
 CONTROLLER_SECTIONS: tuple[str, ...] = ("model", "gains", "cost", "identifier", "critic", "controller",
-                                        "interpretation", "reference")
+                                        "interpretation", "reference", "degraded")
 
 
 def iter_fields(cls: type = Spec, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field[Any]]]:

@@ -201,6 +201,13 @@ def joint_signal_layout(port: str, description: str, fields: Sequence[tuple[str,
     return Layout(port, description, (), (block,) * n)
 
 
+#: state fields that init sets from the current sample alone (I2): the sample-to-sample memory of the
+#: velocity and l-dot differences. The flat API's degraded mode re-seeds them from init at the first valid
+#: sample after a run of rejected ones, so that a gap of m periods is not differenced as one period
+#: (docs/reliability.md "Degraded mode"); every learned or integrated field is kept.
+SAMPLE_MEMORY_FIELDS: tuple[str, ...] = ("pos_prev", "vel_filt", "l_prev", "ldot_filt")
+
+
 def state_layout(n: int, fields: Sequence[tuple[str, int, str, str]], port: str = "state",
                  description: str = "controller state, per joint (layout: docs/equations.md)") -> Layout:
     """A state port from (name, size, unit, meaning) fields (:meth:`Structure.state_fields`): size-1 fields

@@ -14,6 +14,7 @@ from mrm_codegen.backends import contract
 from mrm_codegen.backends.c.casadi_abi import CASADI_REAL, CasadiAbiMixin
 from mrm_codegen.backends.c.printer import CPrinter, emit_function_body, function_doc, port_arg_names
 from mrm_codegen.backends.c.text import chunks, render, wrap_comment
+from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.backends.printing import ascii_text
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.symbolic.ir import Function
@@ -35,7 +36,7 @@ class _Lib(CasadiAbiMixin):
 
     def __init__(self, step: Function, init: Function, components: Sequence[Function],
                  programs: Mapping[str, Program], default_params: Sequence[float], precision: str, prefix: str,
-                 basename: str, banner: Sequence[str]) -> None:
+                 basename: str, banner: Sequence[str], degraded: DegradedRule) -> None:
         self.step, self.init, self.components = step, init, list(components)
         self.functions = [init, step, *components]
         self.programs = programs
@@ -55,6 +56,10 @@ class _Lib(CasadiAbiMixin):
         if ([p.name for p in init.inputs] != ["meas", "ref", "params"]
                 or init.port("state0").size != step.port("state").size):
             raise ValueError("init must be (meas, ref, params) -> state0")
+        if len(degraded.safe_torque) != step.port("u").size:
+            raise ValueError(f"degraded rule: {len(degraded.safe_torque)} safe torques for "
+                             f"{step.port('u').size} joints")
+        self.dg = degraded
         # divisors of step and init, and the guards of the saturation (71) and the tan clamp (13)
         self.positive = [c.index for c in contract.checked_params(step, init)]
 
@@ -114,8 +119,14 @@ class _Lib(CasadiAbiMixin):
             "CASADI_DOC": self._abi_doc(),
             "SIZES": [f"#define {self.n(what)} {size}" for what, size in sizes],
             "STATUS_ENUM": enum, "UNIONS": unions, "PARAMS_INIT": self.params_initializer(),
-            "FUNCTIONS": functions,
+            "FUNCTIONS": functions, **{k: v for k, v in self._degraded_values().items() if k != "DG_SAFE"},
         })
+
+    def _degraded_values(self) -> dict[str, str]:
+        """The degraded mode's numbers in the header's and the source's text (the rule: ``backends/degraded.py``)."""
+        return {"DG_HOLD": str(self.dg.hold_periods), "DG_RAMP": str(self.dg.ramp_periods),
+                "DG_SAFE": ", ".join(self.pr.literal(sp.Float(v, 17)) for v in self.dg.safe_torque),
+                "DG_SAFE_DOC": ", ".join(f"{v:g}" for v in self.dg.safe_torque)}
 
     # -- source
     def source(self) -> str:
@@ -145,6 +156,9 @@ class _Lib(CasadiAbiMixin):
             "N_DIVISORS": str(len(self.positive)), "LO": lo, "HI": hi,
             "STATUS_MESSAGES": [f'    case {self.P}{suffix}: return "{meaning}";' for _, suffix, meaning in
                                 STATUS_CODES],
+            **{k: v for k, v in self._degraded_values().items() if k == "DG_SAFE"},
+            "N_RESUME_TABLE": str(max(1, len(self.dg.resume_state))), "N_RESUME": str(len(self.dg.resume_state)),
+            "RESUME_TABLE": chunks([str(k) for k in self.dg.resume_state] or ["0"], 16, "    "),
         })
 
 #: (file base name, symbol prefix) of each precision's controller library: one record for the names that
@@ -153,7 +167,7 @@ LIBRARY_NAMES: dict[str, tuple[str, str]] = {"double": ("mrm_aci", "mrm_"), "sin
 
 
 def emit_library(step: Function, init: Function, components: Sequence[Function], default_params: Sequence[float],
-                 *, precision: str, prefix: str, basename: str, banner: Sequence[str] = (),
+                 *, precision: str, prefix: str, basename: str, degraded: DegradedRule, banner: Sequence[str] = (),
                  programs: Mapping[str, Program] | None = None) -> dict[str, str]:
     """Header and source of the controller library in one precision: ``{basename}.h``, ``{basename}.c``."""
     fns = [init, step, *components]
@@ -161,15 +175,16 @@ def emit_library(step: Function, init: Function, components: Sequence[Function],
     for fn in fns:
         if fn.name not in progs:
             progs[fn.name] = lower(fn)
-    lib = _Lib(step, init, components, progs, default_params, precision, prefix, basename, banner)
+    lib = _Lib(step, init, components, progs, default_params, precision, prefix, basename, banner, degraded)
     return {f"{basename}.h": lib.header(), f"{basename}.c": lib.source()}
 
 
 def emit_controller_library(step: Function, init: Function, components: Sequence[Function],
-                            default_params: Sequence[float], precision: str, *, banner: Sequence[str] = (),
-                            programs: Mapping[str, Program] | None = None) -> dict[str, str]:
+                            default_params: Sequence[float], precision: str, *, degraded: DegradedRule,
+                            banner: Sequence[str] = (), programs: Mapping[str, Program] | None = None
+                            ) -> dict[str, str]:
     """:func:`emit_library` under the precision's :data:`LIBRARY_NAMES`: the library ``generate`` writes and
     ``simulate`` compiles in memory (only the banner differs)."""
     basename, prefix = LIBRARY_NAMES[precision]
     return emit_library(step, init, components, default_params, precision=precision, prefix=prefix,
-                        basename=basename, banner=banner, programs=programs)
+                        basename=basename, degraded=degraded, banner=banner, programs=programs)
