@@ -2499,3 +2499,87 @@ int mrm_aci_step(const mrm_params* params, mrm_state* state, const mrm_meas* mea
     *state = next;
     return MRM_OK;
 }
+
+void mrm_degraded_init(mrm_degraded* dg)
+{
+    static const double safe[MRM_N_U] = {0.0, 0.0};
+    int i;
+    if (dg == 0) {
+        return;
+    }
+    for (i = 0; i < MRM_N_U; ++i) {
+        dg->u_safe[i] = safe[i];
+        dg->u_last[i] = safe[i];
+    }
+    dg->hold_periods = MRM_DEGRADED_HOLD_PERIODS;
+    dg->ramp_periods = MRM_DEGRADED_RAMP_PERIODS;
+    dg->n_bad = 0;
+}
+
+/* state elements re-seeded from init at the first valid sample after rejected ones: the sample memory of
+ * the velocity and l-dot differences (pos_prev, vel_filt, l_prev, ldot_filt of each joint) */
+static const int mrm_resume_state[8] = {
+    27, 28, 29, 30, 58, 59, 60, 61
+};
+
+int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_meas* meas, const mrm_ref* ref,
+    mrm_degraded* dg, mrm_output* out)
+{
+    mrm_state trial;
+    mrm_state fresh;
+    int status;
+    int i;
+    long m;
+    long K;
+    long R;
+    if (dg == 0 || state == 0) {
+        if (out != 0) {
+            mrm_zero(out->v, MRM_N_OUTPUT);
+        }
+        return MRM_ERR_NULL;
+    }
+    if (dg->n_bad != 0) {
+        /* resume: a gap of m periods must not be differenced as one period; init validates the sample */
+        trial = *state;
+        if (mrm_aci_init(params, meas, ref, &fresh) == MRM_OK) {
+            for (i = 0; i < 8; ++i) {
+                trial.v[mrm_resume_state[i]] = fresh.v[mrm_resume_state[i]];
+            }
+        }
+        status = mrm_aci_step(params, &trial, meas, ref, out);
+        if (status == MRM_OK) {
+            *state = trial;
+        }
+    } else {
+        status = mrm_aci_step(params, state, meas, ref, out);
+    }
+    if (out == 0) {
+        return status;
+    }
+    if (status == MRM_OK) {
+        for (i = 0; i < MRM_N_U; ++i) {
+            dg->u_last[i] = out->v[i];
+        }
+        dg->n_bad = 0;
+        return status;
+    }
+    /* out is zeroed (diagnostics 0); only u is replaced. Checked first: a corrupted struct gives u = 0. */
+    K = dg->hold_periods;
+    R = dg->ramp_periods;
+    if (K < 0 || R < 1 || K > 1000000000L - R || !(mrm_all_finite(dg->u_last, MRM_N_U)
+                                                   && mrm_all_finite(dg->u_safe, MRM_N_U))) {
+        return status;
+    }
+    m = dg->n_bad < 0 ? 1 : (dg->n_bad < K + R ? dg->n_bad + 1 : K + R);  /* saturates: no overflow */
+    dg->n_bad = m;
+    for (i = 0; i < MRM_N_U; ++i) {
+        if (m <= K) {
+            out->v[i] = dg->u_last[i];
+        } else if (m >= K + R) {
+            out->v[i] = dg->u_safe[i];
+        } else {
+            out->v[i] = dg->u_last[i] + (dg->u_safe[i] - dg->u_last[i]) * ((double)(m - K) / (double)R);
+        }
+    }
+    return status;
+}

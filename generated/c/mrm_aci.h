@@ -8,6 +8,9 @@
  *   mrm_default_params(&params);                   the spec's values
  *   status = mrm_aci_init(&params, &meas, &ref, &state);   at the first sample
  *   status = mrm_aci_step(&params, &state, &meas, &ref, &out);   every T seconds
+ *   or, with a defined torque on errors (degraded mode, below):
+ *   mrm_degraded_init(&dg);                         once, before the first step
+ *   status = mrm_aci_step_degraded(&params, &state, &meas, &ref, &dg, &out);   every T seconds
  * All data lives in caller-owned structs (no heap, no mutable globals, no VLAs); every function
  * is reentrant (one state struct per controller instance). Each struct is a union of the vector
  * `v` the generated code uses and the same elements by name in `f` (e.g. out.f.j1_u).
@@ -53,6 +56,23 @@
  *   so the state never holds NaN or inf: a step commits it only when all of it and out are finite.
  * The E9 clamp of (13) is capped at pi/2 - 2^-13, so tau_F_hat has the torsion's sign for any
  *   c_F tau_clamp (the spec validation keeps c_F tau_clamp <= 8000, where |tau_F_hat| <= tau_clamp).
+ *
+ * Degraded mode (mrm_aci_step_degraded; docs/reliability.md): mrm_aci_step, and on every non-OK
+ * status a defined torque instead of u = 0, chosen for safety: a glitch of a few samples must not
+ * drop the load, and without valid measurements the motor must come to a torque-off safe state in a
+ * bounded time (a controlled stop, then safe torque off). With m the number of consecutive non-OK
+ * periods, u_last the torque of the last OK step and u_safe the safe torque:
+ *   m <= K:          u = u_last                                    (hold)
+ *   K < m < K + R:   u = u_last + (u_safe - u_last) (m - K) / R    (linear ramp)
+ *   m >= K + R:      u = u_safe                                    (safe state)
+ * This spec ([degraded]): K = 40 periods, R = 400 periods, u_safe = {0, 0} Nm.
+ * The state is held (as by mrm_aci_step), the diagnostics are 0 and the step's status is returned,
+ * so the caller sees that the output is degraded. u_last starts at u_safe (mrm_degraded_init). At the
+ * first sample with valid inputs the step runs from the held state with its sample memory (pos_prev,
+ * vel_filt, l_prev, ldot_filt of each joint) re-seeded by mrm_aci_init from that sample, so the m
+ * periods of the gap are not differenced as one (a velocity spike of m times the true velocity);
+ * every learned and integrated value is kept, and |u| <= u_max (71) from that step on. A degraded struct with K < 0, R < 1 or a non-finite u_last or
+ * u_safe (a memory fault) gives u = 0 on a non-OK status; dg == NULL: as mrm_aci_step, ERR_NULL.
  *
  * CasADi ABI: every generated function f (init, step and the component laws) is also exported as
  * mrm_<f>(arg, res, iw, w, mem) with mrm_<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/
@@ -387,6 +407,17 @@ typedef union mrm_output {
     } f;  /* the same elements by name */
 } mrm_output;
 
+/* the degraded mode's configuration (from mrm_degraded_init; may be changed at run time) and memory */
+#define MRM_DEGRADED_HOLD_PERIODS 40
+#define MRM_DEGRADED_RAMP_PERIODS 400
+typedef struct mrm_degraded {
+    double u_safe[MRM_N_U];  /* [Nm] u_safe: the torque after the ramp */
+    long hold_periods;  /* K >= 0 */
+    long ramp_periods;  /* R >= 1 */
+    double u_last[MRM_N_U];  /* [Nm] torque of the last OK step (u_safe before the first) */
+    long n_bad;  /* m: consecutive non-OK periods (saturates at K + R) */
+} mrm_degraded;
+
 /* brace initializer of a params struct with the spec's values */
 #define MRM_PARAMS_DEFAULT_INIT {{ \
     0.00025, 100.0, 1.2e-05, 0.012, 0.03, 0.04, \
@@ -426,6 +457,11 @@ int mrm_aci_init(const mrm_params* params, const mrm_meas* meas, const mrm_ref* 
 /* One sample: writes out (u and diagnostics) and advances state; see the status codes. */
 int mrm_aci_step(const mrm_params* params, mrm_state* state, const mrm_meas* meas, const mrm_ref* ref,
     mrm_output* out);
+/* Fill dg with this spec's degraded-mode configuration; u_last = u_safe, m = 0. */
+void mrm_degraded_init(mrm_degraded* dg);
+/* mrm_aci_step with the degraded-mode torque on a non-OK status (see above); returns the step's status. */
+int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_meas* meas, const mrm_ref* ref,
+    mrm_degraded* dg, mrm_output* out);
 /* A short English text for a status code. */
 const char* mrm_status_message(int status);
 
