@@ -138,6 +138,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--precision", choices=("double", "single"), default="double",
                      help="controller precision: double, or single (the float32 generated library, on the same "
                           "double plant; the baseline stays double) (default: %(default)s)")
+    sim.add_argument("--faults", default=None, metavar="FILE",
+                     help="TOML faults file: also run the proposed controller once per fault (encoder glitches, "
+                          "stuck/NaN/out-of-range readings, missed periods, step errors) through the degraded "
+                          "mode and write faults.md, faults.json and a figure per fault (docs/faults.md) "
+                          "(default: none)")
     _quiet(sim)
 
     fmu = _command(sub, "fmu", "build an FMI 2.0 co-simulation FMU of the controller",
@@ -243,7 +248,8 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "simulate":
             from mrm_codegen.simulate import run_simulate
 
-            return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet, args.precision)
+            return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet, args.precision,
+                                args.faults)
     except UserError as exc:
         sys.stderr.write(f"mrm-codegen: error: {_one_line(str(exc))}\n")
         return exc.exit_code

@@ -64,7 +64,7 @@ PRECISIONS = ("double", "single")
 
 
 def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", duration: float | None = None,
-                 quiet: bool = False, precision: str = "double") -> int:
+                 quiet: bool = False, precision: str = "double", faults: str | None = None) -> int:
     if method not in SELECT:
         raise UserError(f"--method {method!r}: expected one of {', '.join(SELECT)}")
     if precision not in PRECISIONS:
@@ -74,6 +74,15 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     out = Path(out_dir)
     output.check_out(out, out_dir, RECORD)  # before any work: fail in well under a second
     spec = load_valid_spec(spec_path)
+    plan = fault_scenario = None
+    if faults is not None:  # a malformed file fails here, before any run and with nothing written
+        from mrm_codegen.simulate.fault_report import recovery_bound
+        from mrm_codegen.simulate.faults import load_faults
+
+        plan = load_faults(faults, spec.n)
+        fault_scenario = make_scenario(collision_free(spec), "proposed", duration)
+        plan.check_fits(fault_scenario.duration, max(recovery_bound(spec.gains.alpha_e)) + mx.DWELL_S,
+                        mx.STEADY_START_S)
     runs = [r for r in RUNS if r[0] in SELECT[method]]
     from mrm_codegen.simulate.baseline_tuning import tune_baseline
     from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
@@ -153,12 +162,34 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
 
-    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks, note),
-                  lambda tmp: write_figures(tmp, logs, clean, quiet))
+    write_faults = None
+    fault_diverged: list[Divergence] = []
+    if plan is not None and fault_scenario is not None:
+        from mrm_codegen.simulate import fault_report
+
+        nominal, flogs = fault_report.run_plan(fault_scenario, plan, precision, quiet)
+        fdoc = fault_report.report(fault_scenario, plan, output.shown_spec(faults), spec_sha256(Path(faults)),
+                                   precision, nominal, flogs)
+        settings["faults"] = {"file": fdoc["settings"]["faults_file"], "report": "faults.md, faults.json",
+                              "passed": f"{fdoc['summary']['n_pass']} of {fdoc['summary']['n_faults']}"}
+        fault_diverged = [dataclasses.replace(lg.diverged, method=f"fault {k + 1} ({f.name})")
+                          for k, (f, lg) in enumerate(zip(plan.faults, flogs, strict=True)) if lg.diverged is not None]
+
+        def write_faults(tmp: Path) -> None:
+            fault_report.write_report(tmp, fdoc, nominal, flogs, plan)
+
+    def writer(tmp: Path) -> None:
+        write_figures(tmp, logs, clean, quiet)
+        if write_faults is not None:
+            write_faults(tmp)
+
+    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks, note), writer)
     if not quiet:
         what = "" if precision == "double" else f" ({precision} precision)"
         print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s{what} -> {out}")
     for name, _, _ in runs:
         if name in diverged:
             sys.stderr.write(f"mrm-codegen: simulate: {diverged[name].line()}\n")
-    return 1 if diverged else 0
+    for d in fault_diverged:
+        sys.stderr.write(f"mrm-codegen: simulate: {d.line()}\n")
+    return 1 if diverged or fault_diverged else 0
