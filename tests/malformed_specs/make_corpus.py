@@ -27,6 +27,13 @@ def sub(old: str, new: str) -> Edit:
     return edit
 
 
+def append(extra: str) -> Edit:
+    """Add text (a table the reference spec leaves at its defaults) at the end."""
+    def edit(text: str) -> str:
+        return text + extra
+    return edit
+
+
 def drop_line(start: str) -> Edit:
     def edit(text: str) -> str:
         lines = text.splitlines(keepends=True)
@@ -159,6 +166,8 @@ CASES: list[tuple[str, str, str, Edit]] = [
      sub('duration = ["20 ms", "80 ms"]', 'duration = ["80 ms", "20 ms"]')),
     ("game_infeasible", "gains.gamma_p", "1.9", sub("R = 1.0", "R = 1e7")),
     ("tan_clamp_product", "model.tau_clamp", "c_F*tau_clamp", sub('tau_clamp = "30 Nm"', 'tau_clamp = "1e6 Nm"')),
+    ("degraded_safe_torque_above_u_max", "degraded.safe_torque", "u_max", append('\n[degraded]\nsafe_torque = "2 Nm"\n')),
+    ("degraded_ramp_zero", "degraded.ramp_periods", "[1, 1000000]", append("\n[degraded]\nramp_periods = 0\n")),
     ("axes_not_planar", "robot.z_link[1]", "parallel to robot.z_link[0]",
      sub("[0.0, 1.0, 0.0]]\nz_motor", "[1.0, 0.0, 0.0]]\nz_motor")),
     # --- the controller's parameter vector (mrm_codegen.validation) ---------------------------------------
