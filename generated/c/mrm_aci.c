@@ -2532,6 +2532,7 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
     long m;
     long K;
     long R;
+    long into_ramp;
     if (dg == 0 || state == 0) {
         if (out != 0) {
             mrm_zero(out->v, MRM_N_OUTPUT);
@@ -2572,13 +2573,14 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
     }
     m = dg->n_bad < 0 ? 1 : (dg->n_bad < K + R ? dg->n_bad + 1 : K + R);  /* saturates: no overflow */
     dg->n_bad = m;
+    into_ramp = m - K;  /* a plain variable: the cast below converts no composite expression (MISRA 10.8) */
     for (i = 0; i < MRM_N_U; ++i) {
         if (m <= K) {
             out->v[i] = dg->u_last[i];
         } else if (m >= K + R) {
             out->v[i] = dg->u_safe[i];
         } else {
-            out->v[i] = dg->u_last[i] + (dg->u_safe[i] - dg->u_last[i]) * ((double)(m - K) / (double)R);
+            out->v[i] = dg->u_last[i] + (dg->u_safe[i] - dg->u_last[i]) * ((double)into_ramp / (double)R);
         }
     }
     return status;

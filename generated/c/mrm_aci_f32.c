@@ -2625,6 +2625,7 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
     long m;
     long K;
     long R;
+    long into_ramp;
     if (dg == 0 || state == 0) {
         if (out != 0) {
             mrm_f32_zero(out->v, MRM_F32_N_OUTPUT);
@@ -2665,13 +2666,14 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
     }
     m = dg->n_bad < 0 ? 1 : (dg->n_bad < K + R ? dg->n_bad + 1 : K + R);  /* saturates: no overflow */
     dg->n_bad = m;
+    into_ramp = m - K;  /* a plain variable: the cast below converts no composite expression (MISRA 10.8) */
     for (i = 0; i < MRM_F32_N_U; ++i) {
         if (m <= K) {
             out->v[i] = dg->u_last[i];
         } else if (m >= K + R) {
             out->v[i] = dg->u_safe[i];
         } else {
-            out->v[i] = dg->u_last[i] + (dg->u_safe[i] - dg->u_last[i]) * ((float)(m - K) / (float)R);
+            out->v[i] = dg->u_last[i] + (dg->u_safe[i] - dg->u_last[i]) * ((float)into_ramp / (float)R);
         }
     }
     return status;
