@@ -196,7 +196,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
               f"sha256 {sha[:16]}...). Do not edit; regenerate with `mrm-codegen generate`."]
     files: dict[str, str] = {}
     for prec in precs:
-        lib = build.controller_library(st, defaults, prec, banner)
+        lib = build.controller_library(st, defaults, prec, banner, degraded=inputs.degraded_rule(spec))
         files.update({f"c/{name}": text for name, text in lib.items()})
     first = precs[0]
     files["c/main.c"] = c.emit_main(step, prefix=PREFIX[first], basename=FILE_BASE[first],

@@ -9,6 +9,7 @@ from tests_paths import SPECS
 from mrm_codegen import generate
 from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline import build
+from mrm_codegen.pipeline.inputs import degraded_rule
 from mrm_codegen.simulate import generated as sim_generated
 from mrm_codegen.symbolic import layout
 from mrm_codegen.symbolic.layout import Structure
@@ -61,8 +62,9 @@ def test_every_consumer_sees_the_same_functions(reference_spec) -> None:
     assert build.controller_functions(st, "baseline")[1].name == "baseline_step"
     # simulate's in-memory library is the pipeline's (the cache returns the very text)
     defaults = tuple(float(v) for v in range(step.port("params").size))
-    assert sim_generated.proposed_library(st, defaults) is build.controller_library(st, defaults, "double",
-                                                                                    sim_generated.BANNER)
+    rule = degraded_rule(reference_spec)
+    assert sim_generated.proposed_library(st, sim_generated.LibraryValues(defaults, rule)) is \
+        build.controller_library(st, defaults, "double", sim_generated.BANNER, degraded=rule)
 
 
 def test_an_extended_declaration_gets_new_functions(reference_spec, monkeypatch) -> None:

@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 from functools import cache
 
 from mrm_codegen.backends import c, contract, numpy_backend
+from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec.schema import Spec
@@ -82,17 +83,19 @@ def programs(st: Structure) -> Mapping[str, Program]:
 
 @cache
 def _library(st: Structure, default_params: tuple[float, ...], precision: str, banner: tuple[str, ...],
-             declared: _Declared) -> dict[str, str]:
+             degraded: DegradedRule, declared: _Declared) -> dict[str, str]:
     init, step = controller_functions(st)
     return c.emit_controller_library(step, init, component_functions(st), list(default_params), precision,
-                                     banner=banner, programs=programs(st))
+                                     degraded=degraded, banner=banner, programs=programs(st))
 
 
 def controller_library(st: Structure, default_params: Sequence[float], precision: str,
-                       banner: Sequence[str] = ()) -> dict[str, str]:
+                       banner: Sequence[str] = (), *, degraded: DegradedRule) -> dict[str, str]:
     """The C library of one precision (``c.LIBRARY_NAMES``): header and source text by file name, with
-    ``default_params`` in its initializer. ``generate`` writes it, ``simulate`` compiles it."""
-    return _library(st, tuple(default_params), precision, tuple(banner), joint_param_fields())
+    ``default_params`` in its initializer and ``degraded`` the flat API's degraded mode (the spec's
+    ``[degraded]`` table, :func:`mrm_codegen.pipeline.inputs.degraded_rule`). ``generate`` writes it,
+    ``simulate`` and ``fmu`` compile it."""
+    return _library(st, tuple(default_params), precision, tuple(banner), degraded, joint_param_fields())
 
 
 def numpy_module(st: Structure, prefix: str, banner: Sequence[str], default_params: Sequence[float]) -> str:
