@@ -152,7 +152,7 @@ def test_the_python_rule():
 
 
 def test_resume_reseeds_exactly_the_sample_memory_fields():
-    from mrm_codegen.generate import build_functions
+    from mrm_codegen.pipeline.build import build_functions
 
     step = build_functions(load_spec(None))[0]
     names = [step.port("state").signals[k].name for k in RESUME]

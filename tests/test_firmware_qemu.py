@@ -24,7 +24,7 @@ import pytest
 from firmware_cases import CDIR, M4F, ROOT, require
 
 from mrm_codegen.backends import cross, toolchain
-from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.simulate.record import record_controller_inputs
 from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec

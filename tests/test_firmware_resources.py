@@ -10,7 +10,7 @@ from firmware_cases import CDIR, M4F, require
 
 from mrm_codegen.backends import cross, resources, stack
 from mrm_codegen.backends.c.firmware import firmware_files, ideal_tracking_inputs
-from mrm_codegen.generate import build_functions
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.validation import load_valid_spec
 
 SIZES = {"state": 62, "u": 2, "diag": 34}

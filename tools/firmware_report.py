@@ -41,7 +41,7 @@ def _kib(n: int) -> str:
 def section() -> str:
     from mrm_codegen.backends import cross, resources
     from mrm_codegen.backends.c import targets
-    from mrm_codegen.generate import build_functions
+    from mrm_codegen.pipeline.build import build_functions
     from mrm_codegen.simulate.record import record_controller_inputs
     from mrm_codegen.validation import load_valid_spec
 
