@@ -15,27 +15,43 @@ Tolerances:
 * the float32 library (``precision="single"``) in the same loop, same plant — ideal sensors: every sample
   rounds meas, ref, params and state to float (relative 2^-24 = 6e-8); the largest input is the motor angle
   θ_M ≈ γ q ≈ 80 rad, whose rounding (5e-6 rad) is seen through (2)/(13) as a torque-estimate error, and the
-  filters and integrators accumulate such roundings. Observed: ≤ 4e-6 Nm in u (1e-5 of max |u|), 1.5e-7 rad
-  in q over 0.2 s. Bounds: 1e-4 Nm and 2e-6 rad — 25× and 13× the observed, and still a tenth of one link
-  encoder count (1.2e-5 rad), so a float32 library that lost a term would fail. The state is not compared
+  filters and integrators accumulate such roundings. Observed: ≤ 4e-6 Nm in u on most draws, 1.25e-4 Nm on one
+  Hypothesis draw, 1.5e-7 rad in q over 0.2 s. Bounds: in u, per joint, the manifest's float32 error estimate
+  of the step's u (``single_sampled``, 6.7e-4 and 9.3e-4 Nm: the largest one-step rounding bound at 256
+  physical inputs; the one-step error *measured* there reaches 1.4e-4 Nm, so an earlier fixed 1e-4 Nm was
+  below what a single float32 step does); in q, 2e-6 rad — a sixth of one link encoder count (1.2e-5 rad).
+  What it still catches: |u| reaches about 0.74 Nm in these runs (a 1.0005 scaling of u showed 3.7e-4 Nm),
+  so a float32 library off by more than about 0.1 % of u, or missing any term of that size, fails. The
+  state is not compared
   element-wise: values that cross zero (û3, p̂) have no useful relative error in float32. Quantised
   encoders: the same bounds as double (the loops diverge at the count level either way; observed 3.6e-5 rad).
 """
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 from closed_loop_cases import with_collisions, with_friction_mismatch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from plant_cases import reference
+from tests_paths import ROOT
 
 from mrm_codegen.simulate.c_loop import run_c
 from mrm_codegen.simulate.python_loop import run_python
 from mrm_codegen.simulate.scenario import make_scenario
 
 DURATION = 0.2
-F32_DU, F32_DQ = 1e-4, 2e-6  # Nm, rad: float32 library vs the reference, ideal sensors (module docstring)
+F32_DQ = 2e-6  # rad: float32 library vs the reference, ideal sensors (module docstring)
+
+
+def _f32_du() -> np.ndarray:
+    """Per joint [Nm]: the manifest's float32 error estimate of the step's u (module docstring)."""
+    manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
+    step = next(f for f in manifest["functions"] if f["name"] == "step")
+    u = next(p for p in step["outputs"] if p["name"] == "u")
+    return np.array([s["error_budget"]["single_sampled"] for s in u["signals"]])
 
 
 def _scenarios(draws, quantised: bool):
@@ -63,7 +79,7 @@ def test_generated_controllers_match_symbolic_ideal_sensors(draws):
             assert np.max(np.abs(other.q - r.q)) <= 1e-9
             assert np.max(np.abs(other.state - r.state) / (1 + np.abs(r.state))) <= 1e-6
         c32 = run_c(s, precision="single")
-        assert np.max(np.abs(c32.u - r.u)) <= F32_DU
+        assert np.all(np.max(np.abs(c32.u - r.u), axis=0) <= _f32_du())
         assert np.max(np.abs(c32.q - r.q)) <= F32_DQ
         assert np.max(np.abs(r.d_c)) > 0 or not s.pulses  # collisions really happened
 
