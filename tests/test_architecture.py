@@ -37,6 +37,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("validation", "output", "pipeline"),
     ("simulate", "generate", "fmu"),
     ("verify",),
+    ("tune",),
     ("cli",),
     ("__main__",),
 )

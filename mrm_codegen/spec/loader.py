@@ -160,7 +160,12 @@ def spec_from_dict(data: dict[str, Any], source: str = "<document>") -> schema.S
         raise SpecError("<root>", _Shown("<empty>"), "a spec with the tables "
                         + ", ".join(f"[{f.name}]" for f in dataclasses.fields(schema.Spec)), source=source)
     n = _peek_n(data, source)
-    spec = _build(schema.Spec, data, "", n, source)
+    # the command tables (``[tune]``: the search space of ``mrm-codegen tune``) are not part of the Spec: the
+    # command that reads one validates it; here only its type is checked, so every command accepts the file
+    for table in schema.COMMAND_TABLES:
+        if table in data and not isinstance(data[table], dict):
+            raise SpecError(table, data[table], "a table", source=source)
+    spec = _build(schema.Spec, {k: v for k, v in data.items() if k not in schema.COMMAND_TABLES}, "", n, source)
     check_relations(spec, data, source)
     return spec
 

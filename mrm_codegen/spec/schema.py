@@ -282,6 +282,10 @@ class Spec:
         return self.robot.n_joints
 
 
+#: Tables a spec may carry for one command, outside the Spec: validated by that command, ignored by the others
+#: (``[tune]``: bounds per gain for ``mrm-codegen tune``, mrm_codegen/tune/space.py).
+COMMAND_TABLES: tuple[str, ...] = ("tune",)
+
 #: Sections whose numbers reach the generated controller's parameter struct (``symbolic/parameters.py``);
 #: the loader holds them to the normal float32 range because the generator also emits a float32 build.
 CONTROLLER_SECTIONS: tuple[str, ...] = ("model", "gains", "cost", "identifier", "critic", "controller",
