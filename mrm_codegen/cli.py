@@ -1,4 +1,4 @@
-"""Command-line interface: ``mrm-codegen {generate,verify,simulate,fmu,spec}``.
+"""Command-line interface: ``mrm-codegen {generate,verify,simulate,fmu,sweep,tune,spec}``.
 
 User errors (bad spec, bad arguments, unwritable output) print one line to stderr and exit 2;
 ``verify`` exits 1 when a required condition is not PROVED. The help texts are plain text (the module
@@ -151,10 +151,58 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the controller library inside the FMU: double, or single (float32; the FMI "
                           "variables stay Real) (default: %(default)s)")
 
+    swp = _command(sub, "sweep", "Monte Carlo robustness of a spec over collision seeds and plant draws",
+                   "Run the proposed controller over collision seeds x plant draws (true friction within Table 1's "
+                   "rho, and any --vary ranges) on Dask distributed (a local cluster, or --scheduler), and write "
+                   "the distributions of mean |e|, steady max |e| and mean |u|, the worst cases (each as a spec "
+                   "that `simulate` re-runs), a figure, report.md and report.json. docs/tuning.md.")
+    swp.add_argument("--spec", default=None, help=SPEC_HELP)
+    swp.add_argument("--seeds", type=_count, default=10, help="collision seeds 1..N (default: %(default)s)")
+    swp.add_argument("--draws", type=_count, default=4,
+                     help="plant draws per seed; draw 0 is the spec's own plant (default: %(default)s)")
+    swp.add_argument("--vary", action="append", default=[], metavar="NAME=LOW:HIGH",
+                     help="also draw this numeric spec field uniformly in [LOW, HIGH] (SI), e.g. "
+                          "plant.links.mass=1.2:1.8; repeatable")
+    _engine(swp, "sweep")
+
+    tun = _command(sub, "tune", "search for certified gains (every required condition PROVED)",
+                   "Search the gain space of the spec's [tune] table (default: alpha_iv, beta_iv, gamma_iv, W_bar "
+                   "per joint) with Optuna: constraints = the required conditions' margins (verify's own "
+                   "evaluation), objectives = steady max |e| and mean |u| over K seeds x plant draws and the "
+                   "certified margin; evaluations on Dask distributed. The study is stored in OUT/study.db, so "
+                   "an interrupted run resumes. Writes the Pareto front, the binding condition of uncertified "
+                   "candidates and the best certified gain set as a spec (best.toml). docs/tuning.md.")
+    tun.add_argument("--spec", default=None, help=SPEC_HELP)
+    tun.add_argument("--budget", type=_count, default=50,
+                     help="candidates evaluated in total, a resumed run included (default: %(default)s)")
+    tun.add_argument("--seeds", type=_count, default=3,
+                     help="closed-loop runs per candidate: seed k with plant draw k-1 (default: %(default)s)")
+    _engine(tun, "tune")
+
     chk = _command(sub, "spec", "validate a spec and print it in SI units",
                    "Validate a spec and print it as TOML in SI units (it reads back to the same spec).")
     chk.add_argument("--spec", default=None, help=SPEC_HELP)
     return parser
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _engine(cmd: argparse.ArgumentParser, name: str) -> None:
+    cmd.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="a running Dask scheduler, tcp://host:port (default: a local cluster of 2 worker "
+                          "processes on this machine)")
+    cmd.add_argument("--duration", type=_seconds, default=20.0,
+                     help="length of each closed-loop run in seconds (default: %(default)s)")
+    cmd.add_argument("--out", default=name, help="output folder (default: %(default)s)")
+    _quiet(cmd)
 
 
 class Terminated(BaseException):
@@ -240,6 +288,16 @@ def _run(argv: Sequence[str] | None) -> int:
             from mrm_codegen.fmu import run_fmu
 
             return run_fmu(args.spec, args.out, args.precision)
+        if args.command == "sweep":
+            from mrm_codegen.tune.sweep import run_sweep
+
+            return run_sweep(args.spec, args.out, args.seeds, args.draws, args.vary, args.scheduler, args.duration,
+                             args.quiet)
+        if args.command == "tune":
+            from mrm_codegen.tune.search import run_tune
+
+            return run_tune(args.spec, args.out, args.budget, args.seeds, args.scheduler, args.duration,
+                            args.quiet)
         if args.command == "simulate":
             from mrm_codegen.simulate import run_simulate
 

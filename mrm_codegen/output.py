@@ -79,6 +79,7 @@ RECORDS = {
     "verify": Record("report.json", ("tool", "name"), VERIFY_NAME, "an mrm-codegen verify report", nested=True),
     "simulate": Record("metrics.json", ("settings", "mrm_codegen_version"), None, "mrm-codegen simulation output"),
     "fmu": Record("fmu.json", ("generator", "name"), "mrm-codegen", "an mrm-codegen FMU output"),
+    "sweep": Record("report.json", ("tool", "name"), "mrm-codegen sweep", "an mrm-codegen sweep report"),
 }
 
 

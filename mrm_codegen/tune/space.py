@@ -116,7 +116,7 @@ def parse_vary(text: str) -> Vary:
     return Vary(name, low, high)
 
 
-def _set(doc: dict[str, Any], path: str, value: Any) -> None:
+def set_field(doc: dict[str, Any], path: str, value: Any) -> None:
     *tables, key = path.split(".")
     d = doc
     for t in tables:
@@ -124,7 +124,7 @@ def _set(doc: dict[str, Any], path: str, value: Any) -> None:
     d[key] = value
 
 
-def _get(doc: dict[str, Any], path: str) -> Any:
+def get_field(doc: dict[str, Any], path: str) -> Any:
     d: Any = doc
     for t in path.split("."):
         d = d[t]
@@ -166,9 +166,9 @@ def plant_draw(doc: dict[str, Any], draw: int, seed: int, vary: tuple[Vary, ...]
         fr[true_key] = [float(max(0.0, m + r * rng.uniform(-1.0, 1.0)))
                         for m, r in zip(model[model_key], bounds[rho_key], strict=True)]
     for v in vary:
-        old = _get(out, v.path)
+        old = get_field(out, v.path)
         if isinstance(old, list):
-            _set(out, v.path, [float(rng.uniform(v.low, v.high)) for _ in old])
+            set_field(out, v.path, [float(rng.uniform(v.low, v.high)) for _ in old])
         else:
-            _set(out, v.path, float(rng.uniform(v.low, v.high)))
+            set_field(out, v.path, float(rng.uniform(v.low, v.high)))
     return out

@@ -1,0 +1,96 @@
+"""``mrm-codegen sweep`` and ``mrm-codegen tune`` end to end on a local Dask cluster (short runs, tiny budgets),
+and their bad input: one-line errors, exit 2, nothing written."""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from mrm_codegen.cli import main
+from mrm_codegen.simulate import run_closed_loop
+from mrm_codegen.simulate.metrics import joint_metrics
+from mrm_codegen.spec.dump import dump_spec
+from mrm_codegen.spec.loader import load_spec
+from mrm_codegen.tune import task
+from mrm_codegen.validation import load_valid_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+#: a gain box around a point verify proves (W_bar = 0.5, gamma_iv = 8000 with the shipped alpha_iv, beta_iv:
+#: T1b needs gamma_iv > beta_iv 2 W_bar S' ~ 350 * 0.6 * 2 * 13.7 = 5.7e3 at the top of the box), so a
+#: budget of two finds a certified gain set
+CERTIFIABLE = '\n[tune]\nW_bar = [0.3, 0.6]\ngamma_iv = [7000.0, 9000.0]\n'
+DURATION = "6"  # > the 5-s start of the steady window, so steady max |e| exists
+
+
+def tuned_spec(tmp_path: Path, table: str = CERTIFIABLE) -> Path:
+    p = tmp_path / "spec.toml"
+    p.write_text((ROOT / "specs" / "reference.toml").read_text(encoding="utf-8") + table, encoding="utf-8")
+    return p
+
+
+def test_sweep_reports_distributions_and_rerunnable_worst_cases(tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert main(["sweep", "--seeds", "2", "--draws", "2", "--duration", DURATION, "--out", str(out), "--quiet",
+                 "--vary", "plant.links.mass=0.5:1.6"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["summary"]["runs"] == 4 and {(r["seed"], r["draw"]) for r in rep["runs"]} == {(1, 0), (1, 1), (2, 0),
+                                                                                              (2, 1)}
+    assert not rep["nominal"]["certified"] and "T1b[j1]" in rep["nominal"]["not_proved"]  # verify's own verdict
+    assert (out / "sweep.png").stat().st_size > 0 and "| seed | draw |" in (out / "report.md").read_text()
+    w = rep["worst"][0]
+    assert w["steady_max_abs_e"] == max(r["steady_max_abs_e"] for r in rep["runs"])
+    # the worst case's spec re-runs it: the same closed loop, the same number
+    per_joint, _ = joint_metrics(run_closed_loop(load_valid_spec(out / w["spec"]), duration=float(DURATION)))
+    again = max(m["steady_max_abs_e"] for m in per_joint.values())
+    assert math.isclose(again, w["steady_max_abs_e"], rel_tol=1e-12, abs_tol=1e-15)
+    assert rep["files"] and all((out / f).is_file() for f in rep["files"])
+
+
+def test_tune_finds_certified_gains_resumes_and_writes_a_spec_that_verify_passes(tmp_path, capsys):
+    spec = tuned_spec(tmp_path)
+    out = tmp_path / "tu"
+    args = ["tune", "--spec", str(spec), "--seeds", "1", "--duration", DURATION, "--out", str(out), "--quiet"]
+    assert main([*args, "--budget", "2"]) == 0
+    first = json.loads((out / "report.json").read_text())
+    assert main([*args, "--budget", "3"]) == 0  # resumes the stored study: one more candidate, none re-run
+    rep = json.loads((out / "report.json").read_text())
+    assert first["candidates_evaluated"] == 2 and rep["candidates_evaluated"] == 3
+    old = {c["number"]: c["steady_max_abs_e"] for c in first["candidates"]}
+    assert all(old[c["number"]] == c["steady_max_abs_e"] for c in rep["candidates"] if c["number"] in old)
+    best = rep["best"]
+    assert best["certified"] and best["confirmed_at_verify_tolerance"]["certified"] and best["spec"] == "best.toml"
+    assert rep["pareto_front"] and all(c["certified"] for c in rep["pareto_front"])
+    assert rep["shipped"]["gains"]["W_bar[j1]"] == 0.6  # the shipped 50 clipped into the box: the first candidate
+    # best.toml round-trips `mrm-codegen spec` and every required condition is PROVED (verify exit 0)
+    text = (out / "best.toml").read_text()
+    assert dump_spec(load_spec(out / "best.toml")) == text
+    assert main(["spec", "--spec", str(out / "best.toml")]) == 0 and capsys.readouterr().out == text
+    from mrm_codegen.verify.runner import verify_spec
+
+    result = verify_spec(load_valid_spec(out / "best.toml"), out / "best.toml", checks=task.CONDITION_CHECKS)
+    assert result.exit_code == 0, result.summary
+    assert [k for k in load_spec(out / "best.toml").gains.W_bar] == [best["gains"]["W_bar[j1]"],
+                                                                     best["gains"]["W_bar[j2]"]]
+    db = sqlite3.connect(out / "study.db")
+    assert db.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0] == 3
+
+
+@pytest.mark.parametrize("argv, table, needle", [
+    (["tune"], "\n[tune]\nalpha_x = [1.0, 2.0]\n", "[tune] alpha_x"),
+    (["tune"], "\n[tune]\nW_bar = [2.0, 1.0]\n", "[tune] W_bar"),
+    (["sweep", "--vary", "plant.links.mass=2:1"], "", "--vary"),
+    (["sweep", "--vary", "plant.links.masss=1:2"], "", "--vary"),
+    (["tune", "--scheduler", "tcp://127.0.0.1:9"], "", "--scheduler tcp://127.0.0.1:9: no Dask scheduler answers"),
+    (["sweep", "--scheduler", "tcp://127.0.0.1:9"], "", "--scheduler tcp://127.0.0.1:9: no Dask scheduler answers"),
+    (["tune", "--scheduler", "127.0.0.1:9"], "", "expected a Dask scheduler address"),
+])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, argv, table, needle):
+    out = tmp_path / "out"
+    code = main([*argv, "--spec", str(tuned_spec(tmp_path, table)), "--seeds", "1", "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and err.count("\n") == 1, err
+    assert not out.exists()
