@@ -51,12 +51,13 @@ DESCRIPTION = ("Embedded C and NumPy code, verification and simulation for the A
 SPEC_HELP = "TOML spec file (default: the shipped reference spec, specs/reference.toml)"
 _CODE_LINES = {
     0: "  0    success",
-    1: "  1    verify: a required condition is not PROVED; simulate: a run diverged",
+    1: "  1    verify: a required condition is not PROVED; simulate: a run diverged; tune: no certified gains",
     2: "  2    user error: malformed spec, bad argument or unwritable output (one line on stderr)",
     130: "  130  interrupted (Ctrl-C)",
 }
 _ONE = {"verify": "  1    a required condition is not PROVED (see report.md)",
-        "simulate": "  1    a run diverged (marked in metrics.json and table2.md)"}
+        "simulate": "  1    a run diverged (marked in metrics.json and table2.md)",
+        "tune": "  1    no certified gain set found within the budget (report.md says why)"}
 
 
 def exit_codes(command: str | None = None) -> str:
@@ -162,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="plant draws per seed; draw 0 is the spec's own plant (default: %(default)s)")
     swp.add_argument("--vary", action="append", default=[], metavar="NAME=LOW:HIGH",
                      help="also draw this numeric spec field uniformly in [LOW, HIGH] (SI), e.g. "
-                          "plant.links.mass=1.2:1.8; repeatable")
+                          "plant.links.mass=1.2:1.8; repeatable (default: none)")
     _engine(swp, "sweep")
 
     tun = _command(sub, "tune", "search for certified gains (every required condition PROVED)",

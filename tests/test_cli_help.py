@@ -9,9 +9,11 @@ import sys
 
 import pytest
 
-COMMANDS = ("generate", "verify", "simulate", "fmu", "spec")
+COMMANDS = ("generate", "verify", "simulate", "fmu", "sweep", "tune", "spec")
 #: commands that run long enough to need --quiet
-LONG = ("verify", "simulate")
+LONG = ("verify", "simulate", "sweep", "tune")
+#: commands with an exit code 1 (a verdict: not PROVED, diverged, no certified gain set)
+VERDICT = ("verify", "simulate", "tune")
 
 
 def _help(*args: str) -> str:
@@ -53,7 +55,7 @@ def test_epilog_lists_the_exit_codes_and_no_rst_markup(args):
     text = _help(*args)
     codes = text.split("exit codes:\n", 1)[1]
     found = {int(m) for m in re.findall(r"^  (\d+)\s", codes, re.M)}
-    expected = {0, 2, 130} | ({1} if not args or args[0] in LONG else set())
+    expected = {0, 2, 130} | ({1} if not args or args[0] in VERDICT else set())
     assert found == expected
     assert "``" not in text and ":func:" not in text and ":data:" not in text
 
@@ -64,5 +66,5 @@ def test_bare_command_prints_usage_and_a_hint():
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("mrm-codegen: error: no command given")
-    assert "usage: mrm-codegen [-h] [--version] {generate,verify,simulate,fmu,spec}" in lines[0]
+    assert "usage: mrm-codegen [-h] [--version] {generate,verify,simulate,fmu,sweep,tune,spec}" in lines[0]
     assert "try 'mrm-codegen --help'" in lines[0] and "Traceback" not in r.stderr

@@ -83,3 +83,13 @@ def test_evaluate_is_picklable_and_reports_verdicts_and_metrics(doc):
     assert r["runs"][0]["mean_abs_e"] != r["runs"][1]["mean_abs_e"]  # the draw changed the plant
     bad = task.evaluate(doc, {"gamma_p[j1]": 1e-30}, (), duration=0.5, checks=task.PLANT_CHECKS)
     assert bad["verdicts"]["binding"] == "spec validation" and "gamma_p" in bad["error"]
+
+
+def test_every_command_accepts_a_tune_table_and_refuses_a_tune_that_is_not_one():
+    from mrm_codegen.errors import SpecError
+    from mrm_codegen.validation import parse_valid_spec
+
+    text = space.dump_spec(load_valid_spec(None))
+    assert parse_valid_spec(text + "\n[tune]\nW_bar = [0.1, 1.0]\n") == parse_valid_spec(text)
+    with pytest.raises(SpecError, match="tune = 3: expected a table"):
+        parse_valid_spec("tune = 3\n" + text)

@@ -136,7 +136,7 @@ def run_tune(spec_path: str | None, out_dir: str, budget: int, seeds: int, sched
                                    client, kw)
     if not quiet:
         print(front.summary_line(spec.meta.name, best, out), file=sys.stdout)
-    return 0
+    return 0 if best["best"] and best["best"]["spec"] else 1
 
 
 def _search(client: Any, study: Any, doc: dict[str, Any], params: list[space.Param], dists: dict[str, Any],
