@@ -93,3 +93,12 @@ def test_every_command_accepts_a_tune_table_and_refuses_a_tune_that_is_not_one()
     assert parse_valid_spec(text + "\n[tune]\nW_bar = [0.1, 1.0]\n") == parse_valid_spec(text)
     with pytest.raises(SpecError, match="tune = 3: expected a table"):
         parse_valid_spec("tune = 3\n" + text)
+
+
+def test_search_margin_counts_only_conditions_the_searched_gains_act_on():
+    rows = [{"id": "T1b[j1]", "verdict": "PROVED", "margin": 0.2, "remedy": None},
+            {"id": "rho[j2]", "verdict": "PROVED", "margin": 0.05, "remedy": None},
+            {"id": "C4-corrected[j1]", "verdict": "PROVED", "margin": 2e-7, "remedy": None}]
+    assert task.search_margin(rows, frozenset({"gamma_iv"})) == (0.05, "rho[j2]")  # C4 does not read gamma_iv
+    assert task.search_margin(rows, frozenset({"gamma_p"})) == (2e-7, "C4-corrected[j1]")
+    assert task.search_margin(rows, frozenset({"alpha_c"})) == (None, None)

@@ -24,7 +24,10 @@ CLOSED_FORM = ("T1a: alpha_iv > 2 W_bar S' and T1b: gamma_iv > beta_iv 2 W_bar S
                "alone never makes the search infeasible; verify's remedy of each failing condition gives its bound")
 
 
-def candidates(study: Any) -> list[dict[str, Any]]:
+def candidates(study: Any, searched: frozenset[str]) -> list[dict[str, Any]]:
+    """The evaluated candidates; a certified one's margin and binding condition are those of the conditions
+    the searched gains act on (:func:`~mrm_codegen.tune.task.search_margin`), an uncertified one's are verify's
+    (the condition that fails)."""
     import optuna
 
     out = []
@@ -32,8 +35,11 @@ def candidates(study: Any) -> list[dict[str, Any]]:
         r = t.user_attrs.get("result") or {}
         v = r.get("verdicts") or {}
         m = r.get("metrics") or {}
+        margin, binding = v.get("margin"), v.get("binding")
+        if v.get("certified"):
+            margin, binding = task.search_margin(r.get("conditions", []), searched)
         out.append({"number": t.number, "gains": dict(t.params), "certified": bool(v.get("certified")),
-                    "margin": v.get("margin"), "binding": v.get("binding"), "binding_remedy": v.get("binding_remedy"),
+                    "margin": margin, "binding": binding, "binding_remedy": v.get("binding_remedy"),
                     "not_proved": v.get("not_proved", []), "error": r.get("error"),
                     **{k: m.get(k) for k in task.METRICS}, "conditions": r.get("conditions", [])})
     return out
@@ -59,7 +65,7 @@ def _brief(c: dict[str, Any] | None) -> dict[str, Any] | None:
 
 def write_outputs(out: Path, shown: str, study: Any, spec: Spec, doc: dict[str, Any], params: list[space.Param],
                   settings: dict[str, Any], spec_shown: str, client: Any, kw: dict[str, Any]) -> dict[str, Any]:
-    cands = candidates(study)
+    cands = candidates(study, frozenset(p.name for p in params))
     front = pareto(cands)
     shipped = next((c for c in cands if c["number"] == 0), None)
     best = front[0] if front else None
@@ -135,8 +141,9 @@ def markdown(r: dict[str, Any], shown: str) -> str:
              f"(every required condition PROVED); each over {st['seeds']} runs of {st['duration_s']:g} s (seed k, "
              "plant draw k-1: draw 0 the spec's plant, others true friction within Table 1's rho)",
              "- searched: " + ", ".join(f"`{k}` in [{lo:g}, {hi:g}]" for k, lo, hi in st["space"]),
-             "- the margin is the smallest margin of the required conditions the gains act on (T1a, T1b, rho, "
-             "game, C4-corrected); binding: the condition that has it, or the first not PROVED", ""]
+             "- margin: for a certified candidate the smallest margin of the required conditions the searched "
+             "gains act on (T1a, T1b, rho for the RISE/identifier gains; game, C4-corrected for gamma_p), and "
+             "binding the condition that has it; for an uncertified one verify's failing condition", ""]
     b = r["best"]
     if b and b["spec"]:
         lines += ["## Best certified gain set (`best.toml`, passes `mrm-codegen verify`)", "", head,

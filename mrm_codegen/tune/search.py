@@ -70,9 +70,10 @@ def constraints(rows: list[dict[str, Any]], refused: bool) -> list[float]:
     return out
 
 
-def objectives(res: dict[str, Any]) -> tuple[float, float, float]:
-    m, v = res.get("metrics") or {}, res["verdicts"]
-    e, u, margin = m.get("steady_max_abs_e"), m.get("mean_abs_u_mNm"), v.get("margin")
+def objectives(res: dict[str, Any], searched: frozenset[str]) -> tuple[float, float, float]:
+    m = res.get("metrics") or {}
+    margin, _ = task.search_margin(res.get("conditions", []), searched)
+    e, u = m.get("steady_max_abs_e"), m.get("mean_abs_u_mNm")
     if e is None or u is None or m.get("diverged"):
         return PENALTY
     return float(e), float(u), float(margin) if margin is not None and math.isfinite(margin) else PENALTY[2]
@@ -179,17 +180,17 @@ def _search(client: Any, study: Any, doc: dict[str, Any], params: list[space.Par
             res = f.result()
             f.release()
             results[number] = res
-            tell(study, asked.pop(number), res)
+            tell(study, asked.pop(number), res, frozenset(p.name for p in params))
             done += 1
             bar.update(1)
             fill()
 
 
-def tell(study: Any, trial: Any, res: dict[str, Any]) -> None:
+def tell(study: Any, trial: Any, res: dict[str, Any], searched: frozenset[str]) -> None:
     """Store one result: the evaluation as user attributes (the report reads them back), then the values."""
     small = {k: res.get(k) for k in ("verdicts", "metrics", "error", "seconds")}
     small["conditions"] = res.get("conditions", [])
     trial.set_user_attr("result", json.loads(json.dumps(small)))
     for fam, value in zip(FAMILIES, constraints(res.get("conditions", []), "error" in res), strict=True):
         trial.set_constraint(fam, value)
-    study.tell(trial, list(objectives(res)))
+    study.tell(trial, list(objectives(res, searched)))

@@ -62,6 +62,29 @@ def _small(details: dict[str, Any]) -> dict[str, Any]:
 GAIN_CONDITIONS: tuple[str, ...] = ("T1a", "T1b", "rho", "game", "C4-corrected")
 
 
+#: the gains each gain-dependent condition reads (verify's statements: T1a α_iv > 2 W̄ S', T1b γ_iv > β_iv 2 W̄ S',
+#: rho the sampled-data loop of (24), (36)-(38) with the identifier's projection, game and (C4) γ_ip): the
+#: certified margin of a search counts only the conditions its searched gains can move — (C4) at the shipped
+#: cost holds by 2e-7 whatever the RISE gains, and would pin every candidate's margin there
+FAMILY_GAINS: dict[str, frozenset[str]] = {
+    "T1a": frozenset({"alpha_iv", "W_bar"}),
+    "T1b": frozenset({"beta_iv", "gamma_iv", "W_bar"}),
+    "rho": frozenset({"alpha_e", "alpha_iv", "beta_iv", "gamma_iv", "eta_iv1", "P_v", "W_bar"}),
+    "game": frozenset({"gamma_p"}),
+    "C4-corrected": frozenset({"gamma_p"}),
+}
+
+
+def search_margin(rows: list[dict[str, Any]], searched: frozenset[str]) -> tuple[float | None, str | None]:
+    """(the smallest margin of the required conditions the ``searched`` gains act on, that condition); None when
+    one of them has no margin or none is acted on."""
+    mine = [r for r in rows if FAMILY_GAINS.get(r["id"].split("[")[0], frozenset()) & searched]
+    if not mine or any(r["margin"] is None for r in mine):
+        return None, None
+    r = min(mine, key=lambda r: r["margin"])
+    return r["margin"], r["id"]
+
+
 def verdict_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Certified (every required condition PROVED), the certified margin (the smallest margin of the required
     conditions the gains act on, :data:`GAIN_CONDITIONS`; None if one has none) and the binding condition (a
