@@ -94,3 +94,38 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, argv
     err = capsys.readouterr().err
     assert code == 2 and needle in err and err.count("\n") == 1, err
     assert not out.exists()
+
+
+def test_ctrl_c_stops_cleanly_and_the_same_command_resumes_with_nothing_lost(tmp_path):
+    """SIGINT mid-run: one line, exit 130, the finished candidates stored; the same command then re-evaluates
+    the candidates that were in flight (their gains queued again) and completes the budget."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    spec = tuned_spec(tmp_path)
+    out = tmp_path / "tu"
+    cmd = [sys.executable, "-m", "mrm_codegen", "tune", "--spec", str(spec), "--seeds", "1", "--duration", DURATION,
+           "--out", str(out), "--quiet", "--budget"]
+    run = subprocess.Popen([*cmd, "50"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    done = 0
+    while done < 1 and run.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.5)
+        if (out / "study.db").exists():
+            with sqlite3.connect(out / "study.db", timeout=1) as c:
+                done = c.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=120)
+    assert run.returncode == 130 and err.strip().splitlines()[-1] == "mrm-codegen: interrupted", err
+    with sqlite3.connect(out / "study.db") as c:
+        before = dict(c.execute("select state, count(*) from trials group by state").fetchall())
+    assert before.get("COMPLETE", 0) >= 1 and before.get("RUNNING", 0) >= 1, before  # stopped mid-run
+    budget = before["COMPLETE"] + 1
+    r = subprocess.run([*cmd, str(budget)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    with sqlite3.connect(out / "study.db") as c:
+        after = dict(c.execute("select state, count(*) from trials group by state").fetchall())
+    assert after.get("COMPLETE") == budget and after.get("RUNNING", 0) == 0
+    assert after.get("FAIL", 0) == before["RUNNING"]  # the interrupted ones, re-evaluated as queued trials

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import re
 import warnings
 from collections.abc import Callable, Iterator
@@ -41,6 +42,12 @@ def dask_client(address: str | None, workers: int = 2) -> Iterator[Any]:
         if address is None:
             # the scheduler's HTTP endpoint moves to a free port when 8787 is taken (another cluster): not news
             warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+            # after a Ctrl-C the worker processes' semaphores are released by multiprocessing's resource
+            # tracker, which says so on stderr; the tracker inherits this filter, so the interrupt stays one line
+            quiet_tracker = "ignore::UserWarning:multiprocessing.resource_tracker"
+            if quiet_tracker not in os.environ.get("PYTHONWARNINGS", ""):
+                os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [os.environ.get("PYTHONWARNINGS"),
+                                                                      quiet_tracker]))
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                    silence_logs=logging.ERROR)
             try:
