@@ -50,17 +50,14 @@ def test_sweep_reports_distributions_and_rerunnable_worst_cases(tmp_path, capsys
     assert rep["files"] and all((out / f).is_file() for f in rep["files"])
 
 
-def test_tune_finds_certified_gains_resumes_and_writes_a_spec_that_verify_passes(tmp_path, capsys):
+def test_tune_finds_certified_gains_and_writes_a_spec_that_verify_passes(tmp_path, capsys):
+    """(Resuming is tested with an interrupt below.)"""
     spec = tuned_spec(tmp_path)
     out = tmp_path / "tu"
     args = ["tune", "--spec", str(spec), "--seeds", "1", "--duration", DURATION, "--out", str(out), "--quiet"]
     assert main([*args, "--budget", "2"]) == 0
-    first = json.loads((out / "report.json").read_text())
-    assert main([*args, "--budget", "3"]) == 0  # resumes the stored study: one more candidate, none re-run
     rep = json.loads((out / "report.json").read_text())
-    assert first["candidates_evaluated"] == 2 and rep["candidates_evaluated"] == 3
-    old = {c["number"]: c["steady_max_abs_e"] for c in first["candidates"]}
-    assert all(old[c["number"]] == c["steady_max_abs_e"] for c in rep["candidates"] if c["number"] in old)
+    assert rep["candidates_evaluated"] == 2 and rep["certified"] == 2
     best = rep["best"]
     assert best["certified"] and best["confirmed_at_verify_tolerance"]["certified"] and best["spec"] == "best.toml"
     assert rep["pareto_front"] and all(c["certified"] for c in rep["pareto_front"])
@@ -76,7 +73,7 @@ def test_tune_finds_certified_gains_resumes_and_writes_a_spec_that_verify_passes
     assert [k for k in load_spec(out / "best.toml").gains.W_bar] == [best["gains"]["W_bar[j1]"],
                                                                      best["gains"]["W_bar[j2]"]]
     db = sqlite3.connect(out / "study.db")
-    assert db.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0] == 3
+    assert db.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0] == 2
 
 
 @pytest.mark.parametrize("argv, table, needle", [
