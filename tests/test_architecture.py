@@ -39,6 +39,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("validation", "output"),
     ("simulate", "generate", "fmu"),
     ("verify",),
+    ("tune",),
     ("cli",),
     ("__main__",),
 )
