@@ -23,13 +23,14 @@ from functools import cache
 import numpy as np
 
 from mrm_codegen.backends.toolchain import compile_shared
+from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.plant import PlantStructure
 from mrm_codegen.plant.model import TRUTH_FIELDS
 from mrm_codegen.simulate.c_loop import library_defaults, plant_c
 from mrm_codegen.simulate.divergence import Divergence
 from mrm_codegen.simulate.faults import SIGNALS, Fault
 from mrm_codegen.simulate.generated import LibraryValues, controller_c
-from mrm_codegen.simulate.scenario import Scenario, controller_functions
+from mrm_codegen.simulate.scenario import Scenario
 from mrm_codegen.symbolic.layout import Structure
 
 #: C op of each fault kind (FAULT_LOOP)
