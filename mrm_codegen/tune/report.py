@@ -109,6 +109,9 @@ def sweep_figure(rows: list[dict[str, Any]], path: Path) -> None:
         v = [r[k] for r in rows if r[k] is not None]
         if v:
             ax.hist(v, bins=max(5, min(30, len(v) // 2)), color="tab:blue", alpha=0.8)
+        else:  # e.g. steady max |e| of runs shorter than the steady window (simulate/metrics.py)
+            ax.text(0.5, 0.5, "n/a in every run", ha="center", va="center", transform=ax.transAxes)
+            ax.set_yticks([])
         ax.set_xlabel(label)
     axes[0].set_ylabel("runs")
     fig.tight_layout()
