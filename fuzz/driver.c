@@ -162,5 +162,6 @@ int main(int argc, char** argv)
     printf("in-contract steps (MRM_OK required): %lu; inits: %lu; NULL-pointer calls: %lu; CasADi-ABI calls: %lu; "
            "torque-estimate sign checks: %lu\n", mrmf_stats.in_contract, mrmf_stats.inits, mrmf_stats.null_calls,
            mrmf_stats.abi_calls, mrmf_stats.sign_checks);
+    mrmf_print_steps(stdout);
     return 0;
 }

@@ -14,8 +14,9 @@
  * (source: mrm_codegen/backends/contract.py). Every violation aborts (libFuzzer saves the input).
  *
  * Input layout (an exhausted input reads as zeros):
- *   mode byte      0 the spec's parameters, 1 parameters scaled by 2^[-2, 2], 2 parameters at their
- *                  validated single-field bounds (FLT_MIN, FLT_MAX, 0), 3 an invalid parameter
+ *   mode byte      bits 0-1: 0 the spec's parameters, 1 parameters scaled by 2^[-2, 2], 2 parameters at
+ *                  their validated single-field bounds (FLT_MIN, FLT_MAX, 0), 3 an invalid parameter;
+ *                  bit 2: every step through aci_step_degraded (harness_degraded.h: its own bytes)
  *   steps byte     1 + b % 64 samples, the state carried from one call to the next
  *   first sample   (as below, in range) for init
  *   per sample     control byte (kind of sample, out-of-contract event, special call), coupling
@@ -256,6 +257,29 @@ static void check_ok_outputs(const mrmf_ctx* c, const char* what)
     }
 }
 
+/* The status the contract expects, by priority: ERR_PARAMS, ERR_INPUT, ERR_STATE; OK for an in-contract
+ * sample (the spec's parameters, a clean history, in range); OK or ERR_RESULT otherwise. resume: the
+ * degraded step re-seeds part of a non-finite state, so ERR_STATE, OK and ERR_RESULT are all possible. */
+static void expect_status(const mrmf_ctx* c, int status, int finite_in, int finite_state, int in_rng, int resume,
+                          const char* what)
+{
+    if (!c->params_valid) {
+        MRMF_CHECK(status == K(ERR_PARAMS), "%s: invalid params gave status %d", what, status);
+    } else if (!finite_in) {
+        MRMF_CHECK(status == K(ERR_INPUT), "%s: non-finite meas/ref gave status %d", what, status);
+    } else if (!finite_state && resume) {
+        MRMF_CHECK(status == K(ERR_STATE) || status == K(OK) || status == K(ERR_RESULT),
+                   "%s: resuming from a non-finite state gave status %d", what, status);
+    } else if (!finite_state) {
+        MRMF_CHECK(status == K(ERR_STATE), "%s: non-finite state gave status %d", what, status);
+    } else if (c->nominal && c->clean && in_rng) {
+        ++mrmf_stats.in_contract;
+        MRMF_CHECK(status == K(OK), "%s: in-contract sample gave status %d", what, status);
+    } else {
+        MRMF_CHECK(status == K(OK) || status == K(ERR_RESULT), "%s: finite sample gave status %d", what, status);
+    }
+}
+
 /* One flat-API step with the contract's expectations; returns the status. */
 static int checked_step(mrmf_ctx* c, const char* what, int in_rng)
 {
@@ -266,18 +290,8 @@ static int checked_step(mrmf_ctx* c, const char* what, int in_rng)
     fill(c->O.v, MRMF_N_OUTPUT, (R)7);
     status = API(aci_step)(&c->P, &c->S, &c->M, &c->Rf, &c->O);
     ++mrmf_stats.step_status[(status >= 0 && status < 7) ? status : 7];
-    if (!c->params_valid) {
-        MRMF_CHECK(status == K(ERR_PARAMS), "%s: invalid params gave status %d", what, status);
-    } else if (!finite_in) {
-        MRMF_CHECK(status == K(ERR_INPUT), "%s: non-finite meas/ref gave status %d", what, status);
-    } else if (!finite_state) {
-        MRMF_CHECK(status == K(ERR_STATE), "%s: non-finite state gave status %d", what, status);
-    } else if (c->nominal && c->clean && in_rng) {
-        ++mrmf_stats.in_contract;
-        MRMF_CHECK(status == K(OK), "%s: in-contract sample gave status %d", what, status);
-    } else {
-        MRMF_CHECK(status == K(OK) || status == K(ERR_RESULT), "%s: finite sample gave status %d", what, status);
-    }
+    ++mrmf_stats.plain_steps[IS_F32];
+    expect_status(c, status, finite_in, finite_state, in_rng, 0, what);
     if (status != K(OK)) {
         MRMF_CHECK(memcmp(&before, &c->S, sizeof before) == 0, "%s: status %d changed the state", what, status);
         MRMF_CHECK(all_zero(c->O.v, MRMF_N_OUTPUT), "%s: status %d did not zero out", what, status);
@@ -688,24 +702,33 @@ static void set_params(mrmf_ctx* c, mrmf_reader* rd, unsigned mode)
                c->changed >= 0 ? (double)c->P.v[c->changed] : 0.0);
 }
 
+#include "harness_degraded.h"
+
 static int run(const uint8_t* data, size_t size, unsigned max_steps, int long_run)
 {
     mrmf_reader rd;
     mrmf_ctx c;
+    API(degraded) dg;
     unsigned mode, steps, k;
+    int degraded;
     rd.p = data;
     rd.n = size;
     rd.i = 0;
     memset(&c, 0, sizeof c);
+    memset(&dg, 0, sizeof dg);
     c.long_run = long_run;
     if (mrmf_selftest() == 2) {
         volatile double zero = 0.0;
         volatile double boom = 1.0 / zero;
         (void)boom;
     }
-    mode = long_run ? 0u : mrmf_u8(&rd) % 4u;
+    mode = long_run ? 0u : mrmf_u8(&rd);
+    degraded = (mode & 4u) != 0u; /* every step through aci_step_degraded (harness_degraded.h) */
     steps = long_run ? max_steps : 1u + mrmf_u8(&rd) % max_steps;
-    set_params(&c, &rd, mode);
+    set_params(&c, &rd, mode % 4u);
+    if (degraded) {
+        dg_configure(&c, &rd, &dg);
+    }
     sample(&c, &rd, 1u, 1);
     if (checked_init(&c, in_range(&c)) != K(OK)) {
         /* no state from these params: step from the spec's initial state (the expectations still apply) */
@@ -759,7 +782,7 @@ static int run(const uint8_t* data, size_t size, unsigned max_steps, int long_ru
         }
         {
             int rng_ok = in_range(&c);
-            int status = checked_step(&c, "step", rng_ok);
+            int status = degraded ? checked_degraded_step(&c, &dg, &rd, rng_ok) : checked_step(&c, "step", rng_ok);
             if (long_run) {
                 MRMF_CHECK(status == K(OK) && rng_ok && c.clean, "long run: step %u: status %d, in range %d",
                            k, status, rng_ok);

@@ -87,8 +87,14 @@ typedef struct {
     unsigned long null_calls;
     unsigned long abi_calls;      /* CasADi-ABI calls (step and component laws) */
     unsigned long sign_checks;    /* torque-estimate sign/magnitude checks */
+    unsigned long plain_steps[2];    /* aci_step calls checked, by precision (0 double, 1 float) */
+    unsigned long degraded_steps[2]; /* aci_step_degraded calls checked, by precision */
+    unsigned long degraded_phase[4]; /* non-OK degraded torques checked: hold, ramp, safe, corrupted struct */
 } mrmf_stats_t;
 extern mrmf_stats_t mrmf_stats;
+
+/* Prints the step counters (the campaign's unit, docs/reliability.md) to f; mrm_fuzz_one.c. */
+void mrmf_print_steps(FILE* f);
 
 /* The fuzz entry (mrm_fuzz_one.c): byte 0 bit 0 selects the precision, the rest is the scenario. */
 int mrm_fuzz_one(const uint8_t* data, size_t size);
