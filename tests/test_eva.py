@@ -32,6 +32,15 @@ def test_recorded_result_is_for_the_committed_c_and_has_no_unexplained_alarm() -
     for r in contract:
         if r["function"].endswith("aci_step"):
             assert r["shown"]["status"] == "{0}" and r["shown"]["u"] == "[-1. .. 1.]", r["name"]
+    # the degraded step (both precisions): from the state box and any counter m in [0, K + R] it returns
+    # MRM_OK with |u| <= u_max; with T = 0 (ERR_PARAMS on every path) the hold/ramp/safe rule runs for
+    # every m in [1, K + R] without an alarm
+    degraded = {r["name"]: r for r in contract if r["function"].endswith("aci_step_degraded")}
+    for precision in ("double", "single"):
+        ok, err = degraded[f"step_degraded_{precision}"], degraded[f"step_degraded_error_{precision}"]
+        assert ok["shown"]["status"] == "{0}" and ok["shown"]["u"] == "[-1. .. 1.]", ok["name"]
+        assert err["shown"]["status"] == "{2}" and err["shown"]["n_bad"] == "[1..440]", err["name"]
+        assert not err["alarms"], err["name"]
     # both precisions, the flat API and every component law of the manifest
     manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
     analysed = {r["function"] for r in contract}

@@ -6,8 +6,10 @@
 
 Each analysis is one ``frama-c -eva`` run over a generated driver (``tools/eva_driver.py``: the input
 contract's boxes as the initial state) and one library (``generated/c/mrm_aci.c`` or ``mrm_aci_f32.c``):
-the flat API (``aci_init``; ``aci_step`` from a state box; ``aci_init`` then ``aci_step``) and every
-component law, in both precisions. Eva reports an alarm wherever it cannot exclude a run-time error:
+the flat API (``aci_init``; ``aci_step`` from a state box; ``aci_init`` then ``aci_step``;
+``aci_step_degraded`` from a state box with any degraded counter, and with T = 0 so that it takes the
+hold/ramp/safe-torque rule) and every component law, in both precisions. Eva reports an alarm
+wherever it cannot exclude a run-time error:
 division by zero, a non-finite (overflowed or NaN) float value (``-warn-special-float non-finite``),
 an invalid memory access, an uninitialised read, a signed overflow. 0 alarms over a box is a proof that
 none of these can occur for any input in it (modulo the libm models of ``LIBM_MODELS``).
@@ -120,7 +122,7 @@ def drivers(state_bound: dict[str, float], beyond: bool) -> list[tuple[Driver, f
     out: list[tuple[Driver, float]] = []
     for precision in PRECISIONS:
         S = state_bound[precision]
-        for what in ("init", "init_step", "step"):
+        for what in ("init", "init_step", "step", "step_degraded", "step_degraded_error"):
             out.append((flat_driver(precision, what, n, names, values, state_names, S), S))
         for name, fn in fns.items():
             if name not in ("init", "step"):
