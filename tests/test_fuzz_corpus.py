@@ -105,6 +105,14 @@ def test_corpus_random_and_long_run(driver):
     # every branch of the contract was exercised, not just the happy path
     assert min(ok, params, inputs, state, result) > 0, res.stdout
     assert "long run: 100000 in-range steps per precision: all MRM_OK" in res.stdout
+    # the step counters of the campaign (fuzz/campaign.py): both precisions, both step functions, and
+    # every branch of the degraded rule (hold, ramp, safe torque, corrupted struct)
+    for precision in ("double", "float32"):
+        m = re.search(rf"mrm-fuzz steps {precision}: (\d+) \(aci_step (\d+), aci_step_degraded (\d+)\)", res.stdout)
+        assert m and int(m.group(1)) == int(m.group(2)) + int(m.group(3)) and int(m.group(3)) > 0, res.stdout
+    phases = re.search(r"degraded torques checked: hold (\d+), ramp (\d+), safe (\d+), corrupted struct (\d+)",
+                       res.stdout)
+    assert phases and min(map(int, phases.groups())) > 0, res.stdout
 
 
 def test_harness_fails_on_a_violated_property(driver):
@@ -140,3 +148,21 @@ def test_harness_catches_a_broken_saturation(driver, tmp_path):
     res = _run(broken, "--random", "500", "--seed", "11")
     assert res.returncode != 0
     assert "|u_1|" in res.stderr and "> u_max =" in res.stderr
+
+
+def test_harness_catches_a_broken_degraded_hold(driver, tmp_path):
+    """A generated degraded step that holds u_last one period too long (m <= K + 1) is caught: the
+    harness checks the header's hold/ramp rule, not just finiteness."""
+    del driver  # only for the sanitizer skip
+    gen = tmp_path / "gen"
+    gen.mkdir()
+    for p in GEN.glob("mrm_aci*.[ch]"):
+        text = p.read_text()
+        if p.suffix == ".c":
+            assert text.count("if (m <= K) {") == 1, f"{p.name}: the hold branch of the degraded step not found"
+            text = text.replace("if (m <= K) {", "if (m <= K + 1) {")
+        (gen / p.name).write_text(text)
+    broken = build_driver(gen)
+    res = _run(broken, "--random", "3000", "--seed", "1")
+    assert res.returncode != 0
+    assert "step_degraded: ramp" in res.stderr and "property violated" in res.stderr
