@@ -117,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--target", choices=("host", "cortex-m4f", "cortex-m7"), default="host",
                      help="also write a CMake toolchain file and Makefile rules for arm-none-eabi-gcc "
                           "(cortex-m4f: the float32 library; cortex-m7: both) (default: %(default)s)")
+    gen.add_argument("--math", choices=("libm", "kernels"), default="libm",
+                     help="exp in the C: libm (math.h) or kernels (an inline exp/expf written with the code, "
+                          "error bound proven in docs/accuracy.md) (default: %(default)s)")
 
     ver = _command(sub, "verify", "verify the paper's gain and stability conditions",
                    "Evaluate every condition of the paper (Theorems 1-3, Properties 1-3, the sampled-data loop) "
@@ -288,7 +291,7 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "generate":
             from mrm_codegen.generate import run_generate
 
-            return run_generate(args.spec, args.out, args.precision, args.target)
+            return run_generate(args.spec, args.out, args.precision, args.target, args.math)
         if args.command == "verify":
             from mrm_codegen.verify import run_verify
 

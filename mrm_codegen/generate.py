@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross
+from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross, exp_bound
 from mrm_codegen.backends.c import targets
 from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
@@ -179,11 +179,13 @@ def _target(name: str, precs: list[str]) -> targets.Target | None:
     return t
 
 
-def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, target: str = "host"
-                ) -> dict[str, bytes]:
+def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, target: str = "host",
+                math: str = "libm") -> dict[str, bytes]:
     """Every generated file (relative path → bytes), manifest included; ``target`` adds its build files
-    (:mod:`mrm_codegen.backends.c.targets`) and a ``target`` entry to the manifest."""
+    (:mod:`mrm_codegen.backends.c.targets`) and a ``target`` entry to the manifest; ``math = "kernels"``
+    has the C call the generated exp kernel (``c.MATH_MODES``) and adds a ``c.math`` entry to the manifest."""
     precs = _precisions(precision)
+    _check_math(math)
     tgt = _target(target, precs)
     st = Structure.from_spec(spec)
     init, step = build.controller_functions(st)
@@ -196,7 +198,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
               f"sha256 {sha[:16]}...). Do not edit; regenerate with `mrm-codegen generate`."]
     files: dict[str, str] = {}
     for prec in precs:
-        lib = build.controller_library(st, defaults, prec, banner, degraded=inputs.degraded_rule(spec))
+        lib = build.controller_library(st, defaults, prec, banner, degraded=inputs.degraded_rule(spec), math=math)
         files.update({f"c/{name}": text for name, text in lib.items()})
     first = precs[0]
     files["c/main.c"] = c.emit_main(step, prefix=PREFIX[first], basename=FILE_BASE[first],
@@ -295,6 +297,12 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
             "outputs": [_port_json(p, b[k]) for k, p in enumerate(fn.outputs)],
             "transcendental_calls": programs[fn.name].transcendental_calls(),
         })
+    if math == "kernels":
+        manifest["c"]["standard"] = manifest["c"]["standard"].replace("<math.h> only", "<math.h> and <stdint.h> only")
+        manifest["c"]["math"] = {
+            "exp": "generated inline kernel (docs/accuracy.md, The exp kernel)",
+            "relative_error_bound_u": {p: exp_bound.bound_u(p) for p in precs},
+            "subnormal_result": "adds at most half the smallest subnormal (2^-1075 double, 2^-150 float)"}
     manifest["error_budget"]["summary"] = {
         fn.name: {port.name: _budget_summary(budgets[fn.name][k]) for k, port in enumerate(fn.outputs)}
         for fn in (step, init)}
@@ -337,8 +345,15 @@ def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:
     output.replace_folder(out, shown, RECORD, fill)
 
 
-def run_generate(spec_path: str | None, out_dir: str, precision: str, target: str = "host") -> int:
+def _check_math(math: str) -> None:
+    if math not in c.MATH_MODES:
+        raise UserError(f"--math = {math!r}: expected one of {', '.join(c.MATH_MODES)}")
+
+
+def run_generate(spec_path: str | None, out_dir: str, precision: str, target: str = "host",
+                 math: str = "libm") -> int:
     tgt = _target(target, _precisions(precision))
+    _check_math(math)
     out = Path(out_dir)
     output.check_out(out, str(out_dir), RECORD)  # before any work: fail in well under a second
     if tgt is not None:  # a missing tool: one line naming its Debian package, before any work
@@ -346,9 +361,9 @@ def run_generate(spec_path: str | None, out_dir: str, precision: str, target: st
         cross.qemu(f"--target {target} (the instruction count of the resource report)")
     spec = load_valid_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    files = build_files(spec, spec_file, precision, shipped=spec_path is None, target=target)
+    files = build_files(spec, spec_file, precision, shipped=spec_path is None, target=target, math=math)
     write_atomic(out, files, out_dir)
-    where = "" if tgt is None else f", target {target}"
+    where = ("" if tgt is None else f", target {target}") + ("" if math == "libm" else f", math {math}")
     sys.stdout.write(f"mrm-codegen: wrote {len(files)} files to {out_dir} (spec '{spec.meta.name}', "
                      f"precision {precision}{where})\n")
     return 0

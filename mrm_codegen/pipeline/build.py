@@ -83,19 +83,19 @@ def programs(st: Structure) -> Mapping[str, Program]:
 
 @cache
 def _library(st: Structure, default_params: tuple[float, ...], precision: str, banner: tuple[str, ...],
-             degraded: DegradedRule, declared: _Declared) -> dict[str, str]:
+             degraded: DegradedRule, declared: _Declared, math: str) -> dict[str, str]:
     init, step = controller_functions(st)
     return c.emit_controller_library(step, init, component_functions(st), list(default_params), precision,
-                                     degraded=degraded, banner=banner, programs=programs(st))
+                                     degraded=degraded, banner=banner, programs=programs(st), math=math)
 
 
 def controller_library(st: Structure, default_params: Sequence[float], precision: str,
-                       banner: Sequence[str] = (), *, degraded: DegradedRule) -> dict[str, str]:
+                       banner: Sequence[str] = (), *, degraded: DegradedRule, math: str = "libm") -> dict[str, str]:
     """The C library of one precision (``c.LIBRARY_NAMES``): header and source text by file name, with
     ``default_params`` in its initializer and ``degraded`` the flat API's degraded mode (the spec's
     ``[degraded]`` table, :func:`mrm_codegen.pipeline.inputs.degraded_rule`). ``generate`` writes it,
-    ``simulate`` and ``fmu`` compile it."""
-    return _library(st, tuple(default_params), precision, tuple(banner), degraded, joint_param_fields())
+    ``simulate`` and ``fmu`` compile it. ``math``: ``libm`` or ``kernels`` (``c.MATH_MODES``)."""
+    return _library(st, tuple(default_params), precision, tuple(banner), degraded, joint_param_fields(), math)
 
 
 def numpy_module(st: Structure, prefix: str, banner: Sequence[str], default_params: Sequence[float]) -> str:

@@ -12,9 +12,15 @@ Compiling and loading is :mod:`mrm_codegen.backends.toolchain`.
 
 from mrm_codegen.backends.c.build import emit_cmake, emit_main, emit_makefile
 from mrm_codegen.backends.c.casadi_abi import CASADI_REAL
-from mrm_codegen.backends.c.library import LIBRARY_NAMES, STATUS_CODES, emit_controller_library, emit_library
+from mrm_codegen.backends.c.library import (
+           LIBRARY_NAMES,
+           MATH_MODES,
+           STATUS_CODES,
+           emit_controller_library,
+           emit_library,
+)
 from mrm_codegen.backends.c.printer import CPrinter, emit_c_core, emit_function_body, function_doc
 
-__all__ = ["CASADI_REAL", "LIBRARY_NAMES", "STATUS_CODES", "CPrinter", "emit_c_core", "emit_cmake",
+__all__ = ["CASADI_REAL", "LIBRARY_NAMES", "MATH_MODES", "STATUS_CODES", "CPrinter", "emit_c_core", "emit_cmake",
            "emit_controller_library", "emit_function_body", "emit_library", "emit_main", "emit_makefile",
            "function_doc"]

@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 import sympy as sp
 
 from mrm_codegen.backends import contract
+from mrm_codegen.backends.c import exp_kernel
 from mrm_codegen.backends.c.casadi_abi import CASADI_REAL, CasadiAbiMixin
 from mrm_codegen.backends.c.printer import CPrinter, emit_function_body, function_doc, port_arg_names
 from mrm_codegen.backends.c.text import chunks, render, wrap_comment
@@ -20,6 +21,9 @@ from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.symbolic.ir import Function
 
 #: status codes of the flat API (value, suffix, meaning); documented in the header
+#: how the generated C evaluates exp: math.h, or the generated inline kernel with its proven bound
+MATH_MODES = ("libm", "kernels")
+
 STATUS_CODES: tuple[tuple[int, str, str], ...] = (
     (0, "OK", "success: outputs written, state advanced"),
     (1, "ERR_NULL", "a pointer argument is NULL (out, when not NULL, is zeroed)"),
@@ -36,7 +40,7 @@ class _Lib(CasadiAbiMixin):
 
     def __init__(self, step: Function, init: Function, components: Sequence[Function],
                  programs: Mapping[str, Program], default_params: Sequence[float], precision: str, prefix: str,
-                 basename: str, banner: Sequence[str], degraded: DegradedRule) -> None:
+                 basename: str, banner: Sequence[str], degraded: DegradedRule, math: str = "libm") -> None:
         self.step, self.init, self.components = step, init, list(components)
         self.functions = [init, step, *components]
         self.programs = programs
@@ -47,7 +51,11 @@ class _Lib(CasadiAbiMixin):
         self.P = prefix.upper()
         self.basename = basename
         self.banner = list(banner)
-        self.pr = CPrinter(precision)
+        if math not in MATH_MODES:
+            raise ValueError(f"math = {math!r}: expected one of {', '.join(MATH_MODES)}")
+        self.math = math
+        self.exp_symbol = exp_kernel.kernel_name(prefix) if math == "kernels" else None
+        self.pr = CPrinter(precision, self.exp_symbol)
         self.ports = {p.name: p for p in step.inputs}
         if [p.name for p in step.inputs] != ["state", "meas", "ref", "params"]:
             raise ValueError("step inputs must be (state, meas, ref, params)")
@@ -143,7 +151,8 @@ class _Lib(CasadiAbiMixin):
         for fn in self.functions:
             ins, outs = port_arg_names(fn)
             functions += ["/*", *function_doc(fn), " */", self._eval_proto(fn), "{",
-                          *emit_function_body(self.programs[fn.name], self.precision, ins, outs, alias_safe=False),
+                          *emit_function_body(self.programs[fn.name], self.precision, ins, outs, alias_safe=False,
+                                              exp_symbol=self.exp_symbol),
                           "}", ""]
             functions += self._abi(fn, sp_names)
         divisors = [str(k) for k in self.positive] or ["0"]  # C has no empty array
@@ -152,6 +161,8 @@ class _Lib(CasadiAbiMixin):
             "BASENAME": self.basename, "BANNER": wrap_comment(self.banner), "P": p, "PU": self.P, "CT": ct,
             "ZERO": self.pr.literal(0), "CASADI_ZEROS": zeros, "SPARSITY": sp_lines,
             "CASADI_BOUNDARY": self._boundary_helpers(), "FUNCTIONS": functions,
+            "MATH_KERNELS": (["#include <stdint.h>", "", *exp_kernel.kernel_source(self.precision, p), ""]
+                             if self.math == "kernels" else []),
             "N_DIVISOR_TABLE": str(len(divisors)), "DIVISOR_TABLE": chunks(divisors, 16, "    "),
             "N_DIVISORS": str(len(self.positive)), "LO": lo, "HI": hi,
             "STATUS_MESSAGES": [f'    case {self.P}{suffix}: return "{meaning}";' for _, suffix, meaning in
@@ -168,23 +179,24 @@ LIBRARY_NAMES: dict[str, tuple[str, str]] = {"double": ("mrm_aci", "mrm_"), "sin
 
 def emit_library(step: Function, init: Function, components: Sequence[Function], default_params: Sequence[float],
                  *, precision: str, prefix: str, basename: str, degraded: DegradedRule, banner: Sequence[str] = (),
-                 programs: Mapping[str, Program] | None = None) -> dict[str, str]:
-    """Header and source of the controller library in one precision: ``{basename}.h``, ``{basename}.c``."""
+                 programs: Mapping[str, Program] | None = None, math: str = "libm") -> dict[str, str]:
+    """Header and source of the controller library in one precision: ``{basename}.h``, ``{basename}.c``;
+    ``math``: ``libm`` calls math.h's exp, ``kernels`` the generated inline kernel (backends/c/exp_kernel.py)."""
     fns = [init, step, *components]
     progs = dict(programs or {})
     for fn in fns:
         if fn.name not in progs:
             progs[fn.name] = lower(fn)
-    lib = _Lib(step, init, components, progs, default_params, precision, prefix, basename, banner, degraded)
+    lib = _Lib(step, init, components, progs, default_params, precision, prefix, basename, banner, degraded, math)
     return {f"{basename}.h": lib.header(), f"{basename}.c": lib.source()}
 
 
 def emit_controller_library(step: Function, init: Function, components: Sequence[Function],
                             default_params: Sequence[float], precision: str, *, degraded: DegradedRule,
-                            banner: Sequence[str] = (), programs: Mapping[str, Program] | None = None
-                            ) -> dict[str, str]:
+                            banner: Sequence[str] = (), programs: Mapping[str, Program] | None = None,
+                            math: str = "libm") -> dict[str, str]:
     """:func:`emit_library` under the precision's :data:`LIBRARY_NAMES`: the library ``generate`` writes and
     ``simulate`` compiles in memory (only the banner differs)."""
     basename, prefix = LIBRARY_NAMES[precision]
     return emit_library(step, init, components, default_params, precision=precision, prefix=prefix,
-                        basename=basename, degraded=degraded, banner=banner, programs=programs)
+                        basename=basename, degraded=degraded, banner=banner, programs=programs, math=math)

@@ -1,0 +1,48 @@
+"""The inline ``exp``/``expf`` kernel of ``generate --math kernels``: its constants and its C text.
+
+The constants (:func:`mrm_codegen.backends.exp_bound.constants`, correctly rounded with mpmath) are
+printed as C99 hexadecimal literals, so the C text is exact and byte-reproducible. The error bound the
+kernel is proven to meet is :func:`mrm_codegen.backends.exp_bound.bound_u` (docs/accuracy.md).
+"""
+
+from __future__ import annotations
+
+import mpmath as mp
+
+from mrm_codegen.backends.c.text import chunks, render
+from mrm_codegen.backends.exp_bound import FORMATS, KERNEL, Format, bound_u, constants, table
+
+
+def _hex(v: float, fmt: Format) -> str:
+    if v == 0:
+        return "0.0" + fmt.suffix
+    mant, exp = float(v).hex().split("p")
+    return mant.rstrip("0").rstrip(".") + "p" + exp + fmt.suffix
+
+
+def kernel_name(prefix: str) -> str:
+    return f"{prefix}kernel_exp"
+
+
+def kernel_source(precision: str, prefix: str) -> list[str]:
+    """Lines of the kernel (and its table) for a library of ``precision`` with symbol ``prefix``."""
+    fmt, kp = FORMATS[precision], KERNEL[precision]
+    c = constants(precision)
+    h = {k: _hex(v, fmt) for k, v in c.items()}
+    poly = h[f"C{kp.degree}"]
+    for i in range(kp.degree - 1, 1, -1):
+        poly = f"({h[f'C{i}']} + r * {poly})"
+    poly = f"r * ({_hex(1.0, fmt)} + r * {poly})"
+    kmax = int(abs(kp.xmin) / float(mp.log(2) / 32)) + 2
+    ebias = (kmax + 64) // 32 + 1
+    return render("exp_kernel.c.in", {
+        "F": kernel_name(prefix), "P": prefix, "CT": fmt.ctype, "UT": fmt.uint, "MANT": str(fmt.mant),
+        "BIAS": str(fmt.bias), "EMIN": str(fmt.emin), "EMAX": str(fmt.emax), "EFAST_LO": str(fmt.emin + 1),
+        "UBITS": str(fmt.mant + 1), "BOUND_U": f"{bound_u(precision):.3g}", "DEGREE": str(kp.degree),
+        "XMAX": h["XMAX"], "XMIN": h["XMIN"], "XMAX_DEC": repr(kp.xmax), "XMIN_DEC": repr(kp.xmin),
+        "HALFMIN": str(-fmt.emin + fmt.mant + 1), "INV_LN2_32": h["INV_LN2_32"], "TMAX": str(kmax),
+        "LN2_32_HI": h["LN2_32_HI"], "LN2_32_LO": h["LN2_32_LO"], "POLY": poly,
+        "ZERO": _hex(0.0, fmt), "HALF": _hex(0.5, fmt), "MHALF": _hex(-0.5, fmt),
+        "KBIAS": str(32 * ebias), "EBIAS": str(ebias),
+        "TABLE": chunks([_hex(v, fmt) for v in table(precision)], 4, "    "),
+    }).removesuffix("\n").split("\n")
