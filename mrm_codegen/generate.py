@@ -59,7 +59,8 @@ def _sig2(x: float) -> float:
 
 
 def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Spec, module: types.ModuleType,
-                  single: bool, params: list[float] | None = None) -> dict[str, list[list[dict]]]:
+                  single: bool, params: list[float] | None = None, math: str = "libm"
+                  ) -> dict[str, list[list[dict]]]:
     """Per function, output port and signal: the rounding-error budget of each precision and the
     float32 error measured by running the generated NumPy code in float32 against float64.
 
@@ -70,6 +71,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
     ``single_sampled``: the largest bound at ``BUDGET_SAMPLES`` physical inputs (:func:`inputs.sample_inputs`,
     fixed seed) — an estimate, not a bound. Bounds and estimates are rounded up to two digits;
     ``single_measured`` (to nearest) is measured at those samples and at the worst points of the bounds.
+    ``math``: the C's exp (libm, or the kernel whose proven bound then enters the bounds).
     """
     pv = list(params) if params is not None else param_values(spec)
     rng = np.random.default_rng(BUDGET_SEED)
@@ -79,7 +81,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
         draws = rng.random((BUDGET_SAMPLES, inputs.n_draws(fn)))
         ins = inputs.sample_inputs(fn, spec, draws, pv)
         decl = inputs.declared_inputs(fn, spec, pv)
-        sampled = {name: budget.point_bounds(fn, ins, u) for name, u in precs}
+        sampled = {name: budget.point_bounds(fn, ins, u, math=math) for name, u in precs}
         where = {sym: (p, k) for p, port in enumerate(fn.inputs) for k, sym in enumerate(port.values)}
         worst: list[list[np.ndarray]] = []  # inputs at the worst points of the single bounds
         ports = []
@@ -89,7 +91,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
                 e: dict[str, float] = {}
                 if budget.dependencies(fn, expr) <= set(decl):
                     for name, u in precs:
-                        r = box_bound.bound_over_box(fn, expr, decl, u)
+                        r = box_bound.bound_over_box(fn, expr, decl, u, math_mode=math)
                         e[f"{name}_bound"] = budget.round_up(r.bound)
                         if name == "single" and r.best_point:
                             x = [a[:1].copy() for a in ins]
@@ -216,7 +218,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
 
     module = types.ModuleType(f"_{BASENAME}_budget")
     exec(compile(np_text, f"numpy/{BASENAME}.py", "exec"), module.__dict__)  # noqa: S102 - our own output
-    budgets = error_budgets(fns, programs, spec, module, "single" in precs, defaults)
+    budgets = error_budgets(fns, programs, spec, module, "single" in precs, defaults, math)
 
     data = {name: text.encode("utf-8") for name, text in files.items()}
     manifest = {
@@ -299,10 +301,9 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
         })
     if math == "kernels":
         manifest["c"]["standard"] = manifest["c"]["standard"].replace("<math.h> only", "<math.h> and <stdint.h> only")
-        manifest["c"]["math"] = {
-            "exp": "generated inline kernel (docs/accuracy.md, The exp kernel)",
-            "relative_error_bound_u": {p: exp_bound.bound_u(p) for p in precs},
-            "subnormal_result": "adds at most half the smallest subnormal (2^-1075 double, 2^-150 float)"}
+        manifest["c"]["math"] = exp_bound.manifest_entry(precs)
+        manifest["error_budget"]["method"] = manifest["error_budget"]["method"].replace(
+            "libm exp/tan/atan/tanh", "exp within the generated kernel's proven bound (c.math), libm tan/atan/tanh")
     manifest["error_budget"]["summary"] = {
         fn.name: {port.name: _budget_summary(budgets[fn.name][k]) for k, port in enumerate(fn.outputs)}
         for fn in (step, init)}

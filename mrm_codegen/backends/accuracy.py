@@ -21,6 +21,7 @@ import mpmath
 import numpy as np
 import sympy as sp
 
+from mrm_codegen.backends import exp_bound
 from mrm_codegen.symbolic.interpret import Interpreter, unary
 from mrm_codegen.symbolic.ir import Function
 
@@ -29,6 +30,17 @@ U_SINGLE = 2.0**-24
 #: libm error allowance in units of u (4u = 2 ulp): glibc's exp/tan/atan (double and float) are < 1 ulp;
 #: NumPy's SIMD loops are documented within a few ulp
 LIB_U = 8.0
+
+
+def library_u(name: str, u: float, math: str = "libm") -> float:
+    """Relative error allowance of one library call ``name`` in unit roundoff ``u`` (times |f(a)|):
+    ``LIB_U``·u, or with ``math = "kernels"`` the generated exp kernel's proven bound for ``exp``
+    (:func:`mrm_codegen.backends.exp_bound.bound_u`; its subnormal half-ulp is the ``eta`` every call adds)."""
+    if math == "kernels" and name == "exp":
+        return exp_bound.bound_u("double" if u == U_DOUBLE else "single") * u
+    if math not in ("libm", "kernels"):
+        raise ValueError(f"math = {math!r}: expected libm or kernels")
+    return LIB_U * u
 #: absolute error of one rounding at the bottom of the range (gradual underflow), per precision
 _ETA = {U_DOUBLE: 2.0**-1074, U_SINGLE: 2.0**-149}
 
@@ -109,12 +121,12 @@ def _const(c: sp.Expr, u: float) -> tuple[float, float]:
     return r, abs(float(sp.N(c - sp.Rational(r), 30)))
 
 
-def error_bound(fn: Function, inputs: Sequence[np.ndarray], u: float, input_rel: float = 0.0
-                ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def error_bound(fn: Function, inputs: Sequence[np.ndarray], u: float, input_rel: float = 0.0,
+                math: str = "libm") -> tuple[list[np.ndarray], list[np.ndarray]]:
     """(values, bounds) per output port, arrays (batch, size): first-order bound on |computed − exact|.
 
     ``inputs`` are arrays (batch, size) per input port; ``input_rel`` is the relative error each input
-    carries (u for inputs rounded to single precision, else 0).
+    carries (u for inputs rounded to single precision, else 0); ``math``: see :func:`library_u`.
     """
     batch = np.asarray(inputs[0]).reshape(-1, fn.inputs[0].size).shape[0]
     ins = []
@@ -122,7 +134,7 @@ def error_bound(fn: Function, inputs: Sequence[np.ndarray], u: float, input_rel:
         a = np.asarray(arr, dtype=np.float64).reshape(batch, port.size)
         ins.append([(a[:, k], input_rel * np.abs(a[:, k])) for k in range(port.size)])
     with np.errstate(all="ignore"):
-        outs = _Bound(u, _ETA.get(u, 0.0)).run(fn, ins)
+        outs = _Bound(u, _ETA.get(u, 0.0), math).run(fn, ins)
         vals = [np.stack([np.broadcast_to(v, (batch,)) for v, _ in pairs], axis=-1) for pairs in outs]
         errs = [np.stack([np.broadcast_to(e, (batch,)) for _, e in pairs], axis=-1) for pairs in outs]
     return vals, errs
@@ -134,9 +146,9 @@ class _Bound(Interpreter[tuple]):
     NAME = "error bound"
     FOLD_NUMBERS = True  # a numeric factor is one literal, rounded once, as the printers write it
 
-    def __init__(self, u: float, eta: float) -> None:
+    def __init__(self, u: float, eta: float, math: str = "libm") -> None:
         super().__init__()
-        self.u, self.eta = u, eta
+        self.u, self.eta, self.math = u, eta, math
 
     def op_Number(self, e: sp.Expr) -> tuple:
         return _const(e, self.u)
@@ -214,7 +226,7 @@ class _Bound(Interpreter[tuple]):
                 "sin": lambda: np.abs(np.cos(a)) * ae, "cos": lambda: np.abs(np.sin(a)) * ae,
                 "tan": lambda: (1 + v * v) * ae, "atan": lambda: ae / (1 + a * a),
                 "tanh": lambda: (1 - v * v) * ae}[name]()
-        return (v, prop + LIB_U * self.u * np.abs(v) + self.eta)
+        return (v, prop + library_u(name, self.u, self.math) * np.abs(v) + self.eta)
 
     op_log = op_sin = op_cos = op_tan = op_atan = op_tanh = op_exp
 

@@ -56,7 +56,7 @@ class BoxBound:
 
 def bound_over_box(fn: Function, expr: sp.Expr, decl: Mapping[sp.Symbol, Declared], u: float,
                    rtol: float = 0.05, stall: float = 0.01, min_boxes: int = 2000, max_boxes: int = 200_000,
-                   batch: int = 512) -> BoxBound:
+                   batch: int = 512, math_mode: str = "libm") -> BoxBound:
     """Best-first branch and bound of the error bound of ``expr`` over the declared box of its inputs.
 
     Each round halves the ``batch`` sub-boxes with the largest bound along their relatively widest
@@ -65,7 +65,7 @@ def bound_over_box(fn: Function, expr: sp.Expr, decl: Mapping[sp.Symbol, Declare
     (checked from ``min_boxes`` on, "stalled": a thin region of large error, e.g. the edge of the tan
     clamp of the torque estimate between the two encoder angles, which sub-box centres rarely hit), or
     after ``max_boxes``. In every case the result is the maximum over a partition of the box: an upper
-    bound over all of it.
+    bound over all of it. ``math_mode``: the library calls' allowance (``accuracy.library_u``).
     """
     dims = sorted((s for s in dependencies(fn, expr) if decl[s].source == "contract"), key=str)
     lo0 = np.array([[decl[s].lo for s in dims]], dtype=np.float64).reshape(1, len(dims))
@@ -73,7 +73,7 @@ def bound_over_box(fn: Function, expr: sp.Expr, decl: Mapping[sp.Symbol, Declare
     width0 = np.where(hi0 - lo0 > 0, hi0 - lo0, 1.0)
 
     def upper(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        (_, _, err), = evaluate(fn, _env(decl, dims, lo, hi, u), [expr], u)
+        (_, _, err), = evaluate(fn, _env(decl, dims, lo, hi, u), [expr], u, math_mode)
         return np.broadcast_to(err, (lo.shape[0],)).astype(np.float64)
 
     pool_lo, pool_hi, pool_u = lo0, hi0, upper(lo0, hi0)

@@ -16,7 +16,8 @@ exact value over a box and a bound on |computed − exact| at every point of it
 (:mod:`mrm_codegen.backends.interval`, one rule per IR operator).
 
 It is a bound under these assumptions: IEEE-754 arithmetic with round to nearest (no flush to zero),
-the libm's float/double exp, tan, atan, tanh within ``LIB_U``/2 ulp, and a printed expression that
+the libm's float/double exp, tan, atan, tanh within ``LIB_U``/2 ulp (exp: the generated kernel's proven bound
+with ``math = "kernels"``), and a printed expression that
 rounds no more often than the IR node it comes from (products and quotients are grouped, sums and
 products may be reassociated by the CSE; each is counted with as many roundings as the IR has, or more).
 Every endpoint computed in double is widened outward and every error rounded up.
@@ -70,7 +71,7 @@ def dependencies(fn: Function, expr: sp.Expr) -> set[sp.Symbol]:
 
 
 def point_bounds(fn: Function, inputs: Sequence[np.ndarray], u: float, params_ports: Sequence[str] = (
-        "params", "jparams")) -> list[np.ndarray]:
+        "params", "jparams"), math: str = "libm") -> list[np.ndarray]:
     """The bound at each of a batch of points (arrays (batch, size) per input port), per output port
     (arrays (batch, size)); parameters get their exact float rounding error, every other input u·|x|."""
     batch = np.asarray(inputs[0]).reshape(-1, fn.inputs[0].size).shape[0]
@@ -81,7 +82,7 @@ def point_bounds(fn: Function, inputs: Sequence[np.ndarray], u: float, params_po
             env[sym] = (a[:, k], a[:, k], input_error(a[:, k], a[:, k], port.name in params_ports, u))
     out = []
     for p in fn.outputs:
-        nodes = evaluate(fn, env, list(p.values), u)
+        nodes = evaluate(fn, env, list(p.values), u, math)
         out.append(np.stack([np.broadcast_to(err, (batch,)) for _, _, err in nodes], axis=-1))
     return out
 

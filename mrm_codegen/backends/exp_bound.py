@@ -116,3 +116,10 @@ def bound_u(precision: str) -> float:
     """The kernel's relative error bound in units of u (2^-53 double, 2^-24 float), normal results; a
     subnormal result may add half of :data:`SUBNORMAL_MIN`. In ulp of the result: at most this number."""
     return terms(precision)["total_u"]
+
+
+def manifest_entry(precisions: list[str]) -> dict:
+    """The manifest's ``c.math`` record of a ``--math kernels`` library."""
+    return {"exp": "generated inline kernel (docs/accuracy.md, The exp kernel)",
+            "relative_error_bound_u": {p: bound_u(p) for p in precisions},
+            "subnormal_result": "adds at most half the smallest subnormal (2^-1075 double, 2^-150 float)"}

@@ -5,7 +5,8 @@ This is the interval form of the rounding-error analysis of :mod:`mrm_codegen.ba
 point of it. An operation's propagated error is its derivative's supremum over the *hull*
 ``[lo − err, hi + err]`` (which holds both the exact and the computed operands) times the operands'
 errors — the mean-value theorem, so no second-order term is dropped — plus its own rounding:
-γ_k = k·u/(1 − k·u) for k roundings of a sum or product (in any order), ``LIB_U``·u for a libm call,
+γ_k = k·u/(1 − k·u) for k roundings of a sum or product (in any order), ``LIB_U``·u for a libm call
+(exp: the kernel's proven bound with ``math = "kernels"``),
 u and the subnormal spacing for every input and literal. A degenerate box (lo = hi) gives the bound at
 one point. Every endpoint computed here in double is widened outward and every error rounded up.
 The assumptions (IEEE-754 round to nearest, the libm's accuracy, the printed grouping) are those of
@@ -20,7 +21,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import sympy as sp
 
-from mrm_codegen.backends.accuracy import LIB_U, U_DOUBLE, U_SINGLE
+from mrm_codegen.backends.accuracy import U_DOUBLE, U_SINGLE, library_u
 from mrm_codegen.symbolic.interpret import Interpreter
 from mrm_codegen.symbolic.ir import Function
 
@@ -75,9 +76,10 @@ class _Interval(Interpreter[Node]):
     NAME = "interval error bound"
     FOLD_NUMBERS = True  # a numeric factor is one literal, rounded once, as the printers write it
 
-    def __init__(self, u: float) -> None:
+    def __init__(self, u: float, math: str = "libm") -> None:
         super().__init__()
         self.u = u
+        self.math = math
         self.eta = ETA[u]
         self.floors: dict[sp.Expr, float] = {}
 
@@ -248,7 +250,7 @@ class _Interval(Interpreter[Node]):
     def _libm(self, name: str, a: Node) -> Node:
         lo, hi, err = a
         hlo, hhi = lo - err, hi + err
-        lib = LIB_U * self.u
+        lib = library_u(name, self.u, self.math)
         with np.errstate(over="ignore", invalid="ignore"):
             if name == "exp":
                 vlo, vhi = np.exp(lo), np.exp(hi)
@@ -295,10 +297,12 @@ def mag(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return _mag(lo, hi)
 
 
-def evaluate(fn: Function, env: Mapping[sp.Symbol, Node], exprs: Sequence[sp.Expr], u: float) -> list[Node]:
+def evaluate(fn: Function, env: Mapping[sp.Symbol, Node], exprs: Sequence[sp.Expr], u: float,
+             math: str = "libm") -> list[Node]:
     """(lo, hi, err) of each expression of ``fn`` over boxes; ``env`` gives every input symbol used
-    (an intermediate is evaluated when an expression first needs it)."""
-    ev = _Interval(u)
+    (an intermediate is evaluated when an expression first needs it); ``math``: the library calls'
+    allowance (:func:`mrm_codegen.backends.accuracy.library_u`)."""
+    ev = _Interval(u, math)
     ev.define(fn)
     for k, v in env.items():
         ev.bind(k, tuple(np.asarray(x, dtype=np.float64) for x in v))  # type: ignore[arg-type]
