@@ -50,7 +50,7 @@ def kernel(request):
 
 
 def _points(prec: str, n: int) -> np.ndarray:
-    """Uniform over the finite domain, log-uniform near 0 (both signs), and around the points where k
+    """Uniform over the finite domain (both paths), log-uniform near 0 (both signs), around the points where k
     changes ((k + 1/2) ln2/32, a few ulp either side)."""
     kp, dt = KERNEL[prec], DT[prec]
     rng = np.random.default_rng(15)
@@ -66,7 +66,7 @@ def _edges(prec: str) -> np.ndarray:
     kp, dt = KERNEL[prec], DT[prec]
     fi = np.finfo(dt)
     xs = [0.0, -0.0, fi.tiny, -fi.tiny, fi.smallest_subnormal, -fi.smallest_subnormal, fi.eps, -fi.eps,
-          kp.xmax, kp.xmin, np.log(fi.tiny), 1.0, -1.0, np.log(2) / 64, -np.log(2) / 64, 0.5, -0.5]
+          kp.xmax, kp.xmin, kp.fast, -kp.fast, np.log(fi.tiny), 1.0, -1.0, np.log(2) / 64, -np.log(2) / 64, 0.5, -0.5]
     xs += [float(np.log(fi.tiny)) - s for s in (0.1, 1.0, 5.0, 10.0)]  # subnormal results
     base = np.array(xs, dtype=dt)
     near = [np.nextafter(base, dt(np.inf)), np.nextafter(base, dt(-np.inf))]

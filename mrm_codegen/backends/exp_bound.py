@@ -24,12 +24,13 @@ class KernelParams:
     hi_bits: int    # significant bits of LN2_32_HI (k HI exact for |k| < 2^(p - hi_bits))
     xmax: float     # largest x whose exp(x) rounds to a finite number
     xmin: float     # smallest x whose exp(x) exceeds half the smallest subnormal
+    fast: float     # |x| <= fast: k in the shifter's range and every result normal with e inside the table trick
 
 
 #: the two kernels; the thresholds are checked against mpmath in tests/test_exp_kernel.py
 KERNEL = {"double": KernelParams(53, 6, 32, float.fromhex("0x1.62e42fefa39efp+9"),
-                                 float.fromhex("-0x1.74910d52d3051p+9")),
-          "single": KernelParams(24, 3, 9, float.fromhex("0x1.62e42ep+6"), float.fromhex("-0x1.9fe368p+6"))}
+                                 float.fromhex("-0x1.74910d52d3051p+9"), 707.0),
+          "single": KernelParams(24, 3, 9, float.fromhex("0x1.62e42ep+6"), float.fromhex("-0x1.9fe368p+6"), 86.0)}
 
 @dataclass(frozen=True)
 class Format:

@@ -7,6 +7,8 @@ kernel is proven to meet is :func:`mrm_codegen.backends.exp_bound.bound_u` (docs
 
 from __future__ import annotations
 
+import struct
+
 import mpmath as mp
 
 from mrm_codegen.backends.c.text import chunks, render
@@ -18,6 +20,17 @@ def _hex(v: float, fmt: Format) -> str:
         return "0.0" + fmt.suffix
     mant, exp = float(v).hex().split("p")
     return mant.rstrip("0").rstrip(".") + "p" + exp + fmt.suffix
+
+
+def table_bits(precision: str) -> list[int]:
+    """The fast path's table: the bits of 2^(j/32) less j << (mant - 5), modulo the word size, so that adding
+    the shifter's low bits k << (mant - 5) = (32 e + j) << (mant - 5) adds e to the exponent field."""
+    fmt = FORMATS[precision]
+    width = 64 if precision == "double" else 32
+    pack = "<Q" if width == 64 else "<I"
+    unpack = "<d" if width == 64 else "<f"
+    return [(struct.unpack(pack, struct.pack(unpack, t))[0] - (j << (fmt.mant - 5))) % (1 << width)
+            for j, t in enumerate(table(precision))]
 
 
 def kernel_name(prefix: str) -> str:
@@ -35,6 +48,8 @@ def kernel_source(precision: str, prefix: str) -> list[str]:
     poly = f"r * ({_hex(1.0, fmt)} + r * {poly})"
     kmax = int(abs(kp.xmin) / float(mp.log(2) / 32)) + 2
     ebias = (kmax + 64) // 32 + 1
+    width = 64 if precision == "double" else 32
+    shift = 1.5 * 2.0 ** fmt.mant
     return render("exp_kernel.c.in", {
         "F": kernel_name(prefix), "P": prefix, "CT": fmt.ctype, "UT": fmt.uint, "MANT": str(fmt.mant),
         "BIAS": str(fmt.bias), "EMIN": str(fmt.emin), "EMAX": str(fmt.emax), "EFAST_LO": str(fmt.emin + 1),
@@ -45,4 +60,9 @@ def kernel_source(precision: str, prefix: str) -> list[str]:
         "ZERO": _hex(0.0, fmt), "HALF": _hex(0.5, fmt), "MHALF": _hex(-0.5, fmt),
         "KBIAS": str(32 * ebias), "EBIAS": str(ebias),
         "TABLE": chunks([_hex(v, fmt) for v in table(precision)], 4, "    "),
+        "TBITS": chunks([f"0x{b:0{width // 4}x}{'u' if width == 32 else 'ull'}" for b in table_bits(precision)],
+                        4, "    "),
+        "TSHIFT": str(fmt.mant - 5), "UBITSW": str(width), "FS": "" if precision == "double" else "f",
+        "FAST": _hex(kp.fast, fmt), "FAST_DEC": repr(kp.fast), "SHIFT": _hex(shift, fmt),
+        "SHIFT_DEC": f"1.5 2^{fmt.mant}",
     }).removesuffix("\n").split("\n")
