@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from mrm_codegen.generate import build_files, spec_with_joints  # noqa: E402
 from mrm_codegen.pipeline.build import build_functions  # noqa: E402
 from mrm_codegen.pipeline.inputs import n_draws, physical_inputs  # noqa: E402
-from mrm_codegen.spec import load_spec  # noqa: E402
+from mrm_codegen.spec import load_spec, shipped_spec_path  # noqa: E402
 
 CFLAGS = ["-std=c99", "-O2"]
 
@@ -92,7 +92,8 @@ def harness(step, x: list[np.ndarray], calls_by_name: dict[str, int]) -> str:
         "        const double d = (double)(k & 1023) * 1e-9;",
         "        meas0[0] = m0 + d;",
         "        M.v[0] = m0 + d;",
-        '        if (mode[0] == \'e\') { mrm_step_eval(state0, meas0, ref0, params0, u, nxt, diag); acc += u[0]; }',
+        '        if (mode[0] == \'e\' || mode[0] == \'k\') { '
+        'mrm_step_eval(state0, meas0, ref0, params0, u, nxt, diag); acc += u[0]; }',
         '        else if (mode[0] == \'a\') { mrm_step(arg, res, iwbuf, wbuf, 0); acc += u[0]; }',
         '        else if (mode[0] == \'f\') { (void)mrm_aci_step(&P, &S, &M, &R, &O); acc += O.v[0]; '
         'memcpy(S.v, state0, sizeof state0); }',
@@ -113,6 +114,7 @@ def harness(step, x: list[np.ndarray], calls_by_name: dict[str, int]) -> str:
 # mode letter -> (label, function whose inclusive cost callgrind counts)
 MODES = {
     "e": ("generated C, mrm_step_eval", "mrm_step_eval"),
+    "k": ("generated C `--math kernels`, mrm_step_eval", "mrm_step_eval"),
     "a": ("generated C, CasADi ABI mrm_step", "mrm_step"),
     "f": ("generated C, flat API mrm_aci_step (checks + state copy)", "mrm_aci_step"),
     "c": ("CasADi CodeGenerator, default options", "casadi_step"),
@@ -254,13 +256,23 @@ def main() -> int:
             shutil.copy(ROOT / "generated" / "c" / f, work / f)
         variants = {"O2": CFLAGS, "O3-native": ["-std=c99", "-O3", "-march=native"]}
         exes = {tag: build(work, step, x, calls, flags, tag) for tag, flags in variants.items()}
+        # the same harness over the `--math kernels` library (mode k): its own build folder
+        kwork = work / "kernels"
+        kwork.mkdir()
+        kfiles = build_files(spec, shipped_spec_path(), "double", shipped=True, math="kernels")
+        for f in ("mrm_aci.c", "mrm_aci.h"):
+            (kwork / f).write_bytes(kfiles[f"c/{f}"])
+        kexes = {tag: build(kwork, step, x, calls, flags, tag) for tag, flags in variants.items()}
+
+        def exe_for(mode: str, tag: str) -> Path:
+            return (kexes if mode == "k" else exes)[tag]
         for mode, (label, fn) in MODES.items():
-            results[mode] = {"label": label, "ir": ir_per_step(exes["O2"], mode, fn)}
+            results[mode] = {"label": label, "ir": ir_per_step(exe_for(mode, "O2"), mode, fn)}
         # interleaved rounds (the machine is shared): best of 3 rounds per variant
         for _ in range(3):
-            for tag, exe in exes.items():
+            for tag in exes:
                 for mode in MODES:
-                    t = ns_per_step(exe, mode, args.calls, repeats=1)
+                    t = ns_per_step(exe_for(mode, tag), mode, args.calls, repeats=1)
                     results[mode][f"ns_{tag}"] = min(results[mode].get(f"ns_{tag}", float("inf")), t)
         for tag in exes:
             for r in results.values():
@@ -287,7 +299,7 @@ def _cpu() -> str:
 def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch: float, rows: list[dict],
                  n_calls: int) -> None:
     gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
-    ours, cas, cas_cse, floor = res["e"], res["c"], res["C"], res["x"]
+    ours, cas, cas_cse, floor, kern = res["e"], res["c"], res["C"], res["x"], res["k"]
     L = ["# Benchmarks: the generated controller step", "",
          "Written by `python bench/bench_step.py` (not a timed test). Machine: "
          f"{_cpu()}, {os.cpu_count()} cores shared with other jobs; {gcc}; glibc libm.",
@@ -310,6 +322,20 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
           f"The floor is a loop doing only the step's elementary-function calls ({calls_txt}; the "
           "schedule's count, which `tests/test_codegen_c.py` pins to the number of distinct calls in the "
           "IR) on representative arguments.", ""]
+    k_goal = kern["ir"] <= 0.65 * cas["ir"]
+    L += ["## `--math kernels` (issue 15, first slice)", "",
+          f"- **Host double step <= 0.65x CasADi's instructions: {'met' if k_goal else 'NOT met'}** "
+          f"({kern['ir']:,.0f} vs {cas['ir']:,.0f}, {kern['ir'] / cas['ir']:.2f}x; the goal is "
+          f"{0.65 * cas['ir']:,.0f}"
+          + ("" if k_goal else f", missed by {kern['ir'] - 0.65 * cas['ir']:,.0f} instructions") + "). "
+          f"The libm step is {ours['ir']:,.0f}: the kernel saves {ours['ir'] - kern['ir']:,.0f} "
+          f"({1 - kern['ir'] / ours['ir']:.0%}); time {kern['ns_O2']:.0f} vs {ours['ns_O2']:.0f} ns at -O2.",
+          f"- What remains: {calls.get('tan', 0)} tan and {calls.get('atan', 0)} atan calls still go to glibc "
+          "(the atan pair is parameter-only work for a `prepare` step), about 30 reciprocals of parameters, "
+          "and the law's arithmetic; the kernel's fast path is about 37 instructions per exp (range check 3, "
+          "reduction 6, degree-6 Horner 12, table and exponent bits 6, the final multiply-add 2, register moves; "
+          "callgrind on a 40-call loop: 47 Ir per call against 64 for glibc's exp). Not in this slice: tan/atan "
+          "kernels, shared exponentials, the safe prepare step, the QEMU count.", ""]
     ir_goal = ours["ir"] <= cas["ir"]
     floor_goal = ours["ir"] <= 1.3 * floor["ir"]
     arith = ours["ir"] - floor["ir"]

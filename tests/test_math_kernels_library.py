@@ -91,3 +91,24 @@ def test_kernels_agree_with_libm_within_the_budgets(kernels, tmp_path):
                 assert np.all(err <= allowed), (prec, fn.name, port["name"], err[err > allowed])
                 worst = max(worst, float(np.max(err / np.where(allowed > 0, allowed, np.inf))))
         assert 0.0 < worst  # the two libraries differ (the kernel is in use) and the check can see it
+
+
+def test_float_kernel_library_for_the_m4f_has_no_hidden_double(kernels, tmp_path):
+    """The float kernel computes in float only: compiled for the Cortex-M4F, the `--math kernels` library
+    has the same double findings as the libm one (the CasADi boundary's conversions) and calls no expf."""
+    for tool in ("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-objdump"):
+        if shutil.which(tool) is None:
+            pytest.skip(f"{tool} not installed")
+    from firmware_cases import M4F
+
+    from mrm_codegen.backends import cross
+    _, files = kernels
+    for name in ("mrm_aci_f32.c", "mrm_aci_f32.h"):
+        (tmp_path / name).write_text(files[f"c/{name}"])
+    obj = cross.compile_object(M4F, tmp_path / "mrm_aci_f32.c", tmp_path / "mrm_aci_f32.o",
+                               ["-Werror", "-Wdouble-promotion"])
+    found = cross.hidden_double(obj)
+    casadi_entries = {f["c_symbol"]["single"] for f in json.loads(files["manifest.json"])["functions"]}
+    assert set(found) <= casadi_entries, found
+    assert "expf" not in cross.undefined_symbols(obj)
+    assert {"tanf", "atanf"} <= set(cross.undefined_symbols(obj))
