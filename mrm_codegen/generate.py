@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross
+from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross, exp_bound
 from mrm_codegen.backends.c import targets
 from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
@@ -59,7 +59,8 @@ def _sig2(x: float) -> float:
 
 
 def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Spec, module: types.ModuleType,
-                  single: bool, params: list[float] | None = None) -> dict[str, list[list[dict]]]:
+                  single: bool, params: list[float] | None = None, math: str = "libm"
+                  ) -> dict[str, list[list[dict]]]:
     """Per function, output port and signal: the rounding-error budget of each precision and the
     float32 error measured by running the generated NumPy code in float32 against float64.
 
@@ -70,6 +71,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
     ``single_sampled``: the largest bound at ``BUDGET_SAMPLES`` physical inputs (:func:`inputs.sample_inputs`,
     fixed seed) — an estimate, not a bound. Bounds and estimates are rounded up to two digits;
     ``single_measured`` (to nearest) is measured at those samples and at the worst points of the bounds.
+    ``math``: the C's exp (libm, or the kernel whose proven bound then enters the bounds).
     """
     pv = list(params) if params is not None else param_values(spec)
     rng = np.random.default_rng(BUDGET_SEED)
@@ -79,7 +81,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
         draws = rng.random((BUDGET_SAMPLES, inputs.n_draws(fn)))
         ins = inputs.sample_inputs(fn, spec, draws, pv)
         decl = inputs.declared_inputs(fn, spec, pv)
-        sampled = {name: budget.point_bounds(fn, ins, u) for name, u in precs}
+        sampled = {name: budget.point_bounds(fn, ins, u, math=math) for name, u in precs}
         where = {sym: (p, k) for p, port in enumerate(fn.inputs) for k, sym in enumerate(port.values)}
         worst: list[list[np.ndarray]] = []  # inputs at the worst points of the single bounds
         ports = []
@@ -89,7 +91,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
                 e: dict[str, float] = {}
                 if budget.dependencies(fn, expr) <= set(decl):
                     for name, u in precs:
-                        r = box_bound.bound_over_box(fn, expr, decl, u)
+                        r = box_bound.bound_over_box(fn, expr, decl, u, math_mode=math)
                         e[f"{name}_bound"] = budget.round_up(r.bound)
                         if name == "single" and r.best_point:
                             x = [a[:1].copy() for a in ins]
@@ -179,11 +181,13 @@ def _target(name: str, precs: list[str]) -> targets.Target | None:
     return t
 
 
-def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, target: str = "host"
-                ) -> dict[str, bytes]:
+def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, target: str = "host",
+                math: str = "libm") -> dict[str, bytes]:
     """Every generated file (relative path → bytes), manifest included; ``target`` adds its build files
-    (:mod:`mrm_codegen.backends.c.targets`) and a ``target`` entry to the manifest."""
+    (:mod:`mrm_codegen.backends.c.targets`) and a ``target`` entry to the manifest; ``math = "kernels"``
+    has the C call the generated exp kernel (``c.MATH_MODES``) and adds a ``c.math`` entry to the manifest."""
     precs = _precisions(precision)
+    _check_math(math)
     tgt = _target(target, precs)
     st = Structure.from_spec(spec)
     init, step = build.controller_functions(st)
@@ -196,7 +200,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
               f"sha256 {sha[:16]}...). Do not edit; regenerate with `mrm-codegen generate`."]
     files: dict[str, str] = {}
     for prec in precs:
-        lib = build.controller_library(st, defaults, prec, banner, degraded=inputs.degraded_rule(spec))
+        lib = build.controller_library(st, defaults, prec, banner, degraded=inputs.degraded_rule(spec), math=math)
         files.update({f"c/{name}": text for name, text in lib.items()})
     first = precs[0]
     files["c/main.c"] = c.emit_main(step, prefix=PREFIX[first], basename=FILE_BASE[first],
@@ -214,7 +218,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
 
     module = types.ModuleType(f"_{BASENAME}_budget")
     exec(compile(np_text, f"numpy/{BASENAME}.py", "exec"), module.__dict__)  # noqa: S102 - our own output
-    budgets = error_budgets(fns, programs, spec, module, "single" in precs, defaults)
+    budgets = error_budgets(fns, programs, spec, module, "single" in precs, defaults, math)
 
     data = {name: text.encode("utf-8") for name, text in files.items()}
     manifest = {
@@ -295,6 +299,11 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
             "outputs": [_port_json(p, b[k]) for k, p in enumerate(fn.outputs)],
             "transcendental_calls": programs[fn.name].transcendental_calls(),
         })
+    if math == "kernels":
+        manifest["c"]["standard"] = manifest["c"]["standard"].replace("<math.h> only", "<math.h> and <stdint.h> only")
+        manifest["c"]["math"] = exp_bound.manifest_entry(precs)
+        manifest["error_budget"]["method"] = manifest["error_budget"]["method"].replace(
+            "libm exp/tan/atan/tanh", "exp within the generated kernel's proven bound (c.math), libm tan/atan/tanh")
     manifest["error_budget"]["summary"] = {
         fn.name: {port.name: _budget_summary(budgets[fn.name][k]) for k, port in enumerate(fn.outputs)}
         for fn in (step, init)}
@@ -337,8 +346,15 @@ def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:
     output.replace_folder(out, shown, RECORD, fill)
 
 
-def run_generate(spec_path: str | None, out_dir: str, precision: str, target: str = "host") -> int:
+def _check_math(math: str) -> None:
+    if math not in c.MATH_MODES:
+        raise UserError(f"--math = {math!r}: expected one of {', '.join(c.MATH_MODES)}")
+
+
+def run_generate(spec_path: str | None, out_dir: str, precision: str, target: str = "host",
+                 math: str = "libm") -> int:
     tgt = _target(target, _precisions(precision))
+    _check_math(math)
     out = Path(out_dir)
     output.check_out(out, str(out_dir), RECORD)  # before any work: fail in well under a second
     if tgt is not None:  # a missing tool: one line naming its Debian package, before any work
@@ -346,9 +362,9 @@ def run_generate(spec_path: str | None, out_dir: str, precision: str, target: st
         cross.qemu(f"--target {target} (the instruction count of the resource report)")
     spec = load_valid_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    files = build_files(spec, spec_file, precision, shipped=spec_path is None, target=target)
+    files = build_files(spec, spec_file, precision, shipped=spec_path is None, target=target, math=math)
     write_atomic(out, files, out_dir)
-    where = "" if tgt is None else f", target {target}"
+    where = ("" if tgt is None else f", target {target}") + ("" if math == "libm" else f", math {math}")
     sys.stdout.write(f"mrm-codegen: wrote {len(files)} files to {out_dir} (spec '{spec.meta.name}', "
                      f"precision {precision}{where})\n")
     return 0
