@@ -81,3 +81,37 @@ def test_planar_arm_is_a_special_case(reference_spec, n: int) -> None:
         _close(M.reshape(n, n), np.array(Mr, dtype=float), f"planar {n}: M")
         _close(bias, np.array(Cr, dtype=float) + np.array(Gr, dtype=float), f"planar {n}: bias")
         _close(G, np.array(Gr, dtype=float), f"planar {n}: G")
+
+
+def test_unforced_arm_conserves_energy() -> None:
+    """τ = 0, no friction: E = ½ q̇ᵀM(q)q̇ + V(q) is constant, so its change over 1 s of RK4 is the integrator's
+    error alone. RK4's global error is O(dt⁴): halving dt must shrink the drift by ≥ 10 (16 asymptotically; 10
+    leaves room for the pre-asymptotic range; seen: 29), and at dt = 5 ms the drift stays ≤ 1e-6·|E| (seen:
+    1.3e-7·|E|). A model whose bias does work (e.g. the centripetal ω × (ω × c) dropped: 39 J of drift) fails
+    both. Terms that do no work (the gyroscopic ω × Iω) cannot show here; the Pinocchio tests catch them."""
+    rows, gravity = random_rows(4, seed=4)
+    ev = evaluator("random 4-joint", rows, gravity)
+    n, rng = len(rows), np.random.default_rng(3)
+    x0 = np.concatenate([rng.uniform(-np.pi, np.pi, (4, n)), rng.normal(0, 2, (4, n))], axis=1)  # 4 states
+    zero = np.zeros((4, n))
+
+    def rhs(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[:, n:], ev(x[:, :n], x[:, n:], zero)[3]], axis=1)
+
+    def energy(x: np.ndarray) -> np.ndarray:
+        M, _, _, _, V = ev(x[:, :n], x[:, n:], zero)
+        return 0.5 * np.einsum("bi,bij,bj->b", x[:, n:], M.reshape(-1, n, n), x[:, n:]) + V[:, 0]
+
+    drift = {}
+    for dt in (1e-2, 5e-3):
+        x = x0.copy()
+        for _ in range(round(1.0 / dt)):
+            k1 = rhs(x)
+            k2 = rhs(x + dt / 2 * k1)
+            k3 = rhs(x + dt / 2 * k2)
+            k4 = rhs(x + dt * k3)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        drift[dt] = np.abs(energy(x) - energy(x0)).max()
+    scale = np.abs(energy(x0)).max()
+    assert drift[5e-3] <= 1e-6 * scale, f"energy drift {drift[5e-3]:.3e} J > 1e-6 * {scale:.3e} J at dt = 5 ms"
+    assert drift[1e-2] >= 10 * drift[5e-3], f"drift does not shrink at RK4's order: {drift}"
