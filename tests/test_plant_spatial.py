@@ -18,6 +18,8 @@ import sympy as sp
 from spatial_cases import evaluator, pin_model, planar_rows, random_rows, rows_from_model, shipped_rows, urdf_model
 
 from mrm_codegen.plant import rigid_body
+from mrm_codegen.plant.spatial import crba, rnea, symbolic_arm
+from mrm_codegen.symbolic.ir import Builder
 
 REL = 1e-12
 
@@ -115,3 +117,21 @@ def test_unforced_arm_conserves_energy() -> None:
     scale = np.abs(energy(x0)).max()
     assert drift[5e-3] <= 1e-6 * scale, f"energy drift {drift[5e-3]:.3e} J > 1e-6 * {scale:.3e} J at dt = 5 ms"
     assert drift[1e-2] >= 10 * drift[5e-3], f"drift does not shrink at RK4's order: {drift}"
+
+
+def test_build_cost_is_linear_rnea_quadratic_crba() -> None:
+    """With every link quantity a symbol, RNEA adds a fixed number of assignments per link and CRBA a fixed number
+    per (i, j ≤ i) pair, and no assignment grows with n (each link refers to the previous one by name): doubling
+    n from 8 to 16 at most doubles RNEA (+10 % for the base terms), at most quadruples CRBA, and the largest
+    assignment stays the same size. Expression swell (a link re-expanding its parent) breaks all three."""
+    def build(n: int) -> tuple[int, int, int]:
+        b, arm = Builder(), symbolic_arm(n)
+        q, qd = sp.symbols(f"q0:{n}", real=True), sp.symbols(f"qd0:{n}", real=True)
+        crba(b, arm, q)
+        k = len(b.body)
+        rnea(b, arm, q, qd, None, tag="bias")
+        return k, len(b.body) - k, max(sp.count_ops(a.expr) for a in b.body)
+    (c8, r8, big8), (c16, r16, big16) = build(8), build(16)
+    assert r16 <= 2.1 * r8, f"RNEA assignments {r8} -> {r16} from n = 8 to 16: not linear"
+    assert c16 <= 4 * c8, f"CRBA assignments {c8} -> {c16} from n = 8 to 16: not quadratic"
+    assert big16 == big8, f"largest assignment grows with n: {big8} -> {big16} operations"

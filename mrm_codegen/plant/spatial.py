@@ -64,6 +64,17 @@ class SpatialArm:
         return len(self.links)
 
 
+def symbolic_arm(n: int) -> SpatialArm:
+    """The n-link arm with every quantity a symbol (a run-time parameter): per link 9 rotation, 3 translation,
+    3 axis, 1 mass, 3 centre-of-mass and 6 inertia entries, plus the gravity vector."""
+    def link(i: int) -> SpatialLink:
+        s = sp.symbols(f"R{i}_0:9 p{i}_0:3 a{i}_0:3 m{i} c{i}_0:3 I{i}_0:6", real=True)
+        R, p, a, m, c, I6 = s[:9], s[9:12], s[12:15], s[15], s[16:19], s[19:25]
+        inertia = sp.Matrix([[I6[0], I6[1], I6[2]], [I6[1], I6[3], I6[4]], [I6[2], I6[4], I6[5]]])
+        return SpatialLink(sp.Matrix(3, 3, R), list(p), list(a), m, list(c), inertia)
+    return SpatialArm(tuple(link(i) for i in range(n)), list(sp.symbols("g0:3", real=True)))
+
+
 def _cross(a: Sequence[Expr], b: Sequence[Expr]) -> Vec:
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
