@@ -29,7 +29,7 @@ from mrm_codegen.plant.model import TRUTH_FIELDS
 from mrm_codegen.simulate.c_loop import library_defaults, plant_c
 from mrm_codegen.simulate.divergence import Divergence
 from mrm_codegen.simulate.faults import SIGNALS, Fault
-from mrm_codegen.simulate.generated import LibraryValues, controller_c
+from mrm_codegen.simulate.generated import F32_BOUNDARY, LibraryValues, controller_c
 from mrm_codegen.simulate.scenario import Scenario
 from mrm_codegen.symbolic.layout import Structure
 
@@ -60,12 +60,7 @@ static int ctrl_step(double* state, const double* meas, const double* ref, const
     return status;
 }
 long mrm_fault_dg_size(void) { return (long)sizeof(mrm_degraded); }
-""", "single": r"""
-#include "mrm_aci_f32.h"
-static void to_f32(float* dst, const double* src, int n)
-{
-    for (int i = 0; i < n; ++i) dst[i] = (float)src[i];
-}
+""", "single": F32_BOUNDARY + r"""
 static int ctrl_init(const double* meas, const double* ref, const double* params, double* state, void* dg)
 {
     mrm_f32_params p;
@@ -77,7 +72,7 @@ static int ctrl_init(const double* meas, const double* ref, const double* params
     to_f32(r.v, ref, MRM_F32_N_REF);
     mrm_f32_degraded_init((mrm_f32_degraded*)dg);
     const int status = mrm_f32_aci_init(&p, &m, &r, &s);
-    for (int i = 0; i < MRM_F32_N_STATE; ++i) state[i] = (double)s.v[i];
+    to_f64(state, s.v, MRM_F32_N_STATE);
     return status;
 }
 static int ctrl_step(double* state, const double* meas, const double* ref, const double* params, int corrupt,
@@ -94,8 +89,8 @@ static int ctrl_step(double* state, const double* meas, const double* ref, const
     to_f32(s.v, state, MRM_F32_N_STATE);
     if (corrupt) p.v[0] = NAN;
     const int status = mrm_f32_aci_step_degraded(&p, &s, &m, &r, (mrm_f32_degraded*)dg, &out);
-    for (int i = 0; i < MRM_F32_N_STATE; ++i) state[i] = (double)s.v[i];
-    for (int i = 0; i < N; ++i) u[i] = (double)out.v[i];
+    to_f64(state, s.v, MRM_F32_N_STATE);
+    to_f64(u, out.v, N);
     return status;
 }
 long mrm_fault_dg_size(void) { return (long)sizeof(mrm_f32_degraded); }

@@ -52,7 +52,7 @@ static int ctrl_step(const double* state, const double* meas, const double* ref,
 #: controller's boundary rounded to float, as on a float32 MCU reading its sensors and parameters. The
 #: controller state lives in the loop as double but is always a float's value (float -> double -> float is
 #: exact), so the controller sees exactly its own float32 state from sample to sample.
-FLAT_GLUE_F32 = r"""
+F32_BOUNDARY = r"""
 #include "mrm_aci_f32.h"
 static void to_f32(float* dst, const double* src, int n)
 {
@@ -62,6 +62,9 @@ static void to_f64(double* dst, const float* src, int n)
 {
     for (int i = 0; i < n; ++i) dst[i] = (double)src[i];
 }
+"""
+
+FLAT_GLUE_F32 = F32_BOUNDARY + r"""
 static int ctrl_init(const double* meas, const double* ref, const double* params, double* state)
 {
     mrm_f32_params p;
