@@ -9,7 +9,7 @@ import numpy as np
 from tests_paths import SPECS
 
 from mrm_codegen.plant import PlantStructure, build_energy, build_gravity, build_outputs, build_rk4, build_sensors
-from mrm_codegen.plant.layout import plant_param_values
+from mrm_codegen.plant.parameters import plant_param_values
 from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.spec import load_spec
 

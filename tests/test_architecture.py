@@ -237,7 +237,7 @@ def test_the_loop_condition_is_split_by_job(graph):
     linearisation takes the link inertias from the plant (no second derivation of M(q)); the condition module
     builds on both."""
     assert graph["mrm_codegen.verify.spectral"] <= {"mrm_codegen.verify.ball"}
-    assert "mrm_codegen.plant.layout" in graph["mrm_codegen.verify.linearisation"]
+    assert "mrm_codegen.plant.parameters" in graph["mrm_codegen.verify.linearisation"]
     parts = {"mrm_codegen.verify.linearisation", "mrm_codegen.verify.spectral"}
     assert parts <= graph["mrm_codegen.verify.sampled_loop"]
 

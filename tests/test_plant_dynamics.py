@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from plant_cases import N, frictionless, functions, integrate, params, reference, state
 
-from mrm_codegen.plant.dynamics import arm_terms, param_port
+from mrm_codegen.plant.dynamics import arm_at, gravity_torque, param_port
 from mrm_codegen.plant.layout import PlantStructure
 from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.symbolic.ir import Builder, PortBuilder
@@ -42,13 +42,15 @@ def arm_fn():
     from mrm_codegen.plant.dynamics import state_port
 
     ps = PlantStructure(N, "P0")
+    b = Builder()
     xport, x = state_port(ps)
     pport, P = param_port(ps)
-    M, _, G = arm_terms(P, [xi["q"] for xi in x], [xi["qd"] for xi in x])
+    q = [xi["q"] for xi in x]
+    M, G = arm_at(b, P, q, "").M, gravity_torque(b, P, q)
     out = PortBuilder("out", "M and G")
     for k, v in enumerate((M[0, 0], M[0, 1], M[1, 1], G[0], G[1])):
         out.add(f"o{k}", "SI", "", v)
-    return compile_python(Builder().function("arm", "", (), (xport, pport), (out.freeze(),)))
+    return compile_python(b.function("arm", "", (), (xport, pport), (out.freeze(),)))
 
 
 @settings(max_examples=25, deadline=None)

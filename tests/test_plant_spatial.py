@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+import planar_lagrange as rigid_body
 import pytest
 import sympy as sp
 from spatial_cases import evaluator, pin_model, planar_rows, random_rows, rows_from_model, shipped_rows, urdf_model
 
-from mrm_codegen.plant import rigid_body
 from mrm_codegen.plant.spatial import crba, rnea, symbolic_arm
 from mrm_codegen.symbolic.ir import Builder
 

@@ -10,7 +10,7 @@ import pytest
 import sympy as sp
 from verify_cases import replace_spec
 
-from mrm_codegen.plant.layout import link_inertias
+from mrm_codegen.plant.parameters import link_inertias
 from mrm_codegen.verify.linearisation import (
     build_loop,
     independent_linear_loop,
@@ -35,8 +35,17 @@ def ref_loop(ref_model):
 
 
 def test_link_inertias_match_the_plant_mass_matrix(reference_spec):
-    from mrm_codegen.plant.rigid_body import LinkSymbols, mass_matrix
+    """verify's M_ii(q) is the simulated plant's CRBA evaluated with the plant's own params vector, and equals
+    the independent planar Lagrange derivation (tests/planar_lagrange.py) and the closed form of docs/plant.md
+    §2 (rel 1e-12: the same float64 quantity by different operation orders, a few roundings of 1e-16)."""
+    from planar_lagrange import LinkSymbols, mass_matrix
 
+    from mrm_codegen.plant.parameters import mass_matrix as plant_mass_matrix
+    from mrm_codegen.plant.parameters import plant_param_values
+
+    pv = plant_param_values(reference_spec)
+    for qv in ([0.0, 0.0], [0.3, -0.7]):
+        assert link_inertias(reference_spec, qv) == list(np.diag(plant_mass_matrix(2, qv, pv)))
     L = reference_spec.plant.links
     q = sp.symbols("q0:2")
     M = mass_matrix(q, LinkSymbols(L.length, L.mass, L.com, L.inertia, g_perp=sp.Float(9.81)))

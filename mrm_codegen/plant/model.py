@@ -10,7 +10,7 @@ from __future__ import annotations
 import sympy as sp
 
 from mrm_codegen.plant import collisions
-from mrm_codegen.plant.dynamics import mechanical_energy, param_port, rhs, state_port, vector_port
+from mrm_codegen.plant.dynamics import gravity_torque, mechanical_energy, param_port, rhs, state_port, vector_port
 from mrm_codegen.plant.layout import PlantStructure
 from mrm_codegen.symbolic.ir import Builder, Function, PortBuilder
 
@@ -83,18 +83,16 @@ def build_energy(ps: PlantStructure) -> Function:
     xport, x = state_port(ps)
     pport, P = param_port(ps)
     out = PortBuilder("energy", "total mechanical energy")
-    out.add("E", "J", "kinetic (links, rotors) + gravity (+ spring, P1)", mechanical_energy(ps, P, x))
+    out.add("E", "J", "kinetic (links, rotors) + gravity (+ spring, P1)", mechanical_energy(b, ps, P, x))
     return b.function("plant_energy", "plant energy", (), (xport, pport), (out.freeze(),))
 
 
 def build_gravity(ps: PlantStructure) -> Function:
     """G(q): the static holding torque τ_J = G(q) of the link side at rest (initial state, tests)."""
-    from mrm_codegen.plant.dynamics import arm_terms
-
     b = Builder()
     xport, x = state_port(ps)
     pport, P = param_port(ps)
-    _, _, G = arm_terms(P, [xi["q"] for xi in x], [sp.Integer(0)] * ps.n)
+    G = gravity_torque(b, P, [xi["q"] for xi in x])
     out = PortBuilder("G", "gravity torque")
     for i in range(ps.n):
         out.add(f"j{i + 1}_G", "Nm", "gravity torque G_i(q)", G[i])

@@ -20,8 +20,9 @@ m_i, centre of mass c_i and rotational inertia I_i about the centre of mass, bot
 vector in the base frame. Velocities and forces are 3-vectors in the frame of their link (angular ω, linear v of
 the frame origin; moment n about the origin, force f).
 
-Not in this slice: the rotor reaction (transpose of (17)), the motor side, URDF input, the switch of
-``simulate`` and ``verify`` to this model.
+The rotors (the motor side's inertia, docs/plant.md §2) enter as extra bodies in RNEA (:class:`Rotor`,
+:func:`rnea_rotors`) and through the couplings κ of (17) (:func:`rotor_coupling`); :mod:`dynamics` builds the
+simulated plant from them.
 """
 
 from __future__ import annotations
@@ -132,14 +133,58 @@ def joint_rotations(b: Builder, arm: SpatialArm, q: Sequence[Expr], tag: str = "
     return out
 
 
+@dataclass(frozen=True)
+class Rotor:
+    """The rotor of joint i (docs/plant.md §2): axisymmetric, on link i − 1 (the base for i = 1), turning about
+    the unit axis z_mi (``axis``, fixed in frame i − 1) at ``omega`` = ω_mi relative to that link. Its absolute
+    axial spin is s_i = ω_mi + z_mi·ω_{i−1}; ``torque`` = I_im ṡ_i when it is known (P1: the net torque on the
+    rotor, (15)), else I_im (``domega`` + z_mi·α_{i−1}) with α the absolute angular acceleration of link i − 1
+    (z_mi·α_{i−1} is the h_i / I_im of (17)). Its transverse inertia and mass belong to link i − 1."""
+
+    inertia: Expr
+    axis: Sequence[Expr]
+    omega: Expr
+    domega: Expr = sp.Integer(0)
+    torque: Expr | None = None
+
+
+@dataclass(frozen=True)
+class RotorTerms:
+    """Per rotor, from :func:`rnea_rotors`: ``torque`` T = I_m ṡ, ``spin`` s (absolute axial speed) and
+    ``axial_acc`` z_m·α of the carrying link (at the q̈ given to RNEA; h_i/I_im of (17) when q̈ is the true one)."""
+
+    torque: Expr
+    spin: Expr
+    axial_acc: Expr
+
+
 def rnea(b: Builder, arm: SpatialArm, q: Sequence[Expr], qd: Sequence[Expr] | None, qdd: Sequence[Expr] | None,
-         tag: str = "rnea") -> list[Expr]:
+         tag: str = "rnea", rotors: Sequence[Rotor] | None = None, R: list[sp.Matrix] | None = None) -> list[Expr]:
     """τ = M(q) q̈ + C(q, q̇) q̇ + G(q) by the recursive Newton–Euler algorithm; ``qd``/``qdd`` None mean zero
-    (the bias is ``rnea(q, qd, None)``, gravity ``rnea(q, None, None)``)."""
+    (the bias is ``rnea(q, qd, None)``, gravity ``rnea(q, None, None)``). With ``rotors`` the link torques
+    include each rotor's reaction on the link that carries it (:func:`rnea_rotors`)."""
+    return rnea_rotors(b, arm, q, qd, qdd, tag, rotors, R)[0]
+
+
+def rnea_rotors(b: Builder, arm: SpatialArm, q: Sequence[Expr], qd: Sequence[Expr] | None,
+                qdd: Sequence[Expr] | None, tag: str = "rnea", rotors: Sequence[Rotor] | None = None,
+                R: list[sp.Matrix] | None = None) -> tuple[list[Expr], list[RotorTerms]]:
+    """RNEA with rotors: the link torques τ and, per rotor, its :class:`RotorTerms`.
+
+    The rotor of joint i + 1 is one more body on link i. Its angular momentum is H = I_m s z_m (axial: the
+    transverse part is in link i's inertia), so the moment link i must supply to it, in frame i, is
+    dH/dt = T z_m + I_m s (ω_i × z_m): the axial reaction (whose projections on the joint axes are the transpose
+    of (17)) plus the gyroscopic moment a planar arm never feels. It is added to link i's Euler term, so every
+    joint inward of the rotor carries it (docs/plant.md §2). The rotor of joint 1 sits on the base: no link
+    reaction."""
     n, nm, zero = arm.n, _Namer(b, tag), sp.Integer(0)
     qd = [zero] * n if qd is None else list(qd)
     qdd = [zero] * n if qdd is None else list(qdd)
-    R = joint_rotations(b, arm, q)
+    R = joint_rotations(b, arm, q) if R is None else R
+    terms: list[RotorTerms] = []
+    if rotors is not None:  # the rotor of joint 1: the base does not move
+        r0 = rotors[0]
+        terms.append(RotorTerms(r0.torque if r0.torque is not None else r0.inertia * r0.domega, r0.omega, zero))
     # outward: velocities and accelerations; the base "accelerates" by −g so that gravity needs no other term
     w: Vec = [zero] * 3
     dw: Vec = [zero] * 3
@@ -156,7 +201,17 @@ def rnea(b: Builder, arm: SpatialArm, q: Sequence[Expr], qd: Sequence[Expr] | No
         c = L.com
         dv_c = _add(dv, _cross(dw, c), _cross(w, _cross(w, c)))
         F = nm.vec("F", i, _scale(L.mass, dv_c), "Newton: m times the centre-of-mass acceleration")
-        N = nm.vec("N", i, _add(_mul(L.inertia, dw), _cross(w, _mul(L.inertia, w))), "Euler: I dw + w x I w")
+        N = _add(_mul(L.inertia, dw), _cross(w, _mul(L.inertia, w)))
+        if rotors is not None and i + 1 < n:
+            r = rotors[i + 1]
+            z = r.axis
+            s = nm.scalar(f"s{i + 1}", r.omega + _dot(z, w), f"absolute rotor spin, joint {i + 2}")
+            za = nm.scalar(f"za{i + 1}", _dot(z, dw), f"z_m . alpha of the carrying link, (17), joint {i + 2}")
+            T = r.torque if r.torque is not None else r.inertia * (r.domega + za)
+            T = nm.scalar(f"T{i + 1}", T, f"rotor axial momentum rate I_m ds/dt, joint {i + 2}")
+            N = _add(N, _scale(T, z), _scale(r.inertia * s, _cross(w, z)))
+            terms.append(RotorTerms(T, s, za))
+        N = nm.vec("N", i, N, "Euler: I dw + w x I w (+ the rotor it carries)")
         forces.append((F, _add(N, _cross(c, F))))  # moment about the joint origin
     # inward: each link carries its own load plus its child's, expressed in its frame
     tau: list[Expr] = [zero] * n
@@ -171,15 +226,32 @@ def rnea(b: Builder, arm: SpatialArm, q: Sequence[Expr], qd: Sequence[Expr] | No
         f_child = nm.vec("f", i, f, "force transmitted by the joint")
         n_child = nm.vec("n", i, m, "moment transmitted by the joint, about its origin")
         tau[i] = nm.scalar(f"tau{i}", _dot(arm.links[i].axis, n_child), f"joint torque a^T n, joint {i + 1}")
-    return tau
+    return tau, terms
 
 
-def crba(b: Builder, arm: SpatialArm, q: Sequence[Expr], tag: str = "crba") -> sp.Matrix:
+def rotor_coupling(b: Builder, arm: SpatialArm, motor_axes: Sequence[Sequence[Expr]], R: list[sp.Matrix],
+                   tag: str = "kap") -> dict[tuple[int, int], Expr]:
+    """κ_ik = z_mi · z_lk for k < i, both in frame i − 1: ∂(z_mi·ω_{i−1})/∂q̇_k, the coefficient of q̈_k in (17)
+    and of q̇_k in the rotor's absolute spin. The axis of joint k is carried outward frame by frame (O(n²))."""
+    nm = _Namer(b, tag)
+    kappa: dict[tuple[int, int], Expr] = {}
+    in_frame: list[Vec] = []  # axes of joints 1..i + 1 in frame i
+    for i in range(arm.n - 1):
+        in_frame = [nm.vec(f"z{k}_", i, _mul_t(R[i], z), f"axis of joint {k + 1} in the frame of")
+                    for k, z in enumerate(in_frame)] + [list(arm.links[i].axis)]
+        for k, z in enumerate(in_frame):
+            kappa[i + 1, k] = nm.scalar(f"{i + 1}_{k}", _dot(motor_axes[i + 1], z),
+                                        f"z_m{i + 2} . z_l{k + 1}, (17)")
+    return kappa
+
+
+def crba(b: Builder, arm: SpatialArm, q: Sequence[Expr], tag: str = "crba",
+         R: list[sp.Matrix] | None = None) -> sp.Matrix:
     """M(q) by the composite-rigid-body algorithm: the composite body of links i…n (mass m, first moment h = m c,
     rotational inertia J about the joint origin) in frame i; M_ij is the moment about a_j of the momentum the
     composite i…n gets from q̇_i = 1, carried inward to joint j ≤ i."""
     n, nm = arm.n, _Namer(b, tag)
-    R = joint_rotations(b, arm, q)
+    R = joint_rotations(b, arm, q) if R is None else R
     M = sp.zeros(n, n)
     m_c: Expr = sp.Integer(0)
     h_c: Vec = [sp.Integer(0)] * 3
@@ -216,10 +288,11 @@ def crba(b: Builder, arm: SpatialArm, q: Sequence[Expr], tag: str = "crba") -> s
     return M
 
 
-def potential_energy(b: Builder, arm: SpatialArm, q: Sequence[Expr], tag: str = "pot") -> Expr:
+def potential_energy(b: Builder, arm: SpatialArm, q: Sequence[Expr], tag: str = "pot",
+                     R: list[sp.Matrix] | None = None) -> Expr:
     """V = −Σ m_i gᵀ x_ci with x_ci the centre of mass of link i in the base frame (zero at the base origin)."""
     nm = _Namer(b, tag)
-    R = joint_rotations(b, arm, q)
+    R = joint_rotations(b, arm, q) if R is None else R
     R0 = sp.eye(3)
     x: Vec = [sp.Integer(0)] * 3
     V: Expr = sp.Integer(0)

@@ -11,7 +11,15 @@ of (17), misaligned from the joint axis by ``plant.links.misalignment``. SI unit
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
+
+from mrm_codegen.errors import SpecError
+from mrm_codegen.spec import axes
+from mrm_codegen.spec.schema import Spec
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -39,3 +47,72 @@ class ArmGeometry:
     @property
     def n(self) -> int:
         return len(self.links)
+
+
+def require_planar(spec: Spec, source: str = "spec built in code") -> None:
+    """Without a URDF the arm is the ``[plant.links]`` tables, which describe a planar arm: every link axis
+    parallel (or antiparallel) to ``robot.z_link[0]``. One rule for the loader (every command) and
+    :func:`planar_geometry` (specs built in code)."""
+    i = axes.first_non_parallel(spec.robot.z_link)
+    if i is not None:
+        raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),
+                        "a direction parallel to robot.z_link[0]: the [plant.links] tables describe a planar arm, "
+                        "a non-planar arm needs robot.urdf (docs/plant.md §2)", source=source)
+
+
+def _perpendicular(z: np.ndarray) -> np.ndarray:
+    """The link direction u of a planar arm about z: horizontal, with z × u pointing up, so that a positive
+    joint angle lifts the link and q is measured from the horizontal (docs/plant.md §2). For a vertical z
+    (a horizontal arm, G = 0) every perpendicular is horizontal; take the one nearest a base axis."""
+    up = np.array([0.0, 0.0, 1.0])
+    u = np.cross(up, z)
+    if np.linalg.norm(u) < 1e-12:
+        u = np.cross(z, np.eye(3)[int(np.argmin(np.abs(z)))])
+    return u / np.linalg.norm(u)
+
+
+def misaligned(z: Sequence[float], angle: float) -> Vec3:
+    """z (unit) rotated by ``angle`` about a fixed axis perpendicular to it: the true rotor axis z_mi of (17),
+    so that z_mi · z_li = cos(angle) (docs/plant.md §2: D = cos ε)."""
+    zv = np.asarray(z, dtype=float)
+    e = np.eye(3)[int(np.argmin(np.abs(zv)))]
+    k = np.cross(zv, e)
+    k = k / np.linalg.norm(k)
+    out = zv * math.cos(angle) + np.cross(k, zv) * math.sin(angle) + k * np.dot(k, zv) * (1 - math.cos(angle))
+    return (float(out[0]), float(out[1]), float(out[2]))
+
+
+def planar_geometry(spec: Spec, source: str = "spec built in code") -> ArmGeometry:
+    """The planar arm of the ``[plant.links]`` tables and ``robot.z_link`` as an :class:`ArmGeometry`.
+
+    Every frame is parallel to the base frame at q = 0 (placement rotation I), joint i turns about its own
+    ``robot.z_link[i]`` (antiparallel axes turn the other way), and links lie along u ⟂ z (see
+    :func:`_perpendicular`): joint i + 1 at l_i u, the centre of mass at l_ci u. Gravity is (0, 0, −g), so the
+    planar plant's in-plane gravity g·|z × e_z| of docs/plant.md §2 follows from the geometry.
+
+    Link inertia: I_i times the identity. Its axial component zᵀ I z is the I_i of the tables; the transverse
+    part cannot matter for a planar arm, because every angular velocity and acceleration is parallel to z, so it
+    enters neither the kinetic energy ½ I_i φ̇² nor the joint torques (ω × Iω = 0 here, and the moments it would
+    add are perpendicular to every joint axis, carried by the bearings). The identity keeps it positive definite.
+    """
+    require_planar(spec, source)
+    L = spec.plant.links
+    zl = [np.array(axes.unit_axis(z)) for z in spec.robot.z_link]
+    u = _perpendicular(zl[0])
+    eye: Mat3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+    def vec(v: np.ndarray) -> Vec3:
+        return (float(v[0]), float(v[1]), float(v[2]))
+    links = []
+    for i in range(spec.n):
+        inertia: Mat3 = tuple(tuple(L.inertia[i] * e for e in row) for row in eye)  # type: ignore[assignment]
+        links.append(LinkFrame(
+            rotation=eye, translation=vec(L.length[i - 1] * u) if i else (0.0, 0.0, 0.0), axis=vec(zl[i]),
+            mass=L.mass[i], com=vec(L.com[i] * u), inertia=inertia,
+            motor_axis=misaligned(axes.unit_axis(spec.robot.z_motor[i]), L.misalignment)))
+    return ArmGeometry(tuple(links), (0.0, 0.0, -L.gravity), "plant.links (planar)")
+
+
+def arm_geometry(spec: Spec, source: str = "spec built in code") -> ArmGeometry:
+    """The spec's arm: today always the planar ``[plant.links]`` tables (a URDF branch is issue 12's next step)."""
+    return planar_geometry(spec, source)

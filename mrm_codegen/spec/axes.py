@@ -8,8 +8,8 @@ typed; what every consumer uses is its *direction* ``z / |z|``:
 * exact conditions (``verify``, Property 2) never round a normalised vector: they compare squared
   quantities of the vectors as given, in exact rationals, e.g. ``|ẑ_m · ẑ_l| <= 1`` as
   ``(z_m · z_l)² <= |z_m|² |z_l|²``;
-* planarity (every command refuses a non-planar arm, because the simulated plant is planar) is
-  decided by :func:`first_non_parallel` on the exact squared sine.
+* planarity (without a URDF every command refuses a non-planar arm: the ``[plant.links]`` tables
+  describe a planar one) is decided by :func:`first_non_parallel` on the exact squared sine.
 
 So an oblique axis such as (0.8, 0.6, 0), whose binary floats are not exactly of length 1, means
 exactly the direction it names.
@@ -21,7 +21,7 @@ import math
 from collections.abc import Sequence
 from fractions import Fraction
 
-#: link axes with sin(angle to z_link[0]) at most this count as parallel (the plant is planar)
+#: link axes with sin(angle to z_link[0]) at most this count as parallel (a planar arm)
 PARALLEL_SIN = Fraction(1, 10**9)
 
 

@@ -18,8 +18,9 @@ Validation policy (what is an error and what is not, so the rule stays principle
    divisor range of the generated library are checked on the parameter vector, see below.)
 4. *Sampling*: plant.dt divides the controller period T, filter cutoffs below Nyquist, at least one
    sample in the run.
-5. *What the commands support*: the arm is planar (all link axes parallel), because the simulated
-   plant is (:mod:`mrm_codegen.spec.axes`; lift this rule when spatial arms are simulated).
+5. *What the commands can build*: without a URDF the arm is the planar ``[plant.links]`` tables, so all
+   link axes must be parallel (:func:`mrm_codegen.spec.arm.require_planar`; the simulated plant itself is a
+   spatial arm, docs/plant.md §2).
 
 Items 3 to 5 relate several fields of the built spec: :mod:`mrm_codegen.spec.relations`.
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from mrm_codegen.errors import SpecError
-from mrm_codegen.spec import axes, schema
+from mrm_codegen.spec import arm, schema
 
 #: E9: largest c_F·τ_clamp; arctan of it stays below the tan-argument cap of (13)
 #: (``symbolic.compliance.TAN_ARG_MAX`` = π/2 − 2⁻¹³, tan ≈ 8192), which float32 resolves.
@@ -101,10 +101,6 @@ def check_relations(spec: schema.Spec, data: dict[str, Any] | None, source: str)
 
 
 def _check_planar(spec: schema.Spec, source: str) -> None:
-    """Every command refuses a non-planar arm: simulate's plant is planar, and generate/verify must not
-    accept a spec that simulate refuses (one validation). Lift this rule when spatial arms are simulated."""
-    i = axes.first_non_parallel(spec.robot.z_link)
-    if i is not None:
-        raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),
-                        "a direction parallel to robot.z_link[0]: the arm must be planar (the simulated plant "
-                        "is a planar arm, docs/simulation.md)", source=source)
+    """Every command refuses what no command can build: without a URDF, a non-planar arm has no geometry
+    (:func:`mrm_codegen.spec.arm.require_planar`, one validation for generate, verify and simulate)."""
+    arm.require_planar(spec, source)

@@ -33,7 +33,7 @@ import sympy as sp
 from flint import arb
 
 from mrm_codegen.backends.casadi import ExprTranslator, jacobian_function
-from mrm_codegen.plant.layout import link_inertias
+from mrm_codegen.plant.parameters import link_inertias
 from mrm_codegen.plant.transmission import torsion
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.compliance import flexspline_torsion

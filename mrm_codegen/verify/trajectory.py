@@ -243,12 +243,10 @@ def _unknown_pe(model: ControllerModel, i: int, why: str) -> Condition:
 
 def property_sampled(model: ControllerModel, log: Any) -> list[Condition]:
     """|U_iz| ≤ ρ_iU, |V_iz| ≤ ρ_iV (20) and |τ_J − τ̂_F| ≤ ρ_die (Property 3, E11) at the samples."""
-    from mrm_codegen.plant.layout import plant_param_names, plant_param_values
+    from mrm_codegen.plant.parameters import true_axes
 
     spec = model.spec
-    pv = dict(zip(plant_param_names(spec.n), plant_param_values(spec), strict=True))
-    zl = [np.array([pv[f"j{j + 1}_zl_{c}"] for c in "xyz"]) for j in range(spec.n)]
-    zm = [np.array([pv[f"j{j + 1}_zm_{c}"] for c in "xyz"]) for j in range(spec.n)]
+    zl, zm = true_axes(spec)
     run = run_description(log)
     out = []
     for i in range(spec.n):

@@ -1,4 +1,5 @@
-"""Link-side rigid-body dynamics of a serial arm of n revolute joints in a vertical plane (docs/plant.md §2).
+"""The planar Lagrange derivation the plant used before issue 12, kept as an independent oracle for the tests:
+a serial arm of n revolute joints in a vertical plane (docs/plant.md §2).
 
 All joint axes are parallel and horizontal; q_i is the angle of link i relative to link i−1, q_1 from
 the horizontal. The model is derived here by Lagrange's equations from the link kinematics, so M, C q̇
