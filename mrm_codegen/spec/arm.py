@@ -56,8 +56,8 @@ def require_planar(spec: Spec, source: str = "spec built in code") -> None:
     i = axes.first_non_parallel(spec.robot.z_link)
     if i is not None:
         raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),
-                        "a direction parallel to robot.z_link[0]: the [plant.links] tables describe a planar arm, "
-                        "a non-planar arm needs robot.urdf (docs/plant.md §2)", source=source)
+                        "a direction parallel to robot.z_link[0]: a non-planar arm needs robot.urdf (the "
+                        "[plant.links] tables describe a planar arm, docs/plant.md §2)", source=source)
 
 
 def _perpendicular(z: np.ndarray) -> np.ndarray:
