@@ -34,6 +34,7 @@ from mrm_codegen.plant.parameters import link_rows, mass_matrix, plant_param_val
 from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.arm import ArmGeometry, LinkFrame, misaligned
+from mrm_codegen.symbolic.joint_model import interconnection_torque
 
 REL = 1e-12
 GEAR, IM = 100.0, 1.2e-5  # Table 1's γ and I_m (specs/reference.toml)
@@ -191,6 +192,18 @@ def _rotor_lagrange(rows: list[dict], motor) -> tuple:
     return (q, qd, qdd, om, omd), Q, P
 
 
+def _world_axes(rows: list[dict], motor, q: np.ndarray) -> tuple[list[list[float]], list[list[float]]]:
+    """z_li and z_mi in the base frame at q (z_mi is fixed in frame i − 1)."""
+    Rw, zl, zm = np.eye(3), [], []
+    for r, m, qi in zip(rows, motor, q, strict=True):
+        zm.append(list(Rw @ np.asarray(m)))
+        a = np.asarray(r["axis"])
+        K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+        Rw = Rw @ np.asarray(r["rotation"]) @ (np.eye(3) + np.sin(qi) * K + (1 - np.cos(qi)) * K @ K)
+        zl.append(list(Rw @ a))
+    return zl, zm
+
+
 @pytest.mark.parametrize("level", ["P0", "P1"])
 def test_rotor_terms_satisfy_lagrange_on_the_rotor_energy(level: str) -> None:
     """Random non-planar 3-joint arm: the plant's q̈ (and τ_J) solve the link equations M q̈ + b + Q = τ_J
@@ -226,3 +239,7 @@ def test_rotor_terms_satisfy_lagrange_on_the_rotor_energy(level: str) -> None:
         _close(Mp @ a + b + Qv, tJ, f"{level}: link equations")
         if level == "P0":
             _close(tJ, GEAR * (u - np.array([float(Pi.subs(sub)) for Pi in P])), "P0: (15) solved for tau_J")
+            # and h_i is the paper's (17) with the world-frame axes at this q (joint_model.interconnection_torque)
+            zl, zm = _world_axes(rows, motor, qv)
+            h = [float(interconnection_torque(i, IM, zm, zl, list(a), list(qdv))) for i in range(n)]
+            _close(tJ, GEAR * (u - IM * GEAR * a - np.array(h)), "P0: (15) with the printed (17)")
