@@ -40,7 +40,7 @@ from mrm_codegen.symbolic.parameters import InfeasibleGame, param_values, parame
 def load_valid_spec(path: str | Path | None = None) -> Spec:
     """Load a spec file (``None``: the shipped default) and apply every rule any command depends on."""
     data, source = loader.read_document(path)
-    spec = loader.spec_from_dict(data, source=source)
+    spec = loader.spec_from_dict(data, source=source, base=loader.document_dir(path))
     check_parameters(spec, source, data)
     return spec
 

@@ -511,7 +511,8 @@ def test_string_literal_round_trips(s: str) -> None:
 COUPLED = {"controller.sample_period", "plant.dt", "controller.velocity_filter_hz", "controller.ldot_filter_hz",
            "reference.duration", "gains.gamma_p", "cost.R", "model.motor_inertia", "model.gear",
            "plant.collisions.amplitude", "plant.collisions.duration", "plant.collisions.gap",
-           "robot.z_link", "robot.z_motor", "robot.n_joints"}
+           "robot.z_link", "robot.z_motor", "robot.n_joints",
+           "robot.urdf"}  # left out: planar specs here; a URDF names a file (tests/test_spec_urdf.py)
 
 
 def _number(path: str, check: str) -> st.SearchStrategy[float]:

@@ -14,6 +14,7 @@ import typing
 from typing import Any
 
 from mrm_codegen.spec import schema
+from mrm_codegen.spec.urdf import UrdfChain
 
 HEADER = "# mrm-codegen spec, all values in SI units (written by mrm_codegen.spec.dump)\n"
 
@@ -24,24 +25,34 @@ _ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f
 def dump_spec(spec: schema.Spec) -> str:
     """The spec as TOML text that :func:`~mrm_codegen.spec.loader.parse_spec` reads back to an equal Spec."""
     out = [HEADER]
-    _table(spec, "", out)
+    _table(spec, "", out, spec.urdf_chain)
     return "".join(out)
 
 
-def _table(obj: Any, prefix: str, out: list[str]) -> None:
+def _table(obj: Any, prefix: str, out: list[str], urdf: UrdfChain | None) -> None:
+    """``urdf``: the chain of the spec's ``robot.urdf`` (None: a planar spec); the keys the URDF gives are then
+    left out, and ``robot.urdf`` is written as the absolute path that was read, so the text reads back from any
+    folder."""
     hints = typing.get_type_hints(type(obj))
     nested = []
     scalars = []
     for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if f.metadata.get("derived") or (urdf is not None and f.metadata.get("urdf") == "absent"):
+            continue
+        if prefix == "robot" and f.name == "urdf":
+            if urdf is None:
+                continue  # a planar spec's text is what it was before the field existed
+            value = urdf.path
         if dataclasses.is_dataclass(hints[f.name]):
             nested.append(f.name)
         else:
-            scalars.append(f"{f.name} = {toml_value(getattr(obj, f.name))}\n")
+            scalars.append(f"{f.name} = {toml_value(value)}\n")
     if prefix and scalars:  # TOML: a table's own keys before any of its sub-tables
         out.append(f"\n[{prefix}]\n")
         out.extend(scalars)
     for name in nested:
-        _table(getattr(obj, name), f"{prefix}.{name}" if prefix else name, out)
+        _table(getattr(obj, name), f"{prefix}.{name}" if prefix else name, out, urdf)
 
 
 def toml_value(value: Any) -> str:

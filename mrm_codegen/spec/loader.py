@@ -47,8 +47,9 @@ from pathlib import Path
 from typing import Any
 
 from mrm_codegen.errors import SpecError
-from mrm_codegen.spec import schema, units
+from mrm_codegen.spec import axes, schema, units
 from mrm_codegen.spec.relations import FLT_MAX, FLT_MIN, check_relations
+from mrm_codegen.spec.urdf import UrdfChain, read_urdf
 
 DEFAULT_SPEC = "reference.toml"
 #: how errors name the shipped default (its absolute path differs between checkouts and installs)
@@ -99,7 +100,7 @@ def load_spec(path: str | Path | None = None) -> schema.Spec:
     The commands load through :func:`mrm_codegen.validation.load_valid_spec`, which adds the rules on
     the controller's parameter vector."""
     data, source = read_document(path)
-    return spec_from_dict(data, source=source)
+    return spec_from_dict(data, source=source, base=document_dir(path))
 
 
 def read_document(path: str | Path | None = None) -> tuple[dict[str, Any], str]:
@@ -154,20 +155,54 @@ def parse_document(raw: bytes | str, source: str = "<text>") -> dict[str, Any]:
                         source=source) from None
 
 
-def spec_from_dict(data: dict[str, Any], source: str = "<document>") -> schema.Spec:
-    """Validate an already parsed TOML document (``tomllib.loads`` output)."""
+def document_dir(path: str | Path | None) -> Path:
+    """The folder a spec file's relative paths (``robot.urdf``) are relative to: the spec file's own."""
+    return (Path(path) if path is not None else shipped_spec_path()).parent
+
+
+def spec_from_dict(data: dict[str, Any], source: str = "<document>", base: Path | None = None) -> schema.Spec:
+    """Validate an already parsed TOML document (``tomllib.loads`` output); ``base``: the folder a relative
+    ``robot.urdf`` is relative to (the spec file's, :func:`document_dir`; None: the working folder)."""
     if not data:
         raise SpecError("<root>", _Shown("<empty>"), "a spec with the tables "
-                        + ", ".join(f"[{f.name}]" for f in dataclasses.fields(schema.Spec)), source=source)
+                        + ", ".join(f"[{f.name}]" for f in dataclasses.fields(schema.Spec)
+                                    if not f.metadata.get("derived")), source=source)
     n = _peek_n(data, source)
+    chain = _peek_urdf(data, n, source, base)
     # the command tables (``[tune]``: the search space of ``mrm-codegen tune``) are not part of the Spec: the
     # command that reads one validates it; here only its type is checked, so every command accepts the file
     for table in schema.COMMAND_TABLES:
         if table in data and not isinstance(data[table], dict):
             raise SpecError(table, data[table], "a table", source=source)
-    spec = _build(schema.Spec, {k: v for k, v in data.items() if k not in schema.COMMAND_TABLES}, "", n, source)
+    spec = _build(schema.Spec, {k: v for k, v in data.items() if k not in schema.COMMAND_TABLES}, "", n, source,
+                  chain)
+    if chain is not None:
+        _check_urdf_axes(spec, chain, source)
+        spec = dataclasses.replace(spec, urdf_chain=chain)
     check_relations(spec, data, source)
     return spec
+
+
+def _peek_urdf(data: dict[str, Any], n: int, source: str, base: Path | None) -> UrdfChain | None:
+    """The chain of ``robot.urdf`` (None when the spec has none), read before the tables are built because it
+    decides which [plant.links] and [robot] keys the spec must give."""
+    raw = data["robot"].get("urdf", "")  # _peek_n checked that [robot] is a table
+    if raw == "":
+        return None
+    given = _text(raw, "robot.urdf", source)
+    p = Path(given)
+    return read_urdf(p if p.is_absolute() else (base or Path.cwd()) / p, n, given, source)
+
+
+def _check_urdf_axes(spec: schema.Spec, chain: UrdfChain, source: str) -> None:
+    """Axes given with a URDF must be the URDF's at q = 0 (same direction within UNIT_TOL rad): the controller's
+    (17) and verify's Property 2 read them, the plant reads the URDF, and the two must describe one arm."""
+    for name in ("z_link", "z_motor"):
+        for i, (z, ref) in enumerate(zip(getattr(spec.robot, name), chain.axes_at_zero(), strict=True)):
+            if not (axes.sin_squared(z, ref) <= UNIT_TOL**2 and sum(a * b for a, b in zip(z, ref, strict=True)) > 0):
+                raise SpecError(f"robot.{name}[{i}]", list(z), "the axis of joint \"" + chain.bodies[i].joint
+                                + "\" at q = 0 in the URDF's base frame, [" + ", ".join(f"{c:.9g}" for c in ref)
+                                + "] (or leave robot." + name + " out: it is derived from robot.urdf)", source=source)
 
 
 def _toml_line(text_: str, message: str) -> object:
@@ -196,7 +231,7 @@ def _peek_n(data: dict[str, Any], source: str) -> int:
     return n
 
 
-def _build(cls: type, data: object, prefix: str, n: int, source: str) -> Any:
+def _build(cls: type, data: object, prefix: str, n: int, source: str, chain: UrdfChain | None = None) -> Any:
     if not isinstance(data, dict):
         raise SpecError(prefix.rstrip(".") or "<root>", data, "a table", source=source)
     hints = typing.get_type_hints(cls)
@@ -207,6 +242,18 @@ def _build(cls: type, data: object, prefix: str, n: int, source: str) -> Any:
     values: dict[str, Any] = {}
     for name, f in fields.items():
         path = f"{prefix}{name}"
+        if f.metadata.get("derived"):  # not TOML: set after the build (urdf_chain)
+            continue
+        urdf = f.metadata.get("urdf") if chain is not None else None
+        if urdf == "absent":
+            if name in data:
+                raise SpecError(path, data[name], f"no value with robot.urdf = {chain.given!r} (the URDF gives the "
+                                "links' masses, centres of mass and inertias; leave the key out)", source=source)
+            values[name] = ()
+            continue
+        if urdf == "derived" and name not in data:
+            values[name] = chain.axes_at_zero()
+            continue
         if name not in data and dataclasses.is_dataclass(hints[name]) and f.default_factory is not dataclasses.MISSING:
             data = {**data, name: {}}  # an optional table ([degraded]): every field at its default
         if name not in data:
@@ -218,7 +265,7 @@ def _build(cls: type, data: object, prefix: str, n: int, source: str) -> Any:
             raw = data[name]
         hint = hints[name]
         if dataclasses.is_dataclass(hint):
-            values[name] = _build(hint, raw, path + ".", n, source)
+            values[name] = _build(hint, raw, path + ".", n, source, chain)
         else:
             values[name] = _value(f.metadata, raw, path, n, source)
     return cls(**values)

@@ -102,7 +102,11 @@ def check_relations(spec: schema.Spec, data: dict[str, Any] | None, source: str)
 
 def _check_planar(spec: schema.Spec, source: str) -> None:
     """Every command refuses a non-planar arm: simulate's plant is planar, and generate/verify must not
-    accept a spec that simulate refuses (one validation). Lift this rule when spatial arms are simulated."""
+    accept a spec that simulate refuses (one validation). Lift this rule when spatial arms are simulated.
+    A URDF arm (``robot.urdf``) is spatial by construction: the spatial plant (plant/spatial.py, issue 12)
+    is the one that simulates it, so the rule is not applied to it."""
+    if spec.robot.urdf:
+        return
     i = axes.first_non_parallel(spec.robot.z_link)
     if i is not None:
         raise SpecError(f"robot.z_link[{i}]", list(spec.robot.z_link[i]),

@@ -25,11 +25,16 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from mrm_codegen.spec.urdf import UrdfChain
+
 
 def q(dim: str = "1", check: str = "pos", *, per_joint: bool = False, ref: str = "", doc: str = "",
-      default: Any = None, length: int | str | None = None) -> Any:
-    """A numeric field."""
+      default: Any = None, length: int | str | None = None, urdf: str = "") -> Any:
+    """A numeric field; ``urdf``: ``"derived"`` (optional with ``robot.urdf``, derived from the file) or
+    ``"absent"`` (the URDF gives it: not allowed with ``robot.urdf``, the empty tuple then)."""
     meta = {"dim": dim, "check": check, "per_joint": per_joint, "ref": ref, "doc": doc, "length": length}
+    if urdf:
+        meta["urdf"] = urdf
     if default is None:
         return field(metadata=meta)
     return field(default=default, metadata=meta)
@@ -77,10 +82,13 @@ class Meta:
 @dataclass(frozen=True, kw_only=True)
 class Robot:
     n_joints: int = integer(1, 64, doc="number of joint modules n", ref="(17)")
-    z_link: tuple[tuple[float, ...], ...] = q("1", "any", length="n", ref="(17)",
+    #: with ``urdf``, the axes are the URDF's joint axes at q = 0 in the base frame; given, they must agree
+    z_link: tuple[tuple[float, ...], ...] = q("1", "any", length="n", ref="(17)", urdf="derived",
                                               doc="link-side rotation axis z_li of each joint (unit 3-vector)")
-    z_motor: tuple[tuple[float, ...], ...] = q("1", "any", length="n", ref="(17)",
+    z_motor: tuple[tuple[float, ...], ...] = q("1", "any", length="n", ref="(17)", urdf="derived",
                                                doc="motor rotation axis z_mi of each joint (unit 3-vector)")
+    urdf: str = text(default="", doc="URDF file of the arm's links, relative to the spec file (docs/spec.md); "
+                     "empty: the planar [plant.links] tables")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -203,12 +211,13 @@ class Reference:
 
 @dataclass(frozen=True, kw_only=True)
 class Links:
-    """Vertical-plane serial arm (docs/plant.md §2); used by the plant only."""
+    """Vertical-plane serial arm (docs/plant.md §2); used by the plant only. With ``robot.urdf`` the file gives
+    the links: length, mass, com and inertia are left out (empty tuples), gravity and misalignment stay."""
 
-    length: PerJoint = q("length", "pos", per_joint=True)
-    mass: PerJoint = q("mass", "pos", per_joint=True)
-    com: PerJoint = q("length", "nonneg", per_joint=True)
-    inertia: PerJoint = q("inertia", "pos", per_joint=True)
+    length: PerJoint = q("length", "pos", per_joint=True, urdf="absent")
+    mass: PerJoint = q("mass", "pos", per_joint=True, urdf="absent")
+    com: PerJoint = q("length", "nonneg", per_joint=True, urdf="absent")
+    inertia: PerJoint = q("inertia", "pos", per_joint=True, urdf="absent")
     gravity: float = q("acceleration", "nonneg")
     misalignment: float = q("angle", "nonneg", ref="(17), (18)", doc="true motor-axis alignment error")
 
@@ -294,6 +303,9 @@ class Spec:
     plant: Plant = field(metadata={})
     #: optional: a spec without the table gets the defaults
     degraded: Degraded = field(default_factory=Degraded, metadata={})
+    #: not a TOML field: the chain the loader read from ``robot.urdf`` (None without one); ``spec/arm.py`` makes the
+    #: arm from it. Part of the Spec's value, so two specs of different URDF contents never compare equal.
+    urdf_chain: UrdfChain | None = field(default=None, metadata={"derived": True})
 
     @property
     def n(self) -> int:
@@ -314,6 +326,8 @@ def iter_fields(cls: type = Spec, prefix: str = "") -> Iterator[tuple[str, datac
     """Every leaf field of the schema as (dotted path, field), in declaration order."""
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
+        if f.metadata.get("derived"):
+            continue
         if dataclasses.is_dataclass(hints[f.name]):
             yield from iter_fields(hints[f.name], f"{prefix}{f.name}.")
         else:
