@@ -23,7 +23,6 @@ from __future__ import annotations
 import hashlib
 import io
 import logging
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -259,11 +258,11 @@ def _chain(robot: Any, n: int) -> tuple[str, list[UrdfBody]]:
     base = _Base()
     stack: list[tuple[str, np.ndarray, _Body | None]] = [(root, np.eye(4), None)]
     seen = {root}
-    while stack:  # depth first; the order of bodies is the chain's order because each body has one moving child
+    while stack:  # depth first; the bodies come in chain order because each one has a single moving child
         name, T, body = stack.pop()
         if body is not None:
             body.add(links[name], T)
-        for j in _ordered(children.get(name, [])):
+        for j in children.get(name, []):
             element = f'joint "{j.name}"'
             origin = _finite(j.origin if j.origin is not None else np.eye(4), element, "<origin>")
             if j.child in seen:
@@ -282,11 +281,11 @@ def _chain(robot: Any, n: int) -> tuple[str, list[UrdfBody]]:
             norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else 0.0
             if not norm > 0:
                 raise _Fail(element, "a nonzero 3-vector <axis xyz>")
-            owner = body.joint if body is not None else None
             holder: _Body | _Base = body if body is not None else base
             if holder.moving_child is not None:
-                where = f'link "{name}"' if body is None else f'the body of joint "{owner}"'
-                raise _Fail(where, f"a serial chain: one moving joint after each (found \"{holder.moving_child}\" "
+                where = f'link "{name}"' + ("" if body is None or name == body.links[0] else
+                                            f' (fixed to the body of joint "{body.joint}")')
+                raise _Fail(where, f"a serial chain: one moving joint after each body (found \"{holder.moving_child}\" "
                             f"and \"{j.name}\")")
             holder.moving_child = j.name
             new = _Body(j.name, j.child, T @ origin, axis / norm)
@@ -296,8 +295,3 @@ def _chain(robot: Any, n: int) -> tuple[str, list[UrdfBody]]:
         names = ", ".join(b.joint for b in bodies) or "none"
         raise _Fail("", f"robot.n_joints = {n} revolute joints (the file has {len(bodies)}: {names})")
     return root, [b.freeze() for b in bodies]
-
-
-def _ordered(joints: list[Any]) -> Iterator[Any]:
-    """Children in reverse file order, so the depth-first stack visits them in file order (deterministic)."""
-    return reversed(joints)
