@@ -11,6 +11,8 @@ meaningful where the reference vanishes, far below the plant's torque resolution
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import sys
 from pathlib import Path
 
@@ -19,7 +21,9 @@ import pinocchio as pin
 import pytest
 from spatial_cases import evaluator, urdf_model
 
-from mrm_codegen.spec.arm import ArmGeometry, load_urdf, misaligned_axis
+from mrm_codegen.spec.arm import ArmGeometry, arm_geometry, load_urdf, misaligned_axis
+from mrm_codegen.spec.dump import dump_spec
+from mrm_codegen.validation import load_valid_spec, parse_valid_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -95,3 +99,62 @@ def test_the_shipped_copies_are_current() -> None:
     finally:
         sys.path.remove(str(ROOT / "tools"))
     assert urdf_copies.main(["--check"]) == 0
+
+
+# --- the spec field ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_example_spec_derives_the_axes_pinocchio_sees(name: str) -> None:
+    """robot.z_link of an example spec (left out, so derived) is each joint axis at q = 0 in the base frame, as
+    Pinocchio's forward kinematics of the original URDF places it (1e-12: rpy angles typed to 16 digits leave
+    ~1e-16 in the rotations); z_motor is the same axis (the misalignment is the plant's)."""
+    _, orig, keep, n = ARMS[name]
+    spec = load_valid_spec(EXAMPLES / f"{name}.toml")
+    model = urdf_model(orig, keep=keep)
+    data = model.createData()
+    pin.forwardKinematics(model, data, np.zeros(n))
+    for i in range(n):
+        axis = {"RX": 0, "RY": 1, "RZ": 2}[model.joints[i + 1].shortname()[-2:]]
+        ref = data.oMi[i + 1].rotation[:, axis]
+        assert np.abs(np.array(spec.robot.z_link[i]) - ref).max() <= 1e-12, (name, i)
+    assert spec.robot.z_motor == spec.robot.z_link
+    assert arm_geometry(spec) == load_urdf(EXAMPLES / ARMS[name][0], n, spec.plant.links.misalignment,
+                                           ARMS[name][0], spec.plant.links.gravity)
+
+
+def test_the_manifest_records_the_urdf_and_its_sha256(tmp_path: Path) -> None:
+    """A changed URDF changes generate's manifest (its sha256 of the bytes read); a planar spec has no record, so
+    the shipped outputs are unchanged."""
+    from test_urdf_errors import arm, urdf_spec
+
+    from mrm_codegen.generate import _urdf_record
+
+    (tmp_path / "arm.urdf").write_text(arm(), encoding="utf-8")
+    (tmp_path / "spec.toml").write_text(urdf_spec(), encoding="utf-8")
+    first = _urdf_record(load_valid_spec(tmp_path / "spec.toml"))
+    assert first == {"urdf": {"file": "arm.urdf",
+                              "sha256": hashlib.sha256((tmp_path / "arm.urdf").read_bytes()).hexdigest()}}
+    (tmp_path / "arm.urdf").write_text(arm(m2="0.7"), encoding="utf-8")
+    second = _urdf_record(load_valid_spec(tmp_path / "spec.toml"))
+    assert second["urdf"]["sha256"] != first["urdf"]["sha256"]
+    assert _urdf_record(load_valid_spec(None)) == {}
+
+
+def test_a_relative_urdf_is_relative_to_the_spec_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """From another working folder the example spec still finds examples/urdf/ (docs/spec.md)."""
+    monkeypatch.chdir(tmp_path)
+    spec = load_valid_spec(EXAMPLES / "ur5.toml")
+    assert spec.urdf_chain is not None and spec.urdf_chain.path == str((EXAMPLES / "urdf/ur5.urdf").resolve())
+
+
+def test_dump_of_a_urdf_spec_reads_back_from_anywhere(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``mrm-codegen spec`` prints the URDF's resolved path and leaves out what the URDF gives; the text reads back
+    (from another folder) to the same arm and the same values."""
+    spec = load_valid_spec(EXAMPLES / "panda.toml")
+    text = dump_spec(spec)
+    assert "length =" not in text and f'urdf = "{spec.urdf_chain.path}"' in text
+    monkeypatch.chdir(tmp_path)
+    back = parse_valid_spec(text)
+    assert back.urdf_chain.bodies == spec.urdf_chain.bodies and back.urdf_chain.sha256 == spec.urdf_chain.sha256
+    same = dataclasses.replace(back, robot=spec.robot, urdf_chain=spec.urdf_chain)
+    assert same == spec
