@@ -32,16 +32,23 @@ class Declared:
     source: str  # "contract" (a meas/ref range of contract.INPUTS) or "params" (the spec's value)
 
 
-def _env(decl: Mapping[sp.Symbol, Declared], dims: Sequence[sp.Symbol], lo: np.ndarray, hi: np.ndarray,
-         u: float) -> dict[sp.Symbol, Node]:
+def _fixed_env(decl: Mapping[sp.Symbol, Declared], dims: Sequence[sp.Symbol], u: float) -> dict[sp.Symbol, Node]:
+    """The parameters' part of the environment: the same for every sub-box, so it is made once per bound (a
+    7-joint controller declares hundreds of parameters; remaking it per round dominated ``generate``)."""
     env: dict[sp.Symbol, Node] = {}
+    in_dims = set(dims)
     for s, d in decl.items():
-        if s in dims:
-            k = dims.index(s)
-            env[s] = (lo[:, k], hi[:, k], input_error(lo[:, k], hi[:, k], False, u))
-        elif d.source == "params":
+        if s not in in_dims and d.source == "params":
             v = np.asarray(d.lo)
             env[s] = (v, v, input_error(v, v, True, u))
+    return env
+
+
+def _env(fixed: Mapping[sp.Symbol, Node], dims: Sequence[sp.Symbol], lo: np.ndarray, hi: np.ndarray,
+         u: float) -> dict[sp.Symbol, Node]:
+    env: dict[sp.Symbol, Node] = dict(fixed)
+    for k, s in enumerate(dims):
+        env[s] = (lo[:, k], hi[:, k], input_error(lo[:, k], hi[:, k], False, u))
     return env
 
 
@@ -71,9 +78,10 @@ def bound_over_box(fn: Function, expr: sp.Expr, decl: Mapping[sp.Symbol, Declare
     lo0 = np.array([[decl[s].lo for s in dims]], dtype=np.float64).reshape(1, len(dims))
     hi0 = np.array([[decl[s].hi for s in dims]], dtype=np.float64).reshape(1, len(dims))
     width0 = np.where(hi0 - lo0 > 0, hi0 - lo0, 1.0)
+    fixed = _fixed_env(decl, dims, u)
 
     def upper(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        (_, _, err), = evaluate(fn, _env(decl, dims, lo, hi, u), [expr], u, math_mode)
+        (_, _, err), = evaluate(fn, _env(fixed, dims, lo, hi, u), [expr], u, math_mode)
         return np.broadcast_to(err, (lo.shape[0],)).astype(np.float64)
 
     pool_lo, pool_hi, pool_u = lo0, hi0, upper(lo0, hi0)
