@@ -72,6 +72,47 @@ def keep(text: str) -> str:
     return text
 
 
+def urdf(name: str) -> Edit:
+    """The reference spec as a URDF spec (docs/spec.md): ``robot.urdf = "urdf/<name>.urdf"`` (a file of
+    :data:`URDFS`), the axes and the link tables left out."""
+    def edit(text: str) -> str:
+        out = []
+        for ln in text.splitlines(keepends=True):
+            key = ln.split("=")[0].strip()
+            if key in ("z_link", "z_motor", "length", "mass", "com", "inertia"):
+                continue
+            out.append(ln)
+            if ln.startswith("n_joints"):
+                out.append(f'urdf = "urdf/{name}.urdf"\n')
+        return "".join(out)
+    return edit
+
+
+_LINK = ('  <link name="{0}"><inertial><origin xyz="{1} 0 0"/><mass value="{2}"/>'
+         '<inertia ixx="0.001" ixy="0" ixz="0" iyy="{3}" iyz="0" izz="{3}"/></inertial></link>\n')
+_JOINT = ('  <joint name="{0}" type="{1}"><parent link="{2}"/><child link="{3}"/><origin xyz="{4} 0 0"/>'
+          '<axis xyz="0 1 0"/>{5}</joint>\n')
+
+
+def _arm(j2: str = "revolute", m2: str = "0.6", i2: str = "0.005", more: str = "", j2_extra: str = "") -> str:
+    """A 2R arm in the xz plane (the reference spec's links), with at most one defect."""
+    return ('<?xml version="1.0"?>\n<robot name="two">\n  <link name="base"/>\n' + _LINK.format("l1", 0.2, 1.5, 0.01)
+            + _LINK.format("l2", 0.15, m2, i2) + _JOINT.format("j1", "revolute", "base", "l1", 0, "")
+            + _JOINT.format("j2", j2, "l1", "l2", 0.25, j2_extra) + more + "</robot>\n")
+
+
+_L3 = _LINK.format("l3", 0.1, 0.3, 0.002)
+#: the URDF files of the cases (written to urdf/), by name
+URDFS: dict[str, str] = {
+    "two": _arm(),
+    "prismatic": _arm(j2="prismatic"),
+    "branch": _arm(more=_L3 + _JOINT.format("j3", "revolute", "l1", "l3", 0, "")),
+    "zero_mass": _arm(m2="0"),
+    "inertia_not_pd": _arm(i2="-0.005"),
+    "three_joints": _arm(more=_L3 + _JOINT.format("j3", "revolute", "l2", "l3", 0.25, "")),
+    "mimic": _arm(j2_extra='<mimic joint="j1"/>'),
+}
+
 # (file stem, expected path, substring the message shows or "", edit)
 CASES: list[tuple[str, str, str, Edit]] = [
     # --- TOML syntax and encoding --------------------------------------------------------------------
@@ -170,6 +211,18 @@ CASES: list[tuple[str, str, str, Edit]] = [
     ("degraded_ramp_zero", "degraded.ramp_periods", "[1, 1000000]", append("\n[degraded]\nramp_periods = 0\n")),
     ("axes_not_planar", "robot.z_link[1]", "parallel to robot.z_link[0]",
      sub("[0.0, 1.0, 0.0]]\nz_motor", "[1.0, 0.0, 0.0]]\nz_motor")),
+    # --- robot.urdf (docs/spec.md): the file and its elements ---------------------------------------------
+    ("urdf_missing_file", "robot.urdf", "no such file", urdf("missing")),
+    ("urdf_prismatic_joint", "robot.urdf", "joint \"j2\": expected a revolute", urdf("prismatic")),
+    ("urdf_not_serial", "robot.urdf", "serial chain", urdf("branch")),
+    ("urdf_zero_mass", "robot.urdf", "link \"l2\"", urdf("zero_mass")),
+    ("urdf_inertia_not_positive_definite", "robot.urdf", "positive definite", urdf("inertia_not_pd")),
+    ("urdf_more_joints_than_n", "robot.urdf", "robot.n_joints = 2", urdf("three_joints")),
+    ("urdf_mimic_joint", "robot.urdf", "mimic", urdf("mimic")),
+    ("urdf_with_link_table", "plant.links.length", "robot.urdf",
+     both(urdf("two"), sub("[plant.links]\n", '[plant.links]\nlength = ["0.25 m", "0.25 m"]\n'))),
+    ("urdf_axis_disagrees", "robot.z_link[0]", "joint \"j1\"",
+     both(urdf("two"), sub("n_joints = 2\n", "n_joints = 2\nz_link = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]\n"))),
     # --- the controller's parameter vector (mrm_codegen.validation) ---------------------------------------
     ("divisor_out_of_range", "cost.R", "j1_R in [2^-40, 2^40]",
      both(sub("R = 1.0", "R = 2e12"), sub('critic_init = "game"', 'critic_init = "zero"'))),
@@ -181,8 +234,11 @@ CASES: list[tuple[str, str, str, Edit]] = [
 
 def main() -> None:
     reference = REFERENCE.read_text(encoding="utf-8")
-    for old in HERE.glob("*.toml"):
+    for old in [*HERE.glob("*.toml"), *HERE.glob("urdf/*.urdf")]:
         old.unlink()
+    (HERE / "urdf").mkdir(exist_ok=True)
+    for name, text in URDFS.items():
+        (HERE / "urdf" / f"{name}.urdf").write_text(text, encoding="utf-8")
     for stem, expect, value, edit in CASES:
         body = edit(reference)
         header = f"# expect: {expect}\n" + (f"# shows: {value}\n" if value else "")
