@@ -117,13 +117,6 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
     return out
 
 
-def _urdf_record(spec: Spec) -> dict[str, dict[str, str]]:
-    """The URDF a spec's arm comes from (its path as the spec gives it and the sha256 of the bytes read), so a
-    changed URDF changes the manifest; nothing for a planar spec (the shipped outputs stay byte-identical)."""
-    chain = spec.urdf_chain
-    return {} if chain is None else {"urdf": {"file": chain.given, "sha256": chain.sha256}}
-
-
 def _float32_error(module: types.ModuleType, fn: Function, ins: list[np.ndarray]) -> list[list[float]]:
     """max |generated NumPy in float32 - in float64| per output signal over a batch of inputs."""
     f = getattr(module, NUMPY_PREFIX + fn.name)
@@ -231,7 +224,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
     manifest = {
         "generator": {"name": "mrm-codegen", "version": __version__},
         "spec": {"name": spec.meta.name, "file": spec_file.name, "shipped_default": shipped, "sha256": sha,
-                 **_urdf_record(spec)},
+                 **({"urdf": spec.urdf_chain.record()} if spec.urdf_chain is not None else {})},
         "precisions": precs,
         "c": {
             "standard": "C99, #include <math.h> only; no heap, no mutable globals, no VLAs; reentrant",

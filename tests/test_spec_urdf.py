@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import sys
 from pathlib import Path
 
@@ -21,7 +22,7 @@ import pinocchio as pin
 import pytest
 from spatial_cases import evaluator, urdf_model
 
-from mrm_codegen.spec.arm import ArmGeometry, arm_geometry, load_urdf, misaligned_axis
+from mrm_codegen.spec.arm import ArmGeometry, arm_geometry, load_urdf, misaligned
 from mrm_codegen.spec.dump import dump_spec
 from mrm_codegen.validation import load_valid_spec, parse_valid_spec
 
@@ -88,7 +89,7 @@ def test_rotor_axis_is_the_joint_axis_in_the_parent_frame_misaligned() -> None:
         zm = np.array(L.motor_axis)
         assert abs(np.linalg.norm(zm) - 1) < 1e-15
         assert abs(zm @ nominal - np.cos(eps)) < 1e-15
-        assert np.allclose(zm, misaligned_axis(nominal, eps), rtol=0, atol=0)
+        assert tuple(zm) == misaligned(nominal, eps)
 
 
 def test_the_shipped_copies_are_current() -> None:
@@ -127,17 +128,18 @@ def test_the_manifest_records_the_urdf_and_its_sha256(tmp_path: Path) -> None:
     the shipped outputs are unchanged."""
     from test_urdf_errors import arm, urdf_spec
 
-    from mrm_codegen.generate import _urdf_record
+    from mrm_codegen.generate import build_files
 
     (tmp_path / "arm.urdf").write_text(arm(), encoding="utf-8")
     (tmp_path / "spec.toml").write_text(urdf_spec(), encoding="utf-8")
-    first = _urdf_record(load_valid_spec(tmp_path / "spec.toml"))
-    assert first == {"urdf": {"file": "arm.urdf",
-                              "sha256": hashlib.sha256((tmp_path / "arm.urdf").read_bytes()).hexdigest()}}
+    first = load_valid_spec(tmp_path / "spec.toml").urdf_chain.record()
+    assert first == {"file": "arm.urdf", "sha256": hashlib.sha256((tmp_path / "arm.urdf").read_bytes()).hexdigest()}
     (tmp_path / "arm.urdf").write_text(arm(m2="0.7"), encoding="utf-8")
-    second = _urdf_record(load_valid_spec(tmp_path / "spec.toml"))
-    assert second["urdf"]["sha256"] != first["urdf"]["sha256"]
-    assert _urdf_record(load_valid_spec(None)) == {}
+    second = load_valid_spec(tmp_path / "spec.toml")
+    assert second.urdf_chain.record()["sha256"] != first["sha256"]
+    manifest = json.loads(build_files(second, tmp_path / "spec.toml", "double", shipped=False)["manifest.json"])
+    assert manifest["spec"]["urdf"] == second.urdf_chain.record()
+    assert load_valid_spec(None).urdf_chain is None
 
 
 def test_a_relative_urdf_is_relative_to_the_spec_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -15,7 +15,6 @@ import numpy as np
 import sympy as sp
 
 from mrm_codegen.spec import axes
-from mrm_codegen.spec.arm import misaligned_axis
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.port_layout import Field, Layout
 
@@ -70,6 +69,17 @@ class PlantStructure:
 
     def state_names(self) -> list[str]:
         return [f"j{i + 1}_{f}" for i in range(self.n) for f, _, _ in self.state_fields()]
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _misaligned(z: np.ndarray, angle: float) -> np.ndarray:
+    """z rotated by ``angle`` about a fixed axis perpendicular to it (docs/plant.md §2: D = cos ε)."""
+    e = np.eye(3)[int(np.argmin(np.abs(z)))]
+    k = _unit(np.cross(z, e))
+    return z * math.cos(angle) + np.cross(k, z) * math.sin(angle) + k * np.dot(k, z) * (1 - math.cos(angle))
 
 
 def check_planar(spec: Spec) -> None:
@@ -127,7 +137,7 @@ def plant_param_values(spec: Spec) -> list[float]:
     rows = []
     for i in range(spec.n):
         zl = axes.unit_axis(spec.robot.z_link[i])
-        zm = misaligned_axis(np.array(axes.unit_axis(spec.robot.z_motor[i])), p.links.misalignment)
+        zm = _misaligned(np.array(axes.unit_axis(spec.robot.z_motor[i])), p.links.misalignment)
         row = {
             "gear": spec.model.gear[i], "motor_inertia": spec.model.motor_inertia[i],
             "fb": p.friction.fb[i], "fc": p.friction.fc[i], "fs": p.friction.fs[i], "ftau": p.friction.ftau[i],

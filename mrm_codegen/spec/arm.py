@@ -12,6 +12,7 @@ of (17), misaligned from the joint axis by ``plant.links.misalignment``. SI unit
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,30 +49,27 @@ class ArmGeometry:
         return len(self.links)
 
 
-def misaligned_axis(z: np.ndarray, angle: float) -> np.ndarray:
-    """z rotated by ``angle`` about a fixed axis perpendicular to it (docs/plant.md §2: D = cos ε): the true rotor
-    axis z_mi of (17) from the nominal one. The fixed axis is z × e with e the base vector least parallel to z, so
-    the rule is deterministic for every axis."""
-    z = np.asarray(z, dtype=float)
-    e = np.eye(3)[int(np.argmin(np.abs(z)))]
-    k = np.cross(z, e)
+def misaligned(z: Sequence[float], angle: float) -> Vec3:
+    """z (unit) rotated by ``angle`` about a fixed axis perpendicular to it: the true rotor axis z_mi of (17),
+    so that z_mi · z_li = cos(angle) (docs/plant.md §2: D = cos ε). The fixed axis is z × e with e the base
+    vector least parallel to z (the rule of ``plant/layout.py``), so it is deterministic for every axis."""
+    zv = np.asarray(z, dtype=float)
+    e = np.eye(3)[int(np.argmin(np.abs(zv)))]
+    k = np.cross(zv, e)
     k = k / np.linalg.norm(k)
-    return z * math.cos(angle) + np.cross(k, z) * math.sin(angle) + k * np.dot(k, z) * (1 - math.cos(angle))
-
-
-def _vec(v: np.ndarray) -> Vec3:
-    return (float(v[0]), float(v[1]), float(v[2]))
+    out = zv * math.cos(angle) + np.cross(k, zv) * math.sin(angle) + k * np.dot(k, zv) * (1 - math.cos(angle))
+    return (float(out[0]), float(out[1]), float(out[2]))
 
 
 def urdf_geometry(chain: UrdfChain, misalignment: float, gravity: float) -> ArmGeometry:
     """The ArmGeometry of a URDF chain: the rotor of joint i turns about the joint axis seen from the parent
-    frame, R_i⁰ a_i, misaligned by ``misalignment`` (:func:`misaligned_axis`); gravity (0, 0, −g) in the base
+    frame, R_i⁰ a_i, misaligned by ``misalignment`` (:func:`misaligned`); gravity (0, 0, −g) in the base
     (root link) frame, URDF's convention (z up)."""
     links = []
     for b in chain.bodies:
         nominal = np.array(b.rotation) @ np.array(b.axis)
         links.append(LinkFrame(rotation=b.rotation, translation=b.translation, axis=b.axis, mass=b.mass, com=b.com,
-                               inertia=b.inertia, motor_axis=_vec(misaligned_axis(nominal, misalignment))))
+                               inertia=b.inertia, motor_axis=misaligned(nominal, misalignment)))
     return ArmGeometry(tuple(links), (0.0, 0.0, -float(gravity)), chain.given)
 
 
@@ -83,11 +81,12 @@ def load_urdf(path: str | Path, n: int, misalignment: float, source: str, gravit
     return urdf_geometry(read_urdf(path, n, source, spec_source or source), misalignment, gravity)
 
 
-def arm_geometry(spec: Spec) -> ArmGeometry:
-    """The spec's arm as numbers. URDF specs: the chain the loader read (``robot.urdf``) with the spec's
+def arm_geometry(spec: Spec, source: str = "spec built in code") -> ArmGeometry:
+    """The spec's arm as numbers. A URDF spec: the chain the loader read from ``robot.urdf`` with the spec's
     ``plant.links.misalignment`` and ``gravity``, applied here so that a spec varied in code (sweep, tune) gets
-    its own values. The planar ``[plant.links]`` tables are the planar branch (issue 12, not here yet)."""
-    if spec.urdf_chain is None:
-        raise NotImplementedError("arm_geometry of a planar [plant.links] spec: the planar branch is not written yet")
-    L = spec.plant.links
-    return urdf_geometry(spec.urdf_chain, L.misalignment, L.gravity)
+    its own values. The planar ``[plant.links]`` tables are the planar branch (issue 12, not on this branch)."""
+    if spec.urdf_chain is not None:
+        L = spec.plant.links
+        return urdf_geometry(spec.urdf_chain, L.misalignment, L.gravity)
+    raise NotImplementedError(f"{source}: arm_geometry of a planar [plant.links] spec is the planar branch, "
+                              "not written yet")

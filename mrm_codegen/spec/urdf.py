@@ -71,6 +71,10 @@ class UrdfChain:
     def n(self) -> int:
         return len(self.bodies)
 
+    def record(self) -> dict[str, str]:
+        """What reports record of the file (``manifest.json``'s ``spec.urdf``): the path as given, its sha256."""
+        return {"file": self.given, "sha256": self.sha256}
+
     def axes_at_zero(self) -> tuple[Vec3, ...]:
         """Each joint axis at q = 0 in the base frame: what ``robot.z_link`` means for a URDF arm."""
         R = np.eye(3)
