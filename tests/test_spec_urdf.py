@@ -92,14 +92,23 @@ def test_rotor_axis_is_the_joint_axis_in_the_parent_frame_misaligned() -> None:
         assert tuple(zm) == misaligned(nominal, eps)
 
 
-def test_the_shipped_copies_are_current() -> None:
-    """examples/urdf/*.urdf are what tools/urdf_copies.py writes from the installed example-robot-data."""
+def _tool(name: str):
     sys.path.insert(0, str(ROOT / "tools"))
     try:
-        import urdf_copies
+        return __import__(name)
     finally:
         sys.path.remove(str(ROOT / "tools"))
-    assert urdf_copies.main(["--check"]) == 0
+
+
+def test_the_shipped_copies_are_current() -> None:
+    """examples/urdf/*.urdf are what tools/urdf_copies.py writes from the installed example-robot-data."""
+    assert _tool("urdf_copies").main(["--check"]) == 0
+
+
+def test_the_example_specs_are_current() -> None:
+    """examples/{ur5,panda}.toml are what tools/example_specs.py writes (its rule: the motor side scaled to each
+    joint's static gravity torque, computed by Pinocchio on the shipped URDF)."""
+    assert _tool("example_specs").main(["--check"]) == 0
 
 
 # --- the spec field ------------------------------------------------------------------------------------------

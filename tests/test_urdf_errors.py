@@ -75,6 +75,10 @@ CASES: dict[str, tuple[str | None, str, tuple[str, ...]]] = {
     "mimic joint": (arm(j2_extra='<mimic joint="j1"/>'), urdf_spec(), ('joint "j2"', "mimic")),
     "joint names an unknown link": (arm(j2_parent="nowhere"), urdf_spec(), ('joint "j2"', "'nowhere'")),
     "link table with a URDF": (arm(), urdf_spec(keep_links=True), ("plant.links.length = ", "robot.urdf")),
+    "reference beyond the joint's limits": (arm(j2_extra='<limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>'),
+                                            urdf_spec(), ("reference.amplitude[1] = ", '"j2"', "[-0.5, 0.5]")),
+    "limits reversed": (arm(j2_extra='<limit lower="0.5" upper="-0.5" effort="1" velocity="1"/>'), urdf_spec(),
+                        ('joint "j2"', "lower <= upper")),
     "axis disagrees with the URDF": (arm(), urdf_spec(extra="z_link = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]"),
                                      ("robot.z_link[0] = ", 'joint "j1"')),
 }

@@ -48,7 +48,7 @@ from typing import Any
 
 from mrm_codegen.errors import SpecError
 from mrm_codegen.spec import axes, schema, units
-from mrm_codegen.spec.relations import FLT_MAX, FLT_MIN, check_relations
+from mrm_codegen.spec.relations import FLT_MAX, FLT_MIN, check_relations, joint_path
 from mrm_codegen.spec.urdf import UrdfChain, read_urdf
 
 DEFAULT_SPEC = "reference.toml"
@@ -178,6 +178,7 @@ def spec_from_dict(data: dict[str, Any], source: str = "<document>", base: Path 
                   chain)
     if chain is not None:
         _check_urdf_axes(spec, chain, source)
+        _check_urdf_limits(spec, chain, data, source)
         spec = dataclasses.replace(spec, urdf_chain=chain)
     check_relations(spec, data, source)
     return spec
@@ -192,6 +193,20 @@ def _peek_urdf(data: dict[str, Any], n: int, source: str, base: Path | None) -> 
     given = _text(raw, "robot.urdf", source)
     p = Path(given)
     return read_urdf(p if p.is_absolute() else (base or Path.cwd()) / p, n, given, source)
+
+
+def _check_urdf_limits(spec: schema.Spec, chain: UrdfChain, data: dict[str, Any], source: str) -> None:
+    """The reference trajectory q_id = offset ± amplitude (E23) stays within each joint's URDF limits: the
+    plant starts at q_d(0) and follows it, and a joint driven past its stop is not the URDF's arm."""
+    r = spec.reference
+    for i, body in enumerate(chain.bodies):
+        if body.limits is None:
+            continue
+        lo, hi = body.limits
+        if not (lo <= r.offset[i] - abs(r.amplitude[i]) and r.offset[i] + abs(r.amplitude[i]) <= hi):
+            raise SpecError(joint_path(data, "reference.amplitude", i), r.amplitude[i],
+                            f"offset +- amplitude within joint \"{body.joint}\"'s URDF limits [{lo:.6g}, {hi:.6g}] "
+                            f"rad (here offset = {r.offset[i]:.6g} rad)", source=source)
 
 
 def _check_urdf_axes(spec: schema.Spec, chain: UrdfChain, source: str) -> None:

@@ -55,6 +55,7 @@ class UrdfBody:
     mass: float  #: kg
     com: Vec3  #: centre of mass in the joint frame, m
     inertia: Mat3  #: rotational inertia about the centre of mass, in the joint frame, kg·m²
+    limits: tuple[float, float] | None = None  #: the joint's <limit lower upper>, rad (None: continuous)
 
 
 @dataclass(frozen=True)
@@ -186,8 +187,9 @@ def _finite(values: Any, element: str, what: str) -> np.ndarray:
 class _Body:
     """A moving body while its links are merged: mass, first moment and rotational inertia about its frame."""
 
-    def __init__(self, joint: str, link: str, placement: np.ndarray, axis: np.ndarray) -> None:
-        self.joint, self.links, self.placement, self.axis = joint, [link], placement, axis
+    def __init__(self, joint: str, link: str, placement: np.ndarray, axis: np.ndarray,
+                 limits: tuple[float, float] | None) -> None:
+        self.joint, self.links, self.placement, self.axis, self.limits = joint, [link], placement, axis, limits
         self.mass, self.first, self.J = 0.0, np.zeros(3), np.zeros((3, 3))
         self.moving_child: str | None = None  # the moving joint hanging from this body (a serial chain: one)
 
@@ -222,7 +224,19 @@ class _Body:
                         f"{', '.join(f'{e:.3g}' for e in eig)} kg*m^2)")
         R, p = self.placement[:3, :3], self.placement[:3, 3]
         return UrdfBody(self.joint, tuple(self.links), _mat(R), _vec(p), _vec(self.axis), float(self.mass), _vec(c),
-                        _mat(I_c))
+                        _mat(I_c), self.limits)
+
+
+def _limits(j: Any, element: str) -> tuple[float, float] | None:
+    """A revolute joint's position limits (URDF requires them; a file without them is read as unlimited, as
+    Pinocchio reads it); a continuous joint has none."""
+    lim = j.limit
+    if j.type == "continuous" or lim is None or lim.lower is None or lim.upper is None:
+        return None
+    lo, hi = (float(x) for x in _finite([lim.lower, lim.upper], element, "<limit lower upper>"))
+    if not lo <= hi:
+        raise _Fail(element, f"<limit lower upper> with lower <= upper (got {lo:g} > {hi:g})")
+    return (lo, hi)
 
 
 class _Base:
@@ -292,7 +306,7 @@ def _chain(robot: Any, n: int) -> tuple[str, list[UrdfBody]]:
                 raise _Fail(where, f"a serial chain: one moving joint after each body (found \"{holder.moving_child}\" "
                             f"and \"{j.name}\")")
             holder.moving_child = j.name
-            new = _Body(j.name, j.child, T @ origin, axis / norm)
+            new = _Body(j.name, j.child, T @ origin, axis / norm, _limits(j, element))
             bodies.append(new)
             stack.append((j.child, np.eye(4), new))
     if len(bodies) != n:
