@@ -32,13 +32,15 @@ class Declared:
     source: str  # "contract" (a meas/ref range of contract.INPUTS) or "params" (the spec's value)
 
 
-def _fixed_env(decl: Mapping[sp.Symbol, Declared], dims: Sequence[sp.Symbol], u: float) -> dict[sp.Symbol, Node]:
-    """The parameters' part of the environment: the same for every sub-box, so it is made once per bound (a
-    7-joint controller declares hundreds of parameters; remaking it per round dominated ``generate``)."""
+def _fixed_env(decl: Mapping[sp.Symbol, Declared], dims: Sequence[sp.Symbol], deps: set[sp.Symbol],
+               u: float) -> dict[sp.Symbol, Node]:
+    """The parameters' part of the environment: the same for every sub-box, so it is made once per bound, and
+    only of the parameters ``expr`` depends on (``deps``): a 7-joint controller declares hundreds of parameters,
+    and remaking all of them per round dominated ``generate``."""
     env: dict[sp.Symbol, Node] = {}
     in_dims = set(dims)
     for s, d in decl.items():
-        if s not in in_dims and d.source == "params":
+        if s in deps and s not in in_dims and d.source == "params":
             v = np.asarray(d.lo)
             env[s] = (v, v, input_error(v, v, True, u))
     return env
@@ -74,11 +76,12 @@ def bound_over_box(fn: Function, expr: sp.Expr, decl: Mapping[sp.Symbol, Declare
     after ``max_boxes``. In every case the result is the maximum over a partition of the box: an upper
     bound over all of it. ``math_mode``: the library calls' allowance (``accuracy.library_u``).
     """
-    dims = sorted((s for s in dependencies(fn, expr) if decl[s].source == "contract"), key=str)
+    deps = dependencies(fn, expr)
+    dims = sorted((s for s in deps if decl[s].source == "contract"), key=str)
     lo0 = np.array([[decl[s].lo for s in dims]], dtype=np.float64).reshape(1, len(dims))
     hi0 = np.array([[decl[s].hi for s in dims]], dtype=np.float64).reshape(1, len(dims))
     width0 = np.where(hi0 - lo0 > 0, hi0 - lo0, 1.0)
-    fixed = _fixed_env(decl, dims, u)
+    fixed = _fixed_env(decl, dims, deps, u)
 
     def upper(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         (_, _, err), = evaluate(fn, _env(fixed, dims, lo, hi, u), [expr], u, math_mode)
