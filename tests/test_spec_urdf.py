@@ -169,3 +169,17 @@ def test_dump_of_a_urdf_spec_reads_back_from_anywhere(tmp_path: Path, monkeypatc
     assert back.urdf_chain.bodies == spec.urdf_chain.bodies and back.urdf_chain.sha256 == spec.urdf_chain.sha256
     same = dataclasses.replace(back, robot=spec.robot, urdf_chain=spec.urdf_chain)
     assert same == spec
+
+
+def test_the_7_joint_example_generates(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`mrm-codegen generate --spec examples/panda.toml` (issue 12's 7-DoF arm) succeeds, and its manifest names the
+    URDF and its sha256 (the time is a benchmark, docs/benchmarks.md, not asserted: the machine is shared)."""
+    from test_spec_validation import run
+
+    out = tmp_path / "panda"
+    rc, stdout, err = run(["generate", "--spec", str(EXAMPLES / "panda.toml"), "--out", str(out),
+                           "--precision", "double"], capsys)
+    assert rc == 0, err
+    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    sha = hashlib.sha256((EXAMPLES / "urdf/panda.urdf").read_bytes()).hexdigest()
+    assert manifest["spec"]["urdf"] == {"file": "urdf/panda.urdf", "sha256": sha}
