@@ -11,8 +11,12 @@ joint 1) scaled to the load it carries:
    random configurations within the URDF's limits (clipped to ±π; Pinocchio on the shipped URDF), floored at
    10 % of the arm's largest (a vertical first axis or a wrist whose centre of mass is on its axis carries no
    gravity load, but its motor still accelerates the links);
-2. k_i = τ_d,i / 5.3 Nm, the reference joint 1's static torque at q = 0 (docs/plant.md §2) for which Table 1's
-   module (gear 100, I_m = 120 g·cm², u_max = 1 Nm) is the reference's;
+2. k_i = max(τ_d,i / 5.3 Nm, M_ii(q_0) / 0.171 kg·m²): the reference joint 1's static torque at q = 0 and its
+   link inertia (docs/plant.md §2), for which Table 1's module (gear 100, I_m = 120 g·cm², u_max = 1 Nm) is the
+   reference's; M_ii(q_0) is the joint's link inertia at the start of the reference (Pinocchio's CRBA). The
+   inertia term keeps the link-to-rotor inertia ratio M_ii / (γ² I_m) at most the reference's 1.4: a vertical
+   first axis carries no gravity load but the whole arm's inertia, and with the gravity rule alone the Panda's
+   joint 1 had a ratio of 5 and verify's sampled-data loop condition (rho[j1]) failed;
 3. torques and rotor inertia scale with k_i (u_max, I_m, friction fb, fc, fs and its bounds ρ, the disturbance
    bounds ρ_die, ρ_dic, the tan clamp τ_clamp, the position-dependent friction): a motor of k times the torque
    of the same family; the harmonic drive's stiffnesses e_F10, e_W10 scale with k_i and its stiffening c_F, c_W
@@ -47,7 +51,11 @@ ARMS = {
 }
 
 
-def design_torques(urdf: Path) -> np.ndarray:
+REFERENCE_INERTIA = 0.171  # kg m^2: link inertia M_11 of the reference spec's joint 1 at q = 0 (docs/plant.md §2)
+
+
+def design_loads(urdf: Path, offsets_deg: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(design torque τ_d per joint, link inertia M_ii at the reference's start q_0) by Pinocchio."""
     import pinocchio as pin
 
     model = pin.buildModelFromUrdf(str(urdf))
@@ -57,7 +65,8 @@ def design_torques(urdf: Path) -> np.ndarray:
     rng = np.random.default_rng(0)
     G = np.abs(np.array([pin.computeGeneralizedGravity(model, data, rng.uniform(lo, hi)) for _ in range(SAMPLES)]))
     tau = G.max(axis=0)
-    return np.maximum(tau, FLOOR * tau.max())
+    M = pin.crba(model, data, np.radians(np.array(offsets_deg, dtype=float)))
+    return np.maximum(tau, FLOOR * tau.max()), np.diag(M).copy()
 
 
 def _g(x: float) -> str:
@@ -82,8 +91,8 @@ def _same(n: int, value: str) -> str:
 
 def spec_text(name: str) -> str:
     urdf, description, offsets = ARMS[name]
-    tau = design_torques(EXAMPLES / urdf)
-    k = tau / REFERENCE_TORQUE
+    tau, inertia = design_loads(EXAMPLES / urdf, offsets)
+    k = np.maximum(tau / REFERENCE_TORQUE, inertia / REFERENCE_INERTIA)
     n = len(k)
     amplitude = _list([f'"{20 if i % 2 == 0 else -20} deg"' for i in range(n)])
     offset = _list([f'"{o} deg"' for o in offsets])
@@ -91,7 +100,8 @@ def spec_text(name: str) -> str:
 # Written by python tools/example_specs.py (do not edit; its docstring gives the rule). The link side is the URDF
 # ({urdf}, docs/spec.md); robot.z_link and z_motor are derived from it (its joint axes at q = 0).
 # Design torque per joint, max static gravity torque (floor 10 % of the largest), Nm: {_list([_g(t) for t in tau])}
-# Scale of the reference joint module (5.3 Nm): k = {_list([_g(x) for x in k])}
+# Link inertia M_ii at the reference's start, kg*m^2: {_list([_g(x) for x in inertia])}
+# Scale of the reference joint module (5.3 Nm, 0.171 kg*m^2): k = {_list([_g(x) for x in k])}
 
 [meta]
 name = "{name}"
