@@ -21,6 +21,11 @@ Validation policy (what is an error and what is not, so the rule stays principle
 5. *What the commands support*: the arm is planar (all link axes parallel), because the simulated
    plant is (:mod:`mrm_codegen.spec.axes`; lift this rule when spatial arms are simulated).
 
+6. *A file the spec names*: ``robot.urdf`` (relative to the spec file) is read and checked when the spec is
+   loaded (:mod:`mrm_codegen.spec.urdf`: a serial chain of revolute joints, positive masses, positive definite
+   inertias, ``robot.n_joints`` joints); with it the link tables are not given, the axes are derived (or must
+   agree) and the reference stays within the joint limits (docs/spec.md).
+
 Items 3 to 5 relate several fields of the built spec: :mod:`mrm_codegen.spec.relations`.
 
 The rules that need the controller's derived parameter vector and IR (every parameter the generated
