@@ -223,7 +223,8 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
     data = {name: text.encode("utf-8") for name, text in files.items()}
     manifest = {
         "generator": {"name": "mrm-codegen", "version": __version__},
-        "spec": {"name": spec.meta.name, "file": spec_file.name, "shipped_default": shipped, "sha256": sha},
+        "spec": {"name": spec.meta.name, "file": spec_file.name, "shipped_default": shipped, "sha256": sha,
+                 **({"urdf": spec.urdf_chain.record()} if spec.urdf_chain is not None else {})},
         "precisions": precs,
         "c": {
             "standard": "C99, #include <math.h> only; no heap, no mutable globals, no VLAs; reentrant",

@@ -14,12 +14,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from mrm_codegen.errors import SpecError
 from mrm_codegen.spec import axes
 from mrm_codegen.spec.schema import Spec
+from mrm_codegen.spec.urdf import UrdfChain, read_urdf
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -113,6 +115,31 @@ def planar_geometry(spec: Spec, source: str = "spec built in code") -> ArmGeomet
     return ArmGeometry(tuple(links), (0.0, 0.0, -L.gravity), "plant.links (planar)")
 
 
+def urdf_geometry(chain: UrdfChain, misalignment: float, gravity: float) -> ArmGeometry:
+    """The ArmGeometry of a URDF chain: the rotor of joint i turns about the joint axis seen from the parent
+    frame, R_i⁰ a_i, misaligned by ``misalignment`` (:func:`misaligned`); gravity (0, 0, −g) in the base
+    (root link) frame, URDF's convention (z up)."""
+    links = []
+    for b in chain.bodies:
+        nominal = np.array(b.rotation) @ np.array(b.axis)
+        links.append(LinkFrame(rotation=b.rotation, translation=b.translation, axis=b.axis, mass=b.mass, com=b.com,
+                               inertia=b.inertia, motor_axis=misaligned(nominal, misalignment)))
+    return ArmGeometry(tuple(links), (0.0, 0.0, -float(gravity)), chain.given)
+
+
+def load_urdf(path: str | Path, n: int, misalignment: float, source: str, gravity: float = 9.81,
+              spec_source: str | None = None) -> ArmGeometry:
+    """The ArmGeometry of the URDF file at ``path`` (``source``: the path as the spec gives it), checked to have
+    ``n`` revolute joints; a defect is one SpecError on ``robot.urdf`` naming ``spec_source`` (default
+    ``source``), see :mod:`mrm_codegen.spec.urdf`."""
+    return urdf_geometry(read_urdf(path, n, source, spec_source or source), misalignment, gravity)
+
+
 def arm_geometry(spec: Spec, source: str = "spec built in code") -> ArmGeometry:
-    """The spec's arm: today always the planar ``[plant.links]`` tables (a URDF branch is issue 12's next step)."""
+    """The spec's arm as numbers. A URDF spec: the chain the loader read from ``robot.urdf`` with the spec's
+    ``plant.links.misalignment`` and ``gravity``, applied here so that a spec varied in code (sweep, tune) gets
+    its own values. Otherwise the planar ``[plant.links]`` tables (:func:`planar_geometry`)."""
+    if spec.urdf_chain is not None:
+        L = spec.plant.links
+        return urdf_geometry(spec.urdf_chain, L.misalignment, L.gravity)
     return planar_geometry(spec, source)

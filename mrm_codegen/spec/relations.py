@@ -102,5 +102,8 @@ def check_relations(spec: schema.Spec, data: dict[str, Any] | None, source: str)
 
 def _check_planar(spec: schema.Spec, source: str) -> None:
     """Every command refuses what no command can build: without a URDF, a non-planar arm has no geometry
-    (:func:`mrm_codegen.spec.arm.require_planar`, one validation for generate, verify and simulate)."""
+    (:func:`mrm_codegen.spec.arm.require_planar`, one validation for generate, verify and simulate). A URDF arm
+    (``robot.urdf``) is spatial by construction."""
+    if spec.robot.urdf:
+        return
     arm.require_planar(spec, source)

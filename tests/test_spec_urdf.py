@@ -1,0 +1,185 @@
+"""URDF input (spec/urdf.py, spec/arm.py): the loaded arm against Pinocchio's own URDF parser, the shipped copies.
+
+The independent check: yourdfpy reads the file for the tool, Pinocchio's ``buildModelFromUrdf`` reads the original
+of example-robot-data for the test; the tool's ArmGeometry, turned into plant/spatial.py's dynamics, must give
+Pinocchio's M(q), bias C(q, q̇)q̇ + G(q) and G(q). Tolerance as in tests/test_plant_spatial.py:
+|ours − Pinocchio|_max ≤ 1e-12 · max(|Pinocchio|_max, 1): both sides compute the same float64 quantity by different
+operation orders (a few hundred roundings of 2.2e-16; seen ≤ 1.5e-14 absolute on torques of ~50 Nm), while a
+misplaced fixed joint or an inertia left unrotated shows at 1e-3 or more; the floor 1 (Nm, kg·m²) keeps the bound
+meaningful where the reference vanishes, far below the plant's torque resolution (~1e-3 Nm).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from spatial_cases import evaluator, urdf_model
+
+from mrm_codegen.spec.arm import ArmGeometry, arm_geometry, load_urdf, misaligned
+from mrm_codegen.spec.dump import dump_spec
+from mrm_codegen.validation import load_valid_spec, parse_valid_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+REL = 1e-12
+
+#: (shipped copy, example-robot-data original, joints Pinocchio keeps (the Panda's fingers locked), n)
+ARMS = {"ur5": ("urdf/ur5.urdf", "ur_description/urdf/ur5_robot.urdf", None, 6),
+        "panda": ("urdf/panda.urdf", "panda_description/urdf/panda.urdf", 7, 7)}
+
+
+def _close(ours: np.ndarray, ref: np.ndarray, what: str) -> None:
+    err, scale = np.abs(ours - ref).max(), max(np.abs(ref).max(), 1.0)
+    assert err <= REL * scale, f"{what}: |ours - pinocchio| = {err:.3e} > {REL:g} * {scale:.3e}"
+
+
+def rows(geometry: ArmGeometry) -> list[dict]:
+    return [{"rotation": L.rotation, "translation": L.translation, "axis": L.axis, "mass": L.mass, "com": L.com,
+             "inertia": L.inertia} for L in geometry.links]
+
+
+def original(relative: str) -> Path:
+    import importlib.metadata
+
+    from spatial_cases import ROBOTS
+    return Path(str(importlib.metadata.distribution("example-robot-data").locate_file(f"{ROBOTS}/{relative}")))
+
+
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_loaded_arm_agrees_with_pinocchio(name: str) -> None:
+    """The shipped copy through yourdfpy and spec/urdf.py vs the original through Pinocchio: fixed joints merged
+    (UR5's ee_link, the Panda's link8, hand and fingers locked at zero), inertias moved and rotated."""
+    copy, orig, keep, n = ARMS[name]
+    geometry = load_urdf(EXAMPLES / copy, n, 0.0, copy)
+    assert geometry.n == n and geometry.gravity == (0.0, 0.0, -9.81)
+    model = urdf_model(orig, keep=keep)
+    data = model.createData()
+    ev = evaluator(f"urdf {name}", rows(geometry), geometry.gravity)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q, qd = rng.uniform(-np.pi, np.pi, n), rng.normal(0, 2, n)
+        M, bias, G, _, _ = ev(q, qd, np.zeros(n))
+        Mp = pin.crba(model, data, q)
+        _close(M.reshape(n, n), np.triu(Mp) + np.triu(Mp, 1).T, f"{name}: M(q)")
+        _close(bias, pin.rnea(model, data, q, qd, np.zeros(n)), f"{name}: C(q, qd) qd + G(q)")
+        _close(G, pin.computeGeneralizedGravity(model, data, q), f"{name}: G(q)")
+
+
+def test_the_original_and_the_copy_load_alike() -> None:
+    """The UR5 original (meshes, gazebo and transmission elements) reads to the same arm as the shipped copy."""
+    copy, orig, _, n = ARMS["ur5"]
+    a, b = load_urdf(original(orig), n, 0.01, "x"), load_urdf(EXAMPLES / copy, n, 0.01, "x")
+    assert a.links == b.links
+
+
+def test_rotor_axis_is_the_joint_axis_in_the_parent_frame_misaligned() -> None:
+    """z_mi = R_i⁰ a_i turned by the misalignment: unit, at angle ε from the nominal axis (cos ε = D of (17))."""
+    copy, _, _, n = ARMS["panda"]
+    eps = 0.01
+    g = load_urdf(EXAMPLES / copy, n, eps, copy)
+    for L in g.links:
+        nominal = np.array(L.rotation) @ np.array(L.axis)
+        zm = np.array(L.motor_axis)
+        assert abs(np.linalg.norm(zm) - 1) < 1e-15
+        assert abs(zm @ nominal - np.cos(eps)) < 1e-15
+        assert tuple(zm) == misaligned(nominal, eps)
+
+
+def _tool(name: str):
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        return __import__(name)
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+
+
+def test_the_shipped_copies_are_current() -> None:
+    """examples/urdf/*.urdf are what tools/urdf_copies.py writes from the installed example-robot-data."""
+    assert _tool("urdf_copies").main(["--check"]) == 0
+
+
+def test_the_example_specs_are_current() -> None:
+    """examples/{ur5,panda}.toml are what tools/example_specs.py writes (its rule: the motor side scaled to each
+    joint's static gravity torque, computed by Pinocchio on the shipped URDF)."""
+    assert _tool("example_specs").main(["--check"]) == 0
+
+
+# --- the spec field ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_example_spec_derives_the_axes_pinocchio_sees(name: str) -> None:
+    """robot.z_link of an example spec (left out, so derived) is each joint axis at q = 0 in the base frame, as
+    Pinocchio's forward kinematics of the original URDF places it (1e-12: rpy angles typed to 16 digits leave
+    ~1e-16 in the rotations); z_motor is the same axis (the misalignment is the plant's)."""
+    _, orig, keep, n = ARMS[name]
+    spec = load_valid_spec(EXAMPLES / f"{name}.toml")
+    model = urdf_model(orig, keep=keep)
+    data = model.createData()
+    pin.forwardKinematics(model, data, np.zeros(n))
+    for i in range(n):
+        axis = {"RX": 0, "RY": 1, "RZ": 2}[model.joints[i + 1].shortname()[-2:]]
+        ref = data.oMi[i + 1].rotation[:, axis]
+        assert np.abs(np.array(spec.robot.z_link[i]) - ref).max() <= 1e-12, (name, i)
+    assert spec.robot.z_motor == spec.robot.z_link
+    assert arm_geometry(spec) == load_urdf(EXAMPLES / ARMS[name][0], n, spec.plant.links.misalignment,
+                                           ARMS[name][0], spec.plant.links.gravity)
+
+
+def test_the_manifest_records_the_urdf_and_its_sha256(tmp_path: Path) -> None:
+    """A changed URDF changes generate's manifest (its sha256 of the bytes read); a planar spec has no record, so
+    the shipped outputs are unchanged."""
+    from test_urdf_errors import arm, urdf_spec
+
+    from mrm_codegen.generate import build_files
+
+    (tmp_path / "arm.urdf").write_text(arm(), encoding="utf-8")
+    (tmp_path / "spec.toml").write_text(urdf_spec(), encoding="utf-8")
+    first = load_valid_spec(tmp_path / "spec.toml").urdf_chain.record()
+    assert first == {"file": "arm.urdf", "sha256": hashlib.sha256((tmp_path / "arm.urdf").read_bytes()).hexdigest()}
+    (tmp_path / "arm.urdf").write_text(arm(m2="0.7"), encoding="utf-8")
+    second = load_valid_spec(tmp_path / "spec.toml")
+    assert second.urdf_chain.record()["sha256"] != first["sha256"]
+    manifest = json.loads(build_files(second, tmp_path / "spec.toml", "double", shipped=False)["manifest.json"])
+    assert manifest["spec"]["urdf"] == second.urdf_chain.record()
+    assert load_valid_spec(None).urdf_chain is None
+
+
+def test_a_relative_urdf_is_relative_to_the_spec_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """From another working folder the example spec still finds examples/urdf/ (docs/spec.md)."""
+    monkeypatch.chdir(tmp_path)
+    spec = load_valid_spec(EXAMPLES / "ur5.toml")
+    assert spec.urdf_chain is not None and spec.urdf_chain.path == str((EXAMPLES / "urdf/ur5.urdf").resolve())
+
+
+def test_dump_of_a_urdf_spec_reads_back_from_anywhere(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``mrm-codegen spec`` prints the URDF's resolved path and leaves out what the URDF gives; the text reads back
+    (from another folder) to the same arm and the same values."""
+    spec = load_valid_spec(EXAMPLES / "panda.toml")
+    text = dump_spec(spec)
+    assert "length =" not in text and f'urdf = "{spec.urdf_chain.path}"' in text
+    monkeypatch.chdir(tmp_path)
+    back = parse_valid_spec(text)
+    assert back.urdf_chain.bodies == spec.urdf_chain.bodies and back.urdf_chain.sha256 == spec.urdf_chain.sha256
+    same = dataclasses.replace(back, robot=spec.robot, urdf_chain=spec.urdf_chain)
+    assert same == spec
+
+
+def test_the_7_joint_example_generates(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`mrm-codegen generate --spec examples/panda.toml` (issue 12's 7-DoF arm) succeeds, and its manifest names the
+    URDF and its sha256 (the time is a benchmark, docs/benchmarks.md, not asserted: the machine is shared)."""
+    from test_spec_validation import run
+
+    out = tmp_path / "panda"
+    rc, stdout, err = run(["generate", "--spec", str(EXAMPLES / "panda.toml"), "--out", str(out),
+                           "--precision", "double"], capsys)
+    assert rc == 0, err
+    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    sha = hashlib.sha256((EXAMPLES / "urdf/panda.urdf").read_bytes()).hexdigest()
+    assert manifest["spec"]["urdf"] == {"file": "urdf/panda.urdf", "sha256": sha}
