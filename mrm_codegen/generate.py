@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross, exp_bound
+from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross, exp_bound, tan_bound
 from mrm_codegen.backends.c import targets
 from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
@@ -301,9 +301,10 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
         })
     if math == "kernels":
         manifest["c"]["standard"] = manifest["c"]["standard"].replace("<math.h> only", "<math.h> and <stdint.h> only")
-        manifest["c"]["math"] = exp_bound.manifest_entry(precs)
+        manifest["c"]["math"] = {"exp": exp_bound.manifest_entry(precs), "tan": tan_bound.manifest_entry(precs)}
         manifest["error_budget"]["method"] = manifest["error_budget"]["method"].replace(
-            "libm exp/tan/atan/tanh", "exp within the generated kernel's proven bound (c.math), libm tan/atan/tanh")
+            "libm exp/tan/atan/tanh",
+            "exp and tan within the generated kernels' proven bounds (c.math), libm atan/tanh")
     manifest["error_budget"]["summary"] = {
         fn.name: {port.name: _budget_summary(budgets[fn.name][k]) for k, port in enumerate(fn.outputs)}
         for fn in (step, init)}

@@ -1,5 +1,5 @@
-"""``generate --math kernels``: the library calls the generated exp kernel, builds warning-free with gcc
-and clang in both precisions, carries the kernel's bound in its manifest, and agrees with the libm library
+"""``generate --math kernels``: the library calls the generated exp and tan kernels, builds warning-free
+with gcc and clang in both precisions, carries the kernel's bound in its manifest, and agrees with the libm library
 (the committed ``generated/``) within the two libraries' budgets: each is within its own budget of the
 exact value, so their difference is within the sum."""
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrm_codegen.backends.exp_bound import bound_u
+from mrm_codegen.backends import exp_bound, tan_bound
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
 from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED, build_files
 from mrm_codegen.pipeline.build import build_functions
@@ -48,9 +48,13 @@ def test_exp_calls_are_the_kernel(kernels):
         code = _code(files[f"c/{base}.c"])
         assert not re.search(r"(?<![\w])expf?\s*\(", code), f"{base}.c still calls libm exp"
         assert code.count(f"{prefix}kernel_exp(") > 40
+        # libm's tan only in the kernel's path beyond fl(pi/2) (one call), the step's tan are the kernel's
+        assert len(re.findall(r"(?<![\w])tanf?\s*\(", code)) == 1, f"{base}.c calls libm tan"
+        assert code.count(f"{prefix}kernel_tan(") >= 3
         assert files[f"c/{base}.h"] == (GEN / "c" / f"{base}.h").read_text()  # the interface is unchanged
     manifest = json.loads(files["manifest.json"])
-    assert manifest["c"]["math"]["relative_error_bound_u"] == {p: bound_u(p) for p in LIBS}
+    assert manifest["c"]["math"]["exp"]["relative_error_bound_u"] == {p: exp_bound.bound_u(p) for p in LIBS}
+    assert manifest["c"]["math"]["tan"]["relative_error_bound_u"] == {p: tan_bound.bound_u(p) for p in LIBS}
 
 
 @pytest.mark.parametrize("cc", ["gcc", "clang"])
@@ -95,7 +99,8 @@ def test_kernels_agree_with_libm_within_the_budgets(kernels, tmp_path):
 
 def test_float_kernel_library_for_the_m4f_has_no_hidden_double(kernels, tmp_path):
     """The float kernel computes in float only: compiled for the Cortex-M4F, the `--math kernels` library
-    has the same double findings as the libm one (the CasADi boundary's conversions) and calls no expf."""
+    has the same double findings as the libm one (the CasADi boundary's conversions) and calls no expf
+    (tanf only in the tan kernel's path beyond fl(pi/2))."""
     for tool in ("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-objdump"):
         if shutil.which(tool) is None:
             pytest.skip(f"{tool} not installed")

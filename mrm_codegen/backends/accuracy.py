@@ -21,7 +21,7 @@ import mpmath
 import numpy as np
 import sympy as sp
 
-from mrm_codegen.backends import exp_bound
+from mrm_codegen.backends import exp_bound, tan_bound
 from mrm_codegen.symbolic.interpret import Interpreter, unary
 from mrm_codegen.symbolic.ir import Function
 
@@ -34,13 +34,22 @@ LIB_U = 8.0
 
 def library_u(name: str, u: float, math: str = "libm") -> float:
     """Relative error allowance of one library call ``name`` in unit roundoff ``u`` (times |f(a)|):
-    ``LIB_U``·u, or with ``math = "kernels"`` the generated exp kernel's proven bound for ``exp``
-    (:func:`mrm_codegen.backends.exp_bound.bound_u`; its subnormal half-ulp is the ``eta`` every call adds)."""
-    if math == "kernels" and name == "exp":
-        return exp_bound.bound_u("double" if u == U_DOUBLE else "single") * u
+    ``LIB_U``·u, or with ``math = "kernels"`` the generated kernels' proven bounds: ``exp``
+    (:func:`mrm_codegen.backends.exp_bound.bound_u`; its subnormal half-ulp is the ``eta`` every call adds) and
+    ``tan`` for arguments within :func:`mrm_codegen.backends.tan_bound.domain` (beyond it the kernel calls
+    libm: a caller with such an argument uses ``LIB_U``, see :func:`tan_u`)."""
+    if math == "kernels" and name in ("exp", "tan"):
+        return (exp_bound if name == "exp" else tan_bound).bound_u("double" if u == U_DOUBLE else "single") * u
     if math not in ("libm", "kernels"):
         raise ValueError(f"math = {math!r}: expected libm or kernels")
     return LIB_U * u
+
+
+def tan_u(a: np.ndarray, u: float, math: str = "libm") -> np.ndarray:
+    """The allowance of a tan call at argument(s) ``a``: the kernel's bound inside its proven domain,
+    ``LIB_U``·u outside (the kernel's libm path)."""
+    inside = np.abs(a) <= tan_bound.domain("double" if u == U_DOUBLE else "single")
+    return np.where(inside, library_u("tan", u, math), LIB_U * u)
 #: absolute error of one rounding at the bottom of the range (gradual underflow), per precision
 _ETA = {U_DOUBLE: 2.0**-1074, U_SINGLE: 2.0**-149}
 
@@ -226,7 +235,8 @@ class _Bound(Interpreter[tuple]):
                 "sin": lambda: np.abs(np.cos(a)) * ae, "cos": lambda: np.abs(np.sin(a)) * ae,
                 "tan": lambda: (1 + v * v) * ae, "atan": lambda: ae / (1 + a * a),
                 "tanh": lambda: (1 - v * v) * ae}[name]()
-        return (v, prop + library_u(name, self.u, self.math) * np.abs(v) + self.eta)
+        lib = tan_u(a, self.u, self.math) if name == "tan" else library_u(name, self.u, self.math)
+        return (v, prop + lib * np.abs(v) + self.eta)
 
     op_log = op_sin = op_cos = op_tan = op_atan = op_tanh = op_exp
 

@@ -120,7 +120,7 @@ def bound_u(precision: str) -> float:
 
 
 def manifest_entry(precisions: list[str]) -> dict:
-    """The manifest's ``c.math`` record of a ``--math kernels`` library."""
-    return {"exp": "generated inline kernel (docs/accuracy.md, The exp kernel)",
+    """The manifest's ``c.math.exp`` record of a ``--math kernels`` library."""
+    return {"kernel": "generated inline (docs/accuracy.md, The exp kernel)",
             "relative_error_bound_u": {p: bound_u(p) for p in precisions},
             "subnormal_result": "adds at most half the smallest subnormal (2^-1075 double, 2^-150 float)"}

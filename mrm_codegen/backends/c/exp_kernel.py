@@ -15,7 +15,8 @@ from mrm_codegen.backends.c.text import chunks, render
 from mrm_codegen.backends.exp_bound import FORMATS, KERNEL, Format, bound_u, constants, table
 
 
-def _hex(v: float, fmt: Format) -> str:
+def hex_literal(v: float, fmt: Format) -> str:
+    """``v`` as an exact C99 hexadecimal literal of ``fmt`` (its suffix included)."""
     if v == 0:
         return "0.0" + fmt.suffix
     mant, exp = float(v).hex().split("p")
@@ -41,11 +42,11 @@ def kernel_source(precision: str, prefix: str) -> list[str]:
     """Lines of the kernel (and its table) for a library of ``precision`` with symbol ``prefix``."""
     fmt, kp = FORMATS[precision], KERNEL[precision]
     c = constants(precision)
-    h = {k: _hex(v, fmt) for k, v in c.items()}
+    h = {k: hex_literal(v, fmt) for k, v in c.items()}
     poly = h[f"C{kp.degree}"]
     for i in range(kp.degree - 1, 1, -1):
         poly = f"({h[f'C{i}']} + r * {poly})"
-    poly = f"r * ({_hex(1.0, fmt)} + r * {poly})"
+    poly = f"r * ({hex_literal(1.0, fmt)} + r * {poly})"
     kmax = int(abs(kp.xmin) / float(mp.log(2) / 32)) + 2
     ebias = (kmax + 64) // 32 + 1
     width = 64 if precision == "double" else 32
@@ -57,12 +58,12 @@ def kernel_source(precision: str, prefix: str) -> list[str]:
         "XMAX": h["XMAX"], "XMIN": h["XMIN"], "XMAX_DEC": repr(kp.xmax), "XMIN_DEC": repr(kp.xmin),
         "HALFMIN": str(-fmt.emin + fmt.mant + 1), "INV_LN2_32": h["INV_LN2_32"], "TMAX": str(kmax),
         "LN2_32_HI": h["LN2_32_HI"], "LN2_32_LO": h["LN2_32_LO"], "POLY": poly,
-        "ZERO": _hex(0.0, fmt), "HALF": _hex(0.5, fmt), "MHALF": _hex(-0.5, fmt),
+        "ZERO": hex_literal(0.0, fmt), "HALF": hex_literal(0.5, fmt), "MHALF": hex_literal(-0.5, fmt),
         "KBIAS": str(32 * ebias), "EBIAS": str(ebias),
-        "TABLE": chunks([_hex(v, fmt) for v in table(precision)], 4, "    "),
+        "TABLE": chunks([hex_literal(v, fmt) for v in table(precision)], 4, "    "),
         "TBITS": chunks([f"0x{b:0{width // 4}x}{'u' if width == 32 else 'ull'}" for b in table_bits(precision)],
                         4, "    "),
         "TSHIFT": str(fmt.mant - 5), "UBITSW": str(width), "FS": "" if precision == "double" else "f",
-        "FAST": _hex(kp.fast, fmt), "FAST_DEC": repr(kp.fast), "SHIFT": _hex(shift, fmt),
+        "FAST": hex_literal(kp.fast, fmt), "FAST_DEC": repr(kp.fast), "SHIFT": hex_literal(shift, fmt),
         "SHIFT_DEC": f"1.5 2^{fmt.mant}",
     }).removesuffix("\n").split("\n")

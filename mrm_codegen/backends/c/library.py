@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 import sympy as sp
 
 from mrm_codegen.backends import contract
-from mrm_codegen.backends.c import exp_kernel
+from mrm_codegen.backends.c import exp_kernel, tan_kernel
 from mrm_codegen.backends.c.casadi_abi import CASADI_REAL, CasadiAbiMixin
 from mrm_codegen.backends.c.printer import CPrinter, emit_function_body, function_doc, port_arg_names
 from mrm_codegen.backends.c.text import chunks, render, wrap_comment
@@ -54,8 +54,9 @@ class _Lib(CasadiAbiMixin):
         if math not in MATH_MODES:
             raise ValueError(f"math = {math!r}: expected one of {', '.join(MATH_MODES)}")
         self.math = math
-        self.exp_symbol = exp_kernel.kernel_name(prefix) if math == "kernels" else None
-        self.pr = CPrinter(precision, self.exp_symbol)
+        self.kernels = ({"exp": exp_kernel.kernel_name(prefix), "tan": tan_kernel.kernel_name(prefix)}
+                        if math == "kernels" else {})
+        self.pr = CPrinter(precision, self.kernels)
         self.ports = {p.name: p for p in step.inputs}
         if [p.name for p in step.inputs] != ["state", "meas", "ref", "params"]:
             raise ValueError("step inputs must be (state, meas, ref, params)")
@@ -152,7 +153,7 @@ class _Lib(CasadiAbiMixin):
             ins, outs = port_arg_names(fn)
             functions += ["/*", *function_doc(fn), " */", self._eval_proto(fn), "{",
                           *emit_function_body(self.programs[fn.name], self.precision, ins, outs, alias_safe=False,
-                                              exp_symbol=self.exp_symbol),
+                                              kernels=self.kernels),
                           "}", ""]
             functions += self._abi(fn, sp_names)
         divisors = [str(k) for k in self.positive] or ["0"]  # C has no empty array
@@ -161,7 +162,8 @@ class _Lib(CasadiAbiMixin):
             "BASENAME": self.basename, "BANNER": wrap_comment(self.banner), "P": p, "PU": self.P, "CT": ct,
             "ZERO": self.pr.literal(0), "CASADI_ZEROS": zeros, "SPARSITY": sp_lines,
             "CASADI_BOUNDARY": self._boundary_helpers(), "FUNCTIONS": functions,
-            "MATH_KERNELS": (["#include <stdint.h>", "", *exp_kernel.kernel_source(self.precision, p), ""]
+            "MATH_KERNELS": (["#include <stdint.h>", "", *exp_kernel.kernel_source(self.precision, p), "",
+                              *tan_kernel.kernel_source(self.precision, p), ""]
                              if self.math == "kernels" else []),
             "N_DIVISOR_TABLE": str(len(divisors)), "DIVISOR_TABLE": chunks(divisors, 16, "    "),
             "N_DIVISORS": str(len(self.positive)), "LO": lo, "HI": hi,

@@ -7,7 +7,7 @@ double* out0, …)`` (one pointer per port, port order; ``float`` for ``precisio
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
@@ -24,14 +24,15 @@ _UNARY = {"exp": "exp", "tan": "tan", "atan": "atan", "tanh": "tanh", "sqrt": "s
 class CPrinter(ArithmeticMixin, C99CodePrinter):
     """C99 expression printer: ``const``-free expressions over named locals, in one precision."""
 
-    def __init__(self, precision: str = "double", exp_symbol: str | None = None) -> None:
-        """``exp_symbol``: the generated kernel to call for ``exp`` (``generate --math kernels``), else libm."""
+    def __init__(self, precision: str = "double", kernels: Mapping[str, str] | None = None) -> None:
+        """``kernels``: the generated kernel to call for a function (``exp``, ``tan``: ``generate --math
+        kernels``); every other function is libm's."""
         if precision not in ("double", "single"):
             raise ValueError(precision)
         super().__init__({"strict": False, "order": "none"})  # args in SymPy's canonical order: no re-sorting
         self.precision = precision
         self.ctype = "double" if precision == "double" else "float"
-        self.exp_symbol = exp_symbol
+        self.kernels = dict(kernels or {})
 
     def literal(self, value: sp.Expr | float) -> str:
         s = format_literal(value, self.precision)
@@ -40,8 +41,8 @@ class CPrinter(ArithmeticMixin, C99CodePrinter):
     BACKEND = "C"
 
     def fname(self, name: str) -> str:
-        if name == "exp" and self.exp_symbol:
-            return self.exp_symbol
+        if name in self.kernels:
+            return self.kernels[name]
         return _UNARY[name] + ("f" if self.precision == "single" else "")
 
     def call(self, name: str, args: list[sp.Expr]) -> str:
@@ -79,13 +80,14 @@ def comment(text: str) -> str:
 
 
 def emit_function_body(prog: Program, precision: str, in_names: Sequence[str], out_names: Sequence[str],
-                       indent: str = "    ", alias_safe: bool = True, exp_symbol: str | None = None) -> list[str]:
+                       indent: str = "    ", alias_safe: bool = True,
+                       kernels: Mapping[str, str] | None = None) -> list[str]:
     """Statements of the function: loads, ``const`` steps with equation comments, stores.
 
     ``alias_safe``: every store after the last computation (outputs may alias inputs); otherwise each
     output is stored as soon as it is computed (fewer live values, outputs must not alias inputs).
-    ``exp_symbol``: see :class:`CPrinter`."""
-    pr = CPrinter(precision, exp_symbol)
+    ``kernels``: see :class:`CPrinter`."""
+    pr = CPrinter(precision, kernels)
     ct = pr.ctype
     fn = prog.fn
     lines: list[str] = []
