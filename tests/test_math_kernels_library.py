@@ -51,6 +51,7 @@ def test_exp_calls_are_the_kernel(kernels):
         # libm's tan only in the kernel's path beyond fl(pi/2) (one call), the step's tan are the kernel's
         assert len(re.findall(r"(?<![\w])tanf?\s*\(", code)) == 1, f"{base}.c calls libm tan"
         assert code.count(f"{prefix}kernel_tan(") >= 3
+        assert not re.search(r"(?<![\w])fm(in|ax)f?\s*\(", code), f"{base}.c calls libm fmin/fmax"
         assert files[f"c/{base}.h"] == (GEN / "c" / f"{base}.h").read_text()  # the interface is unchanged
     manifest = json.loads(files["manifest.json"])
     assert manifest["c"]["math"]["exp"]["relative_error_bound_u"] == {p: exp_bound.bound_u(p) for p in LIBS}
@@ -115,5 +116,36 @@ def test_float_kernel_library_for_the_m4f_has_no_hidden_double(kernels, tmp_path
     found = cross.hidden_double(obj)
     casadi_entries = {f["c_symbol"]["single"] for f in json.loads(files["manifest.json"])["functions"]}
     assert set(found) <= casadi_entries, found
-    assert "expf" not in cross.undefined_symbols(obj)
+    assert not {"expf", "fminf", "fmaxf"} & set(cross.undefined_symbols(obj))
     assert {"tanf", "atanf"} <= set(cross.undefined_symbols(obj))
+
+
+@pytest.mark.parametrize("prec", ["double", "single"])
+def test_fmin_fmax_kernels_follow_c99(prec, tmp_path):
+    """The inline fmin/fmax: C99's NaN rule (a NaN loses to a number), bit-identical to libm's elsewhere
+    (signed zeros aside, where C99 allows either)."""
+    import ctypes
+
+    from mrm_codegen.backends.c import math_kernels
+    ct, dt = ("double", np.float64) if prec == "double" else ("float", np.float32)
+    fs = "" if prec == "double" else "f"
+    src = "\n".join(["#include <math.h>", *math_kernels.source(prec, "t_"),
+                     f"void t_minmax(const {ct}* a, const {ct}* b, {ct}* y, long n)", "{",
+                     "    for (long i = 0; i < n; ++i) {",
+                     f"        y[4 * i] = t_kernel_fmin(a[i], b[i]); y[4 * i + 1] = fmin{fs}(a[i], b[i]);",
+                     f"        y[4 * i + 2] = t_kernel_fmax(a[i], b[i]); y[4 * i + 3] = fmax{fs}(a[i], b[i]);",
+                     "    }", "}", ""])
+    lib = ctypes.CDLL(str(compile_shared({"mm.c": src}, f"mm_{prec}", flags=STRICT, cache_dir=tmp_path)))
+    vals = np.array([np.nan, -np.inf, -1.5, -0.0, 0.0, 1e-40, 2.0, np.inf], dt)
+    a, b = (np.ascontiguousarray(v) for v in np.meshgrid(vals, vals))
+    a, b = a.ravel(), b.ravel()
+    y = np.empty(4 * a.size, dt)
+    ptr = np.ctypeslib.ndpointer(dt, flags="C_CONTIGUOUS")
+    lib.t_minmax.argtypes = [ptr, ptr, ptr, ctypes.c_long]
+    lib.t_minmax(a, b, y, a.size)
+    y = y.reshape(-1, 4)
+    zeros = (a == 0) & (b == 0)
+    for k, libm in ((0, 1), (2, 3)):
+        assert np.array_equal(y[~zeros, k], y[~zeros, libm], equal_nan=True), prec
+        assert np.all(y[zeros, k] == 0)
+    assert np.isnan(y[np.isnan(a) & np.isnan(b), 0]).all()

@@ -118,14 +118,15 @@ def m4_cycles(mnemonic: str, ops: str, taken: bool) -> int:
     return 1
 
 
-def count_between_marks(t: Target, elf: pathlib.Path, mark: str, launch: Callable[[list[str]], object]
-                        ) -> tuple[list[int], list[int]]:
+def count_between_marks(t: Target, elf: pathlib.Path, mark: str, launch: Callable[[list[str]], object],
+                        histogram: dict[int, int] | None = None) -> tuple[list[int], list[int]]:
     """Instructions and Cortex-M4 cycles (:func:`m4_cycles`) from each odd call of ``mark`` to the next,
     counted exactly: ``launch(qemu_options)`` runs ``elf`` with QEMU executing one instruction per
     translation block and logging every block it executes (``-d exec,nochain``), so the log has one line
     per executed instruction. The log goes through a pipe and is counted as it comes (about 0.6 MB per
     controller step); a count runs from the opening mark's entry to the closing mark's, so it includes
-    the mark's ``bx lr`` and the ``bl`` to the closing mark."""
+    the mark's ``bx lr`` and the ``bl`` to the closing mark. ``histogram``: if given, each counted
+    instruction's address is tallied in it (:func:`instructions_by_function`)."""
     mark_pc = cross_address(elf, mark)
     insns = _instructions(elf)
     fifo = elf.parent / "fw_trace.fifo"
@@ -153,6 +154,8 @@ def count_between_marks(t: Target, elf: pathlib.Path, mark: str, launch: Callabl
                     state.update({"in": not state["in"], "n": 0, "c": 0})
                 if state["in"]:
                     state["n"] += 1
+                    if histogram is not None:
+                        histogram[pc] = histogram.get(pc, 0) + 1
 
     reader = threading.Thread(target=consume)
     reader.start()
@@ -167,13 +170,33 @@ def count_between_marks(t: Target, elf: pathlib.Path, mark: str, launch: Callabl
     return counts, cycles
 
 
+def instructions_by_function(elf: pathlib.Path, histogram: dict[int, int]) -> dict[str, int]:
+    """The tallied addresses of :func:`count_between_marks` summed per function symbol of ``elf`` (largest
+    first): where the instructions of a step go (library code, libm, the marks)."""
+    out = subprocess.run([cross.binutil("nm", "nm"), "--defined-only", "-S", "--format=posix", str(elf)],
+                         capture_output=True, text=True, check=True).stdout
+    spans = []
+    for line in out.splitlines():
+        f = line.split()
+        if len(f) >= 4 and f[1] in "Tt":
+            a = int(f[2], 16) & ~1
+            spans.append((a, a + int(f[3], 16), f[0]))
+    spans.sort()
+    per: dict[str, int] = {}
+    for pc, n in histogram.items():
+        name = next((nm for a, b, nm in spans if a <= pc < b), "?")
+        per[name] = per.get(name, 0) + n
+    return dict(sorted(per.items(), key=lambda kv: -kv[1]))
+
+
 def count_step_instructions(t: Target, elf: pathlib.Path, meas: np.ndarray, ref: np.ndarray, mark: str,
-                            sizes: dict[str, int], real: str = "float") -> dict[str, float]:
+                            sizes: dict[str, int], real: str = "float",
+                            histogram: dict[int, int] | None = None) -> dict[str, float]:
     """Instructions and M4 cycles per controller step, min/mean/max over the given steps: the firmware
     brackets each ``aci_step`` call by calls of ``mark`` (:func:`count_between_marks`; the count includes
     the mark's return, the call's argument set-up and the ``bl`` to the closing mark: a few instructions)."""
     counts, cycles = count_between_marks(
-        t, elf, mark, lambda extra: cross.run_firmware(t, elf, sizes, meas, ref, real=real, extra=extra))
+        t, elf, mark, lambda extra: cross.run_firmware(t, elf, sizes, meas, ref, real=real, extra=extra), histogram)
     if len(counts) != meas.shape[0]:
         raise RuntimeError(f"trace: {len(counts)} steps bracketed by {mark} for {meas.shape[0]} steps")
     return {"instructions_min": min(counts), "instructions_mean": round(float(np.mean(counts)), 1),

@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 import sympy as sp
 
 from mrm_codegen.backends import contract
-from mrm_codegen.backends.c import exp_kernel, tan_kernel
+from mrm_codegen.backends.c import math_kernels
 from mrm_codegen.backends.c.casadi_abi import CASADI_REAL, CasadiAbiMixin
 from mrm_codegen.backends.c.printer import CPrinter, emit_function_body, function_doc, port_arg_names
 from mrm_codegen.backends.c.text import chunks, render, wrap_comment
@@ -54,8 +54,7 @@ class _Lib(CasadiAbiMixin):
         if math not in MATH_MODES:
             raise ValueError(f"math = {math!r}: expected one of {', '.join(MATH_MODES)}")
         self.math = math
-        self.kernels = ({"exp": exp_kernel.kernel_name(prefix), "tan": tan_kernel.kernel_name(prefix)}
-                        if math == "kernels" else {})
+        self.kernels = math_kernels.symbols(prefix) if math == "kernels" else {}
         self.pr = CPrinter(precision, self.kernels)
         self.ports = {p.name: p for p in step.inputs}
         if [p.name for p in step.inputs] != ["state", "meas", "ref", "params"]:
@@ -162,9 +161,7 @@ class _Lib(CasadiAbiMixin):
             "BASENAME": self.basename, "BANNER": wrap_comment(self.banner), "P": p, "PU": self.P, "CT": ct,
             "ZERO": self.pr.literal(0), "CASADI_ZEROS": zeros, "SPARSITY": sp_lines,
             "CASADI_BOUNDARY": self._boundary_helpers(), "FUNCTIONS": functions,
-            "MATH_KERNELS": (["#include <stdint.h>", "", *exp_kernel.kernel_source(self.precision, p), "",
-                              *tan_kernel.kernel_source(self.precision, p), ""]
-                             if self.math == "kernels" else []),
+            "MATH_KERNELS": math_kernels.source(self.precision, p) if self.math == "kernels" else [],
             "N_DIVISOR_TABLE": str(len(divisors)), "DIVISOR_TABLE": chunks(divisors, 16, "    "),
             "N_DIVISORS": str(len(self.positive)), "LO": lo, "HI": hi,
             "STATUS_MESSAGES": [f'    case {self.P}{suffix}: return "{meaning}";' for _, suffix, meaning in
@@ -183,7 +180,8 @@ def emit_library(step: Function, init: Function, components: Sequence[Function],
                  *, precision: str, prefix: str, basename: str, degraded: DegradedRule, banner: Sequence[str] = (),
                  programs: Mapping[str, Program] | None = None, math: str = "libm") -> dict[str, str]:
     """Header and source of the controller library in one precision: ``{basename}.h``, ``{basename}.c``;
-    ``math``: ``libm`` calls math.h's exp, ``kernels`` the generated inline kernel (backends/c/exp_kernel.py)."""
+    ``math``: ``libm`` calls math.h's functions, ``kernels`` the generated inline kernels
+    (backends/c/math_kernels.py)."""
     fns = [init, step, *components]
     progs = dict(programs or {})
     for fn in fns:
