@@ -149,3 +149,14 @@ def test_fmin_fmax_kernels_follow_c99(prec, tmp_path):
         assert np.array_equal(y[~zeros, k], y[~zeros, libm], equal_nan=True), prec
         assert np.all(y[zeros, k] == 0)
     assert np.isnan(y[np.isnan(a) & np.isnan(b), 0]).all()
+
+
+def test_docs_resource_section_measured_these_kernels(kernels):
+    """docs/embedded.md's resource section names the sha256 prefix of the `--math kernels` float32 source it
+    measured on the M4F; a change of the kernels makes it stale (run `python tools/firmware_report.py --write`)."""
+    import hashlib
+
+    text = (ROOT / "docs" / "embedded.md").read_text()
+    section = text[text.index("<!-- BEGIN resources"):text.index("<!-- END resources -->")]
+    digest = hashlib.sha256(kernels[1]["c/mrm_aci_f32.c"].encode()).hexdigest()[:16]
+    assert f"`--math kernels` `mrm_aci_f32.c` {digest}" in section, "tools/firmware_report.py --write"
