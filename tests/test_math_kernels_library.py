@@ -160,3 +160,20 @@ def test_docs_resource_section_measured_these_kernels(kernels):
     section = text[text.index("<!-- BEGIN resources"):text.index("<!-- END resources -->")]
     digest = hashlib.sha256(kernels[1]["c/mrm_aci_f32.c"].encode()).hexdigest()[:16]
     assert f"`--math kernels` `mrm_aci_f32.c` {digest}" in section, "tools/firmware_report.py --write"
+
+
+def test_kernel_budgets_are_never_wider_than_libm(kernels):
+    """Every bound and estimate of the `--math kernels` manifest is at most the libm one (the committed
+    generated/): the kernels' proven bounds (exp 2.2-2.3 u, tan 7.2-7.8 u) are below libm's 8 u allowance and
+    fmin/fmax are exact, so switching never widens a budget."""
+    libm = {f["name"]: f for f in json.loads((GEN / "manifest.json").read_text())["functions"]}
+    k = {f["name"]: f for f in json.loads(kernels[1]["manifest.json"])["functions"]}
+    n = 0
+    for name, f in libm.items():
+        for port, kport in zip(f["outputs"], k[name]["outputs"], strict=True):
+            for sig, ksig in zip(port["signals"], kport["signals"], strict=True):
+                for key, v in sig["error_budget"].items():
+                    if not key.endswith("_measured"):
+                        assert ksig["error_budget"][key] <= v, (name, sig["name"], key)
+                        n += 1
+    assert n > 300
