@@ -118,8 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also write a CMake toolchain file and Makefile rules for arm-none-eabi-gcc "
                           "(cortex-m4f: the float32 library; cortex-m7: both) (default: %(default)s)")
     gen.add_argument("--math", choices=("libm", "kernels"), default="libm",
-                     help="exp in the C: libm (math.h) or kernels (an inline exp/expf written with the code, "
-                          "error bound proven in docs/accuracy.md) (default: %(default)s)")
+                     help="exp, tan, fmin, fmax in the C: libm (math.h) or kernels (inline functions written "
+                          "with the code, error bounds proven in docs/accuracy.md) (default: %(default)s)")
 
     ver = _command(sub, "verify", "verify the paper's gain and stability conditions",
                    "Evaluate every condition of the paper (Theorems 1-3, Properties 1-3, the sampled-data loop) "
