@@ -8,7 +8,9 @@ Side by side, in one run, for the default 2-joint spec:
   default options, and with the SX function's ``cse`` option on;
 - the floor: a loop doing only the step's exp/tan/atan calls (counts from the schedule);
 - one NumPy call of the generated module per step (and per controller in a batch of 1000);
-- generation time and C size for n = 2, 4, 7, 16 joints.
+- generation time and C size for n = 2, 4, 7, 16 joints;
+- the float32 step on the host and on the Cortex-M4F (QEMU), libm/newlib against ``--math kernels``
+  (``bench/step_f32.py``).
 
 Usage: ``python bench/bench_step.py [--calls N] [--out docs/benchmarks.md] [--skip-scaling]``
 """
@@ -32,6 +34,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+import step_f32  # noqa: E402  (bench/, beside this script)
 
 from mrm_codegen.generate import build_files, spec_with_joints  # noqa: E402
 from mrm_codegen.pipeline.build import build_functions  # noqa: E402
@@ -277,12 +281,21 @@ def main() -> int:
         for tag in exes:
             for r in results.values():
                 print(f"{tag:10s} {r['label']:60s} {r[f'ns_{tag}']:9.1f} ns  {r['ir']:8.0f} Ir", flush=True)
+        kf32 = build_files(spec, shipped_spec_path(), "single", shipped=True, math="kernels")
+        f32 = step_f32.host_float32(step, x, calls, kf32["c/mrm_aci_f32.c"], work / "f32", args.calls)
+        kdir = work / "kernels-f32"
+        kdir.mkdir()
+        for f in ("mrm_aci_f32.c", "mrm_aci_f32.h"):
+            (kdir / f).write_bytes(kf32[f"c/{f}"])
+        m4f = step_f32.m4f_counts(spec, step, kdir, work)
+        print(f32, {k: v["instructions_mean"] for k, v in m4f.items()}, flush=True)
     np_single, np_batch = numpy_timing(x)
     print(f"NumPy: {np_single * 1e6:.1f} us per call, {np_batch * 1e9:.0f} ns per controller in a batch of 1000")
     rows = [] if args.skip_scaling else scaling([2, 4, 7, 16])
     for r in rows:
         print(r)
-    write_report(Path(args.out), results, calls, np_single, np_batch, rows, args.calls)
+    write_report(Path(args.out), results, calls, np_single, np_batch, rows, args.calls,
+                 step_f32.kernels_section(results, f32, m4f, calls))
     return 0
 
 
@@ -297,9 +310,9 @@ def _cpu() -> str:
 
 
 def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch: float, rows: list[dict],
-                 n_calls: int) -> None:
+                 n_calls: int, kernels: list[str]) -> None:
     gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
-    ours, cas, cas_cse, floor, kern = res["e"], res["c"], res["C"], res["x"], res["k"]
+    ours, cas, cas_cse, floor = res["e"], res["c"], res["C"], res["x"]
     L = ["# Benchmarks: the generated controller step", "",
          "Written by `python bench/bench_step.py` (not a timed test). Machine: "
          f"{_cpu()}, {os.cpu_count()} cores shared with other jobs; {gcc}; glibc libm.",
@@ -322,20 +335,7 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
           f"The floor is a loop doing only the step's elementary-function calls ({calls_txt}; the "
           "schedule's count, which `tests/test_codegen_c.py` pins to the number of distinct calls in the "
           "IR) on representative arguments.", ""]
-    k_goal = kern["ir"] <= 0.65 * cas["ir"]
-    L += ["## `--math kernels` (issue 15, first slice)", "",
-          f"- **Host double step <= 0.65x CasADi's instructions: {'met' if k_goal else 'NOT met'}** "
-          f"({kern['ir']:,.0f} vs {cas['ir']:,.0f}, {kern['ir'] / cas['ir']:.2f}x; the goal is "
-          f"{0.65 * cas['ir']:,.0f}"
-          + ("" if k_goal else f", missed by {kern['ir'] - 0.65 * cas['ir']:,.0f} instructions") + "). "
-          f"The libm step is {ours['ir']:,.0f}: the kernel saves {ours['ir'] - kern['ir']:,.0f} "
-          f"({1 - kern['ir'] / ours['ir']:.0%}); time {kern['ns_O2']:.0f} vs {ours['ns_O2']:.0f} ns at -O2.",
-          f"- What remains: {calls.get('tan', 0)} tan and {calls.get('atan', 0)} atan calls still go to glibc "
-          "(the atan pair is parameter-only work for a `prepare` step), about 30 reciprocals of parameters, "
-          "and the law's arithmetic; the kernel's fast path is about 37 instructions per exp (range check 3, "
-          "reduction 6, degree-6 Horner 12, table and exponent bits 6, the final multiply-add 2, register moves; "
-          "callgrind on a 40-call loop: 47 Ir per call against 64 for glibc's exp). Not in this slice: tan/atan "
-          "kernels, shared exponentials, the safe prepare step, the QEMU count.", ""]
+    L += kernels
     ir_goal = ours["ir"] <= cas["ir"]
     floor_goal = ours["ir"] <= 1.3 * floor["ir"]
     arith = ours["ir"] - floor["ir"]
