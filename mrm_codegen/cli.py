@@ -162,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     fmu.add_argument("--precision", choices=("double", "single"), default="double",
                      help="the controller library inside the FMU: double, or single (float32; the FMI "
                           "variables stay Real) (default: %(default)s)")
+    fmu.add_argument("--math", choices=("libm", "kernels"), default="libm",
+                     help="the library's exp, tan, fmin, fmax: libm or the generated kernels, as for generate "
+                          "(default: %(default)s)")
 
     swp = _command(sub, "sweep", "Monte Carlo robustness of a spec over collision seeds and plant draws",
                    "Run the proposed controller over collision seeds x plant draws (true friction within Table 1's "
@@ -299,7 +302,7 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "fmu":
             from mrm_codegen.fmu import run_fmu
 
-            return run_fmu(args.spec, args.out, args.precision)
+            return run_fmu(args.spec, args.out, args.precision, math=args.math)
         if args.command == "sweep":
             from mrm_codegen.tune.sweep import run_sweep
 

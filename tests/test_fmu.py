@@ -255,3 +255,16 @@ def test_refuses_a_folder_that_is_not_its_own(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not an mrm-codegen FMU output" in err[0]
     assert (out / "NOTES.txt").read_text() == "mine" and not (out / "mrm_aci.fmu").exists()
+
+
+def test_an_fmu_with_the_math_kernels(tmp_path):
+    """`fmu --math kernels`: the library inside calls the generated kernels, the record says so, fmpy accepts
+    it and its outputs equal the host library built from its own sources, as for the default."""
+    out = tmp_path / "out"
+    assert main(["fmu", "--out", str(out), "--math", "kernels"]) == 0
+    path = out / f"{LIBRARY_NAMES['double'][0]}.fmu"
+    source = zipfile.ZipFile(path).read(f"sources/{path.stem}.c").decode()
+    assert "mrm_kernel_exp(" in source and "mrm_kernel_tan(" in source
+    assert json.loads((out / "fmu.json").read_text())["fmi"]["math"] == "kernels"
+    assert validate_fmu(str(path)) == []
+    test_fmpy_simulation_equals_the_host_library(("double", out, path), 1)
