@@ -87,8 +87,8 @@ def terms(precision: str) -> dict[str, float]:
         r_min = abs(p1 - half_pi)                             # the closest a of the format to pi/2 is P1
         r_max = max(mp.mpf(c["PIO4"]), half_pi - mp.mpf(c["PIO4"]))  # |r| over both branches
         # cot branch: d = a - P1 exact (Sterbenz); hi = fl(d - P2); lo = (d - hi) - P2 exact (Fast2Sum: d = 0
-        # or |d| >= ulp(a)/2 > |P2|); lo2 = fl(lo - P3): hi + lo2 = r = a - pi/2 within u (u |hi| + |P3|) + eps,
-        # |hi| <= |r| (1 + u) + |P3| + eps: relative to |r| >= r_min
+        # or |d| >= ulp(a) > |P2|, d a multiple of ulp(a)); lo2 = fl(lo - P3): hi + lo2 = r = a - pi/2 within
+        # u (u |hi| + |P3|) + eps, |hi| <= |r| (1 + u) + |P3| + eps: relative to |r| >= r_min
         theta = u * u * (1 + u) + ((u + u * u) * abs(p3) + eps * (1 + u)) / r_min  # relative error of hi + lo2
         ell = (u * (1 + u) + (abs(p3) + eps) / r_min) * (1 + theta)               # |lo2| / |hi + lo2|
         t = r_max * (1 + theta)                               # |t| <= t, t = hi + lo2 (a on the tan branch)
