@@ -240,6 +240,10 @@ def scaling(ns: list[int]) -> list[dict]:
     return rows
 
 
+#: the 1-minute load average when the run started (the machine is shared: ns are only comparable at low load)
+LOAD_AT_START = os.getloadavg()[0]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=1_000_000)
@@ -315,7 +319,8 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
     ours, cas, cas_cse, floor = res["e"], res["c"], res["C"], res["x"]
     L = ["# Benchmarks: the generated controller step", "",
          "Written by `python bench/bench_step.py` (not a timed test). Machine: "
-         f"{_cpu()}, {os.cpu_count()} cores shared with other jobs; {gcc}; glibc libm.",
+         f"{_cpu()}, {os.cpu_count()} cores shared with other jobs (load average {LOAD_AT_START:.2f} at the "
+         f"start, {os.getloadavg()[0]:.2f} at the end); {gcc}; glibc libm.",
          f"Spec: the default `specs/reference.toml` (n = 2, N_h = 9, N_c = 5). Timings: best of 3 interleaved "
          f"rounds of {n_calls:,} calls each (one input element changing every call; the machine is shared, so "
          "differences under ~10 % in ns are noise: compare instructions); instructions: `valgrind "
