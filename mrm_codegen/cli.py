@@ -118,8 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also write a CMake toolchain file and Makefile rules for arm-none-eabi-gcc "
                           "(cortex-m4f: the float32 library; cortex-m7: both) (default: %(default)s)")
     gen.add_argument("--math", choices=("libm", "kernels"), default="libm",
-                     help="exp in the C: libm (math.h) or kernels (an inline exp/expf written with the code, "
-                          "error bound proven in docs/accuracy.md) (default: %(default)s)")
+                     help="exp, tan, fmin, fmax in the C: libm (math.h) or kernels (inline functions written "
+                          "with the code, error bounds proven in docs/accuracy.md) (default: %(default)s)")
 
     ver = _command(sub, "verify", "verify the paper's gain and stability conditions",
                    "Evaluate every condition of the paper (Theorems 1-3, Properties 1-3, the sampled-data loop) "
@@ -162,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     fmu.add_argument("--precision", choices=("double", "single"), default="double",
                      help="the controller library inside the FMU: double, or single (float32; the FMI "
                           "variables stay Real) (default: %(default)s)")
+    fmu.add_argument("--math", choices=("libm", "kernels"), default="libm",
+                     help="the library's exp, tan, fmin, fmax: libm or the generated kernels, as for generate "
+                          "(default: %(default)s)")
 
     swp = _command(sub, "sweep", "Monte Carlo robustness of a spec over collision seeds and plant draws",
                    "Run the proposed controller over collision seeds x plant draws (true friction within Table 1's "
@@ -299,7 +302,7 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "fmu":
             from mrm_codegen.fmu import run_fmu
 
-            return run_fmu(args.spec, args.out, args.precision)
+            return run_fmu(args.spec, args.out, args.precision, math=args.math)
         if args.command == "sweep":
             from mrm_codegen.tune.sweep import run_sweep
 
