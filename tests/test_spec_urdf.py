@@ -183,3 +183,58 @@ def test_the_7_joint_example_generates(tmp_path: Path, capsys: pytest.CaptureFix
     manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
     sha = hashlib.sha256((EXAMPLES / "urdf/panda.urdf").read_bytes()).hexdigest()
     assert manifest["spec"]["urdf"] == {"file": "urdf/panda.urdf", "sha256": sha}
+
+
+def random_urdf(seed: int, n: int = 4) -> str:
+    """A random serial arm with what the example files leave out: rotated inertial frames, oblique and non-unit
+    axes, continuous joints, fixed links between moving joints and a fixed side branch (a tool and a sensor)."""
+    rng = np.random.default_rng(seed)
+
+    def num(v) -> str:
+        return " ".join(f"{x:.17g}" for x in v)
+
+    def link(name: str) -> str:
+        A = rng.normal(size=(3, 3)) * 0.05
+        inertia = A @ A.T + 1e-3 * np.eye(3)
+        return (f'<link name="{name}"><inertial><origin xyz="{num(rng.uniform(-0.1, 0.1, 3))}" '
+                f'rpy="{num(rng.uniform(-np.pi, np.pi, 3))}"/><mass value="{rng.uniform(0.2, 3):.17g}"/>'
+                f'<inertia ixx="{inertia[0, 0]:.17g}" ixy="{inertia[0, 1]:.17g}" ixz="{inertia[0, 2]:.17g}" '
+                f'iyy="{inertia[1, 1]:.17g}" iyz="{inertia[1, 2]:.17g}" izz="{inertia[2, 2]:.17g}"/></inertial></link>')
+
+    def joint(name: str, kind: str, parent: str, child: str) -> str:
+        axis = "" if kind == "fixed" else f'<axis xyz="{num(rng.normal(size=3) * 2)}"/>'
+        if kind == "revolute":  # urdfdom (Pinocchio's parser) requires the limits of a revolute joint
+            axis += '<limit lower="-3.2" upper="3.2" effort="10" velocity="1"/>'
+        return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                f'<origin xyz="{num(rng.uniform(-0.3, 0.3, 3))}" rpy="{num(rng.uniform(-np.pi, np.pi, 3))}"/>'
+                f'{axis}</joint>')
+    parts, parent = ['<link name="base"/>'], "base"
+    for i in range(n):
+        kind = "continuous" if i % 2 else "revolute"
+        parts += [link(f"m{i}"), joint(f"j{i}", kind, parent, f"m{i}")]
+        parts += [link(f"f{i}"), joint(f"fx{i}", "fixed", f"m{i}", f"f{i}")]  # moves with joint i
+        parent = f"f{i}"
+    parts += [link("tool"), joint("tool_joint", "fixed", parent, "tool"),
+              link("sensor"), joint("sensor_joint", "fixed", "f1", "sensor")]  # a fixed branch mid-chain
+    return '<robot name="random">' + "".join(parts) + "</robot>"
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_trees_agree_with_pinocchio(seed: int, tmp_path: Path) -> None:
+    """Random URDFs through yourdfpy and spec/urdf.py vs the same text through Pinocchio's parser: M, bias, G."""
+    text, n = random_urdf(seed), 4
+    (tmp_path / "arm.urdf").write_text(text, encoding="utf-8")
+    geometry = load_urdf(tmp_path / "arm.urdf", n, 0.0, "arm.urdf")
+    model = pin.buildModelFromXML(text)
+    model.gravity.linear = np.array(geometry.gravity)
+    data = model.createData()
+    ev = evaluator(f"random urdf {seed}", rows(geometry), geometry.gravity)
+    rng = np.random.default_rng(seed)
+    for _ in range(5):
+        q, qd = rng.uniform(-np.pi, np.pi, n), rng.normal(0, 2, n)
+        M, bias, G, _, _ = ev(q, qd, np.zeros(n))
+        qp = pin.integrate(model, pin.neutral(model), q)  # a continuous joint's configuration is (cos q, sin q)
+        Mp = pin.crba(model, data, qp)
+        _close(M.reshape(n, n), np.triu(Mp) + np.triu(Mp, 1).T, f"random {seed}: M(q)")
+        _close(bias, pin.rnea(model, data, qp, qd, np.zeros(n)), f"random {seed}: C(q, qd) qd + G(q)")
+        _close(G, pin.computeGeneralizedGravity(model, data, qp), f"random {seed}: G(q)")
