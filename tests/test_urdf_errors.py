@@ -22,13 +22,13 @@ JOINT = ('<joint name="{name}" type="{type}"><parent link="{parent}"/><child lin
          '<origin xyz="{x} 0 {z}" rpy="0 0 0"/><axis xyz="0 1 0"/>{extra}</joint>')
 
 
-def arm(*, j2_type: str = "revolute", m2: str = "0.6", izz2: str = "0.005", extra_joint: str = "",
+def arm(*, j2_type: str = "revolute", m2: str = "0.6", izz2: str = "0.005", iyy2: str = "0.005", extra_joint: str = "",
         extra_link: str = "", j2_parent: str = "l1", j2_extra: str = "") -> str:
     """A 2R arm in the xz plane (axes y, gravity −z), optionally with one defect."""
     links = [
         '<link name="base"/>',
         LINK.format(name="l1", cx=0.2, m=1.5, ixx=0.001, iyy=0.010, izz=0.010),
-        LINK.format(name="l2", cx=0.15, m=m2, ixx=0.001, iyy=0.005, izz=izz2),
+        LINK.format(name="l2", cx=0.15, m=m2, ixx=0.001, iyy=iyy2, izz=izz2),
         extra_link,
     ]
     joints = [
@@ -67,7 +67,9 @@ CASES: dict[str, tuple[str | None, str, tuple[str, ...]]] = {
         name="j3", type="revolute", parent="l1", child="l3", x=0, z=0.1, extra="")), urdf_spec(),
         ("serial chain", '"j2"', '"j3"')),
     "zero mass": (arm(m2="0"), urdf_spec(), ('link "l2"', "positive mass")),
-    "inertia not positive definite": (arm(izz2="-0.005"), urdf_spec(), ('link "l2"', "positive definite")),
+    "inertia not positive semi-definite": (arm(izz2="-0.005"), urdf_spec(), ('link "l2"', "positive semi-definite")),
+    "point-mass body (inertia not positive definite)": (arm(izz2="0", iyy2="0"), urdf_spec(),
+                                                         ('link "l2" (moved by joint "j2")', "positive definite")),
     "more revolute joints than n_joints": (arm(extra_link=THIRD, extra_joint=JOINT.format(
         name="j3", type="revolute", parent="l2", child="l3", x=0.25, z=0, extra="")), urdf_spec(),
         ("robot.n_joints = 2", "j1, j2, j3")),

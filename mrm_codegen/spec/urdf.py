@@ -204,6 +204,10 @@ class _Body:
             raise _Fail(element, "a mass >= 0 (<mass value>)")
         I_link = _finite(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)), element, "<inertia>")
         origin = _finite(inertial.origin if inertial.origin is not None else np.eye(4), element, "<inertial><origin>")
+        eig = np.linalg.eigvalsh((I_link + I_link.T) / 2)
+        if eig[0] < -1e-12 * max(abs(eig[-1]), 1e-300):  # a massless link may have a zero inertia, never a negative
+            shown = ", ".join(f"{e:.3g}" for e in eig)
+            raise _Fail(element, f"a positive semi-definite <inertia> (eigenvalues {shown} kg*m^2)")
         X = T @ origin
         R, c = X[:3, :3], X[:3, 3]
         self.mass += m

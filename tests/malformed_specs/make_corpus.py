@@ -108,7 +108,8 @@ URDFS: dict[str, str] = {
     "prismatic": _arm(j2="prismatic"),
     "branch": _arm(more=_L3 + _JOINT.format("j3", "revolute", "l1", "l3", 0, "")),
     "zero_mass": _arm(m2="0"),
-    "inertia_not_pd": _arm(i2="-0.005"),
+    "inertia_not_pd": _arm(i2="0"),  # a rod along x: its inertia about the centre of mass is singular
+    "inertia_negative": _arm(i2="-0.005"),
     "three_joints": _arm(more=_L3 + _JOINT.format("j3", "revolute", "l2", "l3", 0.25, "")),
     "mimic": _arm(j2_extra='<mimic joint="j1"/>'),
 }
@@ -217,6 +218,7 @@ CASES: list[tuple[str, str, str, Edit]] = [
     ("urdf_not_serial", "robot.urdf", "serial chain", urdf("branch")),
     ("urdf_zero_mass", "robot.urdf", "link \"l2\"", urdf("zero_mass")),
     ("urdf_inertia_not_positive_definite", "robot.urdf", "positive definite", urdf("inertia_not_pd")),
+    ("urdf_inertia_negative", "robot.urdf", "positive semi-definite <inertia>", urdf("inertia_negative")),
     ("urdf_more_joints_than_n", "robot.urdf", "robot.n_joints = 2", urdf("three_joints")),
     ("urdf_mimic_joint", "robot.urdf", "mimic", urdf("mimic")),
     ("urdf_with_link_table", "plant.links.length", "robot.urdf",
