@@ -133,7 +133,8 @@ def run_fmu(spec_path: str | None, out_dir: str, precision: str = "double", quie
     guid_text = xml.split('guid="', 1)[1].split('"', 1)[0]
     doc = {
         "generator": {"name": "mrm-codegen", "version": __version__},
-        "spec": {"name": spec.meta.name, "file": output.shown_spec(spec_path), "sha256": spec_sha256(path)},
+        "spec": {"name": spec.meta.name, "file": output.shown_spec(spec_path), "sha256": spec_sha256(path),
+                 **({"urdf": spec.urdf_chain.record()} if spec.urdf_chain is not None else {})},
         "fmi": {"version": "2.0", "type": "co-simulation", "model_identifier": model, "guid": guid_text,
                 "platform": host_platform(), "precision": precision,
                 "sample_period_s": spec.controller.sample_period,

@@ -127,6 +127,8 @@ def run_tune(spec_path: str | None, out_dir: str, budget: int, seeds: int, sched
     dists = {p.key: optuna.distributions.FloatDistribution(p.low, p.high, log=p.log) for p in params}
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
     settings = _settings(spec_file, params, seeds, duration, rel_tol)
+    if spec.urdf_chain is not None:  # a changed URDF is another arm: a stored study must not resume on it
+        settings["urdf_sha256"] = spec.urdf_chain.sha256
     kw = {"duration": duration, "rel_tol": rel_tol}
     with engine.dask_client(scheduler) as client:  # a scheduler that does not answer: refused, nothing written
         out.mkdir(parents=True, exist_ok=True)
