@@ -88,5 +88,8 @@ def arm_geometry(spec: Spec, source: str = "spec built in code") -> ArmGeometry:
     if spec.urdf_chain is not None:
         L = spec.plant.links
         return urdf_geometry(spec.urdf_chain, L.misalignment, L.gravity)
+    if spec.robot.urdf:  # set in code (dataclasses.replace): only the loader reads the file
+        raise ValueError(f"{source}: robot.urdf = {spec.robot.urdf!r} without its chain: load the spec through "
+                         "mrm_codegen.validation.load_valid_spec (or parse_valid_spec), which reads the URDF")
     raise NotImplementedError(f"{source}: arm_geometry of a planar [plant.links] spec is the planar branch, "
                               "not written yet")
