@@ -45,6 +45,22 @@ def rows(geometry: ArmGeometry) -> list[dict]:
              "inertia": L.inertia} for L in geometry.links]
 
 
+def _copied_from() -> str:
+    """The example-robot-data version the shipped copies were made from (their header says it)."""
+    head = (EXAMPLES / "urdf/ur5.urdf").read_text(encoding="utf-8").split("\n", 2)[1]
+    return head.split("Copy of example-robot-data ", 1)[1].split(":", 1)[0]
+
+
+def _same_originals() -> None:
+    """The comparisons with the originals need the package version the copies were made from (another version
+    may change the files: then rerun tools/urdf_copies.py and tools/example_specs.py, and review the diff)."""
+    import importlib.metadata
+
+    installed = importlib.metadata.version("example-robot-data")
+    if installed != _copied_from():
+        pytest.skip(f"example-robot-data {installed} installed, the copies are of {_copied_from()}")
+
+
 def original(relative: str) -> Path:
     import importlib.metadata
 
@@ -56,6 +72,7 @@ def original(relative: str) -> Path:
 def test_loaded_arm_agrees_with_pinocchio(name: str) -> None:
     """The shipped copy through yourdfpy and spec/urdf.py vs the original through Pinocchio: fixed joints merged
     (UR5's ee_link, the Panda's link8, hand and fingers locked at zero), inertias moved and rotated."""
+    _same_originals()
     copy, orig, keep, n = ARMS[name]
     geometry = load_urdf(EXAMPLES / copy, n, 0.0, copy)
     assert geometry.n == n and geometry.gravity == (0.0, 0.0, -9.81)
@@ -74,6 +91,7 @@ def test_loaded_arm_agrees_with_pinocchio(name: str) -> None:
 
 def test_the_original_and_the_copy_load_alike() -> None:
     """The UR5 original (meshes, gazebo and transmission elements) reads to the same arm as the shipped copy."""
+    _same_originals()
     copy, orig, _, n = ARMS["ur5"]
     a, b = load_urdf(original(orig), n, 0.01, "x"), load_urdf(EXAMPLES / copy, n, 0.01, "x")
     assert a.links == b.links
@@ -102,6 +120,7 @@ def _tool(name: str):
 
 def test_the_shipped_copies_are_current() -> None:
     """examples/urdf/*.urdf are what tools/urdf_copies.py writes from the installed example-robot-data."""
+    _same_originals()
     assert _tool("urdf_copies").main(["--check"]) == 0
 
 
@@ -118,6 +137,7 @@ def test_example_spec_derives_the_axes_pinocchio_sees(name: str) -> None:
     """robot.z_link of an example spec (left out, so derived) is each joint axis at q = 0 in the base frame, as
     Pinocchio's forward kinematics of the original URDF places it (1e-12: rpy angles typed to 16 digits leave
     ~1e-16 in the rotations); z_motor is the same axis (the misalignment is the plant's)."""
+    _same_originals()
     _, orig, keep, n = ARMS[name]
     spec = load_valid_spec(EXAMPLES / f"{name}.toml")
     model = urdf_model(orig, keep=keep)
