@@ -45,6 +45,22 @@ def rows(geometry: ArmGeometry) -> list[dict]:
              "inertia": L.inertia} for L in geometry.links]
 
 
+def _copied_from() -> str:
+    """The example-robot-data version the shipped copies were made from (their header says it)."""
+    head = (EXAMPLES / "urdf/ur5.urdf").read_text(encoding="utf-8").split("\n", 2)[1]
+    return head.split("Copy of example-robot-data ", 1)[1].split(":", 1)[0]
+
+
+def _same_originals() -> None:
+    """The comparisons with the originals need the package version the copies were made from (another version
+    may change the files: then rerun tools/urdf_copies.py and tools/example_specs.py, and review the diff)."""
+    import importlib.metadata
+
+    installed = importlib.metadata.version("example-robot-data")
+    if installed != _copied_from():
+        pytest.skip(f"example-robot-data {installed} installed, the copies are of {_copied_from()}")
+
+
 def original(relative: str) -> Path:
     import importlib.metadata
 
@@ -56,6 +72,7 @@ def original(relative: str) -> Path:
 def test_loaded_arm_agrees_with_pinocchio(name: str) -> None:
     """The shipped copy through yourdfpy and spec/urdf.py vs the original through Pinocchio: fixed joints merged
     (UR5's ee_link, the Panda's link8, hand and fingers locked at zero), inertias moved and rotated."""
+    _same_originals()
     copy, orig, keep, n = ARMS[name]
     geometry = load_urdf(EXAMPLES / copy, n, 0.0, copy)
     assert geometry.n == n and geometry.gravity == (0.0, 0.0, -9.81)
@@ -74,6 +91,7 @@ def test_loaded_arm_agrees_with_pinocchio(name: str) -> None:
 
 def test_the_original_and_the_copy_load_alike() -> None:
     """The UR5 original (meshes, gazebo and transmission elements) reads to the same arm as the shipped copy."""
+    _same_originals()
     copy, orig, _, n = ARMS["ur5"]
     a, b = load_urdf(original(orig), n, 0.01, "x"), load_urdf(EXAMPLES / copy, n, 0.01, "x")
     assert a.links == b.links
@@ -102,6 +120,7 @@ def _tool(name: str):
 
 def test_the_shipped_copies_are_current() -> None:
     """examples/urdf/*.urdf are what tools/urdf_copies.py writes from the installed example-robot-data."""
+    _same_originals()
     assert _tool("urdf_copies").main(["--check"]) == 0
 
 
@@ -118,6 +137,7 @@ def test_example_spec_derives_the_axes_pinocchio_sees(name: str) -> None:
     """robot.z_link of an example spec (left out, so derived) is each joint axis at q = 0 in the base frame, as
     Pinocchio's forward kinematics of the original URDF places it (1e-12: rpy angles typed to 16 digits leave
     ~1e-16 in the rotations); z_motor is the same axis (the misalignment is the plant's)."""
+    _same_originals()
     _, orig, keep, n = ARMS[name]
     spec = load_valid_spec(EXAMPLES / f"{name}.toml")
     model = urdf_model(orig, keep=keep)
@@ -183,3 +203,58 @@ def test_the_7_joint_example_generates(tmp_path: Path, capsys: pytest.CaptureFix
     manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
     sha = hashlib.sha256((EXAMPLES / "urdf/panda.urdf").read_bytes()).hexdigest()
     assert manifest["spec"]["urdf"] == {"file": "urdf/panda.urdf", "sha256": sha}
+
+
+def random_urdf(seed: int, n: int = 4) -> str:
+    """A random serial arm with what the example files leave out: rotated inertial frames, oblique and non-unit
+    axes, continuous joints, fixed links between moving joints and a fixed side branch (a tool and a sensor)."""
+    rng = np.random.default_rng(seed)
+
+    def num(v) -> str:
+        return " ".join(f"{x:.17g}" for x in v)
+
+    def link(name: str) -> str:
+        A = rng.normal(size=(3, 3)) * 0.05
+        inertia = A @ A.T + 1e-3 * np.eye(3)
+        return (f'<link name="{name}"><inertial><origin xyz="{num(rng.uniform(-0.1, 0.1, 3))}" '
+                f'rpy="{num(rng.uniform(-np.pi, np.pi, 3))}"/><mass value="{rng.uniform(0.2, 3):.17g}"/>'
+                f'<inertia ixx="{inertia[0, 0]:.17g}" ixy="{inertia[0, 1]:.17g}" ixz="{inertia[0, 2]:.17g}" '
+                f'iyy="{inertia[1, 1]:.17g}" iyz="{inertia[1, 2]:.17g}" izz="{inertia[2, 2]:.17g}"/></inertial></link>')
+
+    def joint(name: str, kind: str, parent: str, child: str) -> str:
+        axis = "" if kind == "fixed" else f'<axis xyz="{num(rng.normal(size=3) * 2)}"/>'
+        if kind == "revolute":  # urdfdom (Pinocchio's parser) requires the limits of a revolute joint
+            axis += '<limit lower="-3.2" upper="3.2" effort="10" velocity="1"/>'
+        return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                f'<origin xyz="{num(rng.uniform(-0.3, 0.3, 3))}" rpy="{num(rng.uniform(-np.pi, np.pi, 3))}"/>'
+                f'{axis}</joint>')
+    parts, parent = ['<link name="base"/>'], "base"
+    for i in range(n):
+        kind = "continuous" if i % 2 else "revolute"
+        parts += [link(f"m{i}"), joint(f"j{i}", kind, parent, f"m{i}")]
+        parts += [link(f"f{i}"), joint(f"fx{i}", "fixed", f"m{i}", f"f{i}")]  # moves with joint i
+        parent = f"f{i}"
+    parts += [link("tool"), joint("tool_joint", "fixed", parent, "tool"),
+              link("sensor"), joint("sensor_joint", "fixed", "f1", "sensor")]  # a fixed branch mid-chain
+    return '<robot name="random">' + "".join(parts) + "</robot>"
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_trees_agree_with_pinocchio(seed: int, tmp_path: Path) -> None:
+    """Random URDFs through yourdfpy and spec/urdf.py vs the same text through Pinocchio's parser: M, bias, G."""
+    text, n = random_urdf(seed), 4
+    (tmp_path / "arm.urdf").write_text(text, encoding="utf-8")
+    geometry = load_urdf(tmp_path / "arm.urdf", n, 0.0, "arm.urdf")
+    model = pin.buildModelFromXML(text)
+    model.gravity.linear = np.array(geometry.gravity)
+    data = model.createData()
+    ev = evaluator(f"random urdf {seed}", rows(geometry), geometry.gravity)
+    rng = np.random.default_rng(seed)
+    for _ in range(5):
+        q, qd = rng.uniform(-np.pi, np.pi, n), rng.normal(0, 2, n)
+        M, bias, G, _, _ = ev(q, qd, np.zeros(n))
+        qp = pin.integrate(model, pin.neutral(model), q)  # a continuous joint's configuration is (cos q, sin q)
+        Mp = pin.crba(model, data, qp)
+        _close(M.reshape(n, n), np.triu(Mp) + np.triu(Mp, 1).T, f"random {seed}: M(q)")
+        _close(bias, pin.rnea(model, data, qp, qd, np.zeros(n)), f"random {seed}: C(q, qd) qd + G(q)")
+        _close(G, pin.computeGeneralizedGravity(model, data, qp), f"random {seed}: G(q)")
