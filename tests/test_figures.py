@@ -107,7 +107,9 @@ def test_torque_figures_have_an_estimate_error_panel(sim_figs, name, key):
     for j in range(2):
         err_line = next(ln for ln in fig.axes[2 * j + 1].lines if "error" in ln.get_label())
         expected = log.diag_of("tau_F_hat", j) - log.tau_J[:, j]
-        np.testing.assert_array_equal(err_line.get_ydata(), expected)
+        t_drawn, expected_drawn = sim_figures.envelope(log.t, expected)  # the full-run curves are envelopes
+        np.testing.assert_array_equal(err_line.get_xdata(), t_drawn)
+        np.testing.assert_array_equal(err_line.get_ydata(), expected_drawn)
 
 
 def test_tracking_figure_zooms_where_the_error_is_largest(sim_figs):
@@ -136,3 +138,27 @@ def test_verify_eigenvalue_zoom_has_a_legend(reference_spec, monkeypatch, tmp_pa
     assert legend is not None
     labels = [t.get_text() for t in legend.get_texts()]
     assert {"joint 1", "joint 2"} <= set(labels)
+
+
+def test_envelope_keeps_every_extreme_in_time_order():
+    """The full-run curves are drawn as a min/max envelope: per bin the drawn points include the bin's minimum
+    and maximum sample (so every peak, e.g. a collision spike of one sample, is drawn), the times stay
+    increasing, and a non-finite stretch is kept whole (the line breaks where the run diverged)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(80_000) * 1e-3
+    y = np.cumsum(rng.normal(size=t.size)) * 1e-3
+    y[12_345] = 5.0  # a one-sample spike
+    y[70_000:70_010] = np.nan
+    te, ye = sim_figures.envelope(t, y, bins=500)
+    assert te.size < 0.05 * t.size
+    assert np.all(np.diff(te) > 0)
+    assert 5.0 in ye
+    edges = np.linspace(0, t.size, 501).astype(int)
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        seg, drawn = y[a:b], ye[(te >= t[a]) & (te <= t[b - 1])]
+        if np.isfinite(seg).all():
+            assert drawn.min() == seg.min() and drawn.max() == seg.max()
+        else:
+            assert drawn.size == seg.size
+    short_t, short_y = sim_figures.envelope(t[:900], y[:900], bins=500)
+    assert short_t.size == 900

@@ -29,6 +29,10 @@ MIN_SPAN_FRACTION = 0.004
 #: half-width [s] of the tracking zoom, centred on the largest |e| of the joint
 ZOOM_HALF_WIDTH_S = 0.15
 OWN, OTHER = "tab:red", "tab:pink"
+#: a full-run curve longer than this is drawn as its min/max envelope over this many time bins (about 2.3 bins
+#: per pixel of the 880-px-wide figure): the picture keeps every peak, and drawing 7 joints × 80,000 samples no
+#: longer dominates ``simulate`` (issue 12: a 7-joint run spent 25 s in savefig)
+ENVELOPE_BINS = 2000
 
 
 def _collisions(ax, log: SimulationLog, j: int, span: tuple[float, float] | None = None) -> None:
@@ -54,9 +58,26 @@ def _collision_handles(log: SimulationLog) -> list:
             Patch(color=OTHER, alpha=0.4, label="collision on the other joint")]
 
 
+def envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to the minimum and the maximum of each of ``bins`` equal runs of samples, each at its own
+    time and in time order, so the drawn curve reaches every extreme of the original; short series unchanged."""
+    if len(y) <= 2 * bins:
+        return t, y
+    edges = np.linspace(0, len(y), bins + 1).astype(int)
+    keep = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        seg = y[a:b]
+        if not np.isfinite(seg).all():  # a diverging stretch: kept whole, so the line breaks where it did
+            keep += range(a, b)
+            continue
+        keep += sorted({a + int(np.argmin(seg)), a + int(np.argmax(seg))})
+    idx = np.asarray(keep)
+    return t[idx], y[idx]
+
+
 def _plot(ax, log: SimulationLog, j: int, series: list[tuple[np.ndarray, str]], ylabel: str) -> list:
     _collisions(ax, log, j)
-    handles = [ax.plot(log.t, y, lw=0.7, label=label)[0] for y, label in series]
+    handles = [ax.plot(*envelope(log.t, y), lw=0.7, label=label)[0] for y, label in series]
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.set_xlim(log.t[0], log.t[-1])
