@@ -14,6 +14,7 @@ extended at run time, as ``tests/test_layout.py`` does, never meets functions bu
 | ``[init, step, *components]`` in the library's order | :func:`library_functions` | proposed |
 | their schedules (lowering) | :func:`programs` | proposed |
 | the C library ``mrm_aci{,_f32}.{h,c}`` | :func:`controller_library` | proposed |
+| the step's params-only values hoisted into ``prepare`` | :func:`prepared_split` | proposed |
 | the NumPy module | :func:`numpy_module` | proposed |
 | the baseline's C functions for the compiled loop | :func:`controller_cores` | any |
 | the parameters ``check_params`` holds to its range | :func:`checked_params` | proposed |
@@ -24,7 +25,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from functools import cache
 
-from mrm_codegen.backends import c, contract, numpy_backend
+from mrm_codegen.backends import c, contract, numpy_backend, prepare
 from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.errors import UserError
@@ -98,10 +99,19 @@ def controller_library(st: Structure, default_params: Sequence[float], precision
     return _library(st, tuple(default_params), precision, tuple(banner), degraded, joint_param_fields(), math)
 
 
+def prepared_split(st: Structure) -> prepare.Split:
+    """The step's schedule cut into ``prepare`` and ``step_prepared`` (:func:`prepare.split`; the C library
+    makes the same cut of the same program)."""
+    return prepare.split(programs(st)["step"])
+
+
 def numpy_module(st: Structure, prefix: str, banner: Sequence[str], default_params: Sequence[float]) -> str:
-    """The NumPy module of the library functions (same names and input order as the C ABI)."""
-    return numpy_backend.emit_module(library_functions(st), prefix, list(banner), list(default_params),
-                                     programs(st))
+    """The NumPy module of the library functions (same names and input order as the C ABI), and the
+    prepared pair ``prepare``/``step_prepared`` (unchecked, like every NumPy function)."""
+    cut = prepared_split(st)
+    progs = {**programs(st), cut.prepare.fn.name: cut.prepare, cut.step_prepared.fn.name: cut.step_prepared}
+    return numpy_backend.emit_module([*library_functions(st), cut.prepare.fn, cut.step_prepared.fn], prefix,
+                                     list(banner), list(default_params), progs)
 
 
 def controller_cores(st: Structure, method: str, names: tuple[str, str]) -> str:

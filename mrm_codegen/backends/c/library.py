@@ -13,9 +13,11 @@ import sympy as sp
 from mrm_codegen.backends import contract
 from mrm_codegen.backends.c import exp_kernel
 from mrm_codegen.backends.c.casadi_abi import CASADI_REAL, CasadiAbiMixin
+from mrm_codegen.backends.c.prepared import PreparedMixin
 from mrm_codegen.backends.c.printer import CPrinter, emit_function_body, function_doc, port_arg_names
 from mrm_codegen.backends.c.text import chunks, render, wrap_comment
 from mrm_codegen.backends.degraded import DegradedRule
+from mrm_codegen.backends.prepare import split
 from mrm_codegen.backends.printing import ascii_text
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.symbolic.ir import Function
@@ -32,10 +34,12 @@ STATUS_CODES: tuple[tuple[int, str, str], ...] = (
     (3, "ERR_INPUT", "a measurement or reference element is not finite (NaN or +-inf)"),
     (4, "ERR_STATE", "the controller state is not finite (re-initialise with ..._init)"),
     (5, "ERR_RESULT", "a result overflowed to a non-finite value"),
+    (6, "ERR_STALE_PREPARED", "prepared does not match params (a parameter changed since ..._aci_prepare: "
+        "prepare again)"),
 )
 
 
-class _Lib(CasadiAbiMixin):
+class _Lib(CasadiAbiMixin, PreparedMixin):
     """Text of one precision's header and source."""
 
     def __init__(self, step: Function, init: Function, components: Sequence[Function],
@@ -70,6 +74,8 @@ class _Lib(CasadiAbiMixin):
         self.dg = degraded
         # divisors of step and init, and the guards of the saturation (71) and the tan clamp (13)
         self.positive = [c.index for c in contract.checked_params(step, init)]
+        # the step's params-only values, hoisted into aci_prepare (backends/prepare.py)
+        self.split = split(programs[step.name])
 
     # -- names
     def n(self, what: str) -> str:
@@ -102,7 +108,7 @@ class _Lib(CasadiAbiMixin):
         sizes = [("joints", step.port("u").size), ("params", self.ports["params"].size),
                  ("state", self.ports["state"].size), ("meas", self.ports["meas"].size),
                  ("ref", self.ports["ref"].size), ("u", step.port("u").size), ("diag", step.port("diag").size),
-                 ("output", n_out)]
+                 ("output", n_out), ("prepared", self.prepared_size()[1])]
         pos_names = [self.ports["params"].signals[k].name for k in self.positive]
         enum = [f"    {P}{suffix} = {val}{',' if k + 1 < len(STATUS_CODES) else ''}  /* {meaning} */"
                 for k, (val, suffix, meaning) in enumerate(STATUS_CODES)]
@@ -128,6 +134,7 @@ class _Lib(CasadiAbiMixin):
             "SIZES": [f"#define {self.n(what)} {size}" for what, size in sizes],
             "STATUS_ENUM": enum, "UNIONS": unions, "PARAMS_INIT": self.params_initializer(),
             "FUNCTIONS": functions, **{k: v for k, v in self._degraded_values().items() if k != "DG_SAFE"},
+            "PREPARED_TYPES": self.prepared_types(), "PREPARED_API": self.prepared_protos(),
         })
 
     def _degraded_values(self) -> dict[str, str]:
@@ -170,6 +177,7 @@ class _Lib(CasadiAbiMixin):
             **{k: v for k, v in self._degraded_values().items() if k == "DG_SAFE"},
             "N_RESUME_TABLE": str(max(1, len(self.dg.resume_state))), "N_RESUME": str(len(self.dg.resume_state)),
             "RESUME_TABLE": chunks([str(k) for k in self.dg.resume_state] or ["0"], 16, "    "),
+            "PREPARED": self.prepared_source(),
         })
 
 #: (file base name, symbol prefix) of each precision's controller library: one record for the names that
