@@ -2444,6 +2444,7 @@ const char* mrm_status_message(int status)
     case MRM_ERR_INPUT: return "a measurement or reference element is not finite (NaN or +-inf)";
     case MRM_ERR_STATE: return "the controller state is not finite (re-initialise with ..._init)";
     case MRM_ERR_RESULT: return "a result overflowed to a non-finite value";
+    case MRM_ERR_STALE_PREPARED: return "prepared does not match params (a parameter changed since ..._aci_prepare: prepare again)";
     default: return "unknown status";
     }
 }
@@ -2587,4 +2588,968 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
         }
     }
     return status;
+}
+
+/* The params checksum of the prepared step: FNV-1a over the parameters' IEEE bit patterns, one
+ * 64-bit word per parameter, every element of params in order: h = (h ^ w_k) * prime (mod 2^64).
+ * For fixed w_k a round is a bijection of h (xor, then a multiply by an odd number), and for fixed h it
+ * is injective in w_k, so a change of any single parameter (any bit of it, -0.0 against +0.0 included)
+ * always changes the final h. Several changed parameters collide with probability about 2^-64
+ * (not excluded by construction). Unrolled by four (2 instructions per parameter on x86-64). */
+static uint64_t mrm_params_checksum(const mrm_params* params)
+{
+    uint64_t h = UINT64_C(14695981039346656037);
+    const int m = MRM_N_PARAMS - MRM_N_PARAMS % 4;
+    int k = 0;
+    for (; k < m; k += 4) {
+        union { double value[4]; uint64_t bits[4]; } w;
+        w.value[0] = params->v[k];
+        w.value[1] = params->v[k + 1];
+        w.value[2] = params->v[k + 2];
+        w.value[3] = params->v[k + 3];
+        h = (h ^ w.bits[0]) * UINT64_C(1099511628211);
+        h = (h ^ w.bits[1]) * UINT64_C(1099511628211);
+        h = (h ^ w.bits[2]) * UINT64_C(1099511628211);
+        h = (h ^ w.bits[3]) * UINT64_C(1099511628211);
+    }
+    for (; k < MRM_N_PARAMS; ++k) {
+        union { double value; uint64_t bits; } w;
+        w.value = params->v[k];
+        h = (h ^ w.bits) * UINT64_C(1099511628211);
+    }
+    return h;
+}
+
+/*
+ * the params-only values of step (its atan, reciprocals and filter coefficients)
+ * Implements (2), (11), (13), (14), (16), (21), (22), (24), (32), (34), (35), (36), (37), (38), (39), (42), (50), (51), (52), (55), (57), (61), (62), (64), (65), (66), (67), (68), (71).
+ * in  params[153]: run-time parameters (the spec's values are in the generated initializer)
+ * out prepared[51]: values of step that depend on params only, filled by prepare
+ */
+void mrm_prepare_eval(const double* params, double* prepared)
+{
+    const double T = params[0];  /* s: controller sampling period T (A14, I3) */
+    const double inv_T = (1.0/T);  /* docs/plant.md sec. 6 reciprocal of a parameter expression */
+    prepared[0] = inv_T;
+    const double cse1 = 6.283185307179586*T;  /* docs/plant.md sec. 6 shared subexpression */
+    const double j1_velocity_filter_hz = params[29];  /* Hz: velocity filter cutoff (docs/plant.md sec. 6) */
+    const double cse2 = cse1*j1_velocity_filter_hz;  /* docs/plant.md sec. 6 shared subexpression */
+    prepared[1] = cse2;
+    const double inv_5 = (1.0/(1.0 + cse2));  /* docs/plant.md sec. 6 reciprocal of a parameter expression */
+    prepared[2] = inv_5;
+    const double j1_gear = params[1];  /* 1: gear ratio gamma_i (Table 1) */
+    const double inv_j1_gear = (1.0/j1_gear);  /* (21) reciprocal of a parameter expression */
+    prepared[3] = inv_j1_gear;
+    const double j1_c_F = params[7];  /* 1/Nm: flexspline stiffening (8) */
+    const double j1_tau_clamp = params[11];  /* Nm: tan-argument clamp torque of (13) (E9) */
+    const double j1_tan_limit = fmin(1.5706742564823966, atan(j1_c_F*j1_tau_clamp));  /* (13) E9 clamp */
+    prepared[4] = j1_tan_limit;
+    const double inv_j1_c_F = (1.0/j1_c_F);  /* (13) reciprocal of a parameter expression */
+    prepared[5] = inv_j1_c_F;
+    const double j1_c_W = params[9];  /* 1/Nm: wave-generator stiffening (11) */
+    const double inv_j1_c_W = (1.0/j1_c_W);  /* (13) reciprocal of a parameter expression */
+    prepared[6] = inv_j1_c_W;
+    const double j1_e_W10 = params[10];  /* Nm/rad: wave-generator stiffness at zero torque (11) */
+    const double inv_j1_e_W10 = (1.0/j1_e_W10);  /* (13) reciprocal of a parameter expression */
+    prepared[7] = inv_j1_e_W10;
+    const double j1_motor_inertia = params[2];  /* kg*m^2: motor inertia I_im (Table 1) */
+    const double inv_j1_motor_inertia = (1.0/j1_motor_inertia);  /* (21) reciprocal of a parameter expression */
+    const double j1_B = inv_j1_gear*inv_j1_motor_inertia;  /* (21) input gain B_i */
+    prepared[8] = j1_B;
+    const double inv_j1_B = (1.0/j1_B);  /* (32) reciprocal of a parameter expression */
+    prepared[9] = inv_j1_B;
+    const double j1_id_scale_0 = params[32];  /* SI: identifier input normalisation (A5) [0] */
+    const double inv_j1_id_scale_0 = (1.0/j1_id_scale_0);  /* (34) reciprocal of a parameter expression */
+    prepared[10] = inv_j1_id_scale_0;
+    const double j1_id_scale_1 = params[33];  /* SI: identifier input normalisation (A5) [1] */
+    const double inv_j1_id_scale_1 = (1.0/j1_id_scale_1);  /* (34) reciprocal of a parameter expression */
+    prepared[11] = inv_j1_id_scale_1;
+    const double j1_id_width = params[28];  /* 1: identifier RBF width beta_v (34) */
+    const double inv_j1_id_width = (1.0/j1_id_width);  /* (34) reciprocal of a parameter expression */
+    prepared[12] = inv_j1_id_width;
+    const double j1_id_scale_2 = params[34];  /* SI: identifier input normalisation (A5) [2] */
+    const double inv_j1_id_scale_2 = (1.0/j1_id_scale_2);  /* (34) reciprocal of a parameter expression */
+    prepared[13] = inv_j1_id_scale_2;
+    const double j1_R = params[25];  /* 1/Nm^2: cost weight on u^2 (23) */
+    const double inv_j1_R = (1.0/j1_R);  /* (64) reciprocal of a parameter expression */
+    prepared[14] = inv_j1_R;
+    const double j1_critic_width = params[27];  /* (rad/s)^2: critic basis width b (A13) */
+    const double inv_j1_critic_width = (1.0/j1_critic_width);  /* (51) reciprocal of a parameter expression */
+    prepared[15] = inv_j1_critic_width;
+    const double j1_critic_scale = params[26];  /* rad/s: critic centre spacing s (A13) */
+    const double cse21 = 2.0*j1_critic_scale;  /* (51) shared subexpression */
+    prepared[16] = cse21;
+    const double cse23 = 4.0*j1_critic_scale;  /* (51) shared subexpression */
+    prepared[17] = cse23;
+    const double cse22 = 3.0*j1_critic_scale;  /* (51) shared subexpression */
+    prepared[18] = cse22;
+    const double cse26 = 6.0*j1_critic_scale;  /* (52) shared subexpression */
+    prepared[19] = cse26;
+    const double cse27 = 8.0*j1_critic_scale;  /* (52) shared subexpression */
+    prepared[20] = cse27;
+    const double j1_gamma_p = params[23];  /* 1: disturbance attenuation (23) */
+    const double inv_j1_gamma_p = (1.0/j1_gamma_p);  /* (65) reciprocal of a parameter expression */
+    prepared[21] = inv_j1_gamma_p;
+    const double j1_ldot_filter_hz = params[30];  /* Hz: l-dot filter cutoff (A9) */
+    const double cse33 = cse1*j1_ldot_filter_hz;  /* (57) shared subexpression */
+    prepared[22] = cse33;
+    const double inv_97 = (1.0/(1.0 + cse33));  /* (57) reciprocal of a parameter expression */
+    prepared[23] = inv_97;
+    const double j2_velocity_filter_hz = params[95];  /* Hz: velocity filter cutoff (docs/plant.md sec. 6) */
+    const double cse35 = cse1*j2_velocity_filter_hz;  /* docs/plant.md sec. 6 shared subexpression */
+    prepared[24] = cse35;
+    const double inv_112 = (1.0/(1.0 + cse35));  /* docs/plant.md sec. 6 reciprocal of a parameter expression */
+    prepared[25] = inv_112;
+    const double j2_gear = params[67];  /* 1: gear ratio gamma_i (Table 1) */
+    const double inv_j2_gear = (1.0/j2_gear);  /* (21) reciprocal of a parameter expression */
+    prepared[26] = inv_j2_gear;
+    const double j2_c_F = params[73];  /* 1/Nm: flexspline stiffening (8) */
+    const double j2_tau_clamp = params[77];  /* Nm: tan-argument clamp torque of (13) (E9) */
+    const double j2_tan_limit = fmin(1.5706742564823966, atan(j2_c_F*j2_tau_clamp));  /* (13) E9 clamp */
+    prepared[27] = j2_tan_limit;
+    const double inv_j2_c_F = (1.0/j2_c_F);  /* (13) reciprocal of a parameter expression */
+    prepared[28] = inv_j2_c_F;
+    const double j2_c_W = params[75];  /* 1/Nm: wave-generator stiffening (11) */
+    const double inv_j2_c_W = (1.0/j2_c_W);  /* (13) reciprocal of a parameter expression */
+    prepared[29] = inv_j2_c_W;
+    const double j2_e_W10 = params[76];  /* Nm/rad: wave-generator stiffness at zero torque (11) */
+    const double inv_j2_e_W10 = (1.0/j2_e_W10);  /* (13) reciprocal of a parameter expression */
+    prepared[30] = inv_j2_e_W10;
+    const double j2_motor_inertia = params[68];  /* kg*m^2: motor inertia I_im (Table 1) */
+    const double inv_j2_motor_inertia = (1.0/j2_motor_inertia);  /* (21) reciprocal of a parameter expression */
+    const double j2_B = inv_j2_gear*inv_j2_motor_inertia;  /* (21) input gain B_i */
+    prepared[31] = j2_B;
+    const double inv_j2_B = (1.0/j2_B);  /* (32) reciprocal of a parameter expression */
+    prepared[32] = inv_j2_B;
+    const double j2_id_scale_0 = params[98];  /* SI: identifier input normalisation (A5) [0] */
+    const double inv_j2_id_scale_0 = (1.0/j2_id_scale_0);  /* (34) reciprocal of a parameter expression */
+    prepared[33] = inv_j2_id_scale_0;
+    const double j2_id_scale_1 = params[99];  /* SI: identifier input normalisation (A5) [1] */
+    const double inv_j2_id_scale_1 = (1.0/j2_id_scale_1);  /* (34) reciprocal of a parameter expression */
+    prepared[34] = inv_j2_id_scale_1;
+    const double j2_id_scale_2 = params[100];  /* SI: identifier input normalisation (A5) [2] */
+    const double inv_j2_id_scale_2 = (1.0/j2_id_scale_2);  /* (34) reciprocal of a parameter expression */
+    prepared[35] = inv_j2_id_scale_2;
+    const double j2_id_scale_3 = params[101];  /* SI: identifier input normalisation (A5) [3] */
+    const double inv_j2_id_scale_3 = (1.0/j2_id_scale_3);  /* (34) reciprocal of a parameter expression */
+    prepared[36] = inv_j2_id_scale_3;
+    const double j2_id_width = params[94];  /* 1: identifier RBF width beta_v (34) */
+    const double inv_j2_id_width = (1.0/j2_id_width);  /* (34) reciprocal of a parameter expression */
+    prepared[37] = inv_j2_id_width;
+    const double j2_id_scale_4 = params[102];  /* SI: identifier input normalisation (A5) [4] */
+    const double inv_j2_id_scale_4 = (1.0/j2_id_scale_4);  /* (34) reciprocal of a parameter expression */
+    prepared[38] = inv_j2_id_scale_4;
+    const double j2_R = params[91];  /* 1/Nm^2: cost weight on u^2 (23) */
+    const double inv_j2_R = (1.0/j2_R);  /* (64) reciprocal of a parameter expression */
+    prepared[39] = inv_j2_R;
+    const double j2_critic_width = params[93];  /* (rad/s)^2: critic basis width b (A13) */
+    const double inv_j2_critic_width = (1.0/j2_critic_width);  /* (51) reciprocal of a parameter expression */
+    prepared[40] = inv_j2_critic_width;
+    const double j2_critic_scale = params[92];  /* rad/s: critic centre spacing s (A13) */
+    const double cse56 = 2.0*j2_critic_scale;  /* (51) shared subexpression */
+    prepared[41] = cse56;
+    const double cse58 = 4.0*j2_critic_scale;  /* (51) shared subexpression */
+    prepared[42] = cse58;
+    const double cse57 = 3.0*j2_critic_scale;  /* (51) shared subexpression */
+    prepared[43] = cse57;
+    const double cse61 = 6.0*j2_critic_scale;  /* (52) shared subexpression */
+    prepared[44] = cse61;
+    const double cse62 = 8.0*j2_critic_scale;  /* (52) shared subexpression */
+    prepared[45] = cse62;
+    const double j2_gamma_p = params[89];  /* 1: disturbance attenuation (23) */
+    const double inv_j2_gamma_p = (1.0/j2_gamma_p);  /* (65) reciprocal of a parameter expression */
+    prepared[46] = inv_j2_gamma_p;
+    const double j2_ldot_filter_hz = params[96];  /* Hz: l-dot filter cutoff (A9) */
+    const double cse68 = cse1*j2_ldot_filter_hz;  /* (57) shared subexpression */
+    prepared[47] = cse68;
+    const double inv_206 = (1.0/(1.0 + cse68));  /* (57) reciprocal of a parameter expression */
+    prepared[48] = inv_206;
+    const double cse16 = 2.0*inv_j1_id_scale_2*inv_j1_id_width;  /* (42) shared subexpression */
+    prepared[49] = cse16;
+    const double cse51 = 2.0*inv_j2_id_scale_4*inv_j2_id_width;  /* (42) shared subexpression */
+    prepared[50] = cse51;
+}
+
+/*
+ * one sample of the decentralized ACI controller (docs/controller.md); the params-only values read from prepared (prepare)
+ * Implements (2), (11), (13), (14), (16), (21), (22), (24), (32), (34), (35), (36), (37), (38), (39), (42), (50), (51), (52), (55), (57), (61), (62), (64), (65), (66), (67), (68), (71).
+ * in  state[62]: controller state, per joint (layout: docs/equations.md)
+ * in  meas[6]: measurements: link/motor encoder angles, motor torque
+ * in  ref[6]: reference trajectory sample
+ * in  params[153]: run-time parameters (the spec's values are in the generated initializer)
+ * in  prepared[51]: values of step that depend on params only, filled by prepare
+ * out u[2]: motor torque command (71)
+ * out state_next[62]: controller state at the next sample
+ * out diag[34]: diagnostics
+ */
+void mrm_step_prepared_eval(const double* state, const double* meas, const double* ref, const double* params, const double* prepared, double* u, double* state_next, double* diag)
+{
+    const double j1_q_link = meas[0];  /* rad: link encoder angle q_i^L */
+    state_next[27] = j1_q_link;
+    const double j2_q_link = meas[3];  /* rad: link encoder angle q_i^L */
+    state_next[58] = j2_q_link;
+    const double j1_pos_prev = state[27];  /* rad: previous position sample of the velocity source */
+    const double inv_T = prepared[0];  /* SI: docs/plant.md sec. 6 reciprocal of a parameter expression: inv_T = 1/T */
+    const double j1_v_raw = inv_T*(j1_q_link - j1_pos_prev);  /* docs/plant.md sec. 6 differenced velocity */
+    const double j1_vel_filt = state[28];  /* rad/s: filtered velocity x_i2 */
+    const double cse2 = prepared[1];  /* SI: docs/plant.md sec. 6 shared subexpression: cse2 = cse1*j1_velocity_filter_hz */
+    const double inv_5 = prepared[2];  /* SI: docs/plant.md sec. 6 reciprocal of a parameter expression: inv_5 = 1/(cse2 + 1) */
+    const double j1_x2 = j1_vel_filt + cse2*inv_5*(j1_v_raw - j1_vel_filt);  /* docs/plant.md sec. 6 filtered velocity x_i2 */
+    state_next[28] = j1_x2;
+    diag[0] = j1_x2;
+    const double j1_q_d = ref[0];  /* rad: desired position q_id */
+    const double j1_e = j1_q_link - j1_q_d;  /* (24) position error */
+    diag[1] = j1_e;
+    const double j1_qd_d = ref[1];  /* rad/s: desired velocity */
+    const double j1_edot = j1_x2 - j1_qd_d;  /* (24) velocity error */
+    diag[2] = j1_edot;
+    const double j1_alpha_e = params[13];  /* 1/s: filtered-error gain (24) */
+    const double j1_l = j1_edot + j1_alpha_e*j1_e;  /* (24) filtered error */
+    state_next[29] = j1_l;
+    diag[3] = j1_l;
+    const double j1_theta_motor = meas[1];  /* rad: motor encoder angle theta_i^M (motor side) */
+    const double inv_j1_gear = prepared[3];  /* SI: (21) reciprocal of a parameter expression: inv_j1_gear = 1/j1_gear */
+    const double j1_delta = -j1_q_link + inv_j1_gear*j1_theta_motor;  /* (2) total torsion, E7 sign 'motor_minus_link' */
+    const double j1_tau_motor = meas[2];  /* Nm: motor torque from the current tau_im (14) */
+    const double j1_c_F = params[7];  /* 1/Nm: flexspline stiffening (8) */
+    const double j1_e_F10 = params[8];  /* Nm/rad: flexspline stiffness at zero torque (8) */
+    const double j1_c_W = params[9];  /* 1/Nm: wave-generator stiffening (11) */
+    const double j1_tan_limit = prepared[4];  /* SI: (13) E9 clamp: j1_tan_limit = Min(1.5706742564823966, atan(j1_c_F*j1_tau_clamp)) */
+    const double inv_j1_c_F = prepared[5];  /* SI: (13) reciprocal of a parameter expression: inv_j1_c_F = 1/j1_c_F */
+    const double inv_j1_c_W = prepared[6];  /* SI: (13) reciprocal of a parameter expression: inv_j1_c_W = 1/j1_c_W */
+    const double inv_j1_e_W10 = prepared[7];  /* SI: (13) reciprocal of a parameter expression: inv_j1_e_W10 = 1/j1_e_W10 */
+    const double j1_tau_F_hat = inv_j1_c_F*tan(fmin(j1_tan_limit, fmax(-j1_tan_limit, j1_c_F*j1_e_F10*(j1_delta - inv_j1_c_W*inv_j1_e_W10*inv_j1_gear*(1.0 - exp(-j1_c_W*fabs(j1_tau_motor)))*((double)((j1_tau_motor > 0.0) - (j1_tau_motor < 0.0)))))));  /* (13) joint torque estimate (E5, E9) */
+    diag[4] = j1_tau_F_hat;
+    const double j1_fb = params[3];  /* Nm*s/rad: viscous friction estimate (16) */
+    const double j1_fc = params[4];  /* Nm: Coulomb friction estimate (16) */
+    const double j1_fs = params[5];  /* Nm: Stribeck friction estimate (16) */
+    const double j1_ftau = params[6];  /* s^2/rad^2: Stribeck shape (16) */
+    const double j1_F_hat = j1_fb*j1_x2 + (j1_fc + j1_fs*exp(-j1_ftau*(j1_x2*j1_x2)))*((double)((j1_x2 > 0.0) - (j1_x2 < 0.0)));  /* (16) nominal friction at x_i2 */
+    const double cse3 = j1_F_hat + inv_j1_gear*j1_tau_F_hat;  /* (32) shared subexpression */
+    const double j1_qdd_d = ref[2];  /* rad/s^2: desired acceleration */
+    const double inv_j1_B = prepared[9];  /* SI: (32) reciprocal of a parameter expression: inv_j1_B = 1/j1_B */
+    const double j1_u1 = cse3 + inv_j1_B*(j1_qdd_d - j1_alpha_e*j1_edot);  /* (32) model compensation u_i1 */
+    diag[5] = j1_u1;
+    const double j1_xhat_iv = state[0];  /* rad/s: identifier state xhat_iv (36) */
+    const double j1_e_iv = j1_x2 - j1_xhat_iv;  /* (37) identifier error */
+    diag[10] = j1_e_iv;
+    const double j1_xi_lin = state[1];  /* rad/s^2: RISE integral, linear part (38) */
+    const double j1_xi_sgn = state[2];  /* rad/s^2: RISE integral, sgn part (38) */
+    const double j1_alpha_iv = params[14];  /* 1/s: RISE gain (37) */
+    const double cse17 = j1_xi_lin + j1_xi_sgn + j1_alpha_iv*j1_e_iv;  /* (37) shared subexpression */
+    const double j1_delta_iv = cse17;  /* (37) RISE feedback */
+    const double inv_j1_id_scale_0 = prepared[10];  /* SI: (34) reciprocal of a parameter expression: inv_j1_id_scale_0 = 1/j1_id_scale_0 */
+    const double cse4 = inv_j1_id_scale_0*j1_q_d;  /* (34) shared subexpression */
+    const double j1_id_c0_0 = params[35];  /* 1: identifier RBF centre 0 (34) [0] */
+    const double cse83 = cse4 - j1_id_c0_0;  /* (34) named base of an integer power */
+    const double inv_j1_id_scale_1 = prepared[11];  /* SI: (34) reciprocal of a parameter expression: inv_j1_id_scale_1 = 1/j1_id_scale_1 */
+    const double cse5 = inv_j1_id_scale_1*j1_qd_d;  /* (34) shared subexpression */
+    const double j1_id_c0_1 = params[36];  /* 1: identifier RBF centre 0 (34) [1] */
+    const double cse84 = cse5 - j1_id_c0_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_0 = (cse83*cse83) + (cse84*cse84);  /* (34) reference part of the squared distance */
+    const double inv_j1_id_scale_2 = prepared[13];  /* SI: (34) reciprocal of a parameter expression: inv_j1_id_scale_2 = 1/j1_id_scale_2 */
+    const double cse6 = inv_j1_id_scale_2*j1_xhat_iv;  /* (34) shared subexpression */
+    const double j1_id_c0_2 = params[37];  /* 1: identifier RBF centre 0 (34) [2] */
+    const double cse7 = cse6 - j1_id_c0_2;  /* (34) shared subexpression */
+    const double inv_j1_id_width = prepared[12];  /* SI: (34) reciprocal of a parameter expression: inv_j1_id_width = 1/j1_id_width */
+    const double j1_sigma_iv_0 = exp(inv_j1_id_width*(-j1_r2_ref_0 - (cse7*cse7)));  /* (34) identifier Gaussian activation [0] */
+    const double j1_id_c1_0 = params[38];  /* 1: identifier RBF centre 1 (34) [0] */
+    const double cse85 = cse4 - j1_id_c1_0;  /* (34) named base of an integer power */
+    const double j1_id_c1_1 = params[39];  /* 1: identifier RBF centre 1 (34) [1] */
+    const double cse86 = cse5 - j1_id_c1_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_1 = (cse85*cse85) + (cse86*cse86);  /* (34) reference part of the squared distance */
+    const double j1_id_c1_2 = params[40];  /* 1: identifier RBF centre 1 (34) [2] */
+    const double cse8 = cse6 - j1_id_c1_2;  /* (34) shared subexpression */
+    const double j1_sigma_iv_1 = exp(inv_j1_id_width*(-j1_r2_ref_1 - (cse8*cse8)));  /* (34) identifier Gaussian activation [1] */
+    const double j1_id_c2_0 = params[41];  /* 1: identifier RBF centre 2 (34) [0] */
+    const double cse87 = cse4 - j1_id_c2_0;  /* (34) named base of an integer power */
+    const double j1_id_c2_1 = params[42];  /* 1: identifier RBF centre 2 (34) [1] */
+    const double cse88 = cse5 - j1_id_c2_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_2 = (cse87*cse87) + (cse88*cse88);  /* (34) reference part of the squared distance */
+    const double j1_id_c2_2 = params[43];  /* 1: identifier RBF centre 2 (34) [2] */
+    const double cse9 = cse6 - j1_id_c2_2;  /* (34) shared subexpression */
+    const double j1_sigma_iv_2 = exp(inv_j1_id_width*(-j1_r2_ref_2 - (cse9*cse9)));  /* (34) identifier Gaussian activation [2] */
+    const double j1_id_c3_0 = params[44];  /* 1: identifier RBF centre 3 (34) [0] */
+    const double cse89 = cse4 - j1_id_c3_0;  /* (34) named base of an integer power */
+    const double j1_id_c3_1 = params[45];  /* 1: identifier RBF centre 3 (34) [1] */
+    const double cse90 = cse5 - j1_id_c3_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_3 = (cse89*cse89) + (cse90*cse90);  /* (34) reference part of the squared distance */
+    const double j1_id_c3_2 = params[46];  /* 1: identifier RBF centre 3 (34) [2] */
+    const double cse10 = cse6 - j1_id_c3_2;  /* (34) shared subexpression */
+    const double j1_sigma_iv_3 = exp(inv_j1_id_width*(-j1_r2_ref_3 - (cse10*cse10)));  /* (34) identifier Gaussian activation [3] */
+    const double j1_id_c4_0 = params[47];  /* 1: identifier RBF centre 4 (34) [0] */
+    const double cse91 = cse4 - j1_id_c4_0;  /* (34) named base of an integer power */
+    const double j1_id_c4_1 = params[48];  /* 1: identifier RBF centre 4 (34) [1] */
+    const double cse92 = cse5 - j1_id_c4_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_4 = (cse91*cse91) + (cse92*cse92);  /* (34) reference part of the squared distance */
+    const double j1_id_c4_2 = params[49];  /* 1: identifier RBF centre 4 (34) [2] */
+    const double cse11 = cse6 - j1_id_c4_2;  /* (34) shared subexpression */
+    const double j1_sigma_iv_4 = exp(inv_j1_id_width*(-j1_r2_ref_4 - (cse11*cse11)));  /* (34) identifier Gaussian activation [4] */
+    const double j1_id_c5_0 = params[50];  /* 1: identifier RBF centre 5 (34) [0] */
+    const double cse93 = cse4 - j1_id_c5_0;  /* (34) named base of an integer power */
+    const double j1_id_c5_1 = params[51];  /* 1: identifier RBF centre 5 (34) [1] */
+    const double cse94 = cse5 - j1_id_c5_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_5 = (cse93*cse93) + (cse94*cse94);  /* (34) reference part of the squared distance */
+    const double j1_id_c5_2 = params[52];  /* 1: identifier RBF centre 5 (34) [2] */
+    const double cse12 = cse6 - j1_id_c5_2;  /* (34) shared subexpression */
+    const double j1_sigma_iv_5 = exp(inv_j1_id_width*(-j1_r2_ref_5 - (cse12*cse12)));  /* (34) identifier Gaussian activation [5] */
+    const double j1_id_c6_0 = params[53];  /* 1: identifier RBF centre 6 (34) [0] */
+    const double cse95 = cse4 - j1_id_c6_0;  /* (34) named base of an integer power */
+    const double j1_id_c6_1 = params[54];  /* 1: identifier RBF centre 6 (34) [1] */
+    const double cse96 = cse5 - j1_id_c6_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_6 = (cse95*cse95) + (cse96*cse96);  /* (34) reference part of the squared distance */
+    const double j1_id_c6_2 = params[55];  /* 1: identifier RBF centre 6 (34) [2] */
+    const double cse13 = cse6 - j1_id_c6_2;  /* (34) shared subexpression */
+    const double j1_sigma_iv_6 = exp(inv_j1_id_width*(-j1_r2_ref_6 - (cse13*cse13)));  /* (34) identifier Gaussian activation [6] */
+    const double j1_id_c7_0 = params[56];  /* 1: identifier RBF centre 7 (34) [0] */
+    const double cse97 = cse4 - j1_id_c7_0;  /* (34) named base of an integer power */
+    const double j1_id_c7_1 = params[57];  /* 1: identifier RBF centre 7 (34) [1] */
+    const double cse98 = cse5 - j1_id_c7_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_7 = (cse97*cse97) + (cse98*cse98);  /* (34) reference part of the squared distance */
+    const double j1_id_c7_2 = params[58];  /* 1: identifier RBF centre 7 (34) [2] */
+    const double cse14 = cse6 - j1_id_c7_2;  /* (34) shared subexpression */
+    const double j1_sigma_iv_7 = exp(inv_j1_id_width*(-j1_r2_ref_7 - (cse14*cse14)));  /* (34) identifier Gaussian activation [7] */
+    const double j1_id_c8_0 = params[59];  /* 1: identifier RBF centre 8 (34) [0] */
+    const double cse99 = cse4 - j1_id_c8_0;  /* (34) named base of an integer power */
+    const double j1_id_c8_1 = params[60];  /* 1: identifier RBF centre 8 (34) [1] */
+    const double cse100 = cse5 - j1_id_c8_1;  /* (34) named base of an integer power */
+    const double j1_r2_ref_8 = (cse99*cse99) + (cse100*cse100);  /* (34) reference part of the squared distance */
+    const double j1_id_c8_2 = params[61];  /* 1: identifier RBF centre 8 (34) [2] */
+    const double cse15 = cse6 - j1_id_c8_2;  /* (34) shared subexpression */
+    const double j1_sigma_iv_8 = exp(inv_j1_id_width*(-j1_r2_ref_8 - (cse15*cse15)));  /* (34) identifier Gaussian activation [8] */
+    const double j1_w_iv_0 = state[3];  /* rad/s^2: identifier weights (42) [0] */
+    const double j1_w_iv_1 = state[4];  /* rad/s^2: identifier weights (42) [1] */
+    const double j1_w_iv_2 = state[5];  /* rad/s^2: identifier weights (42) [2] */
+    const double j1_w_iv_3 = state[6];  /* rad/s^2: identifier weights (42) [3] */
+    const double j1_w_iv_4 = state[7];  /* rad/s^2: identifier weights (42) [4] */
+    const double j1_w_iv_5 = state[8];  /* rad/s^2: identifier weights (42) [5] */
+    const double j1_w_iv_6 = state[9];  /* rad/s^2: identifier weights (42) [6] */
+    const double j1_w_iv_7 = state[10];  /* rad/s^2: identifier weights (42) [7] */
+    const double j1_w_iv_8 = state[11];  /* rad/s^2: identifier weights (42) [8] */
+    const double j1_nn_iv = j1_sigma_iv_0*j1_w_iv_0 + j1_sigma_iv_1*j1_w_iv_1 + j1_sigma_iv_2*j1_w_iv_2 + j1_sigma_iv_3*j1_w_iv_3 + j1_sigma_iv_4*j1_w_iv_4 + j1_sigma_iv_5*j1_w_iv_5 + j1_sigma_iv_6*j1_w_iv_6 + j1_sigma_iv_7*j1_w_iv_7 + j1_sigma_iv_8*j1_w_iv_8;  /* (36) identifier NN output */
+    const double cse18 = j1_delta_iv + j1_nn_iv;  /* (39) shared subexpression */
+    const double j1_nu_hat = cse18;  /* (39) nu_i + p_i estimate */
+    diag[9] = j1_nu_hat;
+    const double j1_u2 = inv_j1_B*(-cse17 - j1_nn_iv);  /* (50) learning compensation u_i2 (E4 u2_sgn=True) */
+    diag[6] = j1_u2;
+    const double cse19 = (j1_l*j1_l);  /* (51) shared subexpression */
+    const double inv_j1_critic_width = prepared[15];  /* SI: (51) reciprocal of a parameter expression: inv_j1_critic_width = 1/j1_critic_width */
+    const double j1_g_c_0 = exp(-cse19*inv_j1_critic_width);  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double j1_grad_sigma_c_0 = -4.0*inv_j1_critic_width*j1_g_c_0*j1_l;  /* (52) nabla sigma_c, by differentiation [0] */
+    const double j1_critic_scale = params[26];  /* rad/s: critic centre spacing s (A13) */
+    const double cse101 = j1_critic_scale + j1_l;  /* (51) named base of an integer power */
+    const double j1_g_c_1 = exp(-inv_j1_critic_width*(cse101*cse101));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse102 = j1_l - j1_critic_scale;  /* (51) named base of an integer power */
+    const double j1_g_c_2 = exp(-inv_j1_critic_width*(cse102*cse102));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse24 = 2.0*j1_l;  /* (52) shared subexpression */
+    const double cse25 = -2.0*j1_l;  /* (52) shared subexpression */
+    const double cse21 = prepared[16];  /* SI: (51) shared subexpression: cse21 = 2*j1_critic_scale */
+    const double j1_grad_sigma_c_1 = -inv_j1_critic_width*j1_g_c_1*(cse21 + cse24) - inv_j1_critic_width*j1_g_c_2*(-cse21 - cse25);  /* (52) nabla sigma_c, by differentiation [1] */
+    const double cse103 = j1_l - cse21;  /* (51) named base of an integer power */
+    const double j1_g_c_3 = exp(-inv_j1_critic_width*(cse103*cse103));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse104 = cse21 + j1_l;  /* (51) named base of an integer power */
+    const double j1_g_c_4 = exp(-inv_j1_critic_width*(cse104*cse104));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse23 = prepared[17];  /* SI: (51) shared subexpression: cse23 = 4*j1_critic_scale */
+    const double j1_grad_sigma_c_2 = -inv_j1_critic_width*j1_g_c_3*(-cse23 - cse25) - inv_j1_critic_width*j1_g_c_4*(cse23 + cse24);  /* (52) nabla sigma_c, by differentiation [2] */
+    const double cse22 = prepared[18];  /* SI: (51) shared subexpression: cse22 = 3*j1_critic_scale */
+    const double cse105 = j1_l - cse22;  /* (51) named base of an integer power */
+    const double j1_g_c_5 = exp(-inv_j1_critic_width*(cse105*cse105));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse106 = cse22 + j1_l;  /* (51) named base of an integer power */
+    const double j1_g_c_6 = exp(-inv_j1_critic_width*(cse106*cse106));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse26 = prepared[19];  /* SI: (52) shared subexpression: cse26 = 6*j1_critic_scale */
+    const double j1_grad_sigma_c_3 = -inv_j1_critic_width*j1_g_c_5*(-cse25 - cse26) - inv_j1_critic_width*j1_g_c_6*(cse24 + cse26);  /* (52) nabla sigma_c, by differentiation [3] */
+    const double cse107 = j1_l - cse23;  /* (51) named base of an integer power */
+    const double j1_g_c_7 = exp(-inv_j1_critic_width*(cse107*cse107));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse108 = cse23 + j1_l;  /* (51) named base of an integer power */
+    const double j1_g_c_8 = exp(-inv_j1_critic_width*(cse108*cse108));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse27 = prepared[20];  /* SI: (52) shared subexpression: cse27 = 8*j1_critic_scale */
+    const double j1_grad_sigma_c_4 = -inv_j1_critic_width*j1_g_c_7*(-cse25 - cse27) - inv_j1_critic_width*j1_g_c_8*(cse24 + cse27);  /* (52) nabla sigma_c, by differentiation [4] */
+    const double j1_w_c_0 = state[12];  /* 1: critic weights (57) [0] */
+    const double j1_w_c_1 = state[13];  /* 1: critic weights (57) [1] */
+    const double j1_w_c_2 = state[14];  /* 1: critic weights (57) [2] */
+    const double j1_w_c_3 = state[15];  /* 1: critic weights (57) [3] */
+    const double j1_w_c_4 = state[16];  /* 1: critic weights (57) [4] */
+    const double j1_grad_J = j1_grad_sigma_c_0*j1_w_c_0 + j1_grad_sigma_c_1*j1_w_c_1 + j1_grad_sigma_c_2*j1_w_c_2 + j1_grad_sigma_c_3*j1_w_c_3 + j1_grad_sigma_c_4*j1_w_c_4;  /* (64) dJ/dl (A8) */
+    const double cse28 = 0.5*j1_grad_J;  /* (64) shared subexpression */
+    const double j1_B = prepared[8];  /* SI: (21) input gain B_i: j1_B = inv_j1_gear*inv_j1_motor_inertia */
+    const double inv_j1_R = prepared[14];  /* SI: (64) reciprocal of a parameter expression: inv_j1_R = 1/j1_R */
+    const double j1_u3_critic = -cse28*inv_j1_R*j1_B;  /* (64) zero-sum control */
+    diag[7] = j1_u3_critic;
+    const double inv_j1_gamma_p = prepared[21];  /* SI: (65) reciprocal of a parameter expression: inv_j1_gamma_p = 1/j1_gamma_p */
+    const double j1_p_critic = cse28*(inv_j1_gamma_p*inv_j1_gamma_p);  /* (65) worst-case p */
+    diag[8] = j1_p_critic;
+    const double j1_sigma_c_0 = 2.0*j1_g_c_0;  /* (51) critic basis (A13) [0] */
+    const double j1_sigma_c_1 = j1_g_c_1 + j1_g_c_2;  /* (51) critic basis (A13) [1] */
+    const double j1_sigma_c_2 = j1_g_c_3 + j1_g_c_4;  /* (51) critic basis (A13) [2] */
+    const double j1_sigma_c_3 = j1_g_c_5 + j1_g_c_6;  /* (51) critic basis (A13) [3] */
+    const double j1_sigma_c_4 = j1_g_c_7 + j1_g_c_8;  /* (51) critic basis (A13) [4] */
+    const double j1_w_a_0 = state[17];  /* Nm: u-actor weights (67) [0] */
+    const double j1_w_a_1 = state[18];  /* Nm: u-actor weights (67) [1] */
+    const double j1_w_a_2 = state[19];  /* Nm: u-actor weights (67) [2] */
+    const double j1_w_a_3 = state[20];  /* Nm: u-actor weights (67) [3] */
+    const double j1_w_a_4 = state[21];  /* Nm: u-actor weights (67) [4] */
+    const double cse29 = j1_sigma_c_0*j1_w_a_0 + j1_sigma_c_1*j1_w_a_1 + j1_sigma_c_2*j1_w_a_2 + j1_sigma_c_3*j1_w_a_3 + j1_sigma_c_4*j1_w_a_4;  /* (61) shared subexpression */
+    const double j1_u3_actor = cse29;  /* (61) u-actor output (A12) */
+    diag[14] = j1_u3_actor;
+    const double j1_w_p_0 = state[22];  /* rad/s^2: p-actor weights (68) [0] */
+    const double j1_w_p_1 = state[23];  /* rad/s^2: p-actor weights (68) [1] */
+    const double j1_w_p_2 = state[24];  /* rad/s^2: p-actor weights (68) [2] */
+    const double j1_w_p_3 = state[25];  /* rad/s^2: p-actor weights (68) [3] */
+    const double j1_w_p_4 = state[26];  /* rad/s^2: p-actor weights (68) [4] */
+    const double cse30 = j1_sigma_c_0*j1_w_p_0 + j1_sigma_c_1*j1_w_p_1 + j1_sigma_c_2*j1_w_p_2 + j1_sigma_c_3*j1_w_p_3 + j1_sigma_c_4*j1_w_p_4;  /* (62) shared subexpression */
+    const double j1_p_actor = cse30;  /* (62) p-actor output (A12) */
+    diag[15] = j1_p_actor;
+    const double j1_u_unsat = j1_u1 + j1_u2 + j1_u3_critic;  /* (71) u_i1 + u_i2 + u_i3 */
+    diag[16] = j1_u_unsat;
+    const double j1_u_max = params[12];  /* Nm: motor torque saturation (71) */
+    const double j1_u = fmin(j1_u_max, fmax(j1_u_unsat, -j1_u_max));  /* (71) applied torque (saturated) */
+    u[0] = j1_u;
+    const double j1_l_prev = state[29];  /* rad/s: previous filtered error */
+    const double j1_ldot_raw = inv_T*(j1_l - j1_l_prev);  /* (57) differenced l (A9a) */
+    const double j1_ldot_filt = state[30];  /* rad/s^2: filtered l-dot (A9a) */
+    const double cse33 = prepared[22];  /* SI: (57) shared subexpression: cse33 = cse1*j1_ldot_filter_hz */
+    const double inv_97 = prepared[23];  /* SI: (57) reciprocal of a parameter expression: inv_97 = 1/(cse33 + 1) */
+    const double j1_ldot_lp = j1_ldot_filt + cse33*inv_97*(j1_ldot_raw - j1_ldot_filt);  /* (57) filtered l-dot (A9a) */
+    state_next[30] = j1_ldot_lp;
+    diag[13] = j1_ldot_lp;
+    const double j1_gamma_p = params[23];  /* 1: disturbance attenuation (23) */
+    const double j1_Q = params[24];  /* Nm^2*s^2/rad^2: cost weight on l^2 (23) */
+    const double j1_R = params[25];  /* 1/Nm^2: cost weight on u^2 (23) */
+    const double j1_U = cse19*j1_Q + j1_R*(j1_u3_critic*j1_u3_critic) - (j1_gamma_p*j1_gamma_p)*(j1_p_critic*j1_p_critic);  /* (26) utility (A10 u3, A11 critic) */
+    diag[12] = j1_U;
+    const double j1_J_hat = j1_sigma_c_0*j1_w_c_0 + j1_sigma_c_1*j1_w_c_1 + j1_sigma_c_2*j1_w_c_2 + j1_sigma_c_3*j1_w_c_3 + j1_sigma_c_4*j1_w_c_4;  /* (55) critic value */
+    diag[11] = j1_J_hat;
+    const double j2_pos_prev = state[58];  /* rad: previous position sample of the velocity source */
+    const double j2_v_raw = inv_T*(j2_q_link - j2_pos_prev);  /* docs/plant.md sec. 6 differenced velocity */
+    const double j2_vel_filt = state[59];  /* rad/s: filtered velocity x_i2 */
+    const double cse35 = prepared[24];  /* SI: docs/plant.md sec. 6 shared subexpression: cse35 = cse1*j2_velocity_filter_hz */
+    const double inv_112 = prepared[25];  /* SI: docs/plant.md sec. 6 reciprocal of a parameter expression: inv_112 = 1/(cse35 + 1) */
+    const double j2_x2 = j2_vel_filt + cse35*inv_112*(j2_v_raw - j2_vel_filt);  /* docs/plant.md sec. 6 filtered velocity x_i2 */
+    state_next[59] = j2_x2;
+    diag[17] = j2_x2;
+    const double j2_q_d = ref[3];  /* rad: desired position q_id */
+    const double j2_e = j2_q_link - j2_q_d;  /* (24) position error */
+    diag[18] = j2_e;
+    const double j2_qd_d = ref[4];  /* rad/s: desired velocity */
+    const double j2_edot = j2_x2 - j2_qd_d;  /* (24) velocity error */
+    diag[19] = j2_edot;
+    const double j2_alpha_e = params[79];  /* 1/s: filtered-error gain (24) */
+    const double j2_l = j2_edot + j2_alpha_e*j2_e;  /* (24) filtered error */
+    state_next[60] = j2_l;
+    diag[20] = j2_l;
+    const double j2_theta_motor = meas[4];  /* rad: motor encoder angle theta_i^M (motor side) */
+    const double inv_j2_gear = prepared[26];  /* SI: (21) reciprocal of a parameter expression: inv_j2_gear = 1/j2_gear */
+    const double j2_delta = -j2_q_link + inv_j2_gear*j2_theta_motor;  /* (2) total torsion, E7 sign 'motor_minus_link' */
+    const double j2_tau_motor = meas[5];  /* Nm: motor torque from the current tau_im (14) */
+    const double j2_c_F = params[73];  /* 1/Nm: flexspline stiffening (8) */
+    const double j2_e_F10 = params[74];  /* Nm/rad: flexspline stiffness at zero torque (8) */
+    const double j2_c_W = params[75];  /* 1/Nm: wave-generator stiffening (11) */
+    const double j2_tan_limit = prepared[27];  /* SI: (13) E9 clamp: j2_tan_limit = Min(1.5706742564823966, atan(j2_c_F*j2_tau_clamp)) */
+    const double inv_j2_c_F = prepared[28];  /* SI: (13) reciprocal of a parameter expression: inv_j2_c_F = 1/j2_c_F */
+    const double inv_j2_c_W = prepared[29];  /* SI: (13) reciprocal of a parameter expression: inv_j2_c_W = 1/j2_c_W */
+    const double inv_j2_e_W10 = prepared[30];  /* SI: (13) reciprocal of a parameter expression: inv_j2_e_W10 = 1/j2_e_W10 */
+    const double j2_tau_F_hat = inv_j2_c_F*tan(fmin(j2_tan_limit, fmax(-j2_tan_limit, j2_c_F*j2_e_F10*(j2_delta - inv_j2_c_W*inv_j2_e_W10*inv_j2_gear*(1.0 - exp(-j2_c_W*fabs(j2_tau_motor)))*((double)((j2_tau_motor > 0.0) - (j2_tau_motor < 0.0)))))));  /* (13) joint torque estimate (E5, E9) */
+    diag[21] = j2_tau_F_hat;
+    const double j2_fb = params[69];  /* Nm*s/rad: viscous friction estimate (16) */
+    const double j2_fc = params[70];  /* Nm: Coulomb friction estimate (16) */
+    const double j2_fs = params[71];  /* Nm: Stribeck friction estimate (16) */
+    const double j2_ftau = params[72];  /* s^2/rad^2: Stribeck shape (16) */
+    const double j2_F_hat = j2_fb*j2_x2 + (j2_fc + j2_fs*exp(-j2_ftau*(j2_x2*j2_x2)))*((double)((j2_x2 > 0.0) - (j2_x2 < 0.0)));  /* (16) nominal friction at x_i2 */
+    const double cse36 = j2_F_hat + inv_j2_gear*j2_tau_F_hat;  /* (32) shared subexpression */
+    const double j2_qdd_d = ref[5];  /* rad/s^2: desired acceleration */
+    const double inv_j2_B = prepared[32];  /* SI: (32) reciprocal of a parameter expression: inv_j2_B = 1/j2_B */
+    const double j2_u1 = cse36 + inv_j2_B*(j2_qdd_d - j2_alpha_e*j2_edot);  /* (32) model compensation u_i1 */
+    diag[22] = j2_u1;
+    const double j2_xhat_iv = state[31];  /* rad/s: identifier state xhat_iv (36) */
+    const double j2_e_iv = j2_x2 - j2_xhat_iv;  /* (37) identifier error */
+    diag[27] = j2_e_iv;
+    const double j2_xi_lin = state[32];  /* rad/s^2: RISE integral, linear part (38) */
+    const double j2_xi_sgn = state[33];  /* rad/s^2: RISE integral, sgn part (38) */
+    const double j2_alpha_iv = params[80];  /* 1/s: RISE gain (37) */
+    const double cse52 = j2_xi_lin + j2_xi_sgn + j2_alpha_iv*j2_e_iv;  /* (37) shared subexpression */
+    const double j2_delta_iv = cse52;  /* (37) RISE feedback */
+    const double inv_j2_id_scale_0 = prepared[33];  /* SI: (34) reciprocal of a parameter expression: inv_j2_id_scale_0 = 1/j2_id_scale_0 */
+    const double cse37 = inv_j2_id_scale_0*j1_q_d;  /* (34) shared subexpression */
+    const double j2_id_c0_0 = params[103];  /* 1: identifier RBF centre 0 (34) [0] */
+    const double cse109 = cse37 - j2_id_c0_0;  /* (34) named base of an integer power */
+    const double inv_j2_id_scale_1 = prepared[34];  /* SI: (34) reciprocal of a parameter expression: inv_j2_id_scale_1 = 1/j2_id_scale_1 */
+    const double cse38 = inv_j2_id_scale_1*j1_qd_d;  /* (34) shared subexpression */
+    const double j2_id_c0_1 = params[104];  /* 1: identifier RBF centre 0 (34) [1] */
+    const double cse110 = cse38 - j2_id_c0_1;  /* (34) named base of an integer power */
+    const double inv_j2_id_scale_2 = prepared[35];  /* SI: (34) reciprocal of a parameter expression: inv_j2_id_scale_2 = 1/j2_id_scale_2 */
+    const double cse39 = inv_j2_id_scale_2*j2_q_d;  /* (34) shared subexpression */
+    const double j2_id_c0_2 = params[105];  /* 1: identifier RBF centre 0 (34) [2] */
+    const double cse111 = cse39 - j2_id_c0_2;  /* (34) named base of an integer power */
+    const double inv_j2_id_scale_3 = prepared[36];  /* SI: (34) reciprocal of a parameter expression: inv_j2_id_scale_3 = 1/j2_id_scale_3 */
+    const double cse40 = inv_j2_id_scale_3*j2_qd_d;  /* (34) shared subexpression */
+    const double j2_id_c0_3 = params[106];  /* 1: identifier RBF centre 0 (34) [3] */
+    const double cse112 = cse40 - j2_id_c0_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_0 = (cse109*cse109) + (cse110*cse110) + (cse111*cse111) + (cse112*cse112);  /* (34) reference part of the squared distance */
+    const double inv_j2_id_scale_4 = prepared[38];  /* SI: (34) reciprocal of a parameter expression: inv_j2_id_scale_4 = 1/j2_id_scale_4 */
+    const double cse41 = inv_j2_id_scale_4*j2_xhat_iv;  /* (34) shared subexpression */
+    const double j2_id_c0_4 = params[107];  /* 1: identifier RBF centre 0 (34) [4] */
+    const double cse42 = cse41 - j2_id_c0_4;  /* (34) shared subexpression */
+    const double inv_j2_id_width = prepared[37];  /* SI: (34) reciprocal of a parameter expression: inv_j2_id_width = 1/j2_id_width */
+    const double j2_sigma_iv_0 = exp(inv_j2_id_width*(-j2_r2_ref_0 - (cse42*cse42)));  /* (34) identifier Gaussian activation [0] */
+    const double j2_id_c1_0 = params[108];  /* 1: identifier RBF centre 1 (34) [0] */
+    const double cse113 = cse37 - j2_id_c1_0;  /* (34) named base of an integer power */
+    const double j2_id_c1_1 = params[109];  /* 1: identifier RBF centre 1 (34) [1] */
+    const double cse114 = cse38 - j2_id_c1_1;  /* (34) named base of an integer power */
+    const double j2_id_c1_2 = params[110];  /* 1: identifier RBF centre 1 (34) [2] */
+    const double cse115 = cse39 - j2_id_c1_2;  /* (34) named base of an integer power */
+    const double j2_id_c1_3 = params[111];  /* 1: identifier RBF centre 1 (34) [3] */
+    const double cse116 = cse40 - j2_id_c1_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_1 = (cse113*cse113) + (cse114*cse114) + (cse115*cse115) + (cse116*cse116);  /* (34) reference part of the squared distance */
+    const double j2_id_c1_4 = params[112];  /* 1: identifier RBF centre 1 (34) [4] */
+    const double cse43 = cse41 - j2_id_c1_4;  /* (34) shared subexpression */
+    const double j2_sigma_iv_1 = exp(inv_j2_id_width*(-j2_r2_ref_1 - (cse43*cse43)));  /* (34) identifier Gaussian activation [1] */
+    const double j2_id_c2_0 = params[113];  /* 1: identifier RBF centre 2 (34) [0] */
+    const double cse117 = cse37 - j2_id_c2_0;  /* (34) named base of an integer power */
+    const double j2_id_c2_1 = params[114];  /* 1: identifier RBF centre 2 (34) [1] */
+    const double cse118 = cse38 - j2_id_c2_1;  /* (34) named base of an integer power */
+    const double j2_id_c2_2 = params[115];  /* 1: identifier RBF centre 2 (34) [2] */
+    const double cse119 = cse39 - j2_id_c2_2;  /* (34) named base of an integer power */
+    const double j2_id_c2_3 = params[116];  /* 1: identifier RBF centre 2 (34) [3] */
+    const double cse120 = cse40 - j2_id_c2_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_2 = (cse117*cse117) + (cse118*cse118) + (cse119*cse119) + (cse120*cse120);  /* (34) reference part of the squared distance */
+    const double j2_id_c2_4 = params[117];  /* 1: identifier RBF centre 2 (34) [4] */
+    const double cse44 = cse41 - j2_id_c2_4;  /* (34) shared subexpression */
+    const double j2_sigma_iv_2 = exp(inv_j2_id_width*(-j2_r2_ref_2 - (cse44*cse44)));  /* (34) identifier Gaussian activation [2] */
+    const double j2_id_c3_0 = params[118];  /* 1: identifier RBF centre 3 (34) [0] */
+    const double cse121 = cse37 - j2_id_c3_0;  /* (34) named base of an integer power */
+    const double j2_id_c3_1 = params[119];  /* 1: identifier RBF centre 3 (34) [1] */
+    const double cse122 = cse38 - j2_id_c3_1;  /* (34) named base of an integer power */
+    const double j2_id_c3_2 = params[120];  /* 1: identifier RBF centre 3 (34) [2] */
+    const double cse123 = cse39 - j2_id_c3_2;  /* (34) named base of an integer power */
+    const double j2_id_c3_3 = params[121];  /* 1: identifier RBF centre 3 (34) [3] */
+    const double cse124 = cse40 - j2_id_c3_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_3 = (cse121*cse121) + (cse122*cse122) + (cse123*cse123) + (cse124*cse124);  /* (34) reference part of the squared distance */
+    const double j2_id_c3_4 = params[122];  /* 1: identifier RBF centre 3 (34) [4] */
+    const double cse45 = cse41 - j2_id_c3_4;  /* (34) shared subexpression */
+    const double j2_sigma_iv_3 = exp(inv_j2_id_width*(-j2_r2_ref_3 - (cse45*cse45)));  /* (34) identifier Gaussian activation [3] */
+    const double j2_id_c4_0 = params[123];  /* 1: identifier RBF centre 4 (34) [0] */
+    const double cse125 = cse37 - j2_id_c4_0;  /* (34) named base of an integer power */
+    const double j2_id_c4_1 = params[124];  /* 1: identifier RBF centre 4 (34) [1] */
+    const double cse126 = cse38 - j2_id_c4_1;  /* (34) named base of an integer power */
+    const double j2_id_c4_2 = params[125];  /* 1: identifier RBF centre 4 (34) [2] */
+    const double cse127 = cse39 - j2_id_c4_2;  /* (34) named base of an integer power */
+    const double j2_id_c4_3 = params[126];  /* 1: identifier RBF centre 4 (34) [3] */
+    const double cse128 = cse40 - j2_id_c4_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_4 = (cse125*cse125) + (cse126*cse126) + (cse127*cse127) + (cse128*cse128);  /* (34) reference part of the squared distance */
+    const double j2_id_c4_4 = params[127];  /* 1: identifier RBF centre 4 (34) [4] */
+    const double cse46 = cse41 - j2_id_c4_4;  /* (34) shared subexpression */
+    const double j2_sigma_iv_4 = exp(inv_j2_id_width*(-j2_r2_ref_4 - (cse46*cse46)));  /* (34) identifier Gaussian activation [4] */
+    const double j2_id_c5_0 = params[128];  /* 1: identifier RBF centre 5 (34) [0] */
+    const double cse129 = cse37 - j2_id_c5_0;  /* (34) named base of an integer power */
+    const double j2_id_c5_1 = params[129];  /* 1: identifier RBF centre 5 (34) [1] */
+    const double cse130 = cse38 - j2_id_c5_1;  /* (34) named base of an integer power */
+    const double j2_id_c5_2 = params[130];  /* 1: identifier RBF centre 5 (34) [2] */
+    const double cse131 = cse39 - j2_id_c5_2;  /* (34) named base of an integer power */
+    const double j2_id_c5_3 = params[131];  /* 1: identifier RBF centre 5 (34) [3] */
+    const double cse132 = cse40 - j2_id_c5_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_5 = (cse129*cse129) + (cse130*cse130) + (cse131*cse131) + (cse132*cse132);  /* (34) reference part of the squared distance */
+    const double j2_id_c5_4 = params[132];  /* 1: identifier RBF centre 5 (34) [4] */
+    const double cse47 = cse41 - j2_id_c5_4;  /* (34) shared subexpression */
+    const double j2_sigma_iv_5 = exp(inv_j2_id_width*(-j2_r2_ref_5 - (cse47*cse47)));  /* (34) identifier Gaussian activation [5] */
+    const double j2_id_c6_0 = params[133];  /* 1: identifier RBF centre 6 (34) [0] */
+    const double cse133 = cse37 - j2_id_c6_0;  /* (34) named base of an integer power */
+    const double j2_id_c6_1 = params[134];  /* 1: identifier RBF centre 6 (34) [1] */
+    const double cse134 = cse38 - j2_id_c6_1;  /* (34) named base of an integer power */
+    const double j2_id_c6_2 = params[135];  /* 1: identifier RBF centre 6 (34) [2] */
+    const double cse135 = cse39 - j2_id_c6_2;  /* (34) named base of an integer power */
+    const double j2_id_c6_3 = params[136];  /* 1: identifier RBF centre 6 (34) [3] */
+    const double cse136 = cse40 - j2_id_c6_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_6 = (cse133*cse133) + (cse134*cse134) + (cse135*cse135) + (cse136*cse136);  /* (34) reference part of the squared distance */
+    const double j2_id_c6_4 = params[137];  /* 1: identifier RBF centre 6 (34) [4] */
+    const double cse48 = cse41 - j2_id_c6_4;  /* (34) shared subexpression */
+    const double j2_sigma_iv_6 = exp(inv_j2_id_width*(-j2_r2_ref_6 - (cse48*cse48)));  /* (34) identifier Gaussian activation [6] */
+    const double j2_id_c7_0 = params[138];  /* 1: identifier RBF centre 7 (34) [0] */
+    const double cse137 = cse37 - j2_id_c7_0;  /* (34) named base of an integer power */
+    const double j2_id_c7_1 = params[139];  /* 1: identifier RBF centre 7 (34) [1] */
+    const double cse138 = cse38 - j2_id_c7_1;  /* (34) named base of an integer power */
+    const double j2_id_c7_2 = params[140];  /* 1: identifier RBF centre 7 (34) [2] */
+    const double cse139 = cse39 - j2_id_c7_2;  /* (34) named base of an integer power */
+    const double j2_id_c7_3 = params[141];  /* 1: identifier RBF centre 7 (34) [3] */
+    const double cse140 = cse40 - j2_id_c7_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_7 = (cse137*cse137) + (cse138*cse138) + (cse139*cse139) + (cse140*cse140);  /* (34) reference part of the squared distance */
+    const double j2_id_c7_4 = params[142];  /* 1: identifier RBF centre 7 (34) [4] */
+    const double cse49 = cse41 - j2_id_c7_4;  /* (34) shared subexpression */
+    const double j2_sigma_iv_7 = exp(inv_j2_id_width*(-j2_r2_ref_7 - (cse49*cse49)));  /* (34) identifier Gaussian activation [7] */
+    const double j2_id_c8_0 = params[143];  /* 1: identifier RBF centre 8 (34) [0] */
+    const double cse141 = cse37 - j2_id_c8_0;  /* (34) named base of an integer power */
+    const double j2_id_c8_1 = params[144];  /* 1: identifier RBF centre 8 (34) [1] */
+    const double cse142 = cse38 - j2_id_c8_1;  /* (34) named base of an integer power */
+    const double j2_id_c8_2 = params[145];  /* 1: identifier RBF centre 8 (34) [2] */
+    const double cse143 = cse39 - j2_id_c8_2;  /* (34) named base of an integer power */
+    const double j2_id_c8_3 = params[146];  /* 1: identifier RBF centre 8 (34) [3] */
+    const double cse144 = cse40 - j2_id_c8_3;  /* (34) named base of an integer power */
+    const double j2_r2_ref_8 = (cse141*cse141) + (cse142*cse142) + (cse143*cse143) + (cse144*cse144);  /* (34) reference part of the squared distance */
+    const double j2_id_c8_4 = params[147];  /* 1: identifier RBF centre 8 (34) [4] */
+    const double cse50 = cse41 - j2_id_c8_4;  /* (34) shared subexpression */
+    const double j2_sigma_iv_8 = exp(inv_j2_id_width*(-j2_r2_ref_8 - (cse50*cse50)));  /* (34) identifier Gaussian activation [8] */
+    const double j2_w_iv_0 = state[34];  /* rad/s^2: identifier weights (42) [0] */
+    const double j2_w_iv_1 = state[35];  /* rad/s^2: identifier weights (42) [1] */
+    const double j2_w_iv_2 = state[36];  /* rad/s^2: identifier weights (42) [2] */
+    const double j2_w_iv_3 = state[37];  /* rad/s^2: identifier weights (42) [3] */
+    const double j2_w_iv_4 = state[38];  /* rad/s^2: identifier weights (42) [4] */
+    const double j2_w_iv_5 = state[39];  /* rad/s^2: identifier weights (42) [5] */
+    const double j2_w_iv_6 = state[40];  /* rad/s^2: identifier weights (42) [6] */
+    const double j2_w_iv_7 = state[41];  /* rad/s^2: identifier weights (42) [7] */
+    const double j2_w_iv_8 = state[42];  /* rad/s^2: identifier weights (42) [8] */
+    const double j2_nn_iv = j2_sigma_iv_0*j2_w_iv_0 + j2_sigma_iv_1*j2_w_iv_1 + j2_sigma_iv_2*j2_w_iv_2 + j2_sigma_iv_3*j2_w_iv_3 + j2_sigma_iv_4*j2_w_iv_4 + j2_sigma_iv_5*j2_w_iv_5 + j2_sigma_iv_6*j2_w_iv_6 + j2_sigma_iv_7*j2_w_iv_7 + j2_sigma_iv_8*j2_w_iv_8;  /* (36) identifier NN output */
+    const double cse53 = j2_delta_iv + j2_nn_iv;  /* (39) shared subexpression */
+    const double j2_nu_hat = cse53;  /* (39) nu_i + p_i estimate */
+    diag[26] = j2_nu_hat;
+    const double j2_u2 = inv_j2_B*(-cse52 - j2_nn_iv);  /* (50) learning compensation u_i2 (E4 u2_sgn=True) */
+    diag[23] = j2_u2;
+    const double cse54 = (j2_l*j2_l);  /* (51) shared subexpression */
+    const double inv_j2_critic_width = prepared[40];  /* SI: (51) reciprocal of a parameter expression: inv_j2_critic_width = 1/j2_critic_width */
+    const double j2_g_c_0 = exp(-cse54*inv_j2_critic_width);  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double j2_grad_sigma_c_0 = -4.0*inv_j2_critic_width*j2_g_c_0*j2_l;  /* (52) nabla sigma_c, by differentiation [0] */
+    const double j2_critic_scale = params[92];  /* rad/s: critic centre spacing s (A13) */
+    const double cse145 = j2_critic_scale + j2_l;  /* (51) named base of an integer power */
+    const double j2_g_c_1 = exp(-inv_j2_critic_width*(cse145*cse145));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse146 = j2_l - j2_critic_scale;  /* (51) named base of an integer power */
+    const double j2_g_c_2 = exp(-inv_j2_critic_width*(cse146*cse146));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse59 = 2.0*j2_l;  /* (52) shared subexpression */
+    const double cse60 = -2.0*j2_l;  /* (52) shared subexpression */
+    const double cse56 = prepared[41];  /* SI: (51) shared subexpression: cse56 = 2*j2_critic_scale */
+    const double j2_grad_sigma_c_1 = -inv_j2_critic_width*j2_g_c_1*(cse56 + cse59) - inv_j2_critic_width*j2_g_c_2*(-cse56 - cse60);  /* (52) nabla sigma_c, by differentiation [1] */
+    const double cse147 = j2_l - cse56;  /* (51) named base of an integer power */
+    const double j2_g_c_3 = exp(-inv_j2_critic_width*(cse147*cse147));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse148 = cse56 + j2_l;  /* (51) named base of an integer power */
+    const double j2_g_c_4 = exp(-inv_j2_critic_width*(cse148*cse148));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse58 = prepared[42];  /* SI: (51) shared subexpression: cse58 = 4*j2_critic_scale */
+    const double j2_grad_sigma_c_2 = -inv_j2_critic_width*j2_g_c_3*(-cse58 - cse60) - inv_j2_critic_width*j2_g_c_4*(cse58 + cse59);  /* (52) nabla sigma_c, by differentiation [2] */
+    const double cse57 = prepared[43];  /* SI: (51) shared subexpression: cse57 = 3*j2_critic_scale */
+    const double cse149 = j2_l - cse57;  /* (51) named base of an integer power */
+    const double j2_g_c_5 = exp(-inv_j2_critic_width*(cse149*cse149));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse150 = cse57 + j2_l;  /* (51) named base of an integer power */
+    const double j2_g_c_6 = exp(-inv_j2_critic_width*(cse150*cse150));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse61 = prepared[44];  /* SI: (52) shared subexpression: cse61 = 6*j2_critic_scale */
+    const double j2_grad_sigma_c_3 = -inv_j2_critic_width*j2_g_c_5*(-cse60 - cse61) - inv_j2_critic_width*j2_g_c_6*(cse59 + cse61);  /* (52) nabla sigma_c, by differentiation [3] */
+    const double cse151 = j2_l - cse58;  /* (51) named base of an integer power */
+    const double j2_g_c_7 = exp(-inv_j2_critic_width*(cse151*cse151));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse152 = cse58 + j2_l;  /* (51) named base of an integer power */
+    const double j2_g_c_8 = exp(-inv_j2_critic_width*(cse152*cse152));  /* (51) critic Gaussian (shared by the basis and its gradient) */
+    const double cse62 = prepared[45];  /* SI: (52) shared subexpression: cse62 = 8*j2_critic_scale */
+    const double j2_grad_sigma_c_4 = -inv_j2_critic_width*j2_g_c_7*(-cse60 - cse62) - inv_j2_critic_width*j2_g_c_8*(cse59 + cse62);  /* (52) nabla sigma_c, by differentiation [4] */
+    const double j2_w_c_0 = state[43];  /* 1: critic weights (57) [0] */
+    const double j2_w_c_1 = state[44];  /* 1: critic weights (57) [1] */
+    const double j2_w_c_2 = state[45];  /* 1: critic weights (57) [2] */
+    const double j2_w_c_3 = state[46];  /* 1: critic weights (57) [3] */
+    const double j2_w_c_4 = state[47];  /* 1: critic weights (57) [4] */
+    const double j2_grad_J = j2_grad_sigma_c_0*j2_w_c_0 + j2_grad_sigma_c_1*j2_w_c_1 + j2_grad_sigma_c_2*j2_w_c_2 + j2_grad_sigma_c_3*j2_w_c_3 + j2_grad_sigma_c_4*j2_w_c_4;  /* (64) dJ/dl (A8) */
+    const double cse63 = 0.5*j2_grad_J;  /* (64) shared subexpression */
+    const double j2_B = prepared[31];  /* SI: (21) input gain B_i: j2_B = inv_j2_gear*inv_j2_motor_inertia */
+    const double inv_j2_R = prepared[39];  /* SI: (64) reciprocal of a parameter expression: inv_j2_R = 1/j2_R */
+    const double j2_u3_critic = -cse63*inv_j2_R*j2_B;  /* (64) zero-sum control */
+    diag[24] = j2_u3_critic;
+    const double inv_j2_gamma_p = prepared[46];  /* SI: (65) reciprocal of a parameter expression: inv_j2_gamma_p = 1/j2_gamma_p */
+    const double j2_p_critic = cse63*(inv_j2_gamma_p*inv_j2_gamma_p);  /* (65) worst-case p */
+    diag[25] = j2_p_critic;
+    const double j2_sigma_c_0 = 2.0*j2_g_c_0;  /* (51) critic basis (A13) [0] */
+    const double j2_sigma_c_1 = j2_g_c_1 + j2_g_c_2;  /* (51) critic basis (A13) [1] */
+    const double j2_sigma_c_2 = j2_g_c_3 + j2_g_c_4;  /* (51) critic basis (A13) [2] */
+    const double j2_sigma_c_3 = j2_g_c_5 + j2_g_c_6;  /* (51) critic basis (A13) [3] */
+    const double j2_sigma_c_4 = j2_g_c_7 + j2_g_c_8;  /* (51) critic basis (A13) [4] */
+    const double j2_w_a_0 = state[48];  /* Nm: u-actor weights (67) [0] */
+    const double j2_w_a_1 = state[49];  /* Nm: u-actor weights (67) [1] */
+    const double j2_w_a_2 = state[50];  /* Nm: u-actor weights (67) [2] */
+    const double j2_w_a_3 = state[51];  /* Nm: u-actor weights (67) [3] */
+    const double j2_w_a_4 = state[52];  /* Nm: u-actor weights (67) [4] */
+    const double cse64 = j2_sigma_c_0*j2_w_a_0 + j2_sigma_c_1*j2_w_a_1 + j2_sigma_c_2*j2_w_a_2 + j2_sigma_c_3*j2_w_a_3 + j2_sigma_c_4*j2_w_a_4;  /* (61) shared subexpression */
+    const double j2_u3_actor = cse64;  /* (61) u-actor output (A12) */
+    diag[31] = j2_u3_actor;
+    const double j2_w_p_0 = state[53];  /* rad/s^2: p-actor weights (68) [0] */
+    const double j2_w_p_1 = state[54];  /* rad/s^2: p-actor weights (68) [1] */
+    const double j2_w_p_2 = state[55];  /* rad/s^2: p-actor weights (68) [2] */
+    const double j2_w_p_3 = state[56];  /* rad/s^2: p-actor weights (68) [3] */
+    const double j2_w_p_4 = state[57];  /* rad/s^2: p-actor weights (68) [4] */
+    const double cse65 = j2_sigma_c_0*j2_w_p_0 + j2_sigma_c_1*j2_w_p_1 + j2_sigma_c_2*j2_w_p_2 + j2_sigma_c_3*j2_w_p_3 + j2_sigma_c_4*j2_w_p_4;  /* (62) shared subexpression */
+    const double j2_p_actor = cse65;  /* (62) p-actor output (A12) */
+    diag[32] = j2_p_actor;
+    const double j2_u_unsat = j2_u1 + j2_u2 + j2_u3_critic;  /* (71) u_i1 + u_i2 + u_i3 */
+    diag[33] = j2_u_unsat;
+    const double j2_u_max = params[78];  /* Nm: motor torque saturation (71) */
+    const double j2_u = fmin(j2_u_max, fmax(j2_u_unsat, -j2_u_max));  /* (71) applied torque (saturated) */
+    u[1] = j2_u;
+    const double j2_l_prev = state[60];  /* rad/s: previous filtered error */
+    const double j2_ldot_raw = inv_T*(j2_l - j2_l_prev);  /* (57) differenced l (A9a) */
+    const double j2_ldot_filt = state[61];  /* rad/s^2: filtered l-dot (A9a) */
+    const double cse68 = prepared[47];  /* SI: (57) shared subexpression: cse68 = cse1*j2_ldot_filter_hz */
+    const double inv_206 = prepared[48];  /* SI: (57) reciprocal of a parameter expression: inv_206 = 1/(cse68 + 1) */
+    const double j2_ldot_lp = j2_ldot_filt + cse68*inv_206*(j2_ldot_raw - j2_ldot_filt);  /* (57) filtered l-dot (A9a) */
+    state_next[61] = j2_ldot_lp;
+    diag[30] = j2_ldot_lp;
+    const double j2_gamma_p = params[89];  /* 1: disturbance attenuation (23) */
+    const double j2_Q = params[90];  /* Nm^2*s^2/rad^2: cost weight on l^2 (23) */
+    const double j2_R = params[91];  /* 1/Nm^2: cost weight on u^2 (23) */
+    const double j2_U = cse54*j2_Q + j2_R*(j2_u3_critic*j2_u3_critic) - (j2_gamma_p*j2_gamma_p)*(j2_p_critic*j2_p_critic);  /* (26) utility (A10 u3, A11 critic) */
+    diag[29] = j2_U;
+    const double j2_J_hat = j2_sigma_c_0*j2_w_c_0 + j2_sigma_c_1*j2_w_c_1 + j2_sigma_c_2*j2_w_c_2 + j2_sigma_c_3*j2_w_c_3 + j2_sigma_c_4*j2_w_c_4;  /* (55) critic value */
+    diag[28] = j2_J_hat;
+    const double j1_phi = -cse3*j1_B;  /* (22) known dynamics phi_i */
+    const double j1_u_iv = j1_phi + j1_B*j1_u;  /* (35) identifier input (A1 velocity) */
+    const double j1_xhat_dot = cse18 + j1_u_iv;  /* (36) identifier rate */
+    const double T = params[0];  /* s: controller sampling period T (A14, I3) */
+    const double cse31 = T*j1_xhat_dot;  /* (42) shared subexpression */
+    const double state_next_j1_xhat_iv = cse31 + j1_xhat_iv;  /* (36) identifier state xhat_iv (36) */
+    state_next[0] = state_next_j1_xhat_iv;
+    const double j1_beta_iv = params[15];  /* 1/s: RISE filter gain (38) */
+    const double j1_gamma_iv = params[16];  /* 1/s^2: RISE integral gain (38) */
+    const double state_next_j1_xi_lin = j1_xi_lin + T*j1_e_iv*(j1_gamma_iv + j1_alpha_iv*j1_beta_iv);  /* (38) RISE integral, linear part (38) */
+    state_next[1] = state_next_j1_xi_lin;
+    const double j1_eta_iv1 = params[17];  /* rad/s^3: RISE sign gain (38) */
+    const double state_next_j1_xi_sgn = j1_xi_sgn + T*j1_eta_iv1*((double)((j1_e_iv > 0.0) - (j1_e_iv < 0.0)));  /* (38) RISE integral, sgn part (38) */
+    state_next[2] = state_next_j1_xi_sgn;
+    const double cse16 = prepared[49];  /* SI: (42) shared subexpression: cse16 = 2*inv_j1_id_scale_2*inv_j1_id_width */
+    const double j1_dsigma_iv_0 = -cse16*cse7*j1_sigma_iv_0;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [0] */
+    const double j1_P_v = params[18];  /* 1: identifier learning rate (42) */
+    const double cse32 = cse31*j1_P_v*j1_e_iv;  /* (42) shared subexpression */
+    const double j1_w_iv_euler_0 = j1_w_iv_0 + cse32*j1_dsigma_iv_0;  /* (42) identifier weight Euler step [0] */
+    const double j1_dsigma_iv_1 = -cse16*cse8*j1_sigma_iv_1;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [1] */
+    const double j1_w_iv_euler_1 = j1_w_iv_1 + cse32*j1_dsigma_iv_1;  /* (42) identifier weight Euler step [1] */
+    const double j1_dsigma_iv_2 = -cse16*cse9*j1_sigma_iv_2;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [2] */
+    const double j1_w_iv_euler_2 = j1_w_iv_2 + cse32*j1_dsigma_iv_2;  /* (42) identifier weight Euler step [2] */
+    const double j1_dsigma_iv_3 = -cse10*cse16*j1_sigma_iv_3;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [3] */
+    const double j1_w_iv_euler_3 = j1_w_iv_3 + cse32*j1_dsigma_iv_3;  /* (42) identifier weight Euler step [3] */
+    const double j1_dsigma_iv_4 = -cse11*cse16*j1_sigma_iv_4;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [4] */
+    const double j1_w_iv_euler_4 = j1_w_iv_4 + cse32*j1_dsigma_iv_4;  /* (42) identifier weight Euler step [4] */
+    const double j1_dsigma_iv_5 = -cse12*cse16*j1_sigma_iv_5;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [5] */
+    const double j1_w_iv_euler_5 = j1_w_iv_5 + cse32*j1_dsigma_iv_5;  /* (42) identifier weight Euler step [5] */
+    const double j1_dsigma_iv_6 = -cse13*cse16*j1_sigma_iv_6;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [6] */
+    const double j1_w_iv_euler_6 = j1_w_iv_6 + cse32*j1_dsigma_iv_6;  /* (42) identifier weight Euler step [6] */
+    const double j1_dsigma_iv_7 = -cse14*cse16*j1_sigma_iv_7;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [7] */
+    const double j1_w_iv_euler_7 = j1_w_iv_7 + cse32*j1_dsigma_iv_7;  /* (42) identifier weight Euler step [7] */
+    const double j1_dsigma_iv_8 = -cse15*cse16*j1_sigma_iv_8;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [8] */
+    const double j1_w_iv_euler_8 = j1_w_iv_8 + cse32*j1_dsigma_iv_8;  /* (42) identifier weight Euler step [8] */
+    const double j1_W_bar = params[19];  /* 1: identifier projection radius (42, A6) */
+    const double cse69 = j1_W_bar/(fmax(j1_W_bar, sqrt((j1_w_iv_euler_0*j1_w_iv_euler_0) + (j1_w_iv_euler_1*j1_w_iv_euler_1) + (j1_w_iv_euler_2*j1_w_iv_euler_2) + (j1_w_iv_euler_3*j1_w_iv_euler_3) + (j1_w_iv_euler_4*j1_w_iv_euler_4) + (j1_w_iv_euler_5*j1_w_iv_euler_5) + (j1_w_iv_euler_6*j1_w_iv_euler_6) + (j1_w_iv_euler_7*j1_w_iv_euler_7) + (j1_w_iv_euler_8*j1_w_iv_euler_8))));  /* (42) shared subexpression */
+    const double state_next_j1_w_iv_0 = cse69*j1_w_iv_euler_0;  /* (42) identifier weights (42) */
+    state_next[3] = state_next_j1_w_iv_0;
+    const double state_next_j1_w_iv_1 = cse69*j1_w_iv_euler_1;  /* (42) identifier weights (42) */
+    state_next[4] = state_next_j1_w_iv_1;
+    const double state_next_j1_w_iv_2 = cse69*j1_w_iv_euler_2;  /* (42) identifier weights (42) */
+    state_next[5] = state_next_j1_w_iv_2;
+    const double state_next_j1_w_iv_3 = cse69*j1_w_iv_euler_3;  /* (42) identifier weights (42) */
+    state_next[6] = state_next_j1_w_iv_3;
+    const double state_next_j1_w_iv_4 = cse69*j1_w_iv_euler_4;  /* (42) identifier weights (42) */
+    state_next[7] = state_next_j1_w_iv_4;
+    const double state_next_j1_w_iv_5 = cse69*j1_w_iv_euler_5;  /* (42) identifier weights (42) */
+    state_next[8] = state_next_j1_w_iv_5;
+    const double state_next_j1_w_iv_6 = cse69*j1_w_iv_euler_6;  /* (42) identifier weights (42) */
+    state_next[9] = state_next_j1_w_iv_6;
+    const double state_next_j1_w_iv_7 = cse69*j1_w_iv_euler_7;  /* (42) identifier weights (42) */
+    state_next[10] = state_next_j1_w_iv_7;
+    const double state_next_j1_w_iv_8 = cse69*j1_w_iv_euler_8;  /* (42) identifier weights (42) */
+    state_next[11] = state_next_j1_w_iv_8;
+    const double j1_psi_c_0 = j1_grad_sigma_c_0*j1_ldot_lp;  /* (57) critic regressor p_ic [0] */
+    const double j1_psi_c_1 = j1_grad_sigma_c_1*j1_ldot_lp;  /* (57) critic regressor p_ic [1] */
+    const double j1_psi_c_2 = j1_grad_sigma_c_2*j1_ldot_lp;  /* (57) critic regressor p_ic [2] */
+    const double j1_psi_c_3 = j1_grad_sigma_c_3*j1_ldot_lp;  /* (57) critic regressor p_ic [3] */
+    const double j1_psi_c_4 = j1_grad_sigma_c_4*j1_ldot_lp;  /* (57) critic regressor p_ic [4] */
+    const double cse153 = 1.0 + (j1_psi_c_0*j1_psi_c_0) + (j1_psi_c_1*j1_psi_c_1) + (j1_psi_c_2*j1_psi_c_2) + (j1_psi_c_3*j1_psi_c_3) + (j1_psi_c_4*j1_psi_c_4);  /* (57) named base of an integer power */
+    const double j1_alpha_c = params[20];  /* 1: critic learning rate (57) */
+    const double cse70 = T*j1_alpha_c*(j1_U + j1_psi_c_0*j1_w_c_0 + j1_psi_c_1*j1_w_c_1 + j1_psi_c_2*j1_w_c_2 + j1_psi_c_3*j1_w_c_3 + j1_psi_c_4*j1_w_c_4)/(cse153*cse153);  /* (57) shared subexpression */
+    const double state_next_j1_w_c_0 = j1_w_c_0 - cse70*j1_psi_c_0;  /* (57) critic weights (57) */
+    state_next[12] = state_next_j1_w_c_0;
+    const double state_next_j1_w_c_1 = j1_w_c_1 - cse70*j1_psi_c_1;  /* (57) critic weights (57) */
+    state_next[13] = state_next_j1_w_c_1;
+    const double state_next_j1_w_c_2 = j1_w_c_2 - cse70*j1_psi_c_2;  /* (57) critic weights (57) */
+    state_next[14] = state_next_j1_w_c_2;
+    const double state_next_j1_w_c_3 = j1_w_c_3 - cse70*j1_psi_c_3;  /* (57) critic weights (57) */
+    state_next[15] = state_next_j1_w_c_3;
+    const double state_next_j1_w_c_4 = j1_w_c_4 - cse70*j1_psi_c_4;  /* (57) critic weights (57) */
+    state_next[16] = state_next_j1_w_c_4;
+    const double cse71 = T*j1_sigma_c_0;  /* (67) shared subexpression */
+    const double j1_e_a = cse29 - j1_u3_critic;  /* (66) u-actor error */
+    const double j1_alpha_a = params[21];  /* 1: u-actor learning rate (67) */
+    const double cse72 = j1_alpha_a*j1_e_a;  /* (67) shared subexpression */
+    const double state_next_j1_w_a_0 = j1_w_a_0 - cse71*cse72;  /* (67) u-actor weights (67) */
+    state_next[17] = state_next_j1_w_a_0;
+    const double cse73 = T*cse72;  /* (67) shared subexpression */
+    const double state_next_j1_w_a_1 = j1_w_a_1 - cse73*j1_sigma_c_1;  /* (67) u-actor weights (67) */
+    state_next[18] = state_next_j1_w_a_1;
+    const double state_next_j1_w_a_2 = j1_w_a_2 - cse73*j1_sigma_c_2;  /* (67) u-actor weights (67) */
+    state_next[19] = state_next_j1_w_a_2;
+    const double state_next_j1_w_a_3 = j1_w_a_3 - cse73*j1_sigma_c_3;  /* (67) u-actor weights (67) */
+    state_next[20] = state_next_j1_w_a_3;
+    const double state_next_j1_w_a_4 = j1_w_a_4 - cse73*j1_sigma_c_4;  /* (67) u-actor weights (67) */
+    state_next[21] = state_next_j1_w_a_4;
+    const double j1_e_p = cse30 - j1_p_critic;  /* (66) p-actor error */
+    const double j1_alpha_p = params[22];  /* 1: p-actor learning rate (68) */
+    const double cse74 = j1_alpha_p*j1_e_p;  /* (68) shared subexpression */
+    const double state_next_j1_w_p_0 = j1_w_p_0 - cse71*cse74;  /* (68) p-actor weights (68) */
+    state_next[22] = state_next_j1_w_p_0;
+    const double cse75 = T*cse74;  /* (68) shared subexpression */
+    const double state_next_j1_w_p_1 = j1_w_p_1 - cse75*j1_sigma_c_1;  /* (68) p-actor weights (68) */
+    state_next[23] = state_next_j1_w_p_1;
+    const double state_next_j1_w_p_2 = j1_w_p_2 - cse75*j1_sigma_c_2;  /* (68) p-actor weights (68) */
+    state_next[24] = state_next_j1_w_p_2;
+    const double state_next_j1_w_p_3 = j1_w_p_3 - cse75*j1_sigma_c_3;  /* (68) p-actor weights (68) */
+    state_next[25] = state_next_j1_w_p_3;
+    const double state_next_j1_w_p_4 = j1_w_p_4 - cse75*j1_sigma_c_4;  /* (68) p-actor weights (68) */
+    state_next[26] = state_next_j1_w_p_4;
+    const double j2_phi = -cse36*j2_B;  /* (22) known dynamics phi_i */
+    const double j2_u_iv = j2_phi + j2_B*j2_u;  /* (35) identifier input (A1 velocity) */
+    const double j2_xhat_dot = cse53 + j2_u_iv;  /* (36) identifier rate */
+    const double cse66 = T*j2_xhat_dot;  /* (42) shared subexpression */
+    const double state_next_j2_xhat_iv = cse66 + j2_xhat_iv;  /* (36) identifier state xhat_iv (36) */
+    state_next[31] = state_next_j2_xhat_iv;
+    const double j2_beta_iv = params[81];  /* 1/s: RISE filter gain (38) */
+    const double j2_gamma_iv = params[82];  /* 1/s^2: RISE integral gain (38) */
+    const double state_next_j2_xi_lin = j2_xi_lin + T*j2_e_iv*(j2_gamma_iv + j2_alpha_iv*j2_beta_iv);  /* (38) RISE integral, linear part (38) */
+    state_next[32] = state_next_j2_xi_lin;
+    const double j2_eta_iv1 = params[83];  /* rad/s^3: RISE sign gain (38) */
+    const double state_next_j2_xi_sgn = j2_xi_sgn + T*j2_eta_iv1*((double)((j2_e_iv > 0.0) - (j2_e_iv < 0.0)));  /* (38) RISE integral, sgn part (38) */
+    state_next[33] = state_next_j2_xi_sgn;
+    const double cse51 = prepared[50];  /* SI: (42) shared subexpression: cse51 = 2*inv_j2_id_scale_4*inv_j2_id_width */
+    const double j2_dsigma_iv_0 = -cse42*cse51*j2_sigma_iv_0;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [0] */
+    const double j2_P_v = params[84];  /* 1: identifier learning rate (42) */
+    const double cse67 = cse66*j2_P_v*j2_e_iv;  /* (42) shared subexpression */
+    const double j2_w_iv_euler_0 = j2_w_iv_0 + cse67*j2_dsigma_iv_0;  /* (42) identifier weight Euler step [0] */
+    const double j2_dsigma_iv_1 = -cse43*cse51*j2_sigma_iv_1;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [1] */
+    const double j2_w_iv_euler_1 = j2_w_iv_1 + cse67*j2_dsigma_iv_1;  /* (42) identifier weight Euler step [1] */
+    const double j2_dsigma_iv_2 = -cse44*cse51*j2_sigma_iv_2;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [2] */
+    const double j2_w_iv_euler_2 = j2_w_iv_2 + cse67*j2_dsigma_iv_2;  /* (42) identifier weight Euler step [2] */
+    const double j2_dsigma_iv_3 = -cse45*cse51*j2_sigma_iv_3;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [3] */
+    const double j2_w_iv_euler_3 = j2_w_iv_3 + cse67*j2_dsigma_iv_3;  /* (42) identifier weight Euler step [3] */
+    const double j2_dsigma_iv_4 = -cse46*cse51*j2_sigma_iv_4;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [4] */
+    const double j2_w_iv_euler_4 = j2_w_iv_4 + cse67*j2_dsigma_iv_4;  /* (42) identifier weight Euler step [4] */
+    const double j2_dsigma_iv_5 = -cse47*cse51*j2_sigma_iv_5;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [5] */
+    const double j2_w_iv_euler_5 = j2_w_iv_5 + cse67*j2_dsigma_iv_5;  /* (42) identifier weight Euler step [5] */
+    const double j2_dsigma_iv_6 = -cse48*cse51*j2_sigma_iv_6;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [6] */
+    const double j2_w_iv_euler_6 = j2_w_iv_6 + cse67*j2_dsigma_iv_6;  /* (42) identifier weight Euler step [6] */
+    const double j2_dsigma_iv_7 = -cse49*cse51*j2_sigma_iv_7;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [7] */
+    const double j2_w_iv_euler_7 = j2_w_iv_7 + cse67*j2_dsigma_iv_7;  /* (42) identifier weight Euler step [7] */
+    const double j2_dsigma_iv_8 = -cse50*cse51*j2_sigma_iv_8;  /* (42) sigma'_iv = d sigma_iv / d xhat_iv, by differentiation of (34) [8] */
+    const double j2_w_iv_euler_8 = j2_w_iv_8 + cse67*j2_dsigma_iv_8;  /* (42) identifier weight Euler step [8] */
+    const double j2_W_bar = params[85];  /* 1: identifier projection radius (42, A6) */
+    const double cse76 = j2_W_bar/(fmax(j2_W_bar, sqrt((j2_w_iv_euler_0*j2_w_iv_euler_0) + (j2_w_iv_euler_1*j2_w_iv_euler_1) + (j2_w_iv_euler_2*j2_w_iv_euler_2) + (j2_w_iv_euler_3*j2_w_iv_euler_3) + (j2_w_iv_euler_4*j2_w_iv_euler_4) + (j2_w_iv_euler_5*j2_w_iv_euler_5) + (j2_w_iv_euler_6*j2_w_iv_euler_6) + (j2_w_iv_euler_7*j2_w_iv_euler_7) + (j2_w_iv_euler_8*j2_w_iv_euler_8))));  /* (42) shared subexpression */
+    const double state_next_j2_w_iv_0 = cse76*j2_w_iv_euler_0;  /* (42) identifier weights (42) */
+    state_next[34] = state_next_j2_w_iv_0;
+    const double state_next_j2_w_iv_1 = cse76*j2_w_iv_euler_1;  /* (42) identifier weights (42) */
+    state_next[35] = state_next_j2_w_iv_1;
+    const double state_next_j2_w_iv_2 = cse76*j2_w_iv_euler_2;  /* (42) identifier weights (42) */
+    state_next[36] = state_next_j2_w_iv_2;
+    const double state_next_j2_w_iv_3 = cse76*j2_w_iv_euler_3;  /* (42) identifier weights (42) */
+    state_next[37] = state_next_j2_w_iv_3;
+    const double state_next_j2_w_iv_4 = cse76*j2_w_iv_euler_4;  /* (42) identifier weights (42) */
+    state_next[38] = state_next_j2_w_iv_4;
+    const double state_next_j2_w_iv_5 = cse76*j2_w_iv_euler_5;  /* (42) identifier weights (42) */
+    state_next[39] = state_next_j2_w_iv_5;
+    const double state_next_j2_w_iv_6 = cse76*j2_w_iv_euler_6;  /* (42) identifier weights (42) */
+    state_next[40] = state_next_j2_w_iv_6;
+    const double state_next_j2_w_iv_7 = cse76*j2_w_iv_euler_7;  /* (42) identifier weights (42) */
+    state_next[41] = state_next_j2_w_iv_7;
+    const double state_next_j2_w_iv_8 = cse76*j2_w_iv_euler_8;  /* (42) identifier weights (42) */
+    state_next[42] = state_next_j2_w_iv_8;
+    const double j2_psi_c_0 = j2_grad_sigma_c_0*j2_ldot_lp;  /* (57) critic regressor p_ic [0] */
+    const double j2_psi_c_1 = j2_grad_sigma_c_1*j2_ldot_lp;  /* (57) critic regressor p_ic [1] */
+    const double j2_psi_c_2 = j2_grad_sigma_c_2*j2_ldot_lp;  /* (57) critic regressor p_ic [2] */
+    const double j2_psi_c_3 = j2_grad_sigma_c_3*j2_ldot_lp;  /* (57) critic regressor p_ic [3] */
+    const double j2_psi_c_4 = j2_grad_sigma_c_4*j2_ldot_lp;  /* (57) critic regressor p_ic [4] */
+    const double cse154 = 1.0 + (j2_psi_c_0*j2_psi_c_0) + (j2_psi_c_1*j2_psi_c_1) + (j2_psi_c_2*j2_psi_c_2) + (j2_psi_c_3*j2_psi_c_3) + (j2_psi_c_4*j2_psi_c_4);  /* (57) named base of an integer power */
+    const double j2_alpha_c = params[86];  /* 1: critic learning rate (57) */
+    const double cse77 = T*j2_alpha_c*(j2_U + j2_psi_c_0*j2_w_c_0 + j2_psi_c_1*j2_w_c_1 + j2_psi_c_2*j2_w_c_2 + j2_psi_c_3*j2_w_c_3 + j2_psi_c_4*j2_w_c_4)/(cse154*cse154);  /* (57) shared subexpression */
+    const double state_next_j2_w_c_0 = j2_w_c_0 - cse77*j2_psi_c_0;  /* (57) critic weights (57) */
+    state_next[43] = state_next_j2_w_c_0;
+    const double state_next_j2_w_c_1 = j2_w_c_1 - cse77*j2_psi_c_1;  /* (57) critic weights (57) */
+    state_next[44] = state_next_j2_w_c_1;
+    const double state_next_j2_w_c_2 = j2_w_c_2 - cse77*j2_psi_c_2;  /* (57) critic weights (57) */
+    state_next[45] = state_next_j2_w_c_2;
+    const double state_next_j2_w_c_3 = j2_w_c_3 - cse77*j2_psi_c_3;  /* (57) critic weights (57) */
+    state_next[46] = state_next_j2_w_c_3;
+    const double state_next_j2_w_c_4 = j2_w_c_4 - cse77*j2_psi_c_4;  /* (57) critic weights (57) */
+    state_next[47] = state_next_j2_w_c_4;
+    const double cse78 = T*j2_sigma_c_0;  /* (67) shared subexpression */
+    const double j2_e_a = cse64 - j2_u3_critic;  /* (66) u-actor error */
+    const double j2_alpha_a = params[87];  /* 1: u-actor learning rate (67) */
+    const double cse79 = j2_alpha_a*j2_e_a;  /* (67) shared subexpression */
+    const double state_next_j2_w_a_0 = j2_w_a_0 - cse78*cse79;  /* (67) u-actor weights (67) */
+    state_next[48] = state_next_j2_w_a_0;
+    const double cse80 = T*cse79;  /* (67) shared subexpression */
+    const double state_next_j2_w_a_1 = j2_w_a_1 - cse80*j2_sigma_c_1;  /* (67) u-actor weights (67) */
+    state_next[49] = state_next_j2_w_a_1;
+    const double state_next_j2_w_a_2 = j2_w_a_2 - cse80*j2_sigma_c_2;  /* (67) u-actor weights (67) */
+    state_next[50] = state_next_j2_w_a_2;
+    const double state_next_j2_w_a_3 = j2_w_a_3 - cse80*j2_sigma_c_3;  /* (67) u-actor weights (67) */
+    state_next[51] = state_next_j2_w_a_3;
+    const double state_next_j2_w_a_4 = j2_w_a_4 - cse80*j2_sigma_c_4;  /* (67) u-actor weights (67) */
+    state_next[52] = state_next_j2_w_a_4;
+    const double j2_e_p = cse65 - j2_p_critic;  /* (66) p-actor error */
+    const double j2_alpha_p = params[88];  /* 1: p-actor learning rate (68) */
+    const double cse81 = j2_alpha_p*j2_e_p;  /* (68) shared subexpression */
+    const double state_next_j2_w_p_0 = j2_w_p_0 - cse78*cse81;  /* (68) p-actor weights (68) */
+    state_next[53] = state_next_j2_w_p_0;
+    const double cse82 = T*cse81;  /* (68) shared subexpression */
+    const double state_next_j2_w_p_1 = j2_w_p_1 - cse82*j2_sigma_c_1;  /* (68) p-actor weights (68) */
+    state_next[54] = state_next_j2_w_p_1;
+    const double state_next_j2_w_p_2 = j2_w_p_2 - cse82*j2_sigma_c_2;  /* (68) p-actor weights (68) */
+    state_next[55] = state_next_j2_w_p_2;
+    const double state_next_j2_w_p_3 = j2_w_p_3 - cse82*j2_sigma_c_3;  /* (68) p-actor weights (68) */
+    state_next[56] = state_next_j2_w_p_3;
+    const double state_next_j2_w_p_4 = j2_w_p_4 - cse82*j2_sigma_c_4;  /* (68) p-actor weights (68) */
+    state_next[57] = state_next_j2_w_p_4;
+}
+
+int mrm_aci_prepare(const mrm_params* params, mrm_prepared* prepared)
+{
+    int status;
+    if (prepared == 0) {
+        return MRM_ERR_NULL;
+    }
+    status = mrm_check_params(params);
+    if (status == MRM_OK) {
+        mrm_prepare_eval(params->v, prepared->values.v);
+        if (!mrm_all_finite(prepared->values.v, MRM_N_PREPARED)) {
+            status = MRM_ERR_RESULT;
+        }
+    }
+    if (status != MRM_OK) {
+        /* refused: a checksum that the same params cannot match, so a later step_prepared refuses too */
+        mrm_zero(prepared->values.v, MRM_N_PREPARED);
+        prepared->params_checksum = params == 0 ? (uint64_t)0 : ~mrm_params_checksum(params);
+        return status;
+    }
+    prepared->params_checksum = mrm_params_checksum(params);
+    return MRM_OK;
+}
+
+int mrm_aci_step_prepared(const mrm_params* params, const mrm_prepared* prepared, mrm_state* state,
+    const mrm_meas* meas, const mrm_ref* ref, mrm_output* out)
+{
+    mrm_state next;
+    int status = MRM_OK;
+    if (out == 0) {
+        return MRM_ERR_NULL;
+    }
+    if (params == 0 || prepared == 0 || state == 0 || meas == 0 || ref == 0) {
+        mrm_zero(out->v, MRM_N_OUTPUT);
+        return MRM_ERR_NULL;
+    }
+    /* first: the params must be the ones prepare checked and read (it ran check_params on them) */
+    if (mrm_params_checksum(params) != prepared->params_checksum) {
+        status = MRM_ERR_STALE_PREPARED;
+    }
+    if (status == MRM_OK && !(mrm_all_finite(meas->v, MRM_N_MEAS) && mrm_all_finite(ref->v, MRM_N_REF))) {
+        status = MRM_ERR_INPUT;
+    }
+    if (status == MRM_OK && !mrm_all_finite(state->v, MRM_N_STATE)) {
+        status = MRM_ERR_STATE;
+    }
+    if (status == MRM_OK) {
+        mrm_step_prepared_eval(state->v, meas->v, ref->v, params->v, prepared->values.v, out->v, next.v,
+            out->v + MRM_N_U);
+        if (!(mrm_all_finite(out->v, MRM_N_OUTPUT) && mrm_all_finite(next.v, MRM_N_STATE))) {
+            status = MRM_ERR_RESULT;
+        }
+    }
+    if (status != MRM_OK) {
+        mrm_zero(out->v, MRM_N_OUTPUT);
+        return status;
+    }
+    *state = next;
+    return MRM_OK;
 }

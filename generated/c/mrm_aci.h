@@ -8,6 +8,10 @@
  *   mrm_default_params(&params);                   the spec's values
  *   status = mrm_aci_init(&params, &meas, &ref, &state);   at the first sample
  *   status = mrm_aci_step(&params, &state, &meas, &ref, &out);   every T seconds
+ *   or, with the params-only values computed once (docs/embedded.md, "The prepared step"):
+ *   status = mrm_aci_prepare(&params, &prepared);  after every change of params
+ *   status = mrm_aci_step_prepared(&params, &prepared, &state, &meas, &ref, &out);   every T seconds
+ *   (ERR_STALE_PREPARED when params changed since aci_prepare)
  *   or, with a defined torque on errors (degraded mode, below):
  *   mrm_degraded_init(&dg);                         once, before the first step
  *   status = mrm_aci_step_degraded(&params, &state, &meas, &ref, &dg, &out);   every T seconds
@@ -23,6 +27,7 @@
  *   MRM_ERR_INPUT = 3: a measurement or reference element is not finite (NaN or +-inf)
  *   MRM_ERR_STATE = 4: the controller state is not finite (re-initialise with ..._init)
  *   MRM_ERR_RESULT = 5: a result overflowed to a non-finite value
+ *   MRM_ERR_STALE_PREPARED = 6: prepared does not match params (a parameter changed since ..._aci_prepare: prepare again)
  * Parameters that must lie in [2^-40, 2^40] (divisors, and the guards u_max, tau_clamp): T, j1_gear,
  *   j1_motor_inertia, j1_c_F, j1_c_W, j1_e_W10, j1_tau_clamp, j1_u_max, j1_W_bar, j1_gamma_p, j1_R,
  *   j1_critic_width, j1_id_width, j1_velocity_filter_hz, j1_ldot_filter_hz, j1_id_scale_0,
@@ -87,6 +92,8 @@
 #ifndef MRM_ACI_H
 #define MRM_ACI_H
 
+#include <stdint.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -99,6 +106,7 @@ extern "C" {
 #define MRM_N_U 2
 #define MRM_N_DIAG 34
 #define MRM_N_OUTPUT 36
+#define MRM_N_PREPARED 51
 
 enum {
     MRM_OK = 0,  /* success: outputs written, state advanced */
@@ -106,7 +114,8 @@ enum {
     MRM_ERR_PARAMS = 2,  /* a parameter is not finite, or a divisor or guard (u_max, tau_clamp) parameter is outside [2^-40, 2^40] */
     MRM_ERR_INPUT = 3,  /* a measurement or reference element is not finite (NaN or +-inf) */
     MRM_ERR_STATE = 4,  /* the controller state is not finite (re-initialise with ..._init) */
-    MRM_ERR_RESULT = 5  /* a result overflowed to a non-finite value */
+    MRM_ERR_RESULT = 5,  /* a result overflowed to a non-finite value */
+    MRM_ERR_STALE_PREPARED = 6  /* prepared does not match params (a parameter changed since ..._aci_prepare: prepare again) */
 };
 
 /* run-time parameters (the spec's values are in the generated initializer); SI units */
@@ -407,6 +416,70 @@ typedef union mrm_output {
     } f;  /* the same elements by name */
 } mrm_output;
 
+/* The step's params-only values (mrm_aci_prepare), with the checksum of the params they were made from;
+ * the fields are named after the step's values, each with its equation. */
+/* values of step that depend on params only, filled by prepare (the values, by name) */
+typedef union mrm_prepared_values {
+    double v[MRM_N_PREPARED];  /* the vector the generated functions use */
+    struct {
+        double inv_T;  /* [SI] docs/plant.md sec. 6 reciprocal of a parameter expression: inv_T = 1/T */
+        double cse2;  /* [SI] docs/plant.md sec. 6 shared subexpression: cse2 = cse1*j1_velocity_filter_hz */
+        double inv_5;  /* [SI] docs/plant.md sec. 6 reciprocal of a parameter expression: inv_5 = 1/(cse2 + 1) */
+        double inv_j1_gear;  /* [SI] (21) reciprocal of a parameter expression: inv_j1_gear = 1/j1_gear */
+        double j1_tan_limit;  /* [SI] (13) E9 clamp: j1_tan_limit = Min(1.5706742564823966, atan(j1_c_F*j1_tau_clamp)) */
+        double inv_j1_c_F;  /* [SI] (13) reciprocal of a parameter expression: inv_j1_c_F = 1/j1_c_F */
+        double inv_j1_c_W;  /* [SI] (13) reciprocal of a parameter expression: inv_j1_c_W = 1/j1_c_W */
+        double inv_j1_e_W10;  /* [SI] (13) reciprocal of a parameter expression: inv_j1_e_W10 = 1/j1_e_W10 */
+        double j1_B;  /* [SI] (21) input gain B_i: j1_B = inv_j1_gear*inv_j1_motor_inertia */
+        double inv_j1_B;  /* [SI] (32) reciprocal of a parameter expression: inv_j1_B = 1/j1_B */
+        double inv_j1_id_scale_0;  /* [SI] (34) reciprocal of a parameter expression: inv_j1_id_scale_0 = 1/j1_id_scale_0 */
+        double inv_j1_id_scale_1;  /* [SI] (34) reciprocal of a parameter expression: inv_j1_id_scale_1 = 1/j1_id_scale_1 */
+        double inv_j1_id_width;  /* [SI] (34) reciprocal of a parameter expression: inv_j1_id_width = 1/j1_id_width */
+        double inv_j1_id_scale_2;  /* [SI] (34) reciprocal of a parameter expression: inv_j1_id_scale_2 = 1/j1_id_scale_2 */
+        double inv_j1_R;  /* [SI] (64) reciprocal of a parameter expression: inv_j1_R = 1/j1_R */
+        double inv_j1_critic_width;  /* [SI] (51) reciprocal of a parameter expression: inv_j1_critic_width = 1/j1_critic_width */
+        double cse21;  /* [SI] (51) shared subexpression: cse21 = 2*j1_critic_scale */
+        double cse23;  /* [SI] (51) shared subexpression: cse23 = 4*j1_critic_scale */
+        double cse22;  /* [SI] (51) shared subexpression: cse22 = 3*j1_critic_scale */
+        double cse26;  /* [SI] (52) shared subexpression: cse26 = 6*j1_critic_scale */
+        double cse27;  /* [SI] (52) shared subexpression: cse27 = 8*j1_critic_scale */
+        double inv_j1_gamma_p;  /* [SI] (65) reciprocal of a parameter expression: inv_j1_gamma_p = 1/j1_gamma_p */
+        double cse33;  /* [SI] (57) shared subexpression: cse33 = cse1*j1_ldot_filter_hz */
+        double inv_97;  /* [SI] (57) reciprocal of a parameter expression: inv_97 = 1/(cse33 + 1) */
+        double cse35;  /* [SI] docs/plant.md sec. 6 shared subexpression: cse35 = cse1*j2_velocity_filter_hz */
+        double inv_112;  /* [SI] docs/plant.md sec. 6 reciprocal of a parameter expression: inv_112 = 1/(cse35 + 1) */
+        double inv_j2_gear;  /* [SI] (21) reciprocal of a parameter expression: inv_j2_gear = 1/j2_gear */
+        double j2_tan_limit;  /* [SI] (13) E9 clamp: j2_tan_limit = Min(1.5706742564823966, atan(j2_c_F*j2_tau_clamp)) */
+        double inv_j2_c_F;  /* [SI] (13) reciprocal of a parameter expression: inv_j2_c_F = 1/j2_c_F */
+        double inv_j2_c_W;  /* [SI] (13) reciprocal of a parameter expression: inv_j2_c_W = 1/j2_c_W */
+        double inv_j2_e_W10;  /* [SI] (13) reciprocal of a parameter expression: inv_j2_e_W10 = 1/j2_e_W10 */
+        double j2_B;  /* [SI] (21) input gain B_i: j2_B = inv_j2_gear*inv_j2_motor_inertia */
+        double inv_j2_B;  /* [SI] (32) reciprocal of a parameter expression: inv_j2_B = 1/j2_B */
+        double inv_j2_id_scale_0;  /* [SI] (34) reciprocal of a parameter expression: inv_j2_id_scale_0 = 1/j2_id_scale_0 */
+        double inv_j2_id_scale_1;  /* [SI] (34) reciprocal of a parameter expression: inv_j2_id_scale_1 = 1/j2_id_scale_1 */
+        double inv_j2_id_scale_2;  /* [SI] (34) reciprocal of a parameter expression: inv_j2_id_scale_2 = 1/j2_id_scale_2 */
+        double inv_j2_id_scale_3;  /* [SI] (34) reciprocal of a parameter expression: inv_j2_id_scale_3 = 1/j2_id_scale_3 */
+        double inv_j2_id_width;  /* [SI] (34) reciprocal of a parameter expression: inv_j2_id_width = 1/j2_id_width */
+        double inv_j2_id_scale_4;  /* [SI] (34) reciprocal of a parameter expression: inv_j2_id_scale_4 = 1/j2_id_scale_4 */
+        double inv_j2_R;  /* [SI] (64) reciprocal of a parameter expression: inv_j2_R = 1/j2_R */
+        double inv_j2_critic_width;  /* [SI] (51) reciprocal of a parameter expression: inv_j2_critic_width = 1/j2_critic_width */
+        double cse56;  /* [SI] (51) shared subexpression: cse56 = 2*j2_critic_scale */
+        double cse58;  /* [SI] (51) shared subexpression: cse58 = 4*j2_critic_scale */
+        double cse57;  /* [SI] (51) shared subexpression: cse57 = 3*j2_critic_scale */
+        double cse61;  /* [SI] (52) shared subexpression: cse61 = 6*j2_critic_scale */
+        double cse62;  /* [SI] (52) shared subexpression: cse62 = 8*j2_critic_scale */
+        double inv_j2_gamma_p;  /* [SI] (65) reciprocal of a parameter expression: inv_j2_gamma_p = 1/j2_gamma_p */
+        double cse68;  /* [SI] (57) shared subexpression: cse68 = cse1*j2_ldot_filter_hz */
+        double inv_206;  /* [SI] (57) reciprocal of a parameter expression: inv_206 = 1/(cse68 + 1) */
+        double cse16;  /* [SI] (42) shared subexpression: cse16 = 2*inv_j1_id_scale_2*inv_j1_id_width */
+        double cse51;  /* [SI] (42) shared subexpression: cse51 = 2*inv_j2_id_scale_4*inv_j2_id_width */
+    } f;  /* the same elements by name */
+} mrm_prepared_values;
+
+typedef struct mrm_prepared {
+    mrm_prepared_values values;
+    uint64_t params_checksum;  /* FNV-1a (64-bit) of the params' bits, written by mrm_aci_prepare */
+} mrm_prepared;
 /* the degraded mode's configuration (from mrm_degraded_init; may be changed at run time) and memory */
 #define MRM_DEGRADED_HOLD_PERIODS 40
 #define MRM_DEGRADED_RAMP_PERIODS 400
@@ -464,6 +537,36 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
     mrm_degraded* dg, mrm_output* out);
 /* A short English text for a status code. */
 const char* mrm_status_message(int status);
+/* MRM_OK, or MRM_ERR_NULL / MRM_ERR_PARAMS (check_params) / MRM_ERR_RESULT: the step's params-only
+ * values into prepared, with the checksum of params; on refusal prepared is made stale for params. */
+int mrm_aci_prepare(const mrm_params* params, mrm_prepared* prepared);
+/* mrm_aci_step with the params-only values read from prepared: MRM_ERR_STALE_PREPARED (state
+ * unchanged, out zeroed) unless prepared was made by aci_prepare from params equal bit for bit. */
+int mrm_aci_step_prepared(const mrm_params* params, const mrm_prepared* prepared, mrm_state* state,
+    const mrm_meas* meas, const mrm_ref* ref, mrm_output* out);
+
+/*
+ * the params-only values of step (its atan, reciprocals and filter coefficients)
+ * Implements (2), (11), (13), (14), (16), (21), (22), (24), (32), (34), (35), (36), (37), (38), (39), (42), (50), (51), (52), (55), (57), (61), (62), (64), (65), (66), (67), (68), (71).
+ * in  params[153]: run-time parameters (the spec's values are in the generated initializer)
+ * out prepared[51]: values of step that depend on params only, filled by prepare
+ */
+void mrm_prepare_eval(const double* params, double* prepared);
+
+/*
+ * one sample of the decentralized ACI controller (docs/controller.md); the params-only values read from prepared (prepare)
+ * Implements (2), (11), (13), (14), (16), (21), (22), (24), (32), (34), (35), (36), (37), (38), (39), (42), (50), (51), (52), (55), (57), (61), (62), (64), (65), (66), (67), (68), (71).
+ * in  state[62]: controller state, per joint (layout: docs/equations.md)
+ * in  meas[6]: measurements: link/motor encoder angles, motor torque
+ * in  ref[6]: reference trajectory sample
+ * in  params[153]: run-time parameters (the spec's values are in the generated initializer)
+ * in  prepared[51]: values of step that depend on params only, filled by prepare
+ * out u[2]: motor torque command (71)
+ * out state_next[62]: controller state at the next sample
+ * out diag[34]: diagnostics
+ */
+void mrm_step_prepared_eval(const double* state, const double* meas, const double* ref, const double* params, const double* prepared, double* u, double* state_next, double* diag);
+
 
 /*
  * initial controller state (I2)
