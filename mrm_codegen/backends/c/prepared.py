@@ -51,8 +51,8 @@ class PreparedMixin:
         """Header: the flat API of the prepared step and its two eval functions."""
         p, P = self.p, self.P
         lines = [
-            f"/* {P}OK, or {P}ERR_NULL / {P}ERR_PARAMS (check_params) / {P}ERR_RESULT: the step's params-only",
-            " * values into prepared, with the checksum of params; on refusal prepared is made stale for params. */",
+            f"/* {P}OK, or {P}ERR_NULL / {P}ERR_PARAMS (check_params): the step's params-only values into",
+            " * prepared, with the checksum of params; on refusal prepared is made stale for params. */",
             f"int {p}aci_prepare(const {p}params* params, {p}prepared* prepared);",
             f"/* {p}aci_step with the params-only values read from prepared: {P}ERR_STALE_PREPARED (state",
             " * unchanged, out zeroed) unless prepared was made by aci_prepare from params equal bit for bit. */",
