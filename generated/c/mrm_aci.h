@@ -537,8 +537,8 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
     mrm_degraded* dg, mrm_output* out);
 /* A short English text for a status code. */
 const char* mrm_status_message(int status);
-/* MRM_OK, or MRM_ERR_NULL / MRM_ERR_PARAMS (check_params) / MRM_ERR_RESULT: the step's params-only
- * values into prepared, with the checksum of params; on refusal prepared is made stale for params. */
+/* MRM_OK, or MRM_ERR_NULL / MRM_ERR_PARAMS (check_params): the step's params-only values into
+ * prepared, with the checksum of params; on refusal prepared is made stale for params. */
 int mrm_aci_prepare(const mrm_params* params, mrm_prepared* prepared);
 /* mrm_aci_step with the params-only values read from prepared: MRM_ERR_STALE_PREPARED (state
  * unchanged, out zeroed) unless prepared was made by aci_prepare from params equal bit for bit. */

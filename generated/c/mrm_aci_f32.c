@@ -3594,18 +3594,16 @@ int mrm_f32_aci_prepare(const mrm_f32_params* params, mrm_f32_prepared* prepared
         return MRM_F32_ERR_NULL;
     }
     status = mrm_f32_check_params(params);
-    if (status == MRM_F32_OK) {
-        mrm_f32_prepare_eval(params->v, prepared->values.v);
-        if (!mrm_f32_all_finite(prepared->values.v, MRM_F32_N_PREPARED)) {
-            status = MRM_F32_ERR_RESULT;
-        }
-    }
     if (status != MRM_F32_OK) {
         /* refused: a checksum that the same params cannot match, so a later step_prepared refuses too */
         mrm_f32_zero(prepared->values.v, MRM_F32_N_PREPARED);
         prepared->params_checksum = params == 0 ? (uint32_t)0 : ~mrm_f32_params_checksum(params);
         return status;
     }
+    /* no finiteness check here: a value may overflow for params check_params accepts (8 s with s near the
+     * float maximum); aci_step then computes the same inf, and step_prepared's result check refuses
+     * exactly where aci_step's does (ERR_RESULT), so the two stay the same function */
+    mrm_f32_prepare_eval(params->v, prepared->values.v);
     prepared->params_checksum = mrm_f32_params_checksum(params);
     return MRM_F32_OK;
 }

@@ -540,8 +540,8 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
     mrm_f32_degraded* dg, mrm_f32_output* out);
 /* A short English text for a status code. */
 const char* mrm_f32_status_message(int status);
-/* MRM_F32_OK, or MRM_F32_ERR_NULL / MRM_F32_ERR_PARAMS (check_params) / MRM_F32_ERR_RESULT: the step's params-only
- * values into prepared, with the checksum of params; on refusal prepared is made stale for params. */
+/* MRM_F32_OK, or MRM_F32_ERR_NULL / MRM_F32_ERR_PARAMS (check_params): the step's params-only values into
+ * prepared, with the checksum of params; on refusal prepared is made stale for params. */
 int mrm_f32_aci_prepare(const mrm_f32_params* params, mrm_f32_prepared* prepared);
 /* mrm_f32_aci_step with the params-only values read from prepared: MRM_F32_ERR_STALE_PREPARED (state
  * unchanged, out zeroed) unless prepared was made by aci_prepare from params equal bit for bit. */
