@@ -13,7 +13,7 @@ SAN = address,undefined,float-divide-by-zero
 CFLAGS_COMMON = -std=c99 -g -O1 -fno-omit-frame-pointer -fno-sanitize-recover=all -I$(GEN) -I.
 HARNESS = harness_f64.c harness_f32.c mrm_fuzz_one.c
 GENERATED = $(GEN)/mrm_aci.c $(GEN)/mrm_aci_f32.c
-DEPS = $(HARNESS) harness_body.h harness_degraded.h harness_common.h mrm_fuzz_tables.h $(GENERATED) $(GEN)/mrm_aci.h $(GEN)/mrm_aci_f32.h
+DEPS = $(HARNESS) harness_body.h harness_degraded.h harness_prepared.h harness_common.h mrm_fuzz_tables.h $(GENERATED) $(GEN)/mrm_aci.h $(GEN)/mrm_aci_f32.h
 
 .PHONY: all fuzz ci driver merge check clean
 

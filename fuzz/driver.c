@@ -156,9 +156,9 @@ int main(int argc, char** argv)
     }
     dt = now() - t0;
     printf("executions: %lu, seconds: %.3f, exec/s: %.0f\n", executions, dt, dt > 0 ? (double)executions / dt : 0.0);
-    printf("steps by status: OK %lu, ERR_NULL %lu, ERR_PARAMS %lu, ERR_INPUT %lu, ERR_STATE %lu, ERR_RESULT %lu, other %lu\n",
+    printf("steps by status: OK %lu, ERR_NULL %lu, ERR_PARAMS %lu, ERR_INPUT %lu, ERR_STATE %lu, ERR_RESULT %lu, ERR_STALE_PREPARED %lu, other %lu\n",
            mrmf_stats.step_status[0], mrmf_stats.step_status[1], mrmf_stats.step_status[2], mrmf_stats.step_status[3],
-           mrmf_stats.step_status[4], mrmf_stats.step_status[5], mrmf_stats.step_status[6] + mrmf_stats.step_status[7]);
+           mrmf_stats.step_status[4], mrmf_stats.step_status[5], mrmf_stats.step_status[6], mrmf_stats.step_status[7]);
     printf("in-contract steps (MRM_OK required): %lu; inits: %lu; NULL-pointer calls: %lu; CasADi-ABI calls: %lu; "
            "torque-estimate sign checks: %lu\n", mrmf_stats.in_contract, mrmf_stats.inits, mrmf_stats.null_calls,
            mrmf_stats.abi_calls, mrmf_stats.sign_checks);

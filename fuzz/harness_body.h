@@ -16,7 +16,9 @@
  * Input layout (an exhausted input reads as zeros):
  *   mode byte      bits 0-1: 0 the spec's parameters, 1 parameters scaled by 2^[-2, 2], 2 parameters at
  *                  their validated single-field bounds (FLT_MIN, FLT_MAX, 0), 3 an invalid parameter;
- *                  bit 2: every step through aci_step_degraded (harness_degraded.h: its own bytes)
+ *                  bit 2: every step through aci_step_degraded (harness_degraded.h: its own bytes);
+ *                  bits 3 and 4 both set, bit 2 clear: every step through aci_step_prepared after
+ *                  aci_prepare, with parameters changed between steps (harness_prepared.h: its own bytes)
  *   steps byte     1 + b % 64 samples, the state carried from one call to the next
  *   first sample   (as below, in range) for init
  *   per sample     control byte (kind of sample, out-of-contract event, special call), coupling
@@ -703,19 +705,26 @@ static void set_params(mrmf_ctx* c, mrmf_reader* rd, unsigned mode)
 }
 
 #include "harness_degraded.h"
+#include "harness_prepared.h"
 
 static int run(const uint8_t* data, size_t size, unsigned max_steps, int long_run)
 {
     mrmf_reader rd;
     mrmf_ctx c;
     API(degraded) dg;
+    API(prepared) prep;
+    API(params) read_from;
+    int prepared_ok = 0;
     unsigned mode, steps, k;
     int degraded;
+    int prepared;
     rd.p = data;
     rd.n = size;
     rd.i = 0;
     memset(&c, 0, sizeof c);
     memset(&dg, 0, sizeof dg);
+    memset(&prep, 0, sizeof prep);
+    memset(&read_from, 0, sizeof read_from);
     c.long_run = long_run;
     if (mrmf_selftest() == 2) {
         volatile double zero = 0.0;
@@ -724,6 +733,7 @@ static int run(const uint8_t* data, size_t size, unsigned max_steps, int long_ru
     }
     mode = long_run ? 0u : mrmf_u8(&rd);
     degraded = (mode & 4u) != 0u; /* every step through aci_step_degraded (harness_degraded.h) */
+    prepared = !degraded && (mode & 0x18u) == 0x18u; /* through aci_step_prepared (harness_prepared.h) */
     steps = long_run ? max_steps : 1u + mrmf_u8(&rd) % max_steps;
     set_params(&c, &rd, mode % 4u);
     if (degraded) {
@@ -739,7 +749,11 @@ static int run(const uint8_t* data, size_t size, unsigned max_steps, int long_ru
         c.P = p;
         c.clean = 0;
     }
+    if (prepared) {
+        checked_prepare(&c, &prep, &read_from, &prepared_ok);
+    }
     for (k = 0; k < steps; ++k) {
+        unsigned pctl = prepared ? mrmf_u8(&rd) : 0u;
         /* control byte: bits 0-1 kind of sample; bit 6 an out-of-contract event: kind 3 beyond the
          * range, bits 2-4 = 4..7 inject NaN, +-inf, huge, subnormal, bit 5 into the state; bit 7 a
          * special call (NULL pointers, CasADi ABI, component laws, re-init) */
@@ -752,6 +766,12 @@ static int run(const uint8_t* data, size_t size, unsigned max_steps, int long_ru
         R saved = (R)0;
         if (kind == 3u && !event) {
             kind = 1u;
+        }
+        if (pctl & 1u) {
+            change_param(&c, &rd, &read_from);
+        }
+        if (pctl & 2u) {
+            checked_prepare(&c, &prep, &read_from, &prepared_ok);
         }
         sample(&c, &rd, kind, 0);
         if (inj >= 4u) {
@@ -782,7 +802,9 @@ static int run(const uint8_t* data, size_t size, unsigned max_steps, int long_ru
         }
         {
             int rng_ok = in_range(&c);
-            int status = degraded ? checked_degraded_step(&c, &dg, &rd, rng_ok) : checked_step(&c, "step", rng_ok);
+            int status = degraded ? checked_degraded_step(&c, &dg, &rd, rng_ok)
+                         : prepared ? checked_prepared_step(&c, &prep, &read_from, &prepared_ok, pctl, rng_ok)
+                                    : checked_step(&c, "step", rng_ok);
             if (long_run) {
                 MRMF_CHECK(status == K(OK) && rng_ok && c.clean, "long run: step %u: status %d, in range %d",
                            k, status, rng_ok);

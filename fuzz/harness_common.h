@@ -42,8 +42,9 @@ static double mrmf_sym(mrmf_reader* r, double b)
 }
 
 /* 0: off; 1: check |u| <= u_max / 2 (a property that must fail); 2: divide by a zero at run time
- * (UBSan float-divide-by-zero must abort). From the environment variable MRM_FUZZ_SELFTEST
- * ("saturation", "ubsan"), read once; used by tests/test_fuzz_corpus.py to show the harness can fail. */
+ * (UBSan float-divide-by-zero must abort); 3: expect the prepared step to run on params changed since
+ * prepare (must fail: it refuses them). From the environment variable MRM_FUZZ_SELFTEST
+ * ("saturation", "ubsan", "prepared"), read once; used by tests/test_fuzz_corpus.py to show the harness can fail. */
 static int mrmf_selftest(void)
 {
     static int mode = -1;
@@ -54,6 +55,8 @@ static int mrmf_selftest(void)
             mode = 1;
         } else if (s != NULL && strcmp(s, "ubsan") == 0) {
             mode = 2;
+        } else if (s != NULL && strcmp(s, "prepared") == 0) {
+            mode = 3;
         }
     }
     return mode;
@@ -90,6 +93,9 @@ typedef struct {
     unsigned long plain_steps[2];    /* aci_step calls checked, by precision (0 double, 1 float) */
     unsigned long degraded_steps[2]; /* aci_step_degraded calls checked, by precision */
     unsigned long degraded_phase[4]; /* non-OK degraded torques checked: hold, ramp, safe, corrupted struct */
+    unsigned long prepares;          /* aci_prepare calls checked */
+    unsigned long prepared_steps[2]; /* aci_step_prepared calls checked, by precision */
+    unsigned long stale_refused[2];  /* of them: a stale prepared, refused as required */
 } mrmf_stats_t;
 extern mrmf_stats_t mrmf_stats;
 

@@ -110,6 +110,10 @@ def test_corpus_random_and_long_run(driver):
     for precision in ("double", "float32"):
         m = re.search(rf"mrm-fuzz steps {precision}: (\d+) \(aci_step (\d+), aci_step_degraded (\d+)\)", res.stdout)
         assert m and int(m.group(1)) == int(m.group(2)) + int(m.group(3)) and int(m.group(3)) > 0, res.stdout
+    # the prepared step (fuzz/harness_prepared.h): run, and refused after a parameter changed
+    for precision in ("double", "float32"):
+        m = re.search(rf"mrm-fuzz prepared steps {precision}: (\d+) \(stale refused (\d+)\)", res.stdout)
+        assert m and int(m.group(1)) > int(m.group(2)) > 0, res.stdout
     phases = re.search(r"degraded torques checked: hold (\d+), ramp (\d+), safe (\d+), corrupted struct (\d+)",
                        res.stdout)
     assert phases and min(map(int, phases.groups())) > 0, res.stdout
@@ -120,6 +124,13 @@ def test_harness_fails_on_a_violated_property(driver):
     res = _run(driver, "--random", "300", "--seed", "5", env={"MRM_FUZZ_SELFTEST": "saturation"})
     assert res.returncode != 0
     assert "property violated" in res.stderr and "> (self-test) 0.5 u_max" in res.stderr
+
+
+def test_harness_fails_when_a_stale_prepared_would_run(driver):
+    """Self-test: expecting the prepared step to run on params changed since prepare must fail (it refuses)."""
+    res = _run(driver, "--random", "300", "--seed", "5", env={"MRM_FUZZ_SELFTEST": "prepared"})
+    assert res.returncode != 0
+    assert "property violated" in res.stderr and "step_prepared:" in res.stderr and "status 6" in res.stderr
 
 
 def test_sanitizer_catches_a_division_by_zero(driver):
@@ -139,9 +150,10 @@ def test_harness_catches_a_broken_saturation(driver, tmp_path):
         if p.suffix == ".c":
             lines = text.splitlines(keepends=True)
             hits = [k for k, ln in enumerate(lines) if "applied torque (saturated)" in ln and "j1_u =" in ln]
-            assert len(hits) == 1, f"{p.name}: the saturation line of joint 1 not found"
-            k = hits[0]
-            lines[k] = lines[k].replace("j1_u_max", "(2*j1_u_max)")
+            # one in step_eval, one in step_prepared_eval (the prepared step's copy of the law)
+            assert len(hits) == 2, f"{p.name}: the saturation lines of joint 1 not found"
+            for k in hits:
+                lines[k] = lines[k].replace("j1_u_max", "(2*j1_u_max)")
             text = "".join(lines)
         (gen / p.name).write_text(text)
     broken = build_driver(gen)
