@@ -77,6 +77,7 @@ def harness(step, x: list[np.ndarray], calls_by_name: dict[str, int]) -> str:
         "    long k;",
         "    struct timespec t0, t1;",
         "    mrm_params P; mrm_state S; mrm_meas M; mrm_ref R; mrm_output O;",
+        "    mrm_prepared Q;",
         "    double m0;",
         "    const double* arg[4];",
         "    double* res[3];",
@@ -84,6 +85,7 @@ def harness(step, x: list[np.ndarray], calls_by_name: dict[str, int]) -> str:
         "    (void)argc;",
         "    memcpy(P.v, params0, sizeof params0); memcpy(S.v, state0, sizeof state0);",
         "    memcpy(M.v, meas0, sizeof meas0); memcpy(R.v, ref0, sizeof ref0);",
+        "    if (mrm_aci_prepare(&P, &Q) != MRM_OK) { return 1; }",
         "    arg[0] = state0; arg[1] = meas0; arg[2] = ref0; arg[3] = params0;",
         "    res[0] = u; res[1] = nxt; res[2] = diag;",
         "    m0 = meas0[0];",
@@ -95,8 +97,15 @@ def harness(step, x: list[np.ndarray], calls_by_name: dict[str, int]) -> str:
         '        if (mode[0] == \'e\' || mode[0] == \'k\') { '
         'mrm_step_eval(state0, meas0, ref0, params0, u, nxt, diag); acc += u[0]; }',
         '        else if (mode[0] == \'a\') { mrm_step(arg, res, iwbuf, wbuf, 0); acc += u[0]; }',
-        '        else if (mode[0] == \'f\') { (void)mrm_aci_step(&P, &S, &M, &R, &O); acc += O.v[0]; '
-        'memcpy(S.v, state0, sizeof state0); }',
+        '        else if (mode[0] == \'f\' || mode[0] == \'g\') { (void)mrm_aci_step(&P, &S, &M, &R, &O); '
+        'acc += O.v[0]; memcpy(S.v, state0, sizeof state0); }',
+        # the prepared step (issue 15 item 3): its flat API, its eval core, and prepare itself
+        '        else if (mode[0] == \'p\') { (void)mrm_aci_step_prepared(&P, &Q, &S, &M, &R, &O); '
+        'acc += O.v[0]; memcpy(S.v, state0, sizeof state0); }',
+        '        else if (mode[0] == \'q\') { '
+        'mrm_step_prepared_eval(state0, meas0, ref0, params0, Q.values.v, u, nxt, diag); acc += u[0]; }',
+        '        else if (mode[0] == \'r\') { P.v[0] = params0[0] + d * 1e-9; (void)mrm_aci_prepare(&P, &Q); '
+        'acc += Q.values.v[0]; }',
         '        else if (mode[0] == \'c\') { casadi_step(arg, res, iwbuf, wbuf, 0); acc += u[0]; }',
         '        else if (mode[0] == \'C\') { casadi_step_cse(arg, res, iwbuf, wbuf, 0); acc += u[0]; }',
         '        else { acc += floor_once(d); }',
@@ -117,10 +126,19 @@ MODES = {
     "k": ("generated C `--math kernels`, mrm_step_eval", "mrm_step_eval"),
     "a": ("generated C, CasADi ABI mrm_step", "mrm_step"),
     "f": ("generated C, flat API mrm_aci_step (checks + state copy)", "mrm_aci_step"),
+    "g": ("generated C `--math kernels`, flat API mrm_aci_step", "mrm_aci_step"),
+    "q": ("kernels + prepare, mrm_step_prepared_eval (eval core, no checks)", "mrm_step_prepared_eval"),
+    "p": ("kernels + prepare, flat API mrm_aci_step_prepared (checksum, checks, state copy)",
+          "mrm_aci_step_prepared"),
+    "r": ("kernels + prepare: mrm_aci_prepare itself (once per change of params)", "mrm_aci_prepare"),
     "c": ("CasADi CodeGenerator, default options", "casadi_step"),
     "C": ("CasADi CodeGenerator, SX option cse=True", "casadi_step_cse"),
     "x": ("floor: the step's exp/tan/atan calls only", "floor_once"),
 }
+
+
+#: the modes run on the `--math kernels` library
+KERNEL_MODES = "kgqpr"
 
 
 def build(work: Path, step, x, calls: dict[str, int], flags: list[str], tag: str) -> Path:
@@ -265,7 +283,7 @@ def main() -> int:
         kexes = {tag: build(kwork, step, x, calls, flags, tag) for tag, flags in variants.items()}
 
         def exe_for(mode: str, tag: str) -> Path:
-            return (kexes if mode == "k" else exes)[tag]
+            return (kexes if mode in KERNEL_MODES else exes)[tag]
         for mode, (label, fn) in MODES.items():
             results[mode] = {"label": label, "ir": ir_per_step(exe_for(mode, "O2"), mode, fn)}
         # interleaved rounds (the machine is shared): best of 3 rounds per variant
@@ -336,6 +354,7 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
           "reduction 6, degree-6 Horner 12, table and exponent bits 6, the final multiply-add 2, register moves; "
           "callgrind on a 40-call loop: 47 Ir per call against 64 for glibc's exp). Not in this slice: tan/atan "
           "kernels, shared exponentials, the safe prepare step, the QEMU count.", ""]
+    L += _prepared_section(res, cas)
     ir_goal = ours["ir"] <= cas["ir"]
     floor_goal = ours["ir"] <= 1.3 * floor["ir"]
     arith = ours["ir"] - floor["ir"]
@@ -357,10 +376,9 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
           "projection, (57) with its normalisation, both actors, the filters; plus the loads of 227 inputs "
           "and 98 stores). 1.3x would leave about 780 instructions for all of it, fewer than the multiplications "
           "the law needs; the goal was set on a smaller prototype law (anchors Part 3: 24 exp, 2 sin, 2 cos). "
-          "What is left to take: the parameter-only work done every step (2 atan = about 230 instructions, "
-          "~30 reciprocals, the filter coefficients), which a `prepare(params)` stage could cache; not done "
-          "because a cache that silently goes stale when a gain is changed in the struct is worse for a "
-          "safety-relevant controller than 5 % of the step.",
+          "The parameter-only work done every step (2 atan = about 230 instructions, ~30 reciprocals, the "
+          "filter coefficients) is cached by the prepared step (above), whose checksum refuses a cache that "
+          "went stale when a gain was changed in the struct.",
           f"- The flat API costs {res['f']['ir'] - ours['ir']:,.0f} instructions more than `_eval`: the "
           "finiteness checks of 227 inputs and 98 outputs (branch-free, ~2 instructions per element), the "
           "divisor-parameter checks, and the state copy that lets a failed step hold the state.",
@@ -390,6 +408,31 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
               "building the symbolic step (SymPy differentiation of the (2i+1)-input Gaussians in "
               "`controller._identifier_basis`); n = 16 stays well under the 60 s limit.", ""]
     _replace_block(path, "\n".join(L) + "\n")
+
+
+def _prepared_section(res: dict, cas: dict) -> list[str]:
+    """The `kernels + prepare` rows against issue 15's goal (0.65x CasADi's instructions)."""
+    kern, kflat, core, flat, prep = res["k"], res["g"], res["q"], res["p"], res["r"]
+    goal = 0.65 * cas["ir"]
+    met = core["ir"] <= goal
+    return ["## `--math kernels` + prepare (issue 15 item 3)", "",
+            f"- **Host double step <= 0.65x CasADi's instructions, with prepare: {'met' if met else 'NOT met'}** "
+            f"(eval core `mrm_step_prepared_eval` {core['ir']:,.0f} vs {cas['ir']:,.0f}, "
+            f"{core['ir'] / cas['ir']:.2f}x; the goal is {goal:,.0f}"
+            + ("" if met else f", missed by {core['ir'] - goal:,.0f} instructions") + "). "
+            f"Hoisting the params-only values saves {kern['ir'] - core['ir']:,.0f} instructions of the kernels "
+            f"step ({kern['ir']:,.0f}): the 2 atan calls, the reciprocals and the filter coefficients "
+            "(`backends/prepare.py`; 51 values, docs/embedded.md \"The prepared step\").",
+            f"- Flat API: `mrm_aci_step_prepared` {flat['ir']:,.0f} against `mrm_aci_step` {kflat['ir']:,.0f} "
+            f"(same kernels): its checks cost {flat['ir'] - core['ir']:,.0f} over the core, those of "
+            f"`mrm_aci_step` {kflat['ir'] - kern['ir']:,.0f} (the checksum of the params replaces check_params). "
+            f"`mrm_aci_prepare` itself: {prep['ir']:,.0f} instructions, once per change of params.",
+            f"- What remains in the core: 40 exp in the kernel (about {(res['e']['ir'] - kern['ir']) / 40:.0f} "
+            "instructions fewer each than glibc's; about 40 each), 2 tan calls to glibc, and the law's arithmetic "
+            "with its loads and stores (the identifier and critic Gaussians, (42), (57), the actors): the "
+            "tan kernel and the shared exponentials (issue 15 items 1-2) are what is left to reach the goal; "
+            "the prepared values are 51 loads from the prepared struct instead of their computation.",
+            ""]
 
 
 BEGIN = "<!-- bench/bench_step.py: begin (this block is rewritten by the script; other sections are kept) -->\n"
