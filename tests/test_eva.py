@@ -32,6 +32,13 @@ def test_recorded_result_is_for_the_committed_c_and_has_no_unexplained_alarm() -
     for r in contract:
         if r["function"].endswith("aci_step"):
             assert r["shown"]["status"] == "{0}" and r["shown"]["u"] == "[-1. .. 1.]", r["name"]
+    # the prepared step (both precisions): aci_prepare on the spec's values, then aci_step_prepared from the
+    # state box returns MRM_OK with |u| <= u_max, as aci_step does
+    prepared = {r["name"]: r for r in contract if r["function"].endswith("aci_step_prepared")}
+    for precision in ("double", "single"):
+        r = prepared[f"step_prepared_{precision}"]
+        assert r["shown"]["prepare_status"] == "{0}", r["name"]
+        assert r["shown"]["status"] == "{0}" and r["shown"]["u"] == "[-1. .. 1.]", r["name"]
     # the degraded step (both precisions): from the state box and any counter m in [0, K + R] it returns
     # MRM_OK with |u| <= u_max; with T = 0 (ERR_PARAMS on every path) the hold/ramp/safe rule runs for
     # every m in [1, K + R] without an alarm

@@ -122,7 +122,7 @@ def drivers(state_bound: dict[str, float], beyond: bool) -> list[tuple[Driver, f
     out: list[tuple[Driver, float]] = []
     for precision in PRECISIONS:
         S = state_bound[precision]
-        for what in ("init", "init_step", "step", "step_degraded", "step_degraded_error"):
+        for what in ("init", "init_step", "step", "step_prepared", "step_degraded", "step_degraded_error"):
             out.append((flat_driver(precision, what, n, names, values, state_names, S), S))
         for name, fn in fns.items():
             if name not in ("init", "step"):

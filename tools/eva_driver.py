@@ -175,7 +175,8 @@ def flat_driver(precision: str, function: str, n_joints: int, names: Sequence[st
     """A driver of the flat API: ``aci_init`` (``function == "init"``), ``aci_step`` from a state box
     (``"step"``), ``aci_init`` followed by ``aci_step`` (``"init_step"``: the state init wrote), or
     ``aci_step_degraded`` from a state box and a degraded struct anywhere in its range (``"step_degraded"``;
-    ``"step_degraded_error"``: the same with T = 0, so every call takes the hold/ramp/safe rule)."""
+    ``"step_degraded_error"``: the same with T = 0, so every call takes the hold/ramp/safe rule), or
+    ``aci_prepare`` then ``aci_step_prepared`` from a state box (``"step_prepared"``)."""
     ctype, source, _, prefix = PRECISIONS[precision]
     if function.startswith("step_degraded"):
         return _degraded_driver(precision, function, n_joints, names, values, state_names, state_bound)
@@ -193,6 +194,14 @@ def flat_driver(precision: str, function: str, n_joints: int, names: Sequence[st
         boxes["state"] = _hull(state)
         L += [f"    status = {prefix}aci_step(&p, &s, &m, &r, &o);"]
         analysed = f"{prefix}aci_step"
+    elif function == "step_prepared":
+        # the prepared step (issue 15): prepare from the spec's values, then the step from the state box
+        L += _fill(ctype, "s.v", state)
+        boxes["state"] = _hull(state)
+        L += [f"    {prefix}prepared q;", f"    status = {prefix}aci_prepare(&p, &q);",
+              "    Frama_C_show_each_prepare_status(status);",
+              f"    status = {prefix}aci_step_prepared(&p, &q, &s, &m, &r, &o);"]
+        analysed = f"{prefix}aci_prepare + {prefix}aci_step_prepared"
     elif function == "init":
         L += [f"    status = {prefix}aci_init(&p, &m, &r, &s);"]
         analysed = f"{prefix}aci_init"
