@@ -16,8 +16,9 @@ from mrm_codegen.backends.prepare import PREPARED, Split
 
 #: the checksum's word type, offset basis and prime per precision (FNV-1a, 64-bit for the double
 #: library; 32-bit for float, whose parameters are 32-bit words and whose targets have no fast 64-bit multiply)
-_FNV = {"double": ("uint64_t", "64", "UINT64_C(14695981039346656037)", "UINT64_C(1099511628211)"),
-        "single": ("uint32_t", "32", "UINT32_C(2166136261)", "UINT32_C(16777619)")}
+#: (plain u-suffixed constants: C99 gives them the first unsigned type they fit, and MISRA 7.2 asks for the u)
+_FNV = {"double": ("uint64_t", "64", "14695981039346656037u", "1099511628211u"),
+        "single": ("uint32_t", "32", "2166136261u", "16777619u")}
 
 
 class PreparedMixin:
