@@ -2598,7 +2598,7 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
  * (not excluded by construction). Unrolled by four (2 instructions per parameter on x86-64). */
 static uint64_t mrm_params_checksum(const mrm_params* params)
 {
-    uint64_t h = UINT64_C(14695981039346656037);
+    uint64_t h = 14695981039346656037u;
     const int m = MRM_N_PARAMS - MRM_N_PARAMS % 4;
     int k = 0;
     for (; k < m; k += 4) {
@@ -2607,15 +2607,15 @@ static uint64_t mrm_params_checksum(const mrm_params* params)
         w.value[1] = params->v[k + 1];
         w.value[2] = params->v[k + 2];
         w.value[3] = params->v[k + 3];
-        h = (h ^ w.bits[0]) * UINT64_C(1099511628211);
-        h = (h ^ w.bits[1]) * UINT64_C(1099511628211);
-        h = (h ^ w.bits[2]) * UINT64_C(1099511628211);
-        h = (h ^ w.bits[3]) * UINT64_C(1099511628211);
+        h = (h ^ w.bits[0]) * 1099511628211u;
+        h = (h ^ w.bits[1]) * 1099511628211u;
+        h = (h ^ w.bits[2]) * 1099511628211u;
+        h = (h ^ w.bits[3]) * 1099511628211u;
     }
     for (; k < MRM_N_PARAMS; ++k) {
         union { double value; uint64_t bits; } w;
         w.value = params->v[k];
-        h = (h ^ w.bits) * UINT64_C(1099511628211);
+        h = (h ^ w.bits) * 1099511628211u;
     }
     return h;
 }

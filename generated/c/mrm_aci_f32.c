@@ -2691,7 +2691,7 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
  * (not excluded by construction). Unrolled by four (2 instructions per parameter on x86-64). */
 static uint32_t mrm_f32_params_checksum(const mrm_f32_params* params)
 {
-    uint32_t h = UINT32_C(2166136261);
+    uint32_t h = 2166136261u;
     const int m = MRM_F32_N_PARAMS - MRM_F32_N_PARAMS % 4;
     int k = 0;
     for (; k < m; k += 4) {
@@ -2700,15 +2700,15 @@ static uint32_t mrm_f32_params_checksum(const mrm_f32_params* params)
         w.value[1] = params->v[k + 1];
         w.value[2] = params->v[k + 2];
         w.value[3] = params->v[k + 3];
-        h = (h ^ w.bits[0]) * UINT32_C(16777619);
-        h = (h ^ w.bits[1]) * UINT32_C(16777619);
-        h = (h ^ w.bits[2]) * UINT32_C(16777619);
-        h = (h ^ w.bits[3]) * UINT32_C(16777619);
+        h = (h ^ w.bits[0]) * 16777619u;
+        h = (h ^ w.bits[1]) * 16777619u;
+        h = (h ^ w.bits[2]) * 16777619u;
+        h = (h ^ w.bits[3]) * 16777619u;
     }
     for (; k < MRM_F32_N_PARAMS; ++k) {
         union { float value; uint32_t bits; } w;
         w.value = params->v[k];
-        h = (h ^ w.bits) * UINT32_C(16777619);
+        h = (h ^ w.bits) * 16777619u;
     }
     return h;
 }
