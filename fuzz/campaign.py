@@ -39,6 +39,7 @@ PRECISIONS = ("double", "float32")
 STEPS_RE = re.compile(r"mrm-fuzz steps (\w+): (\d+) \(aci_step (\d+), aci_step_degraded (\d+)\)")
 PHASE_RE = re.compile(r"mrm-fuzz degraded torques checked: hold (\d+), ramp (\d+), safe (\d+), corrupted struct (\d+)")
 DONE_RE = re.compile(r"stat::number_of_executed_units: (\d+)")
+PREP_RE = re.compile(r"mrm-fuzz prepared steps (\w+): (\d+) \(stale refused (\d+)\)")
 
 
 def harness_files() -> list[str]:
@@ -54,9 +55,10 @@ def clang_version() -> str:
     return out.splitlines()[0].strip()
 
 
-def session(seed: int, runs: int, max_len: int) -> tuple[int, dict[str, list[int]], list[int], int, str]:
+def session(seed: int, runs: int, max_len: int) -> tuple[int, dict[str, list[int]], list[int], int, str,
+                                                        dict[str, list[int]]]:
     """One libFuzzer session: (exit status, steps per precision [total, plain, degraded], degraded
-    phases, executions, the tail of its log)."""
+    phases, executions, the tail of its log, prepared steps per precision [checked, stale refused])."""
     corpus = BUILD / "campaign-corpus"
     corpus.mkdir(parents=True, exist_ok=True)
     (BUILD / "artifacts").mkdir(parents=True, exist_ok=True)
@@ -68,8 +70,9 @@ def session(seed: int, runs: int, max_len: int) -> tuple[int, dict[str, list[int
     steps = {m.group(1): [int(m.group(k)) for k in (2, 3, 4)] for m in STEPS_RE.finditer(log)}
     phase = PHASE_RE.search(log)
     done = DONE_RE.search(log)
+    prepared = {m.group(1): [int(m.group(2)), int(m.group(3))] for m in PREP_RE.finditer(log)}
     return (res.returncode, steps, [int(x) for x in phase.groups()] if phase else [0, 0, 0, 0],
-            int(done.group(1)) if done else 0, "\n".join(log.splitlines()[-30:]))
+            int(done.group(1)) if done else 0, "\n".join(log.splitlines()[-30:]), prepared)
 
 
 def run(target: int, runs: int, max_len: int, max_sessions: int) -> dict:
@@ -79,15 +82,17 @@ def run(target: int, runs: int, max_len: int, max_sessions: int) -> dict:
     fuzzed = digests()  # before the sessions: the bytes the target was built from
     total = {p: [0, 0, 0] for p in PRECISIONS}
     phases = [0, 0, 0, 0]
+    prepared = {p: [0, 0] for p in PRECISIONS}
     executions = 0
     findings: list[str] = []
     t0 = time.monotonic()
     sessions = 0
     while min(total[p][0] for p in PRECISIONS) < target and sessions < max_sessions and not findings:
         sessions += 1
-        rc, steps, phase, execs, tail = session(sessions, runs, max_len)
+        rc, steps, phase, execs, tail, prep = session(sessions, runs, max_len)
         for p in PRECISIONS:
             total[p] = [a + b for a, b in zip(total[p], steps.get(p, [0, 0, 0]), strict=True)]
+            prepared[p] = [a + b for a, b in zip(prepared[p], prep.get(p, [0, 0]), strict=True)]
         phases = [a + b for a, b in zip(phases, phase, strict=True)]
         executions += execs
         print(f"campaign: session {sessions}: exit {rc}, {execs} executions; steps so far: "
@@ -107,6 +112,8 @@ def run(target: int, runs: int, max_len: int, max_sessions: int) -> dict:
         "seconds": round(seconds, 1),
         "steps": {p: {"total": v[0], "aci_step": v[1], "aci_step_degraded": v[2]} for p, v in total.items()},
         "degraded_torques_checked": dict(zip(("hold", "ramp", "safe", "corrupted_struct"), phases, strict=True)),
+        # the prepared step (fuzz/harness_prepared.h), besides the counted steps above
+        "prepared_steps": {p: {"aci_step_prepared": v[0], "stale_refused": v[1]} for p, v in prepared.items()},
         "findings": len(findings),
         "finding_logs": findings,
         "sha256": fuzzed,
@@ -137,11 +144,22 @@ call (`aci_step` or `aci_step_degraded`, each with every property of the harness
 {rows}
 
 Degraded-mode torques checked against the header's rule on a non-OK status: hold {_n(d['hold'])}, ramp
-{_n(d['ramp'])}, safe state {_n(d['safe'])}, corrupted struct (u = 0) {_n(d['corrupted_struct'])}. The record
+{_n(d['ramp'])}, safe state {_n(d['safe'])}, corrupted struct (u = 0)
+{_n(d['corrupted_struct'])}.{_prepared(rec)} The record
 (`docs/fuzz/campaign.json`) holds the sha256 of the fuzzed C and of the harness; `tests/test_fuzz_campaign.py`
 fails when either changed after it. Reproduce: `{rec['command']}` (stops at
 {_n(rec['target_steps_per_precision'])} steps per precision; `--render` rewrites this section from the record).
 {END}"""
+
+
+def _prepared(rec: dict) -> str:
+    """The prepared step's sentence of the section (records from before that fuzz mode have none)."""
+    if "prepared_steps" not in rec:
+        return ""
+    s = rec["prepared_steps"]
+    return (" Besides those, prepared steps (`aci_step_prepared` after `aci_prepare`, parameters changed "
+            "between steps): " + ", ".join(f"{p} {_n(s[p]['aci_step_prepared'])} (stale `prepared` refused "
+                                           f"{_n(s[p]['stale_refused'])})" for p in PRECISIONS) + ".")
 
 
 def splice(text: str, section: str) -> str:

@@ -47,6 +47,9 @@ def test_record_reached_the_target_with_no_finding() -> None:
         assert s["total"] == s["aci_step"] + s["aci_step_degraded"] >= rec["target_steps_per_precision"], precision
         assert s["aci_step_degraded"] > 0.2 * s["total"], precision  # the degraded step is fuzzed, not a token
     assert min(rec["degraded_torques_checked"].values()) > 0, rec["degraded_torques_checked"]
+    for precision in ("double", "float32"):  # the prepared step: run, and refused when stale
+        s = rec["prepared_steps"][precision]
+        assert s["aci_step_prepared"] > s["stale_refused"] > 0, precision
 
 
 def test_reliability_page_shows_the_record() -> None:
