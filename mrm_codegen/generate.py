@@ -26,8 +26,7 @@ import numpy as np
 
 from mrm_codegen import __version__, output
 from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross, exp_bound
-from mrm_codegen.backends.c import targets
-from mrm_codegen.backends.prepare import Split
+from mrm_codegen.backends.c import prepared, targets
 from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline import build, inputs
@@ -172,18 +171,6 @@ def _port_json(port, budgets: list[dict] | None = None) -> dict:
     return {"name": port.name, "size": port.size, "description": port.description, "signals": signals}
 
 
-def _prepared_json(cut: Split) -> dict:
-    """The prepared step in the manifest: its fields (each with the params it is computed from) and checksum."""
-    deps = cut.depends_on()
-    return {"c_eval": {"prepare": "<prefix>prepare_eval", "step_prepared": "<prefix>step_prepared_eval"},
-            "numpy": {"prepare": NUMPY_PREFIX + cut.prepare.fn.name,
-                      "step_prepared": NUMPY_PREFIX + cut.step_prepared.fn.name},
-            "checksum": "FNV-1a over every params element's IEEE bits (64-bit words in double, 32-bit in float), "
-                        "written by aci_prepare, compared first by aci_step_prepared (else ERR_STALE_PREPARED)",
-            "error_budget": "that of step: step_prepared after prepare performs the step's operations in its order",
-            "fields": [{"name": f.name, "meaning": f.meaning, "params": sorted(deps[f.name])} for f in cut.fields]}
-
-
 def _target(name: str, precs: list[str]) -> targets.Target | None:
     if name not in targets.TARGETS:
         raise UserError(f"--target = {name!r}: expected one of {', '.join(targets.TARGETS)}")
@@ -251,11 +238,10 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
                       "docs": "docs/embedded.md of mrm-codegen"},
             "flat_api": {"default_params": "<prefix>default_params", "check_params": "<prefix>check_params",
                          "init": "<prefix>aci_init", "step": "<prefix>aci_step",
-                         "status_message": "<prefix>status_message",
-                         "prepare": "<prefix>aci_prepare", "step_prepared": "<prefix>aci_step_prepared",
+                         "status_message": "<prefix>status_message", **prepared.FLAT_API,
                          "structs": ["<prefix>params", "<prefix>state", "<prefix>meas", "<prefix>ref",
                                      "<prefix>output", "<prefix>prepared"]},
-            "prepared": _prepared_json(build.prepared_split(st)),
+            "prepared": prepared.manifest_entry(build.prepared_split(st), NUMPY_PREFIX),
             "status_codes": [{"value": v, "name": f"<PREFIX>{s}", "meaning": m} for v, s, m in c.STATUS_CODES],
             # the one list the generated check_params holds to divisor_params_range (else ERR_PARAMS)
             "divisor_params": [cp.name for cp in checked],

@@ -21,6 +21,23 @@ _FNV = {"double": ("uint64_t", "64", "14695981039346656037u", "1099511628211u"),
         "single": ("uint32_t", "32", "2166136261u", "16777619u")}
 
 
+#: the prepared step's flat-API functions in manifest.json's ``c.flat_api``
+FLAT_API = {"prepare": "<prefix>aci_prepare", "step_prepared": "<prefix>aci_step_prepared"}
+
+
+def manifest_entry(cut: Split, numpy_prefix: str) -> dict:
+    """The prepared step in ``manifest.json`` (``c.prepared``): its functions, checksum, budget and fields,
+    each field with the params elements it is computed from."""
+    deps = cut.depends_on()
+    return {"c_eval": {"prepare": "<prefix>prepare_eval", "step_prepared": "<prefix>step_prepared_eval"},
+            "numpy": {"prepare": numpy_prefix + cut.prepare.fn.name,
+                      "step_prepared": numpy_prefix + cut.step_prepared.fn.name},
+            "checksum": "FNV-1a over every params element's IEEE bits (64-bit words in double, 32-bit in float), "
+                        "written by aci_prepare, compared first by aci_step_prepared (else ERR_STALE_PREPARED)",
+            "error_budget": "that of step: step_prepared after prepare performs the step's operations in its order",
+            "fields": [{"name": f.name, "meaning": f.meaning, "params": sorted(deps[f.name])} for f in cut.fields]}
+
+
 class PreparedMixin:
     """The prepared step's header and source parts (mixed into the library's text builder, which sets these)."""
 
