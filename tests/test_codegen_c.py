@@ -74,7 +74,8 @@ def test_c99_hygiene(prec, fns):
     for name in (f"{base}.c", f"{base}.h"):
         text = (CDIR / name).read_text()
         includes = re.findall(r"#include\s*[<\"]([^>\"]+)[>\"]", text)
-        assert set(includes) <= {"math.h", f"{base}.h"}, includes
+        # stdint.h: the fixed-width word of the prepared step's params checksum (uint64_t / uint32_t)
+        assert set(includes) <= {"math.h", "stdint.h", f"{base}.h"}, includes
         code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
         for banned in ("malloc", "calloc", "free(", "alloca", "pow(", "powf(", "M_PI", "printf", "goto"):
             assert banned not in code, (name, banned)
