@@ -130,6 +130,7 @@ def render(rec: dict) -> str:
     d = rec["degraded_torques_checked"]
     rows = "\n".join(f"| {p} | {_n(s[p]['total'])} | {_n(s[p]['aci_step'])} | {_n(s[p]['aci_step_degraded'])} |"
                      for p in PRECISIONS)
+    prep = _prepared(rec)
     verdict = "0 findings" if rec["findings"] == 0 else f"**{rec['findings']} finding(s)**, see docs/fuzz/campaign.json"
     return f"""{BEGIN}
 ### Step campaign (`fuzz/campaign.py`)
@@ -144,8 +145,7 @@ call (`aci_step` or `aci_step_degraded`, each with every property of the harness
 {rows}
 
 Degraded-mode torques checked against the header's rule on a non-OK status: hold {_n(d['hold'])}, ramp
-{_n(d['ramp'])}, safe state {_n(d['safe'])}, corrupted struct (u = 0)
-{_n(d['corrupted_struct'])}.{_prepared(rec)} The record
+{_n(d['ramp'])}, safe state {_n(d['safe'])}, corrupted struct (u = 0) {_n(d['corrupted_struct'])}.{prep} The record
 (`docs/fuzz/campaign.json`) holds the sha256 of the fuzzed C and of the harness; `tests/test_fuzz_campaign.py`
 fails when either changed after it. Reproduce: `{rec['command']}` (stops at
 {_n(rec['target_steps_per_precision'])} steps per precision; `--render` rewrites this section from the record).
