@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import ctypes
+import re
 import types
 
 import numpy as np
@@ -73,6 +74,11 @@ def test_hoisted_values_depend_on_params_only_and_the_rest_does_not(the_split):
     assert len({f.name for f in fields}) == len(fields) > 0
     assert all(f.meaning.startswith(("(", "docs/")) for f in fields), [f.meaning for f in fields][:3]
     assert set(the_split.depends_on()["j1_tan_limit"]) == {"j1_c_F", "j1_tau_clamp"}
+    # each field's formula names only parameters and fields (never an internal value such as cse1 = 2 pi T)
+    shown = {f.name for f in fields} | params
+    for f in fields:
+        words = set(re.findall(r"[A-Za-z_]\w*", f.meaning.split(f"{f.name} = ", 1)[1]))
+        assert words - {"pi", "Min", "Max", "atan"} <= shown, (f.name, f.meaning)
 
 
 def test_numpy_prepared_pair_composes_to_the_step_bit_for_bit(spec):

@@ -96,8 +96,15 @@ def split(prog: Program, port: str = "params") -> Split:
         read |= {x.name for x in st.value.free_symbols}
     fields = [s for s in hoisted if s.name in read]
     sym = _symbols(prog)
-    signals = tuple(Signal(s.name, "SI", f"{s.tag}: {s.name} = {sp.sstr(s.expr)}" if s.tag
-                           else f"{s.name} = {sp.sstr(s.expr)}") for s in fields)
+    # each field's formula for its comment, over parameters and other fields: a hoisted value that is not a
+    # field (e.g. cse1 = 2 pi T) is written out, so a comment never names a value the header does not show
+    formula: dict[str, sp.Expr] = {}
+    field_names = {s.name for s in fields}
+    for s in hoisted:
+        formula[s.name] = s.expr.xreplace({x: formula[x.name] for x in s.expr.free_symbols
+                                           if x.name in formula and x.name not in field_names})
+    signals = tuple(Signal(s.name, "SI", f"{s.tag}: {s.name} = {sp.sstr(formula[s.name])}" if s.tag
+                           else f"{s.name} = {sp.sstr(formula[s.name])}") for s in fields)
     pin = fn.input_index(port)
     params_port = fn.inputs[pin]
 
