@@ -2792,7 +2792,7 @@ void mrm_step_prepared_eval(const double* state, const double* meas, const doubl
     const double inv_T = prepared[0];  /* SI: docs/plant.md sec. 6 reciprocal of a parameter expression: inv_T = 1/T */
     const double j1_v_raw = inv_T*(j1_q_link - j1_pos_prev);  /* docs/plant.md sec. 6 differenced velocity */
     const double j1_vel_filt = state[28];  /* rad/s: filtered velocity x_i2 */
-    const double cse2 = prepared[1];  /* SI: docs/plant.md sec. 6 shared subexpression: cse2 = cse1*j1_velocity_filter_hz */
+    const double cse2 = prepared[1];  /* SI: docs/plant.md sec. 6 shared subexpression: cse2 = 2*pi*T*j1_velocity_filter_hz */
     const double inv_5 = prepared[2];  /* SI: docs/plant.md sec. 6 reciprocal of a parameter expression: inv_5 = 1/(cse2 + 1) */
     const double j1_x2 = j1_vel_filt + cse2*inv_5*(j1_v_raw - j1_vel_filt);  /* docs/plant.md sec. 6 filtered velocity x_i2 */
     state_next[28] = j1_x2;
@@ -2971,7 +2971,7 @@ void mrm_step_prepared_eval(const double* state, const double* meas, const doubl
     const double j1_w_c_4 = state[16];  /* 1: critic weights (57) [4] */
     const double j1_grad_J = j1_grad_sigma_c_0*j1_w_c_0 + j1_grad_sigma_c_1*j1_w_c_1 + j1_grad_sigma_c_2*j1_w_c_2 + j1_grad_sigma_c_3*j1_w_c_3 + j1_grad_sigma_c_4*j1_w_c_4;  /* (64) dJ/dl (A8) */
     const double cse28 = 0.5*j1_grad_J;  /* (64) shared subexpression */
-    const double j1_B = prepared[8];  /* SI: (21) input gain B_i: j1_B = inv_j1_gear*inv_j1_motor_inertia */
+    const double j1_B = prepared[8];  /* SI: (21) input gain B_i: j1_B = inv_j1_gear/j1_motor_inertia */
     const double inv_j1_R = prepared[14];  /* SI: (64) reciprocal of a parameter expression: inv_j1_R = 1/j1_R */
     const double j1_u3_critic = -cse28*inv_j1_R*j1_B;  /* (64) zero-sum control */
     diag[7] = j1_u3_critic;
@@ -3007,7 +3007,7 @@ void mrm_step_prepared_eval(const double* state, const double* meas, const doubl
     const double j1_l_prev = state[29];  /* rad/s: previous filtered error */
     const double j1_ldot_raw = inv_T*(j1_l - j1_l_prev);  /* (57) differenced l (A9a) */
     const double j1_ldot_filt = state[30];  /* rad/s^2: filtered l-dot (A9a) */
-    const double cse33 = prepared[22];  /* SI: (57) shared subexpression: cse33 = cse1*j1_ldot_filter_hz */
+    const double cse33 = prepared[22];  /* SI: (57) shared subexpression: cse33 = 2*pi*T*j1_ldot_filter_hz */
     const double inv_97 = prepared[23];  /* SI: (57) reciprocal of a parameter expression: inv_97 = 1/(cse33 + 1) */
     const double j1_ldot_lp = j1_ldot_filt + cse33*inv_97*(j1_ldot_raw - j1_ldot_filt);  /* (57) filtered l-dot (A9a) */
     state_next[30] = j1_ldot_lp;
@@ -3022,7 +3022,7 @@ void mrm_step_prepared_eval(const double* state, const double* meas, const doubl
     const double j2_pos_prev = state[58];  /* rad: previous position sample of the velocity source */
     const double j2_v_raw = inv_T*(j2_q_link - j2_pos_prev);  /* docs/plant.md sec. 6 differenced velocity */
     const double j2_vel_filt = state[59];  /* rad/s: filtered velocity x_i2 */
-    const double cse35 = prepared[24];  /* SI: docs/plant.md sec. 6 shared subexpression: cse35 = cse1*j2_velocity_filter_hz */
+    const double cse35 = prepared[24];  /* SI: docs/plant.md sec. 6 shared subexpression: cse35 = 2*pi*T*j2_velocity_filter_hz */
     const double inv_112 = prepared[25];  /* SI: docs/plant.md sec. 6 reciprocal of a parameter expression: inv_112 = 1/(cse35 + 1) */
     const double j2_x2 = j2_vel_filt + cse35*inv_112*(j2_v_raw - j2_vel_filt);  /* docs/plant.md sec. 6 filtered velocity x_i2 */
     state_next[59] = j2_x2;
@@ -3241,7 +3241,7 @@ void mrm_step_prepared_eval(const double* state, const double* meas, const doubl
     const double j2_w_c_4 = state[47];  /* 1: critic weights (57) [4] */
     const double j2_grad_J = j2_grad_sigma_c_0*j2_w_c_0 + j2_grad_sigma_c_1*j2_w_c_1 + j2_grad_sigma_c_2*j2_w_c_2 + j2_grad_sigma_c_3*j2_w_c_3 + j2_grad_sigma_c_4*j2_w_c_4;  /* (64) dJ/dl (A8) */
     const double cse63 = 0.5*j2_grad_J;  /* (64) shared subexpression */
-    const double j2_B = prepared[31];  /* SI: (21) input gain B_i: j2_B = inv_j2_gear*inv_j2_motor_inertia */
+    const double j2_B = prepared[31];  /* SI: (21) input gain B_i: j2_B = inv_j2_gear/j2_motor_inertia */
     const double inv_j2_R = prepared[39];  /* SI: (64) reciprocal of a parameter expression: inv_j2_R = 1/j2_R */
     const double j2_u3_critic = -cse63*inv_j2_R*j2_B;  /* (64) zero-sum control */
     diag[24] = j2_u3_critic;
@@ -3277,7 +3277,7 @@ void mrm_step_prepared_eval(const double* state, const double* meas, const doubl
     const double j2_l_prev = state[60];  /* rad/s: previous filtered error */
     const double j2_ldot_raw = inv_T*(j2_l - j2_l_prev);  /* (57) differenced l (A9a) */
     const double j2_ldot_filt = state[61];  /* rad/s^2: filtered l-dot (A9a) */
-    const double cse68 = prepared[47];  /* SI: (57) shared subexpression: cse68 = cse1*j2_ldot_filter_hz */
+    const double cse68 = prepared[47];  /* SI: (57) shared subexpression: cse68 = 2*pi*T*j2_ldot_filter_hz */
     const double inv_206 = prepared[48];  /* SI: (57) reciprocal of a parameter expression: inv_206 = 1/(cse68 + 1) */
     const double j2_ldot_lp = j2_ldot_filt + cse68*inv_206*(j2_ldot_raw - j2_ldot_filt);  /* (57) filtered l-dot (A9a) */
     state_next[61] = j2_ldot_lp;

@@ -423,14 +423,14 @@ typedef union mrm_prepared_values {
     double v[MRM_N_PREPARED];  /* the vector the generated functions use */
     struct {
         double inv_T;  /* [SI] docs/plant.md sec. 6 reciprocal of a parameter expression: inv_T = 1/T */
-        double cse2;  /* [SI] docs/plant.md sec. 6 shared subexpression: cse2 = cse1*j1_velocity_filter_hz */
+        double cse2;  /* [SI] docs/plant.md sec. 6 shared subexpression: cse2 = 2*pi*T*j1_velocity_filter_hz */
         double inv_5;  /* [SI] docs/plant.md sec. 6 reciprocal of a parameter expression: inv_5 = 1/(cse2 + 1) */
         double inv_j1_gear;  /* [SI] (21) reciprocal of a parameter expression: inv_j1_gear = 1/j1_gear */
         double j1_tan_limit;  /* [SI] (13) E9 clamp: j1_tan_limit = Min(1.5706742564823966, atan(j1_c_F*j1_tau_clamp)) */
         double inv_j1_c_F;  /* [SI] (13) reciprocal of a parameter expression: inv_j1_c_F = 1/j1_c_F */
         double inv_j1_c_W;  /* [SI] (13) reciprocal of a parameter expression: inv_j1_c_W = 1/j1_c_W */
         double inv_j1_e_W10;  /* [SI] (13) reciprocal of a parameter expression: inv_j1_e_W10 = 1/j1_e_W10 */
-        double j1_B;  /* [SI] (21) input gain B_i: j1_B = inv_j1_gear*inv_j1_motor_inertia */
+        double j1_B;  /* [SI] (21) input gain B_i: j1_B = inv_j1_gear/j1_motor_inertia */
         double inv_j1_B;  /* [SI] (32) reciprocal of a parameter expression: inv_j1_B = 1/j1_B */
         double inv_j1_id_scale_0;  /* [SI] (34) reciprocal of a parameter expression: inv_j1_id_scale_0 = 1/j1_id_scale_0 */
         double inv_j1_id_scale_1;  /* [SI] (34) reciprocal of a parameter expression: inv_j1_id_scale_1 = 1/j1_id_scale_1 */
@@ -444,16 +444,16 @@ typedef union mrm_prepared_values {
         double cse26;  /* [SI] (52) shared subexpression: cse26 = 6*j1_critic_scale */
         double cse27;  /* [SI] (52) shared subexpression: cse27 = 8*j1_critic_scale */
         double inv_j1_gamma_p;  /* [SI] (65) reciprocal of a parameter expression: inv_j1_gamma_p = 1/j1_gamma_p */
-        double cse33;  /* [SI] (57) shared subexpression: cse33 = cse1*j1_ldot_filter_hz */
+        double cse33;  /* [SI] (57) shared subexpression: cse33 = 2*pi*T*j1_ldot_filter_hz */
         double inv_97;  /* [SI] (57) reciprocal of a parameter expression: inv_97 = 1/(cse33 + 1) */
-        double cse35;  /* [SI] docs/plant.md sec. 6 shared subexpression: cse35 = cse1*j2_velocity_filter_hz */
+        double cse35;  /* [SI] docs/plant.md sec. 6 shared subexpression: cse35 = 2*pi*T*j2_velocity_filter_hz */
         double inv_112;  /* [SI] docs/plant.md sec. 6 reciprocal of a parameter expression: inv_112 = 1/(cse35 + 1) */
         double inv_j2_gear;  /* [SI] (21) reciprocal of a parameter expression: inv_j2_gear = 1/j2_gear */
         double j2_tan_limit;  /* [SI] (13) E9 clamp: j2_tan_limit = Min(1.5706742564823966, atan(j2_c_F*j2_tau_clamp)) */
         double inv_j2_c_F;  /* [SI] (13) reciprocal of a parameter expression: inv_j2_c_F = 1/j2_c_F */
         double inv_j2_c_W;  /* [SI] (13) reciprocal of a parameter expression: inv_j2_c_W = 1/j2_c_W */
         double inv_j2_e_W10;  /* [SI] (13) reciprocal of a parameter expression: inv_j2_e_W10 = 1/j2_e_W10 */
-        double j2_B;  /* [SI] (21) input gain B_i: j2_B = inv_j2_gear*inv_j2_motor_inertia */
+        double j2_B;  /* [SI] (21) input gain B_i: j2_B = inv_j2_gear/j2_motor_inertia */
         double inv_j2_B;  /* [SI] (32) reciprocal of a parameter expression: inv_j2_B = 1/j2_B */
         double inv_j2_id_scale_0;  /* [SI] (34) reciprocal of a parameter expression: inv_j2_id_scale_0 = 1/j2_id_scale_0 */
         double inv_j2_id_scale_1;  /* [SI] (34) reciprocal of a parameter expression: inv_j2_id_scale_1 = 1/j2_id_scale_1 */
@@ -469,7 +469,7 @@ typedef union mrm_prepared_values {
         double cse61;  /* [SI] (52) shared subexpression: cse61 = 6*j2_critic_scale */
         double cse62;  /* [SI] (52) shared subexpression: cse62 = 8*j2_critic_scale */
         double inv_j2_gamma_p;  /* [SI] (65) reciprocal of a parameter expression: inv_j2_gamma_p = 1/j2_gamma_p */
-        double cse68;  /* [SI] (57) shared subexpression: cse68 = cse1*j2_ldot_filter_hz */
+        double cse68;  /* [SI] (57) shared subexpression: cse68 = 2*pi*T*j2_ldot_filter_hz */
         double inv_206;  /* [SI] (57) reciprocal of a parameter expression: inv_206 = 1/(cse68 + 1) */
         double cse16;  /* [SI] (42) shared subexpression: cse16 = 2*inv_j1_id_scale_2*inv_j1_id_width */
         double cse51;  /* [SI] (42) shared subexpression: cse51 = 2*inv_j2_id_scale_4*inv_j2_id_width */
