@@ -26,7 +26,7 @@ import numpy as np
 
 from mrm_codegen import __version__, output
 from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross, exp_bound, tan_bound
-from mrm_codegen.backends.c import targets
+from mrm_codegen.backends.c import prepared, targets
 from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline import build, inputs
@@ -227,7 +227,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
                  **({"urdf": spec.urdf_chain.record()} if spec.urdf_chain is not None else {})},
         "precisions": precs,
         "c": {
-            "standard": "C99, #include <math.h> only; no heap, no mutable globals, no VLAs; reentrant",
+            "standard": "C99, #include <math.h> and <stdint.h> only; no heap, no mutable globals, no VLAs; reentrant",
             "libraries": {p: {"header": f"c/{FILE_BASE[p]}.h", "source": f"c/{FILE_BASE[p]}.c",
                               "prefix": PREFIX[p], "real": "double" if p == "double" else "float"}
                           for p in precs},
@@ -239,9 +239,10 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
                       "docs": "docs/embedded.md of mrm-codegen"},
             "flat_api": {"default_params": "<prefix>default_params", "check_params": "<prefix>check_params",
                          "init": "<prefix>aci_init", "step": "<prefix>aci_step",
-                         "status_message": "<prefix>status_message",
+                         "status_message": "<prefix>status_message", **prepared.FLAT_API,
                          "structs": ["<prefix>params", "<prefix>state", "<prefix>meas", "<prefix>ref",
-                                     "<prefix>output"]},
+                                     "<prefix>output", "<prefix>prepared"]},
+            "prepared": prepared.manifest_entry(build.prepared_split(st), NUMPY_PREFIX),
             "status_codes": [{"value": v, "name": f"<PREFIX>{s}", "meaning": m} for v, s, m in c.STATUS_CODES],
             # the one list the generated check_params holds to divisor_params_range (else ERR_PARAMS)
             "divisor_params": [cp.name for cp in checked],
