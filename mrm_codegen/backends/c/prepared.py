@@ -46,7 +46,7 @@ class PreparedMixin:
     ct: str
     pr: CPrinter
     precision: str
-    exp_symbol: str | None
+    kernels: dict[str, str]
     split: Split
     # also from the library builder: t(), _union(), _eval_proto()
 
@@ -87,7 +87,7 @@ class PreparedMixin:
             ins, outs = port_arg_names(prog.fn)
             functions += ["/*", *function_doc(prog.fn), " */", self._eval_proto(prog.fn), "{",
                           *emit_function_body(prog, self.precision, ins, outs, alias_safe=False,
-                                              exp_symbol=self.exp_symbol),
+                                              kernels=self.kernels),
                           "}", ""]
         v = self._prepared_values()
         return render("prepared.c.in", {**v, "UT_ZERO": f"({v['UT']})0", "FUNCTIONS": functions}
