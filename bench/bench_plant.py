@@ -77,28 +77,28 @@ def plant_cost(n: int, level: str) -> tuple[float, float, int]:
     return t1 - t0, time.perf_counter() - t1, len(fns["plant_rk4"].body)
 
 
-def command_cost(argv: list[str], cache: Path) -> tuple[float, float]:
-    """Wall and CPU (user + system of the child) seconds of one ``mrm-codegen`` command."""
+def command_cost(argv: list[str], cache: Path) -> tuple[float, float, int]:
+    """Wall and CPU (user + system of the child) seconds and the exit code of one ``mrm-codegen`` command."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "mrm_codegen", *argv], check=False, capture_output=True,
-                   env={**os.environ, "MRM_CODEGEN_CACHE": str(cache)})
+    rc = subprocess.run([sys.executable, "-m", "mrm_codegen", *argv], check=False, capture_output=True,
+                        env={**os.environ, "MRM_CODEGEN_CACHE": str(cache)}).returncode
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), rc
 
 
 def commands_table() -> list[str]:
-    lines = ["| spec | n | command | wall, cold C cache (s) | CPU (s) | wall, warm (s) | CPU (s) |",
-             "|---|---:|---|---:|---:|---:|---:|"]
+    lines = ["| spec | n | command | exit | wall, cold C cache (s) | CPU (s) | wall, warm (s) | CPU (s) |",
+             "|---|---:|---|---:|---:|---:|---:|---:|"]
     with tempfile.TemporaryDirectory() as tmp:
         for spec, n in (("specs/reference.toml", 2), ("examples/planar4.toml", 4)):
             cache = Path(tmp) / f"cache{n}"
             for name, argv in (("simulate --duration 20", ["simulate", "--duration", "20", "--quiet"]),
                                ("verify", ["verify", "--quiet"])):
                 full = [*argv, "--spec", str(ROOT / spec), "--out", str(Path(tmp) / f"{name[:3]}{n}")]
-                (w0, c0), (w1, c1) = command_cost(full, cache), command_cost(full, cache)
-                lines.append(f"| `{spec}` | {n} | `{name}` | {w0:.1f} | {c0:.1f} | {w1:.1f} | {c1:.1f} |")
+                (w0, c0, rc), (w1, c1, _) = command_cost(full, cache), command_cost(full, cache)
+                lines.append(f"| `{spec}` | {n} | `{name}` | {rc} | {w0:.1f} | {c0:.1f} | {w1:.1f} | {c1:.1f} |")
     return lines
 
 
