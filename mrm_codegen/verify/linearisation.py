@@ -8,7 +8,7 @@ The loop, per joint, at rest (constant reference q_d(0), q̇_d = q̈_d = 0, no g
   by :mod:`~mrm_codegen.backends.casadi`): velocity filter, (24), (13), (32), (36)–(38), (50), (64),
   (71), forward Euler at T;
 * a rigid linear joint: (M_ii + I_m γ²) q̈ = γ(u − f_b q̇) with the link inertia M_ii at q_d(0) of the
-  plant's arm (docs/plant.md §2; the plant's own mass matrix, :func:`~mrm_codegen.plant.layout.link_inertias`)
+  plant's arm (docs/plant.md §2; the plant's own mass matrix, :func:`~mrm_codegen.plant.parameters.link_inertias`)
   and the true viscous friction, held by a zero-order hold (exact discretisation);
 * the measurements: link encoder q, motor encoder θ_M = γ(q ± δ(τ_J)) with the plant's true compliance
   (4), (8), (11), τ_J = M_ii q̈ at the end of the last interval (so τ̂_F feeds back one sample late), and
