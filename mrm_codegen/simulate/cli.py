@@ -136,6 +136,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     path = Path(spec_path) if spec_path is not None else shipped_spec_path()
     settings = {
         "mrm_codegen_version": __version__, "spec": output.shown_spec(spec_path), "spec_sha256": spec_sha256(path),
+        **({"urdf": spec.urdf_chain.record()} if spec.urdf_chain is not None else {}),
         "duration_s": first.duration, "controller_period_s": first.T, "controller_rate_hz": 1.0 / first.T,
         "plant_dt_s": first.h, "plant_integrator": "RK4, fixed step", "zero_order_hold": True,
         "plant_level": first.ps.level, "collision_mode": spec.plant.collisions.mode, "seed": first.seed,

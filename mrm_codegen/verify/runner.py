@@ -147,7 +147,7 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
     header = {
         "tool": report.tool_header(),
         "spec": {"name": spec.meta.name, "file": spec_shown if spec_shown is not None else output.shown_path(spec_file),
-                 "sha256": sha},
+                 "sha256": sha, **({"urdf": spec.urdf_chain.record()} if spec.urdf_chain is not None else {})},
         "generated": generated_files(sha),
         "simulation": sim_header,
         "checks": list(checks),
