@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from mrm_codegen import __version__, output
-from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross, exp_bound, tan_bound
-from mrm_codegen.backends.c import prepared, targets
+from mrm_codegen.backends import accuracy, box_bound, budget, c, contract, cross
+from mrm_codegen.backends.c import math_kernels, prepared, targets
 from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline import build, inputs
@@ -302,11 +302,9 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
             "transcendental_calls": programs[fn.name].transcendental_calls(),
         })
     if math == "kernels":
-        manifest["c"]["standard"] = manifest["c"]["standard"].replace("<math.h> only", "<math.h> and <stdint.h> only")
-        manifest["c"]["math"] = {"exp": exp_bound.manifest_entry(precs), "tan": tan_bound.manifest_entry(precs)}
+        manifest["c"]["math"] = math_kernels.manifest_entry(precs)
         manifest["error_budget"]["method"] = manifest["error_budget"]["method"].replace(
-            "libm exp/tan/atan/tanh",
-            "exp and tan within the generated kernels' proven bounds (c.math), libm atan/tanh")
+            math_kernels.BUDGET_FUNCTIONS["libm"], math_kernels.BUDGET_FUNCTIONS["kernels"])
     manifest["error_budget"]["summary"] = {
         fn.name: {port.name: _budget_summary(budgets[fn.name][k]) for k, port in enumerate(fn.outputs)}
         for fn in (step, init)}

@@ -233,7 +233,8 @@ def _preflight(out: Path, shown: str, record: Record) -> list[str]:
             raise UserError(f"--out {shown}: is a mount point, which cannot be replaced; give a folder inside it")
         where = _existing_ancestor(out.parent, shown)
         try:  # the real test: os.access is True on a read-only mount (and always for root)
-            os.rmdir(tempfile.mkdtemp(prefix=f".{out.name}.probe-", dir=where))
+            with _signals_held():  # an interrupt between the probe's mkdir and rmdir would leave it behind
+                os.rmdir(tempfile.mkdtemp(prefix=f".{out.name}.probe-", dir=where))
         except OSError as exc:
             raise UserError(f"--out {shown}: cannot write in {where} ({exc.strerror or exc})") from None
         if not out.is_dir() or not any(out.iterdir()):
@@ -290,7 +291,8 @@ def replace_folder(out: Path, shown: str, record: Record, fill: Callable[[Path],
     swapped = False
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
+        with _signals_held():  # an interrupt between mkdtemp's mkdir and this assignment would leak the folder
+            stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
         fill(stage)
         own, _ = _audit(stage, record)
         listed = _record_doc(stage, record)["files"] if own is None else {}
