@@ -179,6 +179,32 @@ def test_every_changed_parameter_is_refused_until_prepared_again(sources, spec, 
 
 
 @pytest.mark.parametrize("precision", ["double", "single"])
+def test_two_parameters_scaled_by_a_power_of_two_are_refused(sources, spec, precision, tmp_path):
+    """Every pair of parameters scaled by the same power of two without re-preparing (the fuzz finding: a
+    plain FNV-1a multiply never carries a change of the exponent bits downwards, so two such changes
+    cancelled with probability about 2^-9 in float). The rotation of each round folds them into the low half."""
+    flat = Flat(sources, precision, tmp_path)
+    state, meas, ref, params = (a[0] for a in _draws(spec, flat, 1, 18))
+    prep = flat.Prepared()
+    assert flat.call("aci_prepare", params, ctypes.pointer(prep)) == OK
+    stale = flat.status["ERR_STALE_PREPARED"]
+    n = flat.size["PARAMS"]
+    s, out = state.copy(), np.zeros(flat.size["OUTPUT"], flat.t)
+    ran = []
+    for scale in (flat.t(2.0**-4), flat.t(2.0)):
+        for i in range(n):
+            for j in range(i + 1, n):
+                changed = params.copy()
+                changed[[i, j]] *= scale
+                if changed.tobytes() == params.tobytes():
+                    continue  # both zero: nothing changed
+                if flat.call("aci_step_prepared", changed, ctypes.pointer(prep), s, meas, ref, out) != stale:
+                    ran.append((i, j, float(scale)))
+    assert not ran, f"{len(ran)} stale pairs ran, e.g. {ran[:5]}"
+    assert s.tobytes() == state.tobytes()
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
 def test_a_refused_prepare_leaves_a_prepared_that_the_step_refuses(sources, spec, precision, tmp_path):
     flat = Flat(sources, precision, tmp_path)
     state, meas, ref, params = (a[0] for a in _draws(spec, flat, 1, 17))

@@ -32,8 +32,9 @@ def manifest_entry(cut: Split, numpy_prefix: str) -> dict:
     return {"c_eval": {"prepare": "<prefix>prepare_eval", "step_prepared": "<prefix>step_prepared_eval"},
             "numpy": {"prepare": numpy_prefix + cut.prepare.fn.name,
                       "step_prepared": numpy_prefix + cut.step_prepared.fn.name},
-            "checksum": "FNV-1a over every params element's IEEE bits (64-bit words in double, 32-bit in float), "
-                        "written by aci_prepare, compared first by aci_step_prepared (else ERR_STALE_PREPARED)",
+            "checksum": "h = rotl((h ^ w) * FNV prime, half the width) from FNV-1a's offset basis over every params "
+                        "element's IEEE bits (64-bit words in double, 32-bit in float), written by aci_prepare, "
+                        "compared first by aci_step_prepared (else ERR_STALE_PREPARED)",
             "error_budget": "that of step: step_prepared after prepare performs the step's operations in its order",
             "fields": [{"name": f.name, "meaning": f.meaning, "params": sorted(deps[f.name])} for f in cut.fields]}
 
@@ -52,7 +53,8 @@ class PreparedMixin:
 
     def _prepared_values(self) -> dict[str, str]:
         ut, bits, basis, prime = _FNV[self.precision]
-        return {"P": self.p, "PU": self.P, "CT": self.ct, "UT": ut, "UBITS": bits, "BASIS": basis, "PRIME": prime}
+        return {"P": self.p, "PU": self.P, "CT": self.ct, "UT": ut, "UBITS": bits, "BASIS": basis, "PRIME": prime,
+                "HALF": str(int(bits) // 2)}
 
     def prepared_size(self) -> tuple[str, int]:
         return f"{self.P}N_PREPARED", len(self.split.fields)
