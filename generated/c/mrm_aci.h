@@ -478,7 +478,7 @@ typedef union mrm_prepared_values {
 
 typedef struct mrm_prepared {
     mrm_prepared_values values;
-    uint64_t params_checksum;  /* FNV-1a (64-bit) of the params' bits, written by mrm_aci_prepare */
+    uint64_t params_checksum;  /* checksum of the params' bits (FNV-1a with a rotation, 64-bit), by mrm_aci_prepare */
 } mrm_prepared;
 /* the degraded mode's configuration (from mrm_degraded_init; may be changed at run time) and memory */
 #define MRM_DEGRADED_HOLD_PERIODS 40

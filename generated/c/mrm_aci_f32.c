@@ -2683,12 +2683,22 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
     return status;
 }
 
-/* The params checksum of the prepared step: FNV-1a over the parameters' IEEE bit patterns, one
- * 32-bit word per parameter, every element of params in order: h = (h ^ w_k) * prime (mod 2^32).
- * For fixed w_k a round is a bijection of h (xor, then a multiply by an odd number), and for fixed h it
- * is injective in w_k, so a change of any single parameter (any bit of it, -0.0 against +0.0 included)
- * always changes the final h. Several changed parameters collide with probability about 2^-32
- * (not excluded by construction). Unrolled by four (2 instructions per parameter on x86-64). */
+/* The params checksum of the prepared step: over the parameters' IEEE bit patterns, one 32-bit word
+ * per parameter, every element of params in order, h = rotl((h ^ w_k) * prime, 16) (mod 2^32; FNV-1a's
+ * offset basis and prime, with a rotation). For fixed w_k a round is a bijection of h (xor, a multiply by
+ * an odd number, a rotation), and for fixed h it is injective in w_k, so a change of any single parameter
+ * (any bit of it, -0.0 against +0.0 included) always changes the final h. The rotation is there because
+ * a multiply only carries a difference upwards: without it a change confined to the high bits (a
+ * parameter scaled by a power of two changes only its exponent field) stays in the high bits, and two such
+ * changes cancel with probability about 2^-9 in float (fuzz finding, docs/embedded.md); with it the
+ * high, well-mixed bits of each product are folded into the low half before the next round. Several
+ * changed parameters are not excluded from colliding (no hash of this size can); unrolled by four. */
+static inline uint32_t mrm_f32_checksum_round(uint32_t h, uint32_t w)
+{
+    const uint32_t m = (h ^ w) * 16777619u;
+    return (m << 16) | (m >> 16);
+}
+
 static uint32_t mrm_f32_params_checksum(const mrm_f32_params* params)
 {
     uint32_t h = 2166136261u;
@@ -2700,15 +2710,15 @@ static uint32_t mrm_f32_params_checksum(const mrm_f32_params* params)
         w.value[1] = params->v[k + 1];
         w.value[2] = params->v[k + 2];
         w.value[3] = params->v[k + 3];
-        h = (h ^ w.bits[0]) * 16777619u;
-        h = (h ^ w.bits[1]) * 16777619u;
-        h = (h ^ w.bits[2]) * 16777619u;
-        h = (h ^ w.bits[3]) * 16777619u;
+        h = mrm_f32_checksum_round(h, w.bits[0]);
+        h = mrm_f32_checksum_round(h, w.bits[1]);
+        h = mrm_f32_checksum_round(h, w.bits[2]);
+        h = mrm_f32_checksum_round(h, w.bits[3]);
     }
     for (; k < MRM_F32_N_PARAMS; ++k) {
         union { float value; uint32_t bits; } w;
         w.value = params->v[k];
-        h = (h ^ w.bits) * 16777619u;
+        h = mrm_f32_checksum_round(h, w.bits);
     }
     return h;
 }

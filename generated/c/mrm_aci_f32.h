@@ -481,7 +481,7 @@ typedef union mrm_f32_prepared_values {
 
 typedef struct mrm_f32_prepared {
     mrm_f32_prepared_values values;
-    uint32_t params_checksum;  /* FNV-1a (32-bit) of the params' bits, written by mrm_f32_aci_prepare */
+    uint32_t params_checksum;  /* checksum of the params' bits (FNV-1a with a rotation, 32-bit), by mrm_f32_aci_prepare */
 } mrm_f32_prepared;
 /* the degraded mode's configuration (from mrm_f32_degraded_init; may be changed at run time) and memory */
 #define MRM_F32_DEGRADED_HOLD_PERIODS 40
