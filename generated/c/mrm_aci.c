@@ -2591,7 +2591,7 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
 }
 
 /* The params checksum of the prepared step: over the parameters' IEEE bit patterns, one 64-bit word
- * per parameter, every element of params in order, h = rotl((h ^ w_k) * prime, 32) (mod 2^64; FNV-1a's
+ * per parameter in four lanes (below), each h = rotl((h ^ w_k) * prime, 32) (mod 2^64; FNV-1a's
  * offset basis and prime, with a rotation). For fixed w_k a round is a bijection of h (xor, a multiply by
  * an odd number, a rotation), and for fixed h it is injective in w_k, so a change of any single parameter
  * (any bit of it, -0.0 against +0.0 included) always changes the final h. The rotation is there because
@@ -2599,7 +2599,7 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
  * parameter scaled by a power of two changes only its exponent field) stays in the high bits, and two such
  * changes cancel with probability about 2^-9 in float (fuzz finding, docs/embedded.md); with it the
  * high, well-mixed bits of each product are folded into the low half before the next round. Several
- * changed parameters are not excluded from colliding (no hash of this size can); unrolled by four. */
+ * changed parameters are not excluded from colliding (no hash of this size can). */
 static inline uint64_t mrm_checksum_round(uint64_t h, uint64_t w)
 {
     const uint64_t m = (h ^ w) * 1099511628211u;
@@ -2608,7 +2608,13 @@ static inline uint64_t mrm_checksum_round(uint64_t h, uint64_t w)
 
 static uint64_t mrm_params_checksum(const mrm_params* params)
 {
-    uint64_t h = 14695981039346656037u;
+    /* four lanes, element k in lane k % 4 (the remainder in lane 0): four independent multiply chains
+     * instead of one 153-long chain of multiply latencies; a lane is a chain of bijections, and the final
+     * combination is injective in each lane, so the single-change guarantee is kept */
+    uint64_t h0 = 14695981039346656037u;
+    uint64_t h1 = 14695981039346656037u;
+    uint64_t h2 = 14695981039346656037u;
+    uint64_t h3 = 14695981039346656037u;
     const int m = MRM_N_PARAMS - MRM_N_PARAMS % 4;
     int k = 0;
     for (; k < m; k += 4) {
@@ -2617,17 +2623,17 @@ static uint64_t mrm_params_checksum(const mrm_params* params)
         w.value[1] = params->v[k + 1];
         w.value[2] = params->v[k + 2];
         w.value[3] = params->v[k + 3];
-        h = mrm_checksum_round(h, w.bits[0]);
-        h = mrm_checksum_round(h, w.bits[1]);
-        h = mrm_checksum_round(h, w.bits[2]);
-        h = mrm_checksum_round(h, w.bits[3]);
+        h0 = mrm_checksum_round(h0, w.bits[0]);
+        h1 = mrm_checksum_round(h1, w.bits[1]);
+        h2 = mrm_checksum_round(h2, w.bits[2]);
+        h3 = mrm_checksum_round(h3, w.bits[3]);
     }
     for (; k < MRM_N_PARAMS; ++k) {
         union { double value; uint64_t bits; } w;
         w.value = params->v[k];
-        h = mrm_checksum_round(h, w.bits);
+        h0 = mrm_checksum_round(h0, w.bits);
     }
-    return h;
+    return mrm_checksum_round(mrm_checksum_round(mrm_checksum_round(mrm_checksum_round(14695981039346656037u, h0), h1), h2), h3);
 }
 
 /*

@@ -2684,7 +2684,7 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
 }
 
 /* The params checksum of the prepared step: over the parameters' IEEE bit patterns, one 32-bit word
- * per parameter, every element of params in order, h = rotl((h ^ w_k) * prime, 16) (mod 2^32; FNV-1a's
+ * per parameter in four lanes (below), each h = rotl((h ^ w_k) * prime, 16) (mod 2^32; FNV-1a's
  * offset basis and prime, with a rotation). For fixed w_k a round is a bijection of h (xor, a multiply by
  * an odd number, a rotation), and for fixed h it is injective in w_k, so a change of any single parameter
  * (any bit of it, -0.0 against +0.0 included) always changes the final h. The rotation is there because
@@ -2692,7 +2692,7 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
  * parameter scaled by a power of two changes only its exponent field) stays in the high bits, and two such
  * changes cancel with probability about 2^-9 in float (fuzz finding, docs/embedded.md); with it the
  * high, well-mixed bits of each product are folded into the low half before the next round. Several
- * changed parameters are not excluded from colliding (no hash of this size can); unrolled by four. */
+ * changed parameters are not excluded from colliding (no hash of this size can). */
 static inline uint32_t mrm_f32_checksum_round(uint32_t h, uint32_t w)
 {
     const uint32_t m = (h ^ w) * 16777619u;
@@ -2701,7 +2701,13 @@ static inline uint32_t mrm_f32_checksum_round(uint32_t h, uint32_t w)
 
 static uint32_t mrm_f32_params_checksum(const mrm_f32_params* params)
 {
-    uint32_t h = 2166136261u;
+    /* four lanes, element k in lane k % 4 (the remainder in lane 0): four independent multiply chains
+     * instead of one 153-long chain of multiply latencies; a lane is a chain of bijections, and the final
+     * combination is injective in each lane, so the single-change guarantee is kept */
+    uint32_t h0 = 2166136261u;
+    uint32_t h1 = 2166136261u;
+    uint32_t h2 = 2166136261u;
+    uint32_t h3 = 2166136261u;
     const int m = MRM_F32_N_PARAMS - MRM_F32_N_PARAMS % 4;
     int k = 0;
     for (; k < m; k += 4) {
@@ -2710,17 +2716,17 @@ static uint32_t mrm_f32_params_checksum(const mrm_f32_params* params)
         w.value[1] = params->v[k + 1];
         w.value[2] = params->v[k + 2];
         w.value[3] = params->v[k + 3];
-        h = mrm_f32_checksum_round(h, w.bits[0]);
-        h = mrm_f32_checksum_round(h, w.bits[1]);
-        h = mrm_f32_checksum_round(h, w.bits[2]);
-        h = mrm_f32_checksum_round(h, w.bits[3]);
+        h0 = mrm_f32_checksum_round(h0, w.bits[0]);
+        h1 = mrm_f32_checksum_round(h1, w.bits[1]);
+        h2 = mrm_f32_checksum_round(h2, w.bits[2]);
+        h3 = mrm_f32_checksum_round(h3, w.bits[3]);
     }
     for (; k < MRM_F32_N_PARAMS; ++k) {
         union { float value; uint32_t bits; } w;
         w.value = params->v[k];
-        h = mrm_f32_checksum_round(h, w.bits);
+        h0 = mrm_f32_checksum_round(h0, w.bits);
     }
-    return h;
+    return mrm_f32_checksum_round(mrm_f32_checksum_round(mrm_f32_checksum_round(mrm_f32_checksum_round(2166136261u, h0), h1), h2), h3);
 }
 
 /*
