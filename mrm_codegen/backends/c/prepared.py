@@ -32,9 +32,10 @@ def manifest_entry(cut: Split, numpy_prefix: str) -> dict:
     return {"c_eval": {"prepare": "<prefix>prepare_eval", "step_prepared": "<prefix>step_prepared_eval"},
             "numpy": {"prepare": numpy_prefix + cut.prepare.fn.name,
                       "step_prepared": numpy_prefix + cut.step_prepared.fn.name},
-            "checksum": "h = rotl((h ^ w) * FNV prime, half the width) from FNV-1a's offset basis over every params "
-                        "element's IEEE bits (64-bit words in double, 32-bit in float), written by aci_prepare, "
-                        "compared first by aci_step_prepared (else ERR_STALE_PREPARED)",
+            "checksum": "rounds h = rotl((h ^ w) * FNV prime, half the width) from FNV-1a's offset basis over every "
+                        "params element's IEEE bits (64-bit words in double, 32-bit in float), in four lanes "
+                        "(element k in lane k % 4) combined by four more rounds; written by aci_prepare, compared "
+                        "first by aci_step_prepared (else ERR_STALE_PREPARED)",
             "error_budget": "that of step: step_prepared after prepare performs the step's operations in its order",
             "fields": [{"name": f.name, "meaning": f.meaning, "params": sorted(deps[f.name])} for f in cut.fields]}
 
