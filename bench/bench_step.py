@@ -392,8 +392,10 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
           "SSE-encoded exp wrapper stalled: 2,600-3,800 ns per step instead of 310 (callgrind cannot see it). "
           "The generated sources now carry `#pragma GCC target(\"no-avx512f\")` (gcc on x86 only), which gives "
           "the -O3 -march=native column above; clang was not affected.", ""]
+    if not rows:  # --skip-scaling: the table of the last run that measured it, marked as such
+        L += _kept_scaling_section(path)
     if rows:
-        L += ["## Generation time and C size vs number of joints", "",
+        L += [SCALING_HEADING, "",
               "In-process `build_files` (both precisions, NumPy, manifest with error budgets). \"IR\" is "
               "building the symbolic step/init/components (`mrm_codegen.symbolic`), \"rest\" is lowering, CSE, "
               "printing and the error budgets (`mrm_codegen.backends`, `generate`).", "",
@@ -415,6 +417,22 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
     _replace_block(path, "\n".join(L) + "\n")
 
 
+SCALING_HEADING = "## Generation time and C size vs number of joints"
+KEPT_NOTE = ("The scaling table above is kept from the last run that measured it (`--skip-scaling` since); "
+             "instructions do not depend on the machine's load, times do.")
+
+
+def _kept_scaling_section(path: Path) -> list[str]:
+    """The scaling section of the current block of ``path`` (without an older kept-note), then the note."""
+    old = path.read_text() if path.exists() else ""
+    if SCALING_HEADING not in old or END not in old:
+        return []
+    section = old[old.index(SCALING_HEADING):old.index(END)].rstrip("\n").split("\n")
+    section = [ln for ln in section if not ln.startswith(("This table is kept", KEPT_NOTE))]
+    section = [ln for k, ln in enumerate(section) if ln or (k and section[k - 1])]  # no double blank line
+    return [*section, "", KEPT_NOTE, ""]
+
+
 def _prepared_section(res: dict, cas: dict) -> list[str]:
     """The `kernels + prepare` rows against issue 15's goal (0.65x CasADi's instructions)."""
     kern, kflat, core, flat, prep = res["k"], res["g"], res["q"], res["p"], res["r"]
@@ -432,11 +450,11 @@ def _prepared_section(res: dict, cas: dict) -> list[str]:
             f"(same kernels): its checks cost {flat['ir'] - core['ir']:,.0f} over the core, those of "
             f"`mrm_aci_step` {kflat['ir'] - kern['ir']:,.0f} (the checksum of the params replaces check_params). "
             f"`mrm_aci_prepare` itself: {prep['ir']:,.0f} instructions, once per change of params.",
-            f"- What remains in the core: 40 exp in the kernel (about {(res['e']['ir'] - kern['ir']) / 40:.0f} "
-            "instructions fewer each than glibc's; about 40 each), 2 tan calls to glibc, and the law's arithmetic "
-            "with its loads and stores (the identifier and critic Gaussians, (42), (57), the actors): the "
-            "tan kernel and the shared exponentials (issue 15 items 1-2) are what is left to reach the goal; "
-            "the prepared values are 51 loads from the prepared struct instead of their computation.",
+            "- What remains in the core: the 40 exp and 2 tan kernel calls (about 40 and 60 instructions each, "
+            "docs/accuracy.md) and the law's arithmetic with its loads and stores (the identifier and critic "
+            "Gaussians, (42), (57), the actors); the prepared values are 51 loads from the prepared struct "
+            "instead of their computation. Shared exponentials would take about 300 instructions more but widen "
+            "131 of the manifest's budgets (docs/accuracy.md, \"Shared exponentials\"), so they are not used.",
             ""]
 
 
