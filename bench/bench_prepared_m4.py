@@ -101,7 +101,8 @@ def section(res: dict[tuple[str, str], dict], steps: int) -> str:
         + ("" if met else f", missed by {best - goal:,.0f} instructions") + "). The prepared step saves "
         f"{saved('libm'):,} instructions with newlib and {saved('kernels'):,} with the kernels: newlib's 2 "
         "`atanf`, the reciprocals (one `vdiv` each, 14 cycles) and the filter "
-        "coefficients, and `check_params` (replaced by the params checksum: 32-bit FNV-1a rounds with a rotation, in four lanes, docs/embedded.md).", "", END])
+        "coefficients, and `check_params` (replaced by the params checksum: 32-bit FNV-1a rounds with a "
+        "rotation, in four lanes, docs/embedded.md).", "", END])
 
 
 def main() -> int:
