@@ -6,6 +6,7 @@ import os
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mrm_codegen.backends.c import targets
@@ -38,3 +39,18 @@ def copy_library(dest: Path) -> Path:
         if p.suffix in (".c", ".h") and p.name != "main.c":
             shutil.copy(p, dest / p.name)
     return dest
+
+
+def manifest_budget(manifest: dict, fn: str, port: str, precision: str) -> np.ndarray:
+    """Per signal of ``fn``'s output ``port``: the manifest's error budget for ``precision`` (bound, else sampled)."""
+    f = next(f for f in manifest["functions"] if f["name"] == fn)
+    p = next(p for p in f["outputs"] if p["name"] == port)
+    return np.array([s["error_budget"].get(f"{precision}_bound", s["error_budget"].get(f"{precision}_sampled"))
+                     for s in p["signals"]])
+
+
+def violations(got: np.ndarray, want: np.ndarray, tol: np.ndarray, what: str) -> list[str]:
+    """One line per signal whose largest |got - want| over the steps exceeds its tolerance."""
+    err = np.max(np.abs(np.atleast_2d(got).astype(np.float64) - np.atleast_2d(want)), axis=0)
+    bad = np.flatnonzero(~(err <= tol))  # NaN fails too
+    return [f"{what}[{j}]: |diff| {err[j]:.3g} > {tol[j]:.3g}" for j in bad]

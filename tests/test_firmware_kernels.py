@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 import pytest
-from firmware_cases import CDIR, M4F, ROOT, require
+from firmware_cases import CDIR, M4F, ROOT, manifest_budget, require, violations
 
 from mrm_codegen.backends import cross, resources, toolchain
 from mrm_codegen.backends.c.firmware import ideal_tracking_inputs
@@ -26,19 +26,6 @@ from mrm_codegen.validation import load_valid_spec
 
 STEPS = 1000
 LIB, PREFIX = "mrm_aci_f32", "mrm_f32_"
-
-
-def _budget(manifest: dict, fn: str, port: str, precision: str) -> np.ndarray:
-    f = next(f for f in manifest["functions"] if f["name"] == fn)
-    p = next(p for p in f["outputs"] if p["name"] == port)
-    return np.array([s["error_budget"].get(f"{precision}_bound", s["error_budget"].get(f"{precision}_sampled"))
-                     for s in p["signals"]])
-
-
-def _violations(got: np.ndarray, want: np.ndarray, tol: np.ndarray, what: str) -> list[str]:
-    err = np.max(np.abs(np.atleast_2d(got).astype(np.float64) - np.atleast_2d(want)), axis=0)
-    bad = np.flatnonzero(~(err <= tol))  # NaN fails too
-    return [f"{what}[{j}]: |diff| {err[j]:.3g} > {tol[j]:.3g}" for j in bad]
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +63,9 @@ def _free_run(lib, rec, p):
 def test_kernels_on_the_m4f_within_the_budgets(case):
     rec, run, libs, p = case["rec"], case["run"], case["libs"], case["params"]
     assert not np.any(run.status), f"status {sorted(set(run.status.tolist()))}"
-    bs = {port: _budget(case["manifest"], "step", port, "single") for port in ("u", "state_next", "diag")}
-    bd = {port: _budget(case["double_manifest"], "step", port, "double") for port in ("u", "state_next", "diag")}
+    ports = ("u", "state_next", "diag")
+    bs = {port: manifest_budget(case["manifest"], "step", port, "single") for port in ports}
+    bd = {port: manifest_budget(case["double_manifest"], "step", port, "double") for port in ports}
     k = np.broadcast_to(p, (STEPS, p.size))
     host32 = libs["single"]("step", rec.state.astype(np.float32), rec.meas.astype(np.float32),
                             rec.ref.astype(np.float32), k)
@@ -85,10 +73,10 @@ def test_kernels_on_the_m4f_within_the_budgets(case):
     bad: list[str] = []
     for port, got, h32, h64 in zip(("u", "state_next", "diag"), (run.u_replay, run.state_next, run.diag), host32,
                                    host64, strict=True):
-        bad += _violations(got, h32, 2 * bs[port], f"replay {port} vs host kernels float32")
-        bad += _violations(got, h64, bs[port] + bd[port], f"replay {port} vs double")
-    bad += _violations(run.u, _free_run(libs["single"], rec, p), bs["u"], "free-running u vs host float32")
-    bad += _violations(run.u, _free_run(libs["double"], rec, p), bs["u"], "free-running u vs double")
+        bad += violations(got, h32, 2 * bs[port], f"replay {port} vs host kernels float32")
+        bad += violations(got, h64, bs[port] + bd[port], f"replay {port} vs double")
+    bad += violations(run.u, _free_run(libs["single"], rec, p), bs["u"], "free-running u vs host float32")
+    bad += violations(run.u, _free_run(libs["double"], rec, p), bs["u"], "free-running u vs double")
     assert not bad, "\n".join(bad)
 
 

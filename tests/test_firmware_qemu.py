@@ -21,7 +21,7 @@ import json
 
 import numpy as np
 import pytest
-from firmware_cases import CDIR, M4F, ROOT, require
+from firmware_cases import CDIR, M4F, ROOT, manifest_budget, require, violations
 
 from mrm_codegen.backends import cross, toolchain
 from mrm_codegen.pipeline.build import build_functions
@@ -34,17 +34,7 @@ MANIFEST = json.loads((ROOT / "generated" / "manifest.json").read_text())
 
 
 def budget(fn: str, port: str, precision: str) -> np.ndarray:
-    f = next(f for f in MANIFEST["functions"] if f["name"] == fn)
-    p = next(p for p in f["outputs"] if p["name"] == port)
-    return np.array([s["error_budget"].get(f"{precision}_bound", s["error_budget"].get(f"{precision}_sampled"))
-                     for s in p["signals"]])
-
-
-def violations(got: np.ndarray, want: np.ndarray, tol: np.ndarray, what: str) -> list[str]:
-    """One line per signal whose largest |got - want| over the steps exceeds its tolerance."""
-    err = np.max(np.abs(np.atleast_2d(got).astype(np.float64) - np.atleast_2d(want)), axis=0)
-    bad = np.flatnonzero(~(err <= tol))  # NaN fails too
-    return [f"{what}[{j}]: |diff| {err[j]:.3g} > {tol[j]:.3g}" for j in bad]
+    return manifest_budget(MANIFEST, fn, port, precision)
 
 
 @pytest.fixture(scope="module")
