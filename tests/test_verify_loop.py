@@ -62,13 +62,20 @@ def test_reference_loop_is_proved_stable_and_matches_independent_simulation(ref_
     assert ref_loop.equilibrium_residual == 0.0
     for c, b in zip(conds, analysis.blocks, strict=True):
         d = c.details
-        assert d["rho_certified_lower"] < d["rho_numeric"] < d["rho_certified_upper"] < 1.0
+        # the enclosure is narrower than a double's spacing here, so the outward-rounded ends may meet the midpoint
+        assert d["rho_certified_lower"] <= d["rho_numeric"] <= d["rho_certified_upper"] < 1.0
+        assert d["rho_certified_upper"] - d["rho_certified_lower"] <= 4 * np.spacing(1.0)
         # the slow mode is the filtered-error pole 1 - alpha_e T (to first order)
         assert d["rho_numeric"] == pytest.approx(1 - 0.5 * 2.5e-4, abs=1e-7)
         # simulation of the independently assembled linear loop decays at the certified rate
         assert d["simulated_decay_rate"] == pytest.approx(d["rho_numeric"], abs=1e-9)
+        # LAPACK's float eigenvalues of the midpoint matrix (an independent solver): backward stable, so off by
+        # about n eps ||A_balanced|| / s(lambda) ~ 1e-15..1e-13 (seen: 1.5e-15, differing between BLAS kernels);
+        # the certified value must lie within that
         ev = np.linalg.eigvals(analysis.A[np.ix_(b, b)])
-        assert np.max(np.abs(ev)) == pytest.approx(d["rho_numeric"], abs=1e-15)
+        assert np.max(np.abs(ev)) == pytest.approx(d["rho_numeric"], abs=1e-12)
+        assert max(abs(z) for z in ev) == pytest.approx(max(abs(v[0] + 1j * v[1]) for v in d["eigenvalues"]),
+                                                        abs=1e-12)
     A_ind = independent_linear_loop(ref_model, ref_loop)
     np.testing.assert_allclose(A_ind, ref_loop.jacobian_float(), rtol=0, atol=1e-12 * np.max(np.abs(A_ind)))
 

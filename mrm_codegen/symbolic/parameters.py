@@ -4,14 +4,20 @@ Derived values are computed here, once, from the same symbolic source:
 - identifier input normalisation and RBF centres at trajectory phases (A5);
 - initial critic weights w_c0: zero (paper) or the least-squares "game" fit of ∇σ_cᵀw = 2 P l (A13),
   with the basis gradient differentiated from :func:`mrm_codegen.symbolic.basis.critic_basis`.
+
+Every derived value is the same double on every machine (docs/reproducibility.md): the fit and the
+transcendental functions are evaluated in :data:`FIT_DPS`-digit arithmetic (mpmath: software arithmetic, no
+BLAS, no CPU-dependent libm) and rounded once to the nearest double.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
 
+import mpmath
 import numpy as np
 import sympy as sp
 
@@ -78,15 +84,47 @@ def scalar_game_value(Q: float, R: float, B: float, gamma_p: float) -> float:
     return math.sqrt(Q / den)
 
 
-def critic_game_weights(kind: str, n_hidden: int, scale: float, width: float, P: float, fit_range: float) -> np.ndarray:
-    """Least-squares fit of ∇σ_c(l)ᵀ w = 2 P l on |l| ≤ fit_range (A13 "game" initialisation)."""
+#: decimal digits of the arithmetic the derived parameters are computed in before their one rounding to double
+FIT_DPS = 50
+#: the fit grid: 2·FIT_HALF + 1 equally spaced points on [−fit_range, fit_range], both ends included
+FIT_HALF = 200
+
+
+@functools.cache
+def _critic_gradient(kind: str, n_hidden: int) -> Callable[..., list[Any]]:
+    """∇σ_c(l; spacing, width) of :func:`~mrm_codegen.symbolic.basis.critic_basis`, differentiated by SymPy and
+    evaluated by mpmath (at the working precision of the caller)."""
     l = sp.Symbol("l", real=True)
-    grads = basis.gradient(basis.critic_basis(l, kind, n_hidden, sp.Float(scale), sp.Float(width)), l)
-    f = sp.lambdify(l, grads, "numpy")
-    grid = np.linspace(-fit_range, fit_range, 401)
-    A = np.array([np.broadcast_to(np.asarray(g, dtype=float), grid.shape) for g in f(grid)]).T
-    w, *_ = np.linalg.lstsq(A, 2.0 * P * grid, rcond=None)
-    return w
+    spacing, width = sp.symbols("spacing width", positive=True)
+    grads = basis.gradient(basis.critic_basis(l, kind, n_hidden, spacing, width), l)
+    return sp.lambdify((l, spacing, width), grads, "mpmath")
+
+
+def critic_game_weights(kind: str, n_hidden: int, scale: float, width: float, P: float, fit_range: float) -> np.ndarray:
+    """Least-squares fit of ∇σ_c(l)ᵀ w = 2 P l on |l| ≤ fit_range (A13 "game" initialisation).
+
+    The grid points l_k = fit_range·k/FIT_HALF (k = −FIT_HALF … FIT_HALF), the basis gradients and the
+    least-squares solution (Householder QR, mpmath) are computed in FIT_DPS digits from the exact values of the
+    doubles given, and each weight is rounded once: the result is a function of the inputs' bits only, not of
+    the machine's BLAS/LAPACK kernel, thread count or libm (a LAPACK fit differed in the last digits between
+    OpenBLAS kernels). The basis is well conditioned (κ ≈ 26 for the shipped specs), so the FIT_DPS-digit
+    solution is the least-squares solution to far more digits than the one rounding keeps."""
+    grad = _critic_gradient(kind, n_hidden)
+    with mpmath.workdps(FIT_DPS):
+        spacing, beta, step = mpmath.mpf(scale), mpmath.mpf(width), mpmath.mpf(fit_range) / FIT_HALF
+        grid = [step * k for k in range(-FIT_HALF, FIT_HALF + 1)]
+        A = mpmath.matrix([grad(x, spacing, beta) for x in grid])
+        b = mpmath.matrix([2 * mpmath.mpf(P) * x for x in grid])
+        w, _ = mpmath.qr_solve(A, b)
+        return np.array([float(w[k]) for k in range(n_hidden)])
+
+
+def _phase_sin_cos(k: int, n: int) -> tuple[float, float]:
+    """sin and cos of the phase 2πk/n, correctly rounded to double: computed in FIT_DPS digits, not by the
+    machine's libm (whose FMA and SSE2 variants differ in the last bit for some arguments)."""
+    with mpmath.workdps(FIT_DPS):
+        ph = 2 * mpmath.pi * k / n
+        return float(mpmath.sin(ph)), float(mpmath.cos(ph))
 
 
 def _identifier_scales(spec: Spec, st: Structure, i: int) -> list[float]:
@@ -108,12 +146,12 @@ def _identifier_centres(spec: Spec, st: Structure, i: int) -> list[list[float]]:
     scales = _identifier_scales(spec, st, i)
     centres = []
     for k in range(st.n_hidden_id):
-        ph = 2.0 * math.pi * k / st.n_hidden_id
+        sin_ph, cos_ph = _phase_sin_cos(k, st.n_hidden_id)
         c: list[float] = []
         for j in st.id_reference_joints(i):
-            c += [ref.offset[j] + ref.amplitude[j] * math.sin(ph), ref.amplitude[j] * omega * math.cos(ph)]
+            c += [ref.offset[j] + ref.amplitude[j] * sin_ph, ref.amplitude[j] * omega * cos_ph]
         # identifier state: ≈ own desired velocity (velocity state) or ≈ 0 (filtered-error state)
-        c.append(ref.amplitude[i] * omega * math.cos(ph) if st.identifier_state == "velocity" else 0.0)
+        c.append(ref.amplitude[i] * omega * cos_ph if st.identifier_state == "velocity" else 0.0)
         centres.append([v / s for v, s in zip(c, scales, strict=True)])
     return centres
 

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 import sympy as sp
-from flint import arb
+from flint import acb, arb
 
 from mrm_codegen.backends.casadi import ExprTranslator, jacobian_function
 from mrm_codegen.plant.parameters import link_inertias
@@ -39,7 +39,7 @@ from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.compliance import flexspline_torsion
 from mrm_codegen.verify.ball import eval_casadi_tape, precision, to_arb
 from mrm_codegen.verify.model import ControllerModel
-from mrm_codegen.verify.spectral import PREC
+from mrm_codegen.verify.spectral import PREC, RadiusEnclosure, enclose_radius
 
 #: controller state fields (per joint) that move at rest; the others (NN weights, Xi_sgn) are held frozen
 LOOP_FIELDS = ("xhat_iv", "xi_lin", "pos_prev", "vel_filt", "l_prev", "ldot_filt")
@@ -77,22 +77,32 @@ class LoopModel:
         """A in float64 (CasADi's numeric evaluation), optionally at another sampling period."""
         return np.asarray(self.J.call([ca.DM(a) for a in self.args(T)])[0], dtype=float)
 
-    def jacobian_ball(self) -> list[list[arb]]:
-        """A enclosed entry by entry: the AD tape run in ball arithmetic on the exact floats."""
+    def jacobian_ball(self, T: float | None = None) -> list[list[arb]]:
+        """A enclosed entry by entry: the AD tape run in ball arithmetic on the exact floats, optionally at another
+        sampling period."""
         with precision(PREC):
-            ins = [[to_arb(float(v)) for v in a] for a in self.args()]
+            ins = [[to_arb(float(v)) for v in a] for a in self.args(T)]
             return eval_casadi_tape(self.J, ins)[0]
 
-    def radius(self, T: float | None = None, joint: int | None = None, skip_unit: bool = False) -> float:
-        """ρ of A (float eigenvalues); ``skip_unit`` ignores eigenvalues within 1e-9 of 1 (structural)."""
-        A = self.jacobian_float(T)
+    def enclosure(self, T: float | None = None, joint: int | None = None,
+                  skip_unit: bool = False) -> RadiusEnclosure:
+        """ρ of A (or of ``joint``'s block) enclosed in ball arithmetic; ``skip_unit`` leaves out eigenvalues within
+        1e-9 of 1 (the structural one, docs/conditions.md §6)."""
+        A = self.jacobian_ball(T)
         if joint is not None:
             b = joint_blocks(self)[joint]
-            A = A[np.ix_(b, b)]
-        ev = np.linalg.eigvals(A)
-        if skip_unit:
-            ev = ev[np.abs(ev - 1.0) > 1e-9]
-        return float(np.max(np.abs(ev))) if ev.size else 0.0
+            A = [[A[r][c] for c in b] for r in b]
+        return enclose_radius(A, near_unit if skip_unit else None)
+
+    def radius(self, T: float | None = None, joint: int | None = None, skip_unit: bool = False) -> float:
+        """ρ of A: the midpoint of its certified enclosure (NaN when the eigenvalues cannot be enclosed)."""
+        e = self.enclosure(T, joint, skip_unit)
+        return e.numeric if e.numeric is not None else math.nan
+
+
+def near_unit(z: acb) -> bool:
+    """The eigenvalue's midpoint lies within 1e-9 of 1 (the structural unit eigenvalue of the I1 invariant)."""
+    return abs(complex(z.mid()) - 1.0) < 1e-9
 
 
 def build_loop(model: ControllerModel, T: float | None = None, inertias: list[float] | None = None) -> LoopModel:
@@ -184,27 +194,40 @@ def joint_blocks(loop: LoopModel) -> list[list[int]]:
 
 def largest_stable_period(loop: LoopModel, joint: int, nyquist: float,
                           skip_unit: bool = False) -> tuple[float | None, str]:
-    """The sampling period where ρ crosses 1, by bisection on float eigenvalues (not certified).
+    """The sampling period where ρ crosses 1: a bracket [T_lo, T_hi] with ρ(T_lo) < 1 and ρ(T_hi) > 1 both proved
+    in ball arithmetic, narrowed by bisection to 1e-6 relative; returns T_lo. Where neither side can be proved
+    (ρ within its enclosure's width of 1) the bisection stops and says so.
 
     The filters' cutoffs must stay below the Nyquist frequency (the loader enforces it), so the search
     stops there."""
     T0 = loop.T
 
-    def f(T: float) -> float:
-        return loop.radius(T, joint, skip_unit) - 1.0
+    def side(T: float) -> int:
+        """+1: ρ(T) < 1 proved; −1: ρ(T) > 1 proved; 0: undecided."""
+        e = loop.enclosure(T, joint, skip_unit)
+        return 1 if e.below_one else -1 if e.above_one else 0
 
-    stable0 = f(T0) < 0
+    s0 = side(T0)
+    if s0 == 0:
+        return None, "rho at the spec's T is within its enclosure of 1: no certified side to start from"
+    stable0 = s0 > 0
     lo, hi = (T0, None) if stable0 else (None, T0)
     T = T0
     for _ in range(60):
         T = T * 1.5 if stable0 else T / 1.5
         if stable0 and T >= nyquist:
             top = nyquist * (1 - 1e-9)
-            if f(top) < 0:
-                return None, f"rho < 1 for every T up to the filters' Nyquist limit {nyquist:.4g} s (numerical)"
+            s_top = side(top)
+            if s_top > 0:
+                return None, f"rho < 1 proved for every T tried up to the filters' Nyquist limit {nyquist:.4g} s"
+            if s_top == 0:
+                return None, f"rho undecided at the filters' Nyquist limit {nyquist:.4g} s"
             hi = top
             break
-        if f(T) < 0:
+        s = side(T)
+        if s == 0:
+            return None, f"rho within its enclosure of 1 at T = {T:.6g} s: the crossing is not bracketed"
+        if s > 0:
             lo = T
             if not stable0:
                 break
@@ -213,16 +236,20 @@ def largest_stable_period(loop: LoopModel, joint: int, nyquist: float,
             if stable0:
                 break
     if lo is None or hi is None:
-        return None, "no crossing of rho = 1 found down to T/1e10 (numerical search)"
+        return None, "no crossing of rho = 1 found down to T/1e10"
     for _ in range(60):
-        mid = math.sqrt(lo * hi)
-        if f(mid) < 0:
-            lo = mid
-        else:
-            hi = mid
         if hi / lo < 1 + 1e-6:
             break
-    return lo, "largest T with rho < 1 found by bisection on float eigenvalues (numerical, not certified)"
+        mid = math.sqrt(lo * hi)
+        s = side(mid)
+        if s > 0:
+            lo = mid
+        elif s < 0:
+            hi = mid
+        else:
+            break
+    return lo, (f"largest T with rho < 1: rho < 1 proved at T = {lo:.7g} s and rho > 1 proved at T = {hi:.7g} s "
+                "(ball-arithmetic eigenvalue enclosures, bisection)")
 
 
 def independent_linear_loop(model: ControllerModel, loop: LoopModel) -> np.ndarray:

@@ -79,8 +79,8 @@ def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]
         marks = [("x", 7, "tab:blue"), ("o", 5, "tab:orange"), ("+", 9, "tab:green"), ("s", 4, "tab:red")]
         for ax, zoom in ((axes[0], None), (axes[1], 0.03)):
             ax.plot(np.cos(th), np.sin(th), "k-", lw=0.5, label="unit circle |z| = 1")
-            for i, b in enumerate(loop.blocks):
-                ev = np.linalg.eigvals(loop.A[np.ix_(b, b)])
+            for i in range(len(loop.blocks)):
+                ev = np.array(loop.per_joint[i].mid_eigenvalues(), dtype=complex)
                 m, ms, col = marks[i % len(marks)]
                 ax.plot(ev.real, ev.imag, m, ms=ms, mfc="none", mec=col, color=col, label=f"joint {i + 1}")
             ax.set_aspect("equal")
@@ -99,7 +99,7 @@ def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]
             axes[2].axvline(loop.loop.T * 1e3, color="r", lw=0.5, ls="--", label="spec T")
             axes[2].set_xlabel("T [ms]")
             axes[2].set_ylabel("spectral radius (max over joints)")
-            axes[2].set_title("radius vs sampling period (float eigenvalues)", fontsize=9)
+            axes[2].set_title("radius vs sampling period (enclosure midpoints)", fontsize=9)
             axes[2].legend(fontsize=7)
             axes[2].grid(True, which="both", lw=0.2)
         fig.tight_layout()

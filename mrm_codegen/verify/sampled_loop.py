@@ -19,11 +19,16 @@ from mrm_codegen.verify.linearisation import (
     independent_linear_loop,
     joint_blocks,
     largest_stable_period,
+    near_unit,
 )
 from mrm_codegen.verify.model import ControllerModel
-from mrm_codegen.verify.spectral import RadiusEnclosure, enclose_radius, simulate_decay_rate
+from mrm_codegen.verify.spectral import RadiusEnclosure, enclose_radius, simulate_decay_rate, upper_double
 from mrm_codegen.verify.verdict import Condition, Verdict
 
+ENCLOSURE_METHOD = ("eigenvalues enclosed in ball arithmetic (the exact zero pattern's diagonal blocks, balanced by "
+                    "powers of 2, python-flint acb_mat.eig); rho and the margin 1 - rho from the enclosures")
+STEIN_METHOD = ("Stein certificates P > 0, P - A'PA > 0 (or the inertia form) checked by Cholesky in ball arithmetic "
+                "(the eigenvalues could not be isolated)")
 FROZEN_NOTE = "NN weights w_iv, w_c, w_a, w_p and the sgn integral Xi_sgn held frozen at the operating point"
 
 
@@ -59,7 +64,8 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
     else:
         encl = [enclose_radius([[A_ball[r][c] for c in b] for r in b]) for b in blocks]
     nyq = 0.5 / max(spec.controller.velocity_filter_hz, spec.controller.ldot_filter_hz)
-    analysis = LoopAnalysis(loop, A, np.linalg.eigvals(A), encl, blocks, not coupled)
+    spectrum = np.array([z for e in (encl[:1] if coupled else encl) for z in e.mid_eigenvalues()], dtype=complex)
+    analysis = LoopAnalysis(loop, A, spectrum, encl, blocks, not coupled)
     try:
         analysis.simulated_rate = simulate_decay_rate(independent_linear_loop(model, loop), blocks)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -68,9 +74,9 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
     analysis.sweep = [(float(T), max(loop.radius(float(T), j) for j in range(len(blocks)))) for T in Ts]
     out = []
     for i, (b, e) in enumerate(zip(blocks, encl, strict=True)):
-        ev = np.linalg.eigvals(A[np.ix_(b, b)])
-        structural = e.upper is not None and e.lower is not None and e.lower < 1.0 < e.upper
-        structural = structural or bool(np.any(np.abs(ev - 1.0) < 1e-9))
+        ev = e.mid_eigenvalues()
+        structural = any(near_unit(z) for z in e.eigenvalues) or (
+            e.upper is not None and e.lower is not None and e.lower < 1.0 < e.upper and e.upper - e.lower < 1e-9)
         T_star, how = largest_stable_period(loop, i, nyq, skip_unit=structural)
         if e.below_one:
             verdict = Verdict.PROVED
@@ -78,7 +84,6 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
             verdict = Verdict.DISPROVED
         else:
             verdict = Verdict.UNKNOWN
-        order = np.argsort(-np.abs(ev))
         # the slowest mode is the filtered-error pole 1 - alpha_e T of (24), which sets the margin; report
         # the largest other modulus too, the one the RISE / tau_F / filter interaction of I3 moves
         slow = 1.0 - spec.gains.alpha_e[i] * loop.T
@@ -103,9 +108,8 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
                       "true Stribeck slope are not in it (docs/simulation.md: limit cycle at 200 Hz filters)",
             verdict=verdict,
             method="CasADi AD Jacobian of the step IR composed with a rigid linear joint (ZOH), run in ball "
-                   "arithmetic; Stein certificates P > 0, P - A'PA > 0 (or the inertia form) checked by "
-                   "Cholesky in ball arithmetic",
-            margin=1.0 - e.numeric,
+                   "arithmetic; " + (ENCLOSURE_METHOD if e.eigenvalues else STEIN_METHOD),
+            margin=1.0 - e.upper if e.upper is not None else None,
             assumptions=[
                 "linearisation at rest at q_d(0) with constant reference, no gravity; nonsmooth terms "
                 "(Coulomb/Stribeck sgn in (32), the relay eta sgn(e_iv), the wave generator at exactly 0 "
@@ -122,7 +126,8 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
             details={
                 "T_s": loop.T, "rho_numeric": e.numeric, "largest_other_mode_modulus": fast,
                 "rho_certified_lower": e.lower, "rho_certified_upper": e.upper,
-                "eigenvalues": [[float(ev[k].real), float(ev[k].imag)] for k in order],
+                "eigenvalues": [[v.real, v.imag] for v in ev],
+                "eigenvalue_radius_max": max((upper_double(z.rad()) for z in e.eigenvalues), default=None),
                 "states": [loop.names[k] for k in b], "link_inertia": loop.inertias[i],
                 "equilibrium_residual": loop.equilibrium_residual,
                 "largest_stable_T_s": T_star, "largest_stable_T_note": how,
