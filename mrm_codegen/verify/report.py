@@ -35,12 +35,22 @@ def _decimate(t: np.ndarray, y: np.ndarray, n: int = 4000) -> tuple[np.ndarray, 
     return t[:m:k], y[:m].reshape(-1, k).min(axis=1)
 
 
+#: what the committed figures need to be the same bytes on every machine (docs/reproducibility.md): matplotlib's
+#: default style (not the user's matplotlibrc) and no "Software" chunk naming matplotlib's version
+SAVE = {"dpi": 110, "metadata": {"Software": None}}
+
+
 def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    with plt.style.context("default"):
+        return _write_figures(plt, folder, traj, loop)
+
+
+def _write_figures(plt: Any, folder: Path, traj: Any | None, loop: Any | None) -> list[str]:
     written = []
     if traj is not None and traj.b4:
         fig, axes = plt.subplots(len(traj.b4), 1, figsize=(8, 2.6 * len(traj.b4)), sharex=True, squeeze=False)
@@ -55,7 +65,7 @@ def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]
         axes[-1, 0].set_xlabel("t [s] (bucket minima; 0 drawn at 1e-300)")
         fig.suptitle("(B4)-(B5) as printed, pointwise: the bounds vanish wherever l-dot = 0", fontsize=9)
         fig.tight_layout()
-        fig.savefig(folder / FIGURES[0], dpi=110)
+        fig.savefig(folder / FIGURES[0], **SAVE)
         plt.close(fig)
         written.append(FIGURES[0])
     if traj is not None and traj.pe_level and traj.pe_t is not None:
@@ -69,16 +79,19 @@ def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]
         ax.legend(fontsize=7)
         ax.grid(True, lw=0.2)
         fig.tight_layout()
-        fig.savefig(folder / FIGURES[1], dpi=110)
+        fig.savefig(folder / FIGURES[1], **SAVE)
         plt.close(fig)
         written.append(FIGURES[1])
     if loop is not None:
         fig, axes = plt.subplots(1, 3, figsize=(12, 4))
-        th = np.linspace(0, 2 * np.pi, 400)
+        # the unit circle by its rational parametrisation (+ − × ÷ only: np.cos/np.sin dispatch by CPU)
+        tq = np.linspace(-1.0, 1.0, 201)
+        circle_x = np.concatenate([(1 - tq**2) / (1 + tq**2), -(1 - tq**2) / (1 + tq**2)])
+        circle_y = np.concatenate([2 * tq / (1 + tq**2), -2 * tq / (1 + tq**2)])
         # one marker per joint, the later ones smaller and open, so coinciding eigenvalues stay visible
         marks = [("x", 7, "tab:blue"), ("o", 5, "tab:orange"), ("+", 9, "tab:green"), ("s", 4, "tab:red")]
         for ax, zoom in ((axes[0], None), (axes[1], 0.03)):
-            ax.plot(np.cos(th), np.sin(th), "k-", lw=0.5, label="unit circle |z| = 1")
+            ax.plot(circle_x, circle_y, "k-", lw=0.5, label="unit circle |z| = 1")
             for i in range(len(loop.blocks)):
                 ev = np.array(loop.per_joint[i].mid_eigenvalues(), dtype=complex)
                 m, ms, col = marks[i % len(marks)]
@@ -103,7 +116,7 @@ def write_figures(folder: Path, traj: Any | None, loop: Any | None) -> list[str]
             axes[2].legend(fontsize=7)
             axes[2].grid(True, which="both", lw=0.2)
         fig.tight_layout()
-        fig.savefig(folder / FIGURES[2], dpi=110)
+        fig.savefig(folder / FIGURES[2], **SAVE)
         plt.close(fig)
         written.append(FIGURES[2])
     return written

@@ -11,6 +11,11 @@ not proof. A sample that violates a condition is a genuine counterexample (``DIS
 * the persistence-of-excitation level of the critic regressor (the meaningful replacement):
   β_PE = min_t λ_min((1/T_w)∫_{t−T_w}^t n nᵀ), n = ψ/m.
 * the sampled parts of Properties 2 and 3: |U_iz| ≤ ρ_iU, |V_iz| ≤ ρ_iV, |τ_J − τ̂_F| ≤ ρ_die (E11).
+
+Every number here is computed with the same bits on every machine (docs/reproducibility.md): the controller's
+expressions are evaluated with the exp kernel's NumPy twin (:mod:`mrm_codegen.backends.numpy_exp`, not ``np.exp``,
+which NumPy dispatches by CPU), sums are elementwise reductions in a fixed order (no BLAS), and the Gram matrices'
+eigenvalues come from the Jacobi method of :mod:`mrm_codegen.verify.jacobi` (not LAPACK).
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from mrm_codegen.backends import numpy_exp
+from mrm_codegen.verify.jacobi import symmetric_eigenvalues
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.verdict import Condition, Verdict
 
@@ -50,11 +57,22 @@ def run_description(log: Any) -> str:
             f"{'quantised' if s.get('quantised_sensors') else 'ideal'} sensors, {len(log.t)} samples")
 
 
+#: the functions an expression evaluated here may contain: exp by the kernel's twin, the others exact in IEEE
+#: arithmetic (a new function must get a machine-independent evaluation before it is admitted)
+_EXACT_FUNCTIONS = (sp.exp, sp.sign, sp.Abs, sp.Max, sp.Min, sp.Piecewise)
+
+
 def _lambdify(model: ControllerModel, name: str, stop_names: list[str]):
-    """An IR intermediate as a NumPy function of the stop intermediates (parameters substituted)."""
+    """An IR intermediate as a NumPy function of the stop intermediates (parameters substituted), machine-independent:
+    exp is :func:`mrm_codegen.backends.numpy_exp.exp`; powers must be integer or 1/2 (exact)."""
     stops = [model.intermediate(s) for s in stop_names]
     e = model.inline(model.intermediate(name), frozenset(stops)).xreplace(model.param_substitution())
-    return sp.lambdify(stops, e, "numpy")
+    for sub in sp.preorder_traversal(e):
+        if isinstance(sub, sp.Function) and not isinstance(sub, _EXACT_FUNCTIONS):
+            raise NotImplementedError(f"{name}: {sub.func} has no machine-independent NumPy evaluation here")
+        if sub.is_Pow and not (sub.exp.is_Integer or sub.exp == sp.Rational(1, 2)):
+            raise NotImplementedError(f"{name}: the power {sub} has no machine-independent NumPy evaluation here")
+    return sp.lambdify(stops, e, [{"exp": numpy_exp.exp}, "numpy"])
 
 
 def _nn_output(model: ControllerModel, log: Any, i: int) -> np.ndarray:
@@ -201,13 +219,13 @@ def condition_pe(model: ControllerModel, log: Any, data: TrajectoryData,
         _, psi, m = _critic_signals(model, log, i)
         n = psi / m[:, None]
         outer = n[:, :, None] * n[:, None, :]
-        cum = np.concatenate([np.zeros((1, *outer.shape[1:])), np.cumsum(outer, axis=0)])
         ends = np.arange(w, len(n) + 1, step)
         if ends.size == 0:
             out.append(_unknown_pe(model, i, "run shorter than one PE window"))
             continue
-        G = (cum[ends] - cum[ends - w]) / w  # (1/T_w)∫ n nᵀ dt with the rectangle rule
-        lam = np.linalg.eigvalsh(G)
+        # (1/T_w)∫ n nᵀ dt with the rectangle rule, each window summed on its own (no cancellation of running sums)
+        G = np.stack([outer[e - w:e].sum(axis=0) for e in ends]) / w
+        lam = symmetric_eigenvalues(G)
         lam_min, lam_max = lam[:, 0], lam[:, -1]
         data.pe_t = log.t[ends - 1]
         data.pe_level.append(lam_min)
@@ -220,8 +238,8 @@ def condition_pe(model: ControllerModel, log: Any, data: TrajectoryData,
             statement=f"persistence of excitation of the critic regressor: beta_PE = min_t lambda_min("
                       f"(1/T_w) int n n' dt) > 0, n = psi/(psi'psi + 1), T_w = {window:g} s (chosen by the tool)",
             verdict=Verdict.SAMPLED if excited else Verdict.UNKNOWN,
-            method=f"sampled: {ends.size} windows every {stride:g} s along the run, eigvalsh of the windowed Gram "
-                   "matrix",
+            method=f"sampled: {ends.size} windows every {stride:g} s along the run, eigenvalues of the windowed Gram "
+                   "matrix by the Jacobi method",
             margin=beta_pe,
             assumptions=[run, SAMPLED_NOTE, f"lambda_min below {resolution:.3g} (64 eps N_c max lambda_max) is "
                          "not distinguishable from 0 in float64"],
