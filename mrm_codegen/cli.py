@@ -10,17 +10,16 @@ previous output stays as it was).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import signal
 import sys
 import textwrap
-import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
-from mrm_codegen import __version__, output
+from mrm_codegen import __version__, interrupts, output
 from mrm_codegen.errors import UserError
+from mrm_codegen.interrupts import Terminated
 
 
 def _one_line(text: str) -> str:
@@ -220,41 +219,6 @@ def _engine(cmd: argparse.ArgumentParser, name: str) -> None:
     _quiet(cmd)
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised where the program is, so that the clean-up of Ctrl-C runs too (the default action
-    would kill the process and leave a temporary output folder behind)."""
-
-
-#: the signals received while a command ran (the handlers record them before raising): an exception
-#: raised inside a C extension's initialisation (an import) comes out as ImportError("initialization
-#: failed"), and the record still tells that the user interrupted
-_received: list[int] = []
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    _received.append(signum)
-    raise Terminated
-
-
-def _raise_interrupted(signum: int, frame: object) -> None:
-    _received.append(signum)
-    raise KeyboardInterrupt
-
-
-@contextlib.contextmanager
-def _signals_as_exceptions() -> Iterator[None]:
-    if threading.current_thread() is not threading.main_thread():  # signal handlers: main thread only
-        yield
-        return
-    before = {sig: signal.signal(sig, handler) for sig, handler in
-              ((signal.SIGTERM, _raise_terminated), (signal.SIGINT, _raise_interrupted))}
-    try:
-        yield
-    finally:
-        for sig, handler in before.items():
-            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
-
-
 def _stopped(signum: int) -> int:
     if signum == signal.SIGTERM:
         sys.stderr.write("mrm-codegen: terminated\n")
@@ -264,17 +228,20 @@ def _stopped(signum: int) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    _received.clear()
+    # the signals received while the command ran (the handlers record them before raising): an exception
+    # raised inside a C extension's initialisation (an import) comes out as ImportError("initialization
+    # failed"), and the record still tells that the user interrupted. Per call, so nothing outlives it.
+    received: list[int] = []
     try:
-        with _signals_as_exceptions():
+        with interrupts.as_exceptions(received):  # the handlers and the mask are the caller's again afterwards
             return _run(argv)
     except KeyboardInterrupt:
         return _stopped(signal.SIGINT)
     except Terminated:
         return _stopped(signal.SIGTERM)
     except Exception:
-        if _received:  # the signal's exception was converted on its way out (see _received)
-            return _stopped(_received[-1])
+        if received:  # the signal's exception was converted on its way out
+            return _stopped(received[-1])
         raise
 
 

@@ -29,14 +29,15 @@ and removed (a real attempt: ``os.access`` says yes on a read-only mount, and al
 existing folder passes the ownership rule. Missing parents are created only when the output is written,
 and removed again if writing fails.
 
-**Replacement** (:func:`replace_folder`): ``fill(stage)`` writes the new output into a temporary folder
-next to ``--out``; the stage must match its own record exactly (a check of the tool, not of the user);
-the old folder is checked again (it may have changed during the computation); then, with SIGINT and
-SIGTERM held back so that an interrupt cannot split the swap, old → ``.NAME.old-PID``, nested reports
-moved across, stage → ``--out``, old removed. On any failure or interrupt before the last rename the old
-folder is put back, the stage and the parents created for it removed. Not closed: a file created inside
-the old folder between its last check and its rename (milliseconds) would be removed with it; a second
-Ctrl-C that lands while the clean-up of the first one starts can leave the ``.NAME.tmp-*`` folder.
+**Replacement** (:func:`replace_folder`): ``fill(stage)`` writes the new output into a temporary folder next
+to ``--out``; the stage must match its own record exactly (a check of the tool, not of the user); the old
+folder is checked again (it may have changed during the computation); then, with SIGINT and SIGTERM held
+back (:func:`mrm_codegen.interrupts.held`: deferred by the CLI's handlers, since a signal mask alone holds
+nothing in a multi-threaded process) so that an interrupt cannot split the swap, old → ``.NAME.old-PID``,
+nested reports moved across, stage → ``--out``, old removed. On any failure or interrupt before the last
+rename the old folder is put back, the stage and the parents created for it removed. Not closed: a file
+created inside the old folder between its last check and its rename (milliseconds) would be removed with it;
+a second Ctrl-C that lands while the clean-up of the first one starts can leave the ``.NAME.tmp-*`` folder.
 """
 
 from __future__ import annotations
@@ -46,15 +47,15 @@ import hashlib
 import json
 import os
 import shutil
-import signal
 import stat
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from mrm_codegen.errors import UserError
+from mrm_codegen.interrupts import held
 from mrm_codegen.spec.loader import DEFAULT_SPEC
 
 _REFUSE = "refusing to replace the folder (move or delete it first)"
@@ -233,7 +234,7 @@ def _preflight(out: Path, shown: str, record: Record) -> list[str]:
             raise UserError(f"--out {shown}: is a mount point, which cannot be replaced; give a folder inside it")
         where = _existing_ancestor(out.parent, shown)
         try:  # the real test: os.access is True on a read-only mount (and always for root)
-            with _signals_held():  # an interrupt between the probe's mkdir and rmdir would leave it behind
+            with held():  # an interrupt between the probe's mkdir and rmdir would leave it behind
                 os.rmdir(tempfile.mkdtemp(prefix=f".{out.name}.probe-", dir=where))
         except OSError as exc:
             raise UserError(f"--out {shown}: cannot write in {where} ({exc.strerror or exc})") from None
@@ -251,20 +252,6 @@ def check_out(out: Path, shown: str, record: Record) -> None:
     """Refuse, before any work, an ``--out`` that cannot be written or is not ours to replace (module
     docstring): one line, :class:`UserError` (exit 2)."""
     _preflight(out, shown, record)
-
-
-@contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block is done (then they are delivered): an interrupt finds the
-    old or the new output in place, never neither."""
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
-        yield
-        return
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _open_permissions(stage: Path) -> None:
@@ -291,7 +278,7 @@ def replace_folder(out: Path, shown: str, record: Record, fill: Callable[[Path],
     swapped = False
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        with _signals_held():  # an interrupt between mkdtemp's mkdir and this assignment would leak the folder
+        with held():  # an interrupt between mkdtemp's mkdir and this assignment would leak the folder
             stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
         fill(stage)
         own, _ = _audit(stage, record)
@@ -300,7 +287,7 @@ def replace_folder(out: Path, shown: str, record: Record, fill: Callable[[Path],
         if own is not None or missing:  # a bug of the command, not a user error
             raise RuntimeError(f"{record.file} does not describe the new output: {own or missing}")
         _open_permissions(stage)
-        with _signals_held():
+        with held():
             nested = _preflight(out, shown, record)  # again: the folder may have changed meanwhile
             clash = [n for n in nested if os.path.lexists(stage / n)]
             if clash:
@@ -318,7 +305,7 @@ def replace_folder(out: Path, shown: str, record: Record, fill: Callable[[Path],
                 shutil.rmtree(old, ignore_errors=True)  # only the tool's files (checked just above)
     except BaseException as exc:
         if not swapped:
-            with _signals_held():
+            with held():
                 _roll_back(out, stage, old, moved, created)
         if isinstance(exc, OSError):
             raise UserError(f"--out {shown}: cannot write there ({exc.strerror or exc})") from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -33,3 +34,19 @@ def reference_structure(reference_spec):
 @pytest.fixture(scope="session")
 def reference_params(reference_spec):
     return np.array(param_values(reference_spec))
+
+
+def _signal_state() -> tuple[object, ...]:
+    return (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM),
+            signal.pthread_sigmask(signal.SIG_BLOCK, ()), signal.sigpending())
+
+
+@pytest.fixture(autouse=True)
+def _signals_as_found():
+    """Every test leaves the SIGINT/SIGTERM handlers, the main thread's signal mask and the pending signals
+    as it found them (issue 20): a handler, a mask or a signal left behind by one test would otherwise turn
+    up as a stray exit 143/130 of an in-process ``main()`` in a later one, or not at all."""
+    before = _signal_state()
+    yield
+    after = _signal_state()
+    assert after == before, f"the test changed the process's signal state: {before} -> {after}"

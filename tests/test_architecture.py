@@ -31,7 +31,7 @@ PACKAGE = ROOT / "mrm_codegen"
 #: ends because one spec check includes the input contract (``backends.contract``) and the checked parameters
 #: of the built functions.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("", "errors", "progress", "specs"),
+    ("", "errors", "interrupts", "progress", "specs"),
     ("spec",),
     ("symbolic",),
     ("backends", "plant"),
