@@ -294,7 +294,8 @@ def test_mount_point_as_out_is_refused_before_computing(tmp_path, mount, capsys,
 def _signalled(cmd: str, out: Path, wait: Callable[[subprocess.Popen], None], sig: int = signal.SIGINT,
                extra: list[str] | None = None, cache: Path | None = None) -> tuple[int, str]:
     """Run ``mrm-codegen cmd --out out`` in its own process group, ``wait``, then send ``sig`` to the group
-    (as a terminal's Ctrl-C does, the compiler child included)."""
+    (as a terminal's Ctrl-C does, the compiler child included). The group is signalled only while the command
+    has not been waited for (``poll()`` is None), so its id is still the command's, never another's."""
     env = {**os.environ, **({"MRM_CODEGEN_CACHE": str(cache)} if cache else {})}
     proc = subprocess.Popen([sys.executable, "-m", "mrm_codegen", cmd, "--out", str(out), *(extra or [])],
                             cwd=out.parent, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -305,8 +306,8 @@ def _signalled(cmd: str, out: Path, wait: Callable[[subprocess.Popen], None], si
         os.killpg(proc.pid, sig)
         _, err = proc.communicate(timeout=120)
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        if proc.poll() is None:  # the command and whatever it started (a compiler) go
+            os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     return proc.returncode, err
 

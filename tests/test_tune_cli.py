@@ -96,6 +96,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, argv
 def test_ctrl_c_stops_cleanly_and_the_same_command_resumes_with_nothing_lost(tmp_path):
     """SIGINT mid-run: one line, exit 130, the finished candidates stored; the same command then re-evaluates
     the candidates that were in flight (their gains queued again) and completes the budget."""
+    import os
     import signal
     import subprocess
     import sys
@@ -105,16 +106,24 @@ def test_ctrl_c_stops_cleanly_and_the_same_command_resumes_with_nothing_lost(tmp
     out = tmp_path / "tu"
     cmd = [sys.executable, "-m", "mrm_codegen", "tune", "--spec", str(spec), "--seeds", "1", "--duration", DURATION,
            "--out", str(out), "--quiet", "--budget"]
-    run = subprocess.Popen([*cmd, "50"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 300
-    done = 0
-    while done < 1 and run.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.5)
-        if (out / "study.db").exists():
-            with sqlite3.connect(out / "study.db", timeout=1) as c:
-                done = c.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
-    run.send_signal(signal.SIGINT)
-    _, err = run.communicate(timeout=120)
+    # a session of its own: its Dask workers are in its process group, not pytest's, and the clean-up below
+    # kills that group only
+    run = subprocess.Popen([*cmd, "50"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        done = 0
+        while done < 1 and run.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.5)
+            if (out / "study.db").exists():
+                with sqlite3.connect(out / "study.db", timeout=1) as c:
+                    done = c.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
+        run.send_signal(signal.SIGINT)  # the command only (send_signal skips a process already waited for)
+        _, err = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:  # not waited for: the group is still the command's
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
     assert run.returncode == 130 and err.strip().splitlines()[-1] == "mrm-codegen: interrupted", err
     with sqlite3.connect(out / "study.db") as c:
         before = dict(c.execute("select state, count(*) from trials group by state").fetchall())

@@ -24,6 +24,9 @@ def _start(args: list[str], log: Path) -> subprocess.Popen:
 
 
 def _stop(p: subprocess.Popen) -> None:
+    """SIGKILL to the process group of ``p``: every process here is started in a session of its own
+    (start_new_session), so the group is ``p`` and its children, never pytest's; and only while ``p`` has not
+    been waited for, so that its id cannot have been handed to another process."""
     if p.poll() is None:
         os.killpg(p.pid, signal.SIGKILL)
     p.wait(timeout=30)
@@ -56,7 +59,8 @@ def test_tune_through_a_scheduler_survives_a_killed_worker(tmp_path):
         budget = 3
         run = subprocess.Popen([sys.executable, "-m", "mrm_codegen", "tune", "--spec", str(spec), "--budget",
                                 str(budget), "--seeds", "1", "--duration", DURATION, "--scheduler", address,
-                                "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                                "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               start_new_session=True)  # _stop kills its group: its own, not pytest's
         procs.append(run)
         deadline = time.monotonic() + 300
         while _completed(out / "study.db") < 1 and run.poll() is None and time.monotonic() < deadline:
