@@ -55,10 +55,11 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
         self.P = prefix.upper()
         self.basename = basename
         self.banner = list(banner)
-        if math not in MATH_MODES:
-            raise ValueError(f"math = {math!r}: expected one of {', '.join(MATH_MODES)}")
+        if math not in (*MATH_MODES, math_kernels.DETERMINISTIC):
+            raise ValueError(f"math = {math!r}: expected one of {', '.join(MATH_MODES)} (or the simulation's "
+                             f"{math_kernels.DETERMINISTIC})")
         self.math = math
-        self.kernels = math_kernels.symbols(prefix) if math == "kernels" else {}
+        self.kernels = {} if math == "libm" else math_kernels.symbols(prefix, math, precision)
         self.pr = CPrinter(precision, self.kernels)
         self.ports = {p.name: p for p in step.inputs}
         if [p.name for p in step.inputs] != ["state", "meas", "ref", "params"]:
@@ -162,13 +163,19 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
                                               kernels=self.kernels),
                           "}", ""]
             functions += self._abi(fn, sp_names)
+        prepared = self.prepared_source()
+        kernels = []
+        if self.math == "kernels":
+            kernels = math_kernels.source(self.precision, p)
+        elif self.math == math_kernels.DETERMINISTIC:  # only the kernels the functions call (no unused tables)
+            kernels = math_kernels.deterministic_source(self.precision, p, "\n".join([*functions, *prepared]))
         divisors = [str(k) for k in self.positive] or ["0"]  # C has no empty array
         lo, hi = (self.pr.literal(sp.Float(v, 17)) for v in contract.DIVISOR_RANGE)
         return render("library.c.in", {
             "BASENAME": self.basename, "BANNER": wrap_comment(self.banner), "P": p, "PU": self.P, "CT": ct,
             "ZERO": self.pr.literal(0), "CASADI_ZEROS": zeros, "SPARSITY": sp_lines,
             "CASADI_BOUNDARY": self._boundary_helpers(), "FUNCTIONS": functions,
-            "MATH_KERNELS": math_kernels.source(self.precision, p) if self.math == "kernels" else [],
+            "MATH_KERNELS": kernels,
             "N_DIVISOR_TABLE": str(len(divisors)), "DIVISOR_TABLE": chunks(divisors, 16, "    "),
             "N_DIVISORS": str(len(self.positive)), "LO": lo, "HI": hi,
             "STATUS_MESSAGES": [f'    case {self.P}{suffix}: return "{meaning}";' for _, suffix, meaning in
@@ -176,7 +183,7 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
             **{k: v for k, v in self._degraded_values().items() if k == "DG_SAFE"},
             "N_RESUME_TABLE": str(max(1, len(self.dg.resume_state))), "N_RESUME": str(len(self.dg.resume_state)),
             "RESUME_TABLE": chunks([str(k) for k in self.dg.resume_state] or ["0"], 16, "    "),
-            "PREPARED": self.prepared_source(),
+            "PREPARED": prepared,
         })
 
 #: (file base name, symbol prefix) of each precision's controller library: one record for the names that
@@ -189,7 +196,8 @@ def emit_library(step: Function, init: Function, components: Sequence[Function],
                  programs: Mapping[str, Program] | None = None, math: str = "libm") -> dict[str, str]:
     """Header and source of the controller library in one precision: ``{basename}.h``, ``{basename}.c``;
     ``math``: ``libm`` calls math.h's functions, ``kernels`` the generated inline kernels
-    (backends/c/math_kernels.py)."""
+    (backends/c/math_kernels.py), ``deterministic`` every elementary function as a kernel (the simulation's
+    build, ``math_kernels.DETERMINISTIC``)."""
     fns = [init, step, *components]
     progs = dict(programs or {})
     for fn in fns:

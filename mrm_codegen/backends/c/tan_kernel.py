@@ -29,12 +29,22 @@ def _minus(literal: str) -> str:
     return f"+ {literal[1:]}" if literal.startswith("-") else f"- {literal}"
 
 
-def kernel_source(precision: str, prefix: str) -> list[str]:
-    """Lines of the kernel for a library of ``precision`` with symbol ``prefix``."""
+#: what the kernel does outside its proven domain (NaN, +-inf, |x| > fl(pi/2)): call libm's tan (``--math kernels``),
+#: or give NaN without any libm call (the simulation's deterministic math, docs/simulation.md)
+WIDE = ("libm", "nan")
+
+
+def kernel_source(precision: str, prefix: str, wide: str = "libm") -> list[str]:
+    """Lines of the kernel for a library of ``precision`` with symbol ``prefix``; ``wide``: see :data:`WIDE`."""
+    if wide not in WIDE:
+        raise ValueError(f"wide = {wide!r}: expected one of {', '.join(WIDE)}")
     fmt, kp = FORMATS[precision], KERNEL[precision]
+    fs = "" if precision == "double" else "f"
     h = {k: hex_literal(v, fmt) for k, v in constants(precision).items()}
     return render("tan_kernel.c.in", {
-        "F": kernel_name(prefix), "CT": fmt.ctype, "FS": "" if precision == "double" else "f",
+        "F": kernel_name(prefix), "CT": fmt.ctype, "FS": fs,
+        "WIDE_DOC": f"go to libm's tan{fs}" if wide == "libm" else "give NaN (no libm call)",
+        "WIDE": f"tan{fs}(x)" if wide == "libm" else f"({fmt.ctype})NAN",
         "UBITS": str(fmt.mant + 1), "BOUND_U": f"{bound_u(precision):.3g}",
         "P1_DEC": repr(constants(precision)["P1"]), "TINY_LOG2": str(kp.tiny_log2),
         "TINY_U": f"{terms(precision)['tiny_u']:.2g}", "SIN_DEGREE": str(2 * kp.n_sin + 1),
