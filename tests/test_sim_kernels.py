@@ -24,9 +24,7 @@ from mrm_codegen.backends import toolchain
 from mrm_codegen.backends.c import atan_kernel, math_kernels, sincos_kernel, tan_kernel, tanh_kernel
 from mrm_codegen.backends.exp_bound import FORMATS
 from mrm_codegen.backends.tan_bound import domain
-
-#: the simulation's compiler flags (no FMA contraction)
-SIM_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off")
+from mrm_codegen.simulate.generated import SIM_FLAGS
 
 STRICT = ("-Wall", "-Wextra", "-Wpedantic", "-Werror")
 #: kernel name -> (C type, IR function); d_ double, f_ float

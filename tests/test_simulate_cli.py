@@ -46,6 +46,7 @@ def test_metrics_json_keys_and_settings(sim_out):
     assert s["spec"] == "specs/reference.toml (shipped default)"
     assert abs(s["plant_dt_s"] - 5e-5) < 1e-15 and s["seed"] == 1 and s["n_collisions"] >= 1
     assert s["baseline"]["phi_b_rad_s"] > 0 and len(s["baseline"]["k_r_Nm"]) == 2
+    assert s["math"] == "deterministic kernels"  # docs/simulation.md, "Deterministic math"
     assert doc["methods"]["proposed_tauF_off"]["joint1"]["torque_estimate_rms_Nm"] is None
     # the same errors as the sensors saw them, beside the plant's truth
     assert set(doc["measured"]) == set(doc["methods"])

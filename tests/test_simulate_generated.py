@@ -10,10 +10,11 @@ from plant_cases import reference
 from tests_paths import SPECS
 
 from mrm_codegen.backends import numpy_backend
+from mrm_codegen.backends.c import LIBRARY_NAMES, math_kernels
 from mrm_codegen.generate import build_files
 from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.pipeline.inputs import degraded_rule
-from mrm_codegen.simulate.generated import LibraryValues, proposed_library
+from mrm_codegen.simulate.generated import SIM_MATH, LibraryValues, proposed_library
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 
@@ -43,3 +44,21 @@ def test_numpy_step_is_the_generated_one():
         ours = numpy_backend.emit_function(fn, "mrm_" + fn.name)
         m = re.search(rf"^def mrm_{fn.name}\(.*?(?=^def |\Z)", text, re.S | re.M)
         assert m is not None and m.group(0).strip() == ours.strip()
+
+
+def test_the_loop_compiles_it_with_only_its_math_changed():
+    """The loop's build (``SIM_MATH``, docs/simulation.md "Deterministic math") is the same library but for the
+    kernels written before the functions and the elementary functions' calls, which name them; the header is the
+    same. Removing the one and renaming the other gives generate's text back, character for character."""
+    st = Structure.from_spec(reference())
+    values = LibraryValues(tuple(param_values(reference())), degraded_rule(reference()))
+    for prec, (base, prefix) in LIBRARY_NAMES.items():
+        libm = proposed_library(st, values, prec)
+        det = proposed_library(st, values, prec, SIM_MATH)
+        assert det[f"{base}.h"] == libm[f"{base}.h"]
+        text = det[f"{base}.c"]
+        block = "\n".join(math_kernels.deterministic_source(prec, prefix, text)) + "\n"
+        assert text.count(block) == 1 and f"{prefix}kernel_atan(" in block and f"{prefix}kernel_exp(" in block
+        back = re.sub(rf"\b{prefix}kernel_(\w+)\(", r"\1" + ("f" if prec == "single" else "") + "(",
+                      text.replace(block, "", 1))
+        assert back == libm[f"{base}.c"]

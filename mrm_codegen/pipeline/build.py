@@ -95,7 +95,8 @@ def controller_library(st: Structure, default_params: Sequence[float], precision
     """The C library of one precision (``c.LIBRARY_NAMES``): header and source text by file name, with
     ``default_params`` in its initializer and ``degraded`` the flat API's degraded mode (the spec's
     ``[degraded]`` table, :func:`mrm_codegen.pipeline.inputs.degraded_rule`). ``generate`` writes it,
-    ``simulate`` and ``fmu`` compile it. ``math``: ``libm`` or ``kernels`` (``c.MATH_MODES``)."""
+    ``simulate`` and ``fmu`` compile it. ``math``: ``libm`` or ``kernels`` (``c.MATH_MODES``), or the simulation's
+    ``deterministic`` (``backends/c/math_kernels.py``)."""
     return _library(st, tuple(default_params), precision, tuple(banner), degraded, joint_param_fields(), math)
 
 
@@ -114,11 +115,14 @@ def numpy_module(st: Structure, prefix: str, banner: Sequence[str], default_para
                                      list(banner), list(default_params), progs)
 
 
-def controller_cores(st: Structure, method: str, names: tuple[str, str]) -> str:
+def controller_cores(st: Structure, method: str, names: tuple[str, str],
+                     kernels: Mapping[str, str] | None = None) -> str:
     """C text of ``method``'s init and step as two static self-contained functions named ``names``
-    (the compiled loop's controller when it is not the generated library, i.e. the baseline)."""
+    (the compiled loop's controller when it is not the generated library, i.e. the baseline); ``kernels``: the
+    functions the C calls instead of libm's (:class:`~mrm_codegen.backends.c.CPrinter`)."""
     init, step = controller_functions(st, method)
-    return c.emit_c_core(init, names[0], static=True) + "\n" + c.emit_c_core(step, names[1], static=True)
+    return c.emit_c_core(init, names[0], static=True, kernels=kernels) + "\n" + \
+        c.emit_c_core(step, names[1], static=True, kernels=kernels)
 
 
 @cache

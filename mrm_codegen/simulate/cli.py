@@ -132,6 +132,8 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
             measured[name] = mx.measured_metrics(logs[name])
             if name in clean_diverged:
                 checks[name]["collision_free_diverged"] = clean_diverged[name].as_json()
+    from mrm_codegen.simulate.generated import SIM_MATH_RECORD  # here: the C back end is loaded by the run anyway
+
     first = next(iter(scen.values()))[0] if scen else make_scenario(spec, "proposed", duration, (), None, None)
     path = Path(spec_path) if spec_path is not None else shipped_spec_path()
     settings = {
@@ -140,7 +142,8 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         "duration_s": first.duration, "controller_period_s": first.T, "controller_rate_hz": 1.0 / first.T,
         "plant_dt_s": first.h, "plant_integrator": "RK4, fixed step", "zero_order_hold": True,
         "plant_level": first.ps.level, "collision_mode": spec.plant.collisions.mode, "seed": first.seed,
-        "n_collisions": len(first.pulses), "controller_impl": "c", "log_rate_hz": 1.0 / (first.T * LOG_EVERY),
+        "n_collisions": len(first.pulses), "controller_impl": "c", "math": SIM_MATH_RECORD,
+        "log_rate_hz": 1.0 / (first.T * LOG_EVERY),
         "errors": "true plant errors e = q - q_d, edot = qd - qd_d", "steady_start_s": mx.STEADY_START_S,
         "measured": "the controller's e = q_link - q_d (quantised link encoder) and edot = x_i2 - qd_d (its "
                     "velocity estimate); same windows as methods",

@@ -29,7 +29,7 @@ from mrm_codegen.plant.model import TRUTH_FIELDS
 from mrm_codegen.simulate.c_loop import library_defaults, plant_c
 from mrm_codegen.simulate.divergence import Divergence
 from mrm_codegen.simulate.faults import SIGNALS, Fault
-from mrm_codegen.simulate.generated import F32_BOUNDARY, LibraryValues, controller_c
+from mrm_codegen.simulate.generated import F32_BOUNDARY, SIM_FLAGS, LibraryValues, controller_c
 from mrm_codegen.simulate.scenario import Scenario
 from mrm_codegen.symbolic.layout import Structure
 
@@ -196,7 +196,7 @@ _L = ctypes.POINTER(ctypes.c_long)
 def compiled_fault_loop(st: Structure, ps: PlantStructure, values: LibraryValues, precision: str) -> Callable:
     extra, _ = controller_c(st, "proposed", values, precision)
     src = {**extra, "sim.c": plant_c(st, ps, "proposed", precision) + GLUE[precision] + FAULT_LOOP}
-    lib = ctypes.CDLL(str(compile_shared(src, f"mrm_fault_{ps.level}_{precision}")))
+    lib = ctypes.CDLL(str(compile_shared(src, f"mrm_fault_{ps.level}_{precision}", flags=SIM_FLAGS)))
     f = lib.mrm_fault_run
     f.restype = ctypes.c_long
     f.argtypes = ([ctypes.c_long] * 2 + [ctypes.c_double] * 2 + [_D] * 4 + [_L, _D] + [ctypes.c_long] * 2

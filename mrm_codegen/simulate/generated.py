@@ -6,8 +6,10 @@ The proposed controller is built exactly as ``mrm-codegen generate`` builds it, 
 library through ``mrm_f32_aci_init`` / ``mrm_f32_aci_step``) and the NumPy module of
 :func:`~mrm_codegen.pipeline.build.numpy_module` — but in memory, for the structure at hand (ablations,
 other specs). For the shipped reference spec the text equals ``generated/`` apart from the banner
-(``tests/test_simulate_generated.py`` checks it). The baseline (not a generated product) goes through the
-same printers, function by function (:func:`~mrm_codegen.pipeline.build.controller_cores`).
+(``tests/test_simulate_generated.py`` checks it); the loop compiles it with the deterministic math
+(:data:`SIM_MATH`: the same text but for the elementary functions, which are kernels, checked by the same test). The
+baseline (not a generated product) goes through the same printers, function by function
+(:func:`~mrm_codegen.pipeline.build.controller_cores`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 from functools import cache
 
 from mrm_codegen.backends import c, numpy_backend
+from mrm_codegen.backends.c import math_kernels
 from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline import build
@@ -24,6 +27,19 @@ from mrm_codegen.symbolic.layout import Structure
 
 BASENAME, PREFIX = c.LIBRARY_NAMES["double"]
 BANNER = ("Built in memory by mrm-codegen simulate with the generate pipeline.",)
+
+#: the compiled loop's math (docs/simulation.md, "Deterministic math"): the generated library is compiled with every
+#: elementary function a kernel (``math_kernels.DETERMINISTIC``), and the loop file's plant, sensors, reference and
+#: baseline call the same kernels under the prefix :data:`SIM_PREFIX` (:data:`SIM_KERNELS`), so that no libm
+#: variant the CPU selects at load time can change a bit of the trajectory
+SIM_MATH = math_kernels.DETERMINISTIC
+SIM_PREFIX = "mrm_sim_"
+SIM_KERNELS = math_kernels.symbols(SIM_PREFIX, SIM_MATH, "double")
+#: how ``settings.math`` names it in metrics.json and verify's report
+SIM_MATH_RECORD = "deterministic kernels"
+#: the loop's compiler flags: no contraction of a * b + c into a fused multiply-add (which an FMA target such as
+#: aarch64 gcc does by default and x86-64 does not), so every target rounds every operation as the C text says
+SIM_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off")
 
 #: glue giving the loop template ctrl_init/ctrl_step over the generated flat API (double: the loop's vectors
 #: are the library's unions)
@@ -127,26 +143,28 @@ class LibraryValues:
     degraded: DegradedRule | None
 
 
-def proposed_library(st: Structure, values: LibraryValues, precision: str = "double") -> dict[str, str]:
+def proposed_library(st: Structure, values: LibraryValues, precision: str = "double", math: str = "libm"
+                     ) -> dict[str, str]:
     """``mrm_aci.h`` / ``mrm_aci.c`` (double) or ``mrm_aci_f32.h`` / ``.c`` (single), as ``generate`` writes
-    them."""
+    them (``math="libm"``); the loop compiles them with :data:`SIM_MATH`."""
     if values.degraded is None:
         raise ValueError("the generated library needs the spec's degraded rule")
-    return build.controller_library(st, values.params, precision, BANNER, degraded=values.degraded)
+    return build.controller_library(st, values.params, precision, BANNER, degraded=values.degraded, math=math)
 
 
 def controller_c(st: Structure, method: str, values: LibraryValues, precision: str = "double"
                  ) -> tuple[dict[str, str], str]:
-    """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop. ``precision``
-    selects the generated library (the baseline, not a generated product, is double only)."""
+    """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop, with the deterministic
+    math (:data:`SIM_MATH`: the library's own kernels; the baseline calls the loop file's, :data:`SIM_KERNELS`).
+    ``precision`` selects the generated library (the baseline, not a generated product, is double only)."""
     if precision not in GLUE:
         raise UserError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
     if method == "proposed":
-        return proposed_library(st, values, precision), GLUE[precision]
+        return proposed_library(st, values, precision, SIM_MATH), GLUE[precision]
     if precision != "double":
         raise UserError(f"precision = {precision!r}: the {method} controller is simulated in double only "
                         "(only the proposed controller is generated in float32)")
-    return {}, build.controller_cores(st, method, ("ctrl_init_core", "ctrl_step_core")) + CORE_GLUE
+    return {}, build.controller_cores(st, method, ("ctrl_init_core", "ctrl_step_core"), SIM_KERNELS) + CORE_GLUE
 
 
 @cache

@@ -140,7 +140,8 @@ def function_doc(fn: Function, prefix: str = " * ") -> list[str]:
 
 
 def emit_c_core(fn: Function, symbol: str, precision: str = "double", *, static: bool = False,
-                program: Program | None = None, alias_safe: bool = True) -> str:
+                program: Program | None = None, alias_safe: bool = True,
+                kernels: Mapping[str, str] | None = None) -> str:
     """A self-contained C99 function for ``fn`` needing only ``math.h``.
 
     Signature ``void <symbol>(const double* in0, …, double* out0, …)``: one pointer per port in port
@@ -151,7 +152,8 @@ def emit_c_core(fn: Function, symbol: str, precision: str = "double", *, static:
     (about 3 % fewer instructions; outputs must then not overlap inputs). The function is
     reentrant: no globals, no heap, only ``const`` locals. Inputs are not checked (that is the job of
     the controller's ``…_step`` wrapper); with finite inputs and positive divisor parameters every
-    operation is defined.
+    operation is defined. ``kernels``: see :class:`CPrinter` (the simulation's deterministic math calls kernels
+    the caller defines before this text, ``backends/c/math_kernels.py``).
     """
     prog = program or lower(fn)
     ct = "double" if precision == "double" else "float"
@@ -159,7 +161,7 @@ def emit_c_core(fn: Function, symbol: str, precision: str = "double", *, static:
     params = [f"const {ct}* {n}" for n in ins] + [f"{ct}* {n}" for n in outs]
     head = ["/*", *function_doc(fn), " */",
             f"{'static ' if static else ''}void {symbol}({', '.join(params)})", "{"]
-    body = emit_function_body(prog, precision, ins, outs, alias_safe=alias_safe)
+    body = emit_function_body(prog, precision, ins, outs, alias_safe=alias_safe, kernels=kernels)
     text = "\n".join([*head, *body, "}"]) + "\n"
     if not static:
         text = "#include <math.h>\n\n" + text
