@@ -78,7 +78,9 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
             verdict = Verdict.DISPROVED
         else:
             verdict = Verdict.UNKNOWN
-        order = np.argsort(-np.abs(ev))
+        # by modulus, a conjugate pair's negative imaginary part first: an explicit tie-break, since argsort's
+        # order among equal keys depends on the SIMD sort NumPy selects by CPU (issue 20: the same bits everywhere)
+        order = np.lexsort((ev.imag, -np.abs(ev)))
         # the slowest mode is the filtered-error pole 1 - alpha_e T of (24), which sets the margin; report
         # the largest other modulus too, the one the RISE / tau_F / filter interaction of I3 moves
         slow = 1.0 - spec.gains.alpha_e[i] * loop.T
