@@ -7,7 +7,9 @@ Tolerances:
   smooth except for sgn(e_iv) in (38) and sgn(x2) in (16), where a differently rounded decision moves u2
   by at most 2 η_iv1 T/B = 6e-8 Nm for one sample. Observed differences: ≤ 1e-12 Nm in u, 1e-15 rad in q
   over 0.2-0.4 s with collisions. Bounds: 1e-6 Nm and 1e-9 rad (any modelling difference, e.g. a missing
-  term, shows up above 1e-5);
+  term, shows up above 1e-5). The compiled loop's elementary functions are the simulation's deterministic
+  kernels (docs/simulation.md, "Deterministic math": ≤ 1.53 ulp per call against NumPy's < 1 ulp, the same
+  rounding level); observed with them: ≤ 1e-13 Nm, 6e-16 rad over 0.4 s, so the bounds stand;
 * quantised encoders — the first differently rounded floor() moves a reading by one count, after which
   the loops see different quantisation noise: agreement then is at the level of the closed loop's
   response to encoder noise. Observed: ≤ 6e-5 rad (5 link counts). Bound: 2.5e-4 rad (≈ 20 counts,
