@@ -214,7 +214,7 @@ def test_constants():
             t = mp.mpf(7) / 16
             assert t ** (2 * n + 2) / (2 * n + 3) / (1 - t * t / 3) <= u / 20
             ct = atan_kernel.constants(prec)
-            assert abs(mp.mpf(ct["A0_HI"]) + mp.mpf(ct["A0_LO"]) - mp.atan(mp.mpf(1) / 2)) < u * u
+            assert abs(mp.mpf(ct["A0_HI"]) + mp.mpf(ct["A0_LO"]) - mp.atan(mp.mpf("0.5"))) < u * u
         # tanh: coefficients are the series' (c_2 = -1/3, c_3 = 2/15), the first omitted term below 0.05 u
         tc = tanh_kernel.constants()
         assert tc["T1"] == -1 / 3 and tc["T2"] == 2 / 15 and tc["T3"] == float(mp.mpf(-17) / 315)

@@ -52,11 +52,11 @@ def degree_terms(precision: str) -> int:
 
 
 def constants(precision: str) -> dict[str, float]:
-    """atan(1/2), atan(1), atan(3/2), pi/2 as HI + LO and the Taylor coefficients, correctly rounded."""
+    """The arctangents of 1/2, 1 and 3/2 and pi/2 as HI + LO, and the Taylor coefficients, correctly rounded."""
     bits = FORMATS[precision].mant + 1
     out: dict[str, float] = {}
     with mp.workprec(300):
-        for name, v in (("A0", mp.atan(mp.mpf(1) / 2)), ("A1", mp.pi / 4), ("A2", mp.atan(mp.mpf(3) / 2)),
+        for name, v in (("A0", mp.atan(mp.mpf("0.5"))), ("A1", mp.pi / 4), ("A2", mp.atan(mp.mpf("1.5"))),
                         ("PIO2", mp.pi / 2)):
             hi = _round(v, bits)
             out[f"{name}_HI"], out[f"{name}_LO"] = hi, _round(v - hi, bits)
