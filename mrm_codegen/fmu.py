@@ -43,7 +43,8 @@ from mrm_codegen.validation import load_valid_spec
 RECORD = output.RECORDS["fmu"]
 PRECISIONS = ("double", "single")
 HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-#: compiler flags of the FMU binary: those of the simulation's and the tests' host builds
+#: compiler flags of the FMU binary: those of the tests' host builds (the simulation's add -ffp-contract=off,
+#: ``simulate/generated.py`` SIM_FLAGS)
 FLAGS = ("-std=c99", "-O2")
 
 

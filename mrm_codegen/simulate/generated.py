@@ -37,8 +37,8 @@ SIM_PREFIX = "mrm_sim_"
 SIM_KERNELS = math_kernels.symbols(SIM_PREFIX, SIM_MATH, "double")
 #: how ``settings.math`` names it in metrics.json and verify's report
 SIM_MATH_RECORD = "deterministic kernels"
-#: the loop's compiler flags: no contraction of a * b + c into a fused multiply-add (which an FMA target such as
-#: aarch64 gcc does by default and x86-64 does not), so every target rounds every operation as the C text says
+#: the loop's compiler flags: no contraction of a * b + c into a fused multiply-add (clang contracts by default on
+#: any target with FMA, e.g. aarch64; gcc in its GNU modes), so every target rounds every operation as the C says
 SIM_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off")
 
 #: glue giving the loop template ctrl_init/ctrl_step over the generated flat API (double: the loop's vectors
