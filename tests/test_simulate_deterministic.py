@@ -9,12 +9,13 @@ transcendental from libm; (2) a seeded 3-s run with a collision (at t = 2 s) and
 subprocesses, one on glibc's non-FMA code path (``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA,-AVX``) and NumPy's
 baseline SIMD (``NPY_DISABLE_CPU_FEATURES=X86_V3``), gives bit-identical logs. The same probe run on libm itself
 shows that the two environments do select different libm code (otherwise the comparison proves nothing and is
-skipped).
+skipped). (3) The same run built by gcc and by clang gives the same bits too.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 
@@ -57,13 +58,15 @@ print(h.hexdigest())
 """
 
 
-def _env(variant: bool) -> dict[str, str]:
+def _env(variant: bool, cc: str | None = None) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k not in VARIANT}
+    if cc is not None:
+        env["CC"] = cc
     return {**env, **VARIANT} if variant else env
 
 
-def _run(code: str, *args: str, variant: bool) -> str:
-    r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=_env(variant),
+def _run(code: str, *args: str, variant: bool, cc: str | None = None) -> str:
+    r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=_env(variant, cc),
                        timeout=900)
     assert r.returncode == 0, r.stderr
     return r.stdout.strip()
@@ -100,3 +103,12 @@ def test_trajectory_is_libm_variant_independent():
     assert collisions.startswith("[2.0]") and float(peak) > 0.1  # the run has its collision (mode A, >= 0.2 Nm)
     assert len(digest) == 64
     assert variant == plain
+
+
+def test_trajectory_is_compiler_independent():
+    """The same run built by gcc and by clang (``$CC``, the loop's flags): the kernels' fixed operation order and
+    -ffp-contract=off leave neither compiler a choice that changes a bit."""
+    if not (shutil.which("gcc") and shutil.which("clang")):
+        pytest.skip("needs gcc and clang")
+    spec = str(SPECS / "paper.toml")
+    assert _run(RUN, spec, variant=False, cc="gcc") == _run(RUN, spec, variant=False, cc="clang")
