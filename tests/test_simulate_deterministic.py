@@ -5,11 +5,12 @@ variants differ in the last bit for some arguments; the loop is chaotic at the e
 anywhere changes the trajectory. The simulation therefore calls only its deterministic kernels
 (docs/simulation.md, "Deterministic math"). Checked here: (1) no build the harness makes (the normal loop with the
 proposed controller in double and float32 and with the baseline, the fault loop in both precisions) imports a
-transcendental from libm; (2) a seeded 3-s run with a collision (at t = 2 s) and quantised sensors, in two
-subprocesses, one on glibc's non-FMA code path (``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA,-AVX``) and NumPy's
-baseline SIMD (``NPY_DISABLE_CPU_FEATURES=X86_V3``), gives bit-identical logs. The same probe run on libm itself
-shows that the two environments do select different libm code (otherwise the comparison proves nothing and is
-skipped). (3) The same run built by gcc and by clang gives the same bits too.
+transcendental from libm; (2) a seeded 3-s run with a collision (at t = 2 s) and quantised sensors, with the
+double and with the float32 library, in two subprocesses each, one on glibc's non-FMA code path
+(``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA,-AVX``) and NumPy's baseline SIMD
+(``NPY_DISABLE_CPU_FEATURES=X86_V3``), gives bit-identical logs. The same probe run on libm itself shows that the
+two environments do select different libm code (otherwise the comparison proves nothing and is skipped).
+(3) The same run built by gcc and by clang gives the same bits too.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ RUN = r"""
 import hashlib, sys
 import numpy as np
 from mrm_codegen.simulate import run_closed_loop
-log = run_closed_loop(sys.argv[1], method="proposed", duration=3.0, seed=3, quantised=True)
+log = run_closed_loop(sys.argv[1], method="proposed", duration=3.0, seed=3, quantised=True, precision=sys.argv[2])
 h = hashlib.sha256()
 for k in ("t", "u", "diag", "state", "q", "qd", "qdd", "tau_J", "d_c", "tau_ext", "q_d", "qd_d"):
     h.update(np.ascontiguousarray(getattr(log, k)).tobytes())
@@ -98,11 +99,12 @@ def test_trajectory_is_libm_variant_independent():
     if _run(PROBE, variant=False) == _run(PROBE, variant=True):
         pytest.skip("this CPU gives libm no second code path to compare (no FMA/AVX2)")
     spec = str(SPECS / "paper.toml")
-    plain, variant = _run(RUN, spec, variant=False), _run(RUN, spec, variant=True)
-    digest, collisions, peak = plain.split(" ", 1)[0], plain.split(" ", 1)[1], plain.rsplit(" ", 1)[1]
-    assert collisions.startswith("[2.0]") and float(peak) > 0.1  # the run has its collision (mode A, >= 0.2 Nm)
-    assert len(digest) == 64
-    assert variant == plain
+    for precision in ("double", "single"):
+        plain, variant = _run(RUN, spec, precision, variant=False), _run(RUN, spec, precision, variant=True)
+        digest, collisions, peak = plain.split(" ", 1)[0], plain.split(" ", 1)[1], plain.rsplit(" ", 1)[1]
+        assert collisions.startswith("[2.0]") and float(peak) > 0.1  # the run has its collision (mode A, >= 0.2 Nm)
+        assert len(digest) == 64
+        assert variant == plain, precision
 
 
 def test_trajectory_is_compiler_independent():
@@ -111,4 +113,4 @@ def test_trajectory_is_compiler_independent():
     if not (shutil.which("gcc") and shutil.which("clang")):
         pytest.skip("needs gcc and clang")
     spec = str(SPECS / "paper.toml")
-    assert _run(RUN, spec, variant=False, cc="gcc") == _run(RUN, spec, variant=False, cc="clang")
+    assert _run(RUN, spec, "double", variant=False, cc="gcc") == _run(RUN, spec, "double", variant=False, cc="clang")
