@@ -2514,10 +2514,29 @@ void mrm_degraded_init(mrm_degraded* dg)
     for (i = 0; i < MRM_N_U; ++i) {
         dg->u_safe[i] = safe[i];
         dg->u_last[i] = safe[i];
+        dg->u_hold[i] = safe[i];
     }
     dg->hold_periods = MRM_DEGRADED_HOLD_PERIODS;
     dg->ramp_periods = MRM_DEGRADED_RAMP_PERIODS;
     dg->n_bad = 0;
+    dg->holding_ramp_periods = MRM_DEGRADED_HOLDING_RAMP_PERIODS;
+    dg->holding_periods = MRM_DEGRADED_HOLDING_PERIODS;
+    dg->holding_filter_periods = MRM_DEGRADED_HOLDING_FILTER_PERIODS;
+}
+
+/* x clamped into the closed interval between a and b: a convex combination of a and b computed in
+ * floating point stays between them whatever the rounding, so |x| <= max(|a|, |b|) */
+static double mrm_between(double x, double a, double b)
+{
+    const double lo = (a < b) ? a : b;
+    const double hi = (a < b) ? b : a;
+    return (x < lo) ? lo : ((x > hi) ? hi : x);
+}
+
+/* the linear ramp from a to b at k of R periods (0 < k < R), between a and b */
+static double mrm_ramp(double a, double b, long k, long R)
+{
+    return mrm_between(a + (b - a) * ((double)k / (double)R), a, b);
 }
 
 /* state elements re-seeded from init at the first valid sample after rejected ones: the sample memory of
@@ -2525,6 +2544,12 @@ void mrm_degraded_init(mrm_degraded* dg)
 static const int mrm_resume_state[8] = {
     27, 28, 29, 30, 58, 59, 60, 61
 };
+
+/* the holding torque's sample of joint i: out->v[holding_tau[i]] / params->v[holding_gear[i]] (tau_F_hat / gear,
+ * the load term of (32)) within +-params->v[holding_u_max[i]] */
+static const int mrm_holding_tau[MRM_N_U] = {6, 23};
+static const int mrm_holding_gear[MRM_N_U] = {1, 67};
+static const int mrm_holding_u_max[MRM_N_U] = {12, 78};
 
 int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_meas* meas, const mrm_ref* ref,
     mrm_degraded* dg, mrm_output* out)
@@ -2536,7 +2561,10 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
     long m;
     long K;
     long R;
-    long into_ramp;
+    long Rh;
+    long H;
+    long F;
+    long end;
     if (dg == 0 || state == 0) {
         if (out != 0) {
             mrm_zero(out->v, MRM_N_OUTPUT);
@@ -2562,8 +2590,21 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
         return status;
     }
     if (status == MRM_OK) {
+        /* u_last; the holding torque u_hold: a first-order low-pass (time constant F periods; F = 0: off)
+         * of tau_F_hat / gear within u_max, the torque that holds the motor at rest against the
+         * transmitted joint torque; a non-finite u_hold (a memory fault) restarts from the sample */
+        F = dg->holding_filter_periods;
         for (i = 0; i < MRM_N_U; ++i) {
             dg->u_last[i] = out->v[i];
+            if (F > 0 && params != 0) {  /* params != 0: the step was OK */
+                const double sample = mrm_between(out->v[mrm_holding_tau[i]] / params->v[mrm_holding_gear[i]],
+                                               -params->v[mrm_holding_u_max[i]], params->v[mrm_holding_u_max[i]]);
+                if (!mrm_all_finite(&dg->u_hold[i], 1)) {
+                    dg->u_hold[i] = sample;
+                }
+                dg->u_hold[i] = mrm_between(dg->u_hold[i] + (sample - dg->u_hold[i]) / (double)F, dg->u_hold[i],
+                                           sample);
+            }
         }
         dg->n_bad = 0;
         return status;
@@ -2571,20 +2612,30 @@ int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_
     /* out is zeroed (diagnostics 0); only u is replaced. Checked first: a corrupted struct gives u = 0. */
     K = dg->hold_periods;
     R = dg->ramp_periods;
-    if (K < 0 || R < 1 || K > 1000000000L - R || !(mrm_all_finite(dg->u_last, MRM_N_U)
-                                                   && mrm_all_finite(dg->u_safe, MRM_N_U))) {
+    Rh = dg->holding_ramp_periods;
+    H = dg->holding_periods;
+    F = dg->holding_filter_periods;
+    if (K < 0 || R < 1 || Rh < 1 || H < 0 || F < 0 || K > 1000000000L - R || Rh > (1000000000L - (K + R))
+        || H > (1000000000L - (K + R)) - Rh
+        || !(mrm_all_finite(dg->u_last, MRM_N_U) && mrm_all_finite(dg->u_safe, MRM_N_U)
+             && mrm_all_finite(dg->u_hold, MRM_N_U))) {
         return status;
     }
-    m = dg->n_bad < 0 ? 1 : (dg->n_bad < K + R ? dg->n_bad + 1 : K + R);  /* saturates: no overflow */
+    end = K + Rh + H + R;  /* <= 10^9: the checks above */
+    m = dg->n_bad < 0 ? 1 : (dg->n_bad < end ? dg->n_bad + 1 : end);  /* saturates: no overflow */
     dg->n_bad = m;
-    into_ramp = m - K;  /* a plain variable: the cast below converts no composite expression (MISRA 10.8) */
     for (i = 0; i < MRM_N_U; ++i) {
+        const double target = (F > 0) ? dg->u_hold[i] : dg->u_safe[i];  /* the holding torque; u_safe if F = 0 */
         if (m <= K) {
             out->v[i] = dg->u_last[i];
-        } else if (m >= K + R) {
-            out->v[i] = dg->u_safe[i];
+        } else if (m < K + Rh) {
+            out->v[i] = mrm_ramp(dg->u_last[i], target, m - K, Rh);
+        } else if (m <= K + Rh + H) {
+            out->v[i] = target;
+        } else if (m < end) {
+            out->v[i] = mrm_ramp(target, dg->u_safe[i], m - (K + Rh + H), R);
         } else {
-            out->v[i] = dg->u_last[i] + (dg->u_safe[i] - dg->u_last[i]) * ((double)into_ramp / (double)R);
+            out->v[i] = dg->u_safe[i];
         }
     }
     return status;

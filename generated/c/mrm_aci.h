@@ -62,22 +62,33 @@
  * The E9 clamp of (13) is capped at pi/2 - 2^-13, so tau_F_hat has the torsion's sign for any
  *   c_F tau_clamp (the spec validation keeps c_F tau_clamp <= 8000, where |tau_F_hat| <= tau_clamp).
  *
- * Degraded mode (mrm_aci_step_degraded; docs/reliability.md): mrm_aci_step, and on every non-OK
- * status a defined torque instead of u = 0, chosen for safety: a glitch of a few samples must not
- * drop the load, and without valid measurements the motor must come to a torque-off safe state in a
- * bounded time (a controlled stop, then safe torque off). With m the number of consecutive non-OK
- * periods, u_last the torque of the last OK step and u_safe the safe torque:
- *   m <= K:          u = u_last                                    (hold)
- *   K < m < K + R:   u = u_last + (u_safe - u_last) (m - K) / R    (linear ramp)
- *   m >= K + R:      u = u_safe                                    (safe state)
- * This spec ([degraded]): K = 40 periods, R = 400 periods, u_safe = {0, 0} Nm.
+ * Degraded mode (mrm_aci_step_degraded; docs/faults.md): mrm_aci_step, and on every non-OK status a
+ * defined torque instead of u = 0, chosen for an arm under gravity: a glitch of a few samples must not
+ * drop the load, a longer gap must not either (u = 0 lets the arm sag), and without valid measurements
+ * the motor must come to the safe torque in a bounded time. With m the number of consecutive non-OK
+ * periods, u_last the torque of the last OK step, u_hold the holding torque and u_safe the safe torque:
+ *   m <= K:                          u = u_last                                         (hold)
+ *   K < m < K + Rh:                  u = u_last + (u_hold - u_last) (m - K) / Rh        (ramp to u_hold)
+ *   K + Rh <= m <= K + Rh + H:       u = u_hold                                         (holding torque)
+ *   K + Rh + H < m < K + Rh + H + R: u = u_hold + (u_safe - u_hold) (m - K - Rh - H) / R (ramp to u_safe)
+ *   m >= K + Rh + H + R:             u = u_safe                                         (safe state)
+ * each ramp kept between its end points (rounding cannot leave them). The holding torque is the load
+ * term tau_F_hat / gear of (32), the torque that holds the motor at rest against the transmitted joint
+ * torque (gravity at standstill; static friction holds the rest), low-passed: on every OK step
+ * u_last = u and, if F >= 1, u_hold <- u_hold + (s - u_hold) / F with s = tau_F_hat / gear clamped to
+ * [-u_max, u_max], kept between u_hold and s (a non-finite u_hold restarts from s). With F = 0 the
+ * holding torque is u_safe (with Rh = R, H = 0: the rule without it, a ramp to u_safe after K periods).
+ * |u_last|, |u_hold| and |u_safe| <= u_max, so |u| <= u_max on every status.
+ * This spec ([degraded]): K = 40, Rh = 40, H = 4000, R = 400, F = 400 periods, u_safe = {0, 0} Nm.
  * The state is held (as by mrm_aci_step), the diagnostics are 0 and the step's status is returned,
- * so the caller sees that the output is degraded. u_last starts at u_safe (mrm_degraded_init). At the
- * first sample with valid inputs the step runs from the held state with its sample memory (pos_prev,
- * vel_filt, l_prev, ldot_filt of each joint) re-seeded by mrm_aci_init from that sample, so the m
- * periods of the gap are not differenced as one (a velocity spike of m times the true velocity);
- * every learned and integrated value is kept, and |u| <= u_max (71) from that step on. A degraded struct with K < 0, R < 1 or a non-finite u_last or
- * u_safe (a memory fault) gives u = 0 on a non-OK status; dg == NULL: as mrm_aci_step, ERR_NULL.
+ * so the caller sees that the output is degraded. u_last and u_hold start at u_safe
+ * (mrm_degraded_init). At the first sample with valid inputs the step runs from the held state with its
+ * sample memory (pos_prev, vel_filt, l_prev, ldot_filt of each joint) re-seeded by mrm_aci_init from
+ * that sample, so the m periods of the gap are not differenced as one (a velocity spike of m times the
+ * true velocity); every learned and integrated value is kept, and |u| <= u_max (71) from that step on.
+ * A degraded struct with K < 0, Rh < 1, H < 0, R < 1, F < 0, K + Rh + H + R > 10^9 or a non-finite
+ * u_last, u_hold or u_safe (a memory fault) gives u = 0 on a non-OK status; dg == NULL: as
+ * mrm_aci_step, ERR_NULL.
  *
  * CasADi ABI: every generated function f (init, step and the component laws) is also exported as
  * mrm_<f>(arg, res, iw, w, mem) with mrm_<f>_n_in/_n_out/_name_in/_name_out/_sparsity_in/
@@ -483,12 +494,19 @@ typedef struct mrm_prepared {
 /* the degraded mode's configuration (from mrm_degraded_init; may be changed at run time) and memory */
 #define MRM_DEGRADED_HOLD_PERIODS 40
 #define MRM_DEGRADED_RAMP_PERIODS 400
+#define MRM_DEGRADED_HOLDING_RAMP_PERIODS 40
+#define MRM_DEGRADED_HOLDING_PERIODS 4000
+#define MRM_DEGRADED_HOLDING_FILTER_PERIODS 400
 typedef struct mrm_degraded {
-    double u_safe[MRM_N_U];  /* [Nm] u_safe: the torque after the ramp */
+    double u_safe[MRM_N_U];  /* [Nm] u_safe: the torque after the second ramp */
     long hold_periods;  /* K >= 0 */
     long ramp_periods;  /* R >= 1 */
     double u_last[MRM_N_U];  /* [Nm] torque of the last OK step (u_safe before the first) */
-    long n_bad;  /* m: consecutive non-OK periods (saturates at K + R) */
+    long n_bad;  /* m: consecutive non-OK periods (saturates at K + Rh + H + R) */
+    long holding_ramp_periods;  /* Rh >= 1: periods of the ramp from u_last to u_hold */
+    long holding_periods;  /* H >= 0: periods u_hold is held between the two ramps */
+    long holding_filter_periods;  /* F >= 0: time constant of the u_hold filter [periods]; 0: off */
+    double u_hold[MRM_N_U];  /* [Nm] holding torque: low-pass of tau_F_hat / gear (u_safe before the first) */
 } mrm_degraded;
 
 /* brace initializer of a params struct with the spec's values */
@@ -503,8 +521,8 @@ typedef struct mrm_degraded {
     -0.17364817766693041, -0.17364817766693041, -0.8660254037844387, 0.4999999999999997, 0.4999999999999997, -0.3420201433256689, \
     0.9396926207859083, 0.9396926207859083, 0.34202014332566866, 0.9396926207859085, 0.9396926207859085, 0.8660254037844384, \
     0.5000000000000004, 0.5000000000000004, 0.9848077530122082, -0.17364817766692997, -0.17364817766692997, 0.6427876096865396, \
-    -0.7660444431189779, -0.7660444431189779, -4.349544381323685e-07, -8.001618874348586e-07, -7.622539165400717e-07, -5.516333953917481e-07, \
-    -4.60132917924843e-07, 100.0, 1.2e-05, 0.012, 0.03, 0.04, \
+    -0.7660444431189779, -0.7660444431189779, -4.3495443813236835e-07, -8.001618874348593e-07, -7.622539165400721e-07, -5.516333953917482e-07, \
+    -4.601329179248431e-07, 100.0, 1.2e-05, 0.012, 0.03, 0.04, \
     20.0, 0.0835, 13300.0, 89000.0, 8300.0, 30.0, \
     1.0, 0.5, 800.0, 350.0, 5.0, 0.1, \
     200.0, 50.0, 0.85, 0.85, 0.85, 1.9, \
@@ -517,8 +535,8 @@ typedef struct mrm_degraded {
     -0.9396926207859083, -0.9396926207859083, 0.34202014332566866, 0.9396926207859085, -0.34202014332566866, -0.9396926207859084, \
     -0.9396926207859084, 0.8660254037844384, 0.5000000000000004, -0.8660254037844384, -0.5000000000000004, -0.5000000000000004, \
     0.9848077530122082, -0.17364817766692997, -0.984807753012208, 0.17364817766692997, 0.17364817766692997, 0.6427876096865396, \
-    -0.7660444431189779, -0.6427876096865396, 0.7660444431189778, 0.7660444431189778, -4.349544381323685e-07, -8.001618874348586e-07, \
-    -7.622539165400717e-07, -5.516333953917481e-07, -4.60132917924843e-07 \
+    -0.7660444431189779, -0.6427876096865396, 0.7660444431189778, 0.7660444431189778, -4.3495443813236835e-07, -8.001618874348593e-07, \
+    -7.622539165400721e-07, -5.516333953917482e-07, -4.601329179248431e-07 \
 }}
 
 /* Fill params with the spec's values. */
@@ -530,7 +548,7 @@ int mrm_aci_init(const mrm_params* params, const mrm_meas* meas, const mrm_ref* 
 /* One sample: writes out (u and diagnostics) and advances state; see the status codes. */
 int mrm_aci_step(const mrm_params* params, mrm_state* state, const mrm_meas* meas, const mrm_ref* ref,
     mrm_output* out);
-/* Fill dg with this spec's degraded-mode configuration; u_last = u_safe, m = 0. */
+/* Fill dg with this spec's degraded-mode configuration; u_last = u_hold = u_safe, m = 0. */
 void mrm_degraded_init(mrm_degraded* dg);
 /* mrm_aci_step with the degraded-mode torque on a non-OK status (see above); returns the step's status. */
 int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_meas* meas, const mrm_ref* ref,

@@ -30,6 +30,7 @@ from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.ir import Function, Port
 from mrm_codegen.symbolic.layout import (
+    DIAG,
     MEAS,
     REF,
     SAMPLE_MEMORY_FIELDS,
@@ -251,12 +252,18 @@ def declared_inputs(fn: Function, spec: Spec, params: Sequence[float], joint: in
 
 
 def degraded_rule(spec: Spec) -> DegradedRule:
-    """K, R and u_safe of the generated flat API's degraded mode (``backends/degraded.py``), and where the
-    sample memory it re-seeds on resume sits in the state (``SAMPLE_MEMORY_FIELDS``)."""
+    """K, R, H, F and u_safe of the generated flat API's degraded mode (``backends/degraded.py``), where the
+    sample memory it re-seeds on resume sits in the state (``SAMPLE_MEMORY_FIELDS``), and where the holding
+    torque's tau_F_hat (in the step output: u, then the diagnostics), gear and u_max (in params) sit."""
     d = spec.degraded
     st = Structure.from_spec(spec)
     layout = state_layout(st.n, st.state_fields())
     resume = sorted(k for i in range(st.n) for name in SAMPLE_MEMORY_FIELDS
                     for k in range(*layout.slice(name, i).indices(layout.size)))
+    diag, params = joint_signal_layout("diag", "", DIAG, st.n), param_layout(st)
+    source = tuple((st.n + diag.slice("tau_F_hat", i).start, params.slice("gear", i).start,
+                    params.slice("u_max", i).start) for i in range(st.n))
     return DegradedRule(hold_periods=d.hold_periods, ramp_periods=d.ramp_periods,
-                        safe_torque=tuple(float(v) for v in d.safe_torque), resume_state=tuple(resume))
+                        safe_torque=tuple(float(v) for v in d.safe_torque), resume_state=tuple(resume),
+                        holding_ramp_periods=d.holding_ramp_periods, holding_periods=d.holding_periods,
+                        holding_filter_periods=d.holding_filter_periods, holding_source=source)

@@ -4,8 +4,8 @@ report (``faults.json``, ``faults.md``, a figure per fault) in the simulate outp
 The bounds (docs/faults.md gives the reasons):
 
 * **torque**: at every sample the command reaching the plant is finite and |u_i| <= u_max_i (the
-  saturation (71) on OK steps; the degraded rule on the others, whose u_last comes from an OK step and
-  whose |u_safe| <= u_max is checked by the spec validation);
+  saturation (71) on OK steps; the degraded rule on the others, whose u_last comes from an OK step, whose
+  holding torque is clamped to u_max and whose |u_safe| <= u_max is checked by the spec validation);
 * **excursion**: |e_i| <= :data:`E_FAULT_RAD` from the fault's start to the end of the recovery window;
 * **recovery**: |e_i| back inside the steady band |e_i| < :data:`E_STEADY_RAD` (the paper's steady-state
   bound, Section IV), and staying there for :data:`DWELL_S`, within T_rec of the fault's end, where
@@ -125,8 +125,9 @@ def report(s: Scenario, plan: FaultPlan, shown: str, sha: str, precision: str, n
             "faults_file": shown, "faults_sha256": sha, "seed": plan.seed, "controller_precision": precision,
             "duration_s": s.duration, "controller_period_s": s.T, "collision_mode": "none (collision-free twin)",
             "log_rate_hz": 1.0 / (s.T * LOG_EVERY), "steady_start_s": STEADY_START_S,
-            "degraded": {"hold_periods": d.hold_periods, "ramp_periods": d.ramp_periods,
-                         "safe_torque_Nm": list(d.safe_torque)},
+            "degraded": {"hold_periods": d.hold_periods, "holding_ramp_periods": d.holding_ramp_periods,
+                         "holding_periods": d.holding_periods, "ramp_periods": d.ramp_periods,
+                         "holding_filter_periods": d.holding_filter_periods, "safe_torque_Nm": list(d.safe_torque)},
             "bounds": {"excursion_rad": E_FAULT_RAD, "steady_band_rad": E_STEADY_RAD, "recovery_s": bound,
                        "recovery": "ln(excursion / steady band) / alpha_e + l settling time",
                        "l_settle_s": L_SETTLE_S, "dwell_s": DWELL_S,
@@ -156,7 +157,10 @@ def markdown(doc: dict[str, Any]) -> str:
         "# Fault injection — closed loop through the degraded mode", "",
         f"Faults file `{st['faults_file']}` (seed {st['seed']}), controller precision {st['controller_precision']}, "
         f"{st['duration_s']:g} s per run, collision-free plant; one run per fault. Degraded mode: hold "
-        f"{st['degraded']['hold_periods']} periods, ramp {st['degraded']['ramp_periods']} periods to "
+        f"{st['degraded']['hold_periods']} periods, ramp {st['degraded']['holding_ramp_periods']} periods to the "
+        f"holding torque (tau_F_hat / gear low-passed over {st['degraded']['holding_filter_periods']} periods; "
+        "0: off), "
+        f"hold it {st['degraded']['holding_periods']} periods, ramp {st['degraded']['ramp_periods']} periods to "
         f"{_fmt(st['degraded']['safe_torque_Nm'])} Nm (docs/faults.md).", "",
         f"Bounds: torque finite and \\|u_i\\| <= u_max_i at every sample; \\|e_i\\| <= {b['excursion_rad']:g} rad "
         f"from the fault's start to the end of the recovery window; back in the steady band \\|e_i\\| < "

@@ -273,18 +273,29 @@ class Plant:
 
 @dataclass(frozen=True, kw_only=True)
 class Degraded:
-    """The degraded mode of the generated flat API (``mrm_aci_step_degraded``, docs/reliability.md
-    "Degraded mode") [PROP]: the torque command while the step reports an error status. Hold the last
-    good command for K periods (a glitch of a few samples must not drop the load), then ramp linearly to
-    the safe torque over R periods (a controlled stop, then a torque-off safe state: no energy put in
-    without valid measurements). Optional table; the defaults are the shipped behaviour."""
+    """The degraded mode of the generated flat API (``mrm_aci_step_degraded``, docs/faults.md) [PROP]: the
+    torque command while the step reports an error status. Hold the last good command for K periods (a
+    glitch of a few samples must not change it), ramp over Rh periods to the holding torque (the load term
+    tau_F_hat / gear of (32), low-passed over the good steps with a time constant of F periods: the torque
+    that holds the arm at rest against gravity) and hold it for H periods (a gap must not let the arm sag),
+    then ramp over R periods to the safe torque (no energy put in without valid measurements for long).
+    Optional table; every field has a default. F = 0, Rh = R, H = 0 is the rule before the holding torque
+    (the ramp after K periods goes to the safe torque)."""
 
     hold_periods: int = integer(0, 1_000_000, default=40,
                                 doc="K: periods the last good torque is held (40 = 10 ms at 4 kHz)")
     ramp_periods: int = integer(1, 1_000_000, default=400,
                                 doc="R: periods of the linear ramp to safe_torque (400 = 100 ms at 4 kHz)")
     safe_torque: PerJoint = q("torque", "any", per_joint=True, default=0.0,
-                              doc="motor torque after the ramp, |safe_torque_i| <= u_max_i (0: torque off)")
+                              doc="motor torque after the second ramp, |safe_torque_i| <= u_max_i (0: torque off)")
+    holding_ramp_periods: int = integer(1, 1_000_000, default=40,
+                                        doc="Rh: periods of the ramp from the last good torque to the holding torque "
+                                            "(40 = 10 ms at 4 kHz)")
+    holding_periods: int = integer(0, 1_000_000, default=4000,
+                                   doc="H: periods the holding torque is held between the ramps (4000 = 1 s at 4 kHz)")
+    holding_filter_periods: int = integer(0, 1_000_000, default=400,
+                                          doc="F: time constant of the holding-torque low-pass in periods (400 = "
+                                              "100 ms at 4 kHz); 0: no holding torque, ramp to safe_torque")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -72,10 +72,28 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
             raise ValueError(f"degraded rule: {len(degraded.safe_torque)} safe torques for "
                              f"{step.port('u').size} joints")
         self.dg = degraded
+        self._check_holding_source(step)
         # divisors of step and init, and the guards of the saturation (71) and the tan clamp (13)
         self.positive = [c.index for c in contract.checked_params(step, init)]
         # the step's params-only values, hoisted into aci_prepare (backends/prepare.py)
         self.split = split(programs[step.name])
+
+    def _check_holding_source(self, step: Function) -> None:
+        """The degraded mode's holding torque reads tau_F_hat of joint i from the output and gear, u_max of
+        joint i from params: the indices the rule was given must name exactly those elements."""
+        out = [s.name for s in (*step.port("u").signals, *step.port("diag").signals)]
+        params = [s.name for s in self.ports["params"].signals]
+        n = step.port("u").size
+        src = self.dg.holding_source
+        if self.dg.holding_filter_periods > 0 and len(src) != n:
+            raise ValueError(f"degraded rule: holding torque sources for {len(src)} of {n} joints")
+        for i, (k_tau, k_gear, k_umax) in enumerate(src):
+            names = [out[k_tau] if 0 <= k_tau < len(out) else None,
+                     params[k_gear] if 0 <= k_gear < len(params) else None,
+                     params[k_umax] if 0 <= k_umax < len(params) else None]
+            want = [f"j{i + 1}_tau_F_hat", f"j{i + 1}_gear", f"j{i + 1}_u_max"]
+            if names != want:
+                raise ValueError(f"degraded rule: holding torque source of joint {i + 1} is {names}, expected {want}")
 
     # -- names
     def n(self, what: str) -> str:
@@ -140,8 +158,18 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
     def _degraded_values(self) -> dict[str, str]:
         """The degraded mode's numbers in the header's and the source's text (the rule: ``backends/degraded.py``)."""
         return {"DG_HOLD": str(self.dg.hold_periods), "DG_RAMP": str(self.dg.ramp_periods),
+                "DG_HOLDING": str(self.dg.holding_periods), "DG_HOLDING_RAMP": str(self.dg.holding_ramp_periods),
+                "DG_FILTER": str(self.dg.holding_filter_periods),
                 "DG_SAFE": ", ".join(self.pr.literal(sp.Float(v, 17)) for v in self.dg.safe_torque),
                 "DG_SAFE_DOC": ", ".join(f"{v:g}" for v in self.dg.safe_torque)}
+
+    def _holding_tables(self) -> dict[str, str]:
+        """Per joint, where the holding torque's sample tau_F_hat / gear (within u_max) comes from: the index
+        of tau_F_hat in the output vector and of gear and u_max in params (0 when there are none: F = 0)."""
+        n = self.step.port("u").size
+        src = self.dg.holding_source or ((0, 0, 0),) * n
+        return {"HOLDING_TAU": ", ".join(str(k[0]) for k in src), "HOLDING_GEAR": ", ".join(str(k[1]) for k in src),
+                "HOLDING_U_MAX": ", ".join(str(k[2]) for k in src)}
 
     # -- source
     def source(self) -> str:
@@ -176,6 +204,7 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
             **{k: v for k, v in self._degraded_values().items() if k == "DG_SAFE"},
             "N_RESUME_TABLE": str(max(1, len(self.dg.resume_state))), "N_RESUME": str(len(self.dg.resume_state)),
             "RESUME_TABLE": chunks([str(k) for k in self.dg.resume_state] or ["0"], 16, "    "),
+            **self._holding_tables(),
             "PREPARED": self.prepared_source(),
         })
 
