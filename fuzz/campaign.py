@@ -37,7 +37,10 @@ END = "<!-- END fuzz-campaign -->"
 FUZZED = ("generated/c/mrm_aci.c", "generated/c/mrm_aci.h", "generated/c/mrm_aci_f32.c", "generated/c/mrm_aci_f32.h")
 PRECISIONS = ("double", "float32")
 STEPS_RE = re.compile(r"mrm-fuzz steps (\w+): (\d+) \(aci_step (\d+), aci_step_degraded (\d+)\)")
-PHASE_RE = re.compile(r"mrm-fuzz degraded torques checked: hold (\d+), ramp (\d+), safe (\d+), corrupted struct (\d+)")
+PHASE_RE = re.compile(r"mrm-fuzz degraded torques checked: hold (\d+), ramp (\d+), holding (\d+), safe (\d+), "
+                      r"corrupted struct (\d+); holding-torque updates (\d+)")
+#: the counters of PHASE_RE, in its order (the record's ``degraded_torques_checked``)
+PHASES = ("hold", "ramp", "holding", "safe", "corrupted_struct", "holding_updates")
 DONE_RE = re.compile(r"stat::number_of_executed_units: (\d+)")
 PREP_RE = re.compile(r"mrm-fuzz prepared steps (\w+): (\d+) \(stale refused (\d+)\)")
 
@@ -71,7 +74,7 @@ def session(seed: int, runs: int, max_len: int) -> tuple[int, dict[str, list[int
     phase = PHASE_RE.search(log)
     done = DONE_RE.search(log)
     prepared = {m.group(1): [int(m.group(2)), int(m.group(3))] for m in PREP_RE.finditer(log)}
-    return (res.returncode, steps, [int(x) for x in phase.groups()] if phase else [0, 0, 0, 0],
+    return (res.returncode, steps, [int(x) for x in phase.groups()] if phase else [0] * len(PHASES),
             int(done.group(1)) if done else 0, "\n".join(log.splitlines()[-30:]), prepared)
 
 
@@ -81,7 +84,7 @@ def run(target: int, runs: int, max_len: int, max_sessions: int) -> dict:
         raise SystemExit(f"campaign: building the libFuzzer target failed:\n{build.stdout}{build.stderr}")
     fuzzed = digests()  # before the sessions: the bytes the target was built from
     total = {p: [0, 0, 0] for p in PRECISIONS}
-    phases = [0, 0, 0, 0]
+    phases = [0] * len(PHASES)
     prepared = {p: [0, 0] for p in PRECISIONS}
     executions = 0
     findings: list[str] = []
@@ -111,7 +114,7 @@ def run(target: int, runs: int, max_len: int, max_sessions: int) -> dict:
         "executions": executions,
         "seconds": round(seconds, 1),
         "steps": {p: {"total": v[0], "aci_step": v[1], "aci_step_degraded": v[2]} for p, v in total.items()},
-        "degraded_torques_checked": dict(zip(("hold", "ramp", "safe", "corrupted_struct"), phases, strict=True)),
+        "degraded_torques_checked": dict(zip(PHASES, phases, strict=True)),
         # the prepared step (fuzz/harness_prepared.h), besides the counted steps above
         "prepared_steps": {p: {"aci_step_prepared": v[0], "stale_refused": v[1]} for p, v in prepared.items()},
         "findings": len(findings),
@@ -144,8 +147,10 @@ call (`aci_step` or `aci_step_degraded`, each with every property of the harness
 |---|---|---|---|
 {rows}
 
-Degraded-mode torques checked against the header's rule on a non-OK status: hold {_n(d['hold'])}, ramp
-{_n(d['ramp'])}, safe state {_n(d['safe'])}, corrupted struct (u = 0) {_n(d['corrupted_struct'])}.{prep} The record
+Degraded-mode torques checked against the header's rule on a non-OK status: hold {_n(d['hold'])}, ramps
+{_n(d['ramp'])}, holding torque {_n(d['holding'])}, safe state {_n(d['safe'])}, corrupted struct (u = 0)
+{_n(d['corrupted_struct'])}; holding-torque filter steps checked after OK steps
+{_n(d['holding_updates'])}.{prep} The record
 (`docs/fuzz/campaign.json`) holds the sha256 of the fuzzed C and of the harness; `tests/test_fuzz_campaign.py`
 fails when either changed after it. Reproduce: `{rec['command']}` (stops at
 {_n(rec['target_steps_per_precision'])} steps per precision; `--render` rewrites this section from the record).

@@ -92,7 +92,8 @@ typedef struct {
     unsigned long sign_checks;    /* torque-estimate sign/magnitude checks */
     unsigned long plain_steps[2];    /* aci_step calls checked, by precision (0 double, 1 float) */
     unsigned long degraded_steps[2]; /* aci_step_degraded calls checked, by precision */
-    unsigned long degraded_phase[4]; /* non-OK degraded torques checked: hold, ramp, safe, corrupted struct */
+    unsigned long degraded_phase[5]; /* non-OK degraded torques checked: hold, ramp, holding, safe, corrupted */
+    unsigned long holding_updates;   /* u_hold checked after an OK degraded step with F > 0 */
     unsigned long prepares;          /* aci_prepare calls checked */
     unsigned long prepared_steps[2]; /* aci_step_prepared calls checked, by precision */
     unsigned long stale_refused[2];  /* of them: a stale prepared, refused as required */

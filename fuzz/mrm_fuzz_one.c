@@ -22,9 +22,10 @@ void mrmf_print_steps(FILE* f)
                 mrmf_stats.plain_steps[p] + mrmf_stats.degraded_steps[p], mrmf_stats.plain_steps[p],
                 mrmf_stats.degraded_steps[p]);
     }
-    fprintf(f, "mrm-fuzz degraded torques checked: hold %lu, ramp %lu, safe %lu, corrupted struct %lu\n",
-            mrmf_stats.degraded_phase[0], mrmf_stats.degraded_phase[1], mrmf_stats.degraded_phase[2],
-            mrmf_stats.degraded_phase[3]);
+    fprintf(f, "mrm-fuzz degraded torques checked: hold %lu, ramp %lu, holding %lu, safe %lu, corrupted struct %lu; "
+            "holding-torque updates %lu\n", mrmf_stats.degraded_phase[0], mrmf_stats.degraded_phase[1],
+            mrmf_stats.degraded_phase[2], mrmf_stats.degraded_phase[3], mrmf_stats.degraded_phase[4],
+            mrmf_stats.holding_updates);
     for (p = 0; p < 2; ++p) {
         fprintf(f, "mrm-fuzz prepared steps %s: %lu (stale refused %lu)\n", name[p], mrmf_stats.prepared_steps[p],
                 mrmf_stats.stale_refused[p]);

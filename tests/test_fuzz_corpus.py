@@ -106,7 +106,8 @@ def test_corpus_random_and_long_run(driver):
     assert min(ok, params, inputs, state, result) > 0, res.stdout
     assert "long run: 100000 in-range steps per precision: all MRM_OK" in res.stdout
     # the step counters of the campaign (fuzz/campaign.py): both precisions, both step functions, and
-    # every branch of the degraded rule (hold, ramp, safe torque, corrupted struct)
+    # every branch of the degraded rule (hold, ramps, holding torque, safe torque, corrupted struct, the
+    # holding-torque filter)
     for precision in ("double", "float32"):
         m = re.search(rf"mrm-fuzz steps {precision}: (\d+) \(aci_step (\d+), aci_step_degraded (\d+)\)", res.stdout)
         assert m and int(m.group(1)) == int(m.group(2)) + int(m.group(3)) and int(m.group(3)) > 0, res.stdout
@@ -114,8 +115,8 @@ def test_corpus_random_and_long_run(driver):
     for precision in ("double", "float32"):
         m = re.search(rf"mrm-fuzz prepared steps {precision}: (\d+) \(stale refused (\d+)\)", res.stdout)
         assert m and int(m.group(1)) > int(m.group(2)) > 0, res.stdout
-    phases = re.search(r"degraded torques checked: hold (\d+), ramp (\d+), safe (\d+), corrupted struct (\d+)",
-                       res.stdout)
+    phases = re.search(r"degraded torques checked: hold (\d+), ramp (\d+), holding (\d+), safe (\d+), "
+                       r"corrupted struct (\d+); holding-torque updates (\d+)", res.stdout)
     assert phases and min(map(int, phases.groups())) > 0, res.stdout
 
 
