@@ -39,14 +39,16 @@ def test_recorded_result_is_for_the_committed_c_and_has_no_unexplained_alarm() -
         r = prepared[f"step_prepared_{precision}"]
         assert r["shown"]["prepare_status"] == "{0}", r["name"]
         assert r["shown"]["status"] == "{0}" and r["shown"]["u"] == "[-1. .. 1.]", r["name"]
-    # the degraded step (both precisions): from the state box and any counter m in [0, K + R] it returns
-    # MRM_OK with |u| <= u_max; with T = 0 (ERR_PARAMS on every path) the hold/ramp/safe rule runs for
-    # every m in [1, K + R] without an alarm
+    # the degraded step (both precisions): from the state box and any counter m in [0, K + Rh + H + R] it
+    # returns MRM_OK with |u| <= u_max; with T = 0 (ERR_PARAMS on every path) the hold/ramps/holding/safe rule
+    # runs for every m in [1, K + Rh + H + R] = [1, 40 + 40 + 4000 + 400] without an alarm
     degraded = {r["name"]: r for r in contract if r["function"].endswith("aci_step_degraded")}
     for precision in ("double", "single"):
         ok, err = degraded[f"step_degraded_{precision}"], degraded[f"step_degraded_error_{precision}"]
         assert ok["shown"]["status"] == "{0}" and ok["shown"]["u"] == "[-1. .. 1.]", ok["name"]
-        assert err["shown"]["status"] == "{2}" and err["shown"]["n_bad"] == "[1..440]", err["name"]
+        assert err["shown"]["status"] == "{2}" and err["shown"]["n_bad"] == "[1..4480]", err["name"]
+        # the ramps are kept between their end points, so Eva's interval domain proves |u| <= u_max there too
+        assert err["shown"]["u"] == "[-1. .. 1.]", err["name"]
         assert not err["alarms"], err["name"]
     # both precisions, the flat API and every component law of the manifest
     manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())

@@ -224,10 +224,11 @@ def flat_driver(precision: str, function: str, n_joints: int, names: Sequence[st
 def _degraded_driver(precision: str, function: str, n_joints: int, names: Sequence[str],
                      values: Sequence[float], state_names: Sequence[str], state_bound: float) -> Driver:
     """``aci_step_degraded``: params, meas/ref and state as for ``"step"``; the degraded struct from
-    ``degraded_init`` (the spec's K, R, u_safe) with the counter m anywhere in [0, K + R] (m = 0: the
-    plain step; m > 0: the resume through init; saturated at K + R) and each u_last in [-u_max, u_max]
-    (the last OK step's torque, saturated by (71)). ``"step_degraded_error"`` sets T = 0 (a divisor out of
-    check_params' range: ERR_PARAMS on every path), so Eva analyses the rule's arithmetic for every m."""
+    ``degraded_init`` (the spec's K, Rh, H, R, F, u_safe) with the counter m anywhere in [0, K + Rh + H + R]
+    (m = 0: the plain step; m > 0: the resume through init; saturated at K + Rh + H + R) and each u_last and
+    u_hold in [-u_max, u_max] (the last OK step's torque, saturated by (71); the holding torque, clamped to
+    u_max). ``"step_degraded_error"`` sets T = 0 (a divisor out of check_params' range: ERR_PARAMS on every
+    path), so Eva analyses the rule's arithmetic for every m."""
     ctype, source, _, prefix = PRECISIONS[precision]
     macro = prefix.upper()
     meas = contract_boxes("meas", n_joints, names, values, ctype)
@@ -235,9 +236,11 @@ def _degraded_driver(precision: str, function: str, n_joints: int, names: Sequen
     state = state_boxes(state_names, names, values, ctype, state_bound)
     u_last = [Box(-(b := round_to(ctype, joint_params(names, values, j)["u_max"])), b,
                   f"degraded u_last of joint {j + 1}: within u_max (71)") for j in range(n_joints)]
+    u_hold = [Box(-(b := round_to(ctype, joint_params(names, values, j)["u_max"])), b,
+                  f"degraded u_hold of joint {j + 1}: clamped to u_max") for j in range(n_joints)]
     error = function == "step_degraded_error"
     L = _prologue(precision, f"{prefix}aci_step_degraded, params = the spec's values{' but T = 0' if error else ''}, "
-                  "meas/ref = the contract box, m in [0, K + R], |u_last| <= u_max")
+                  "meas/ref = the contract box, m in [0, K + Rh + H + R], |u_last|, |u_hold| <= u_max")
     L += ["int main(void)", "{",
           f"    {prefix}params p;", f"    {prefix}meas m;", f"    {prefix}ref r;", f"    {prefix}state s;",
           f"    {prefix}output o;", f"    {prefix}degraded dg;", "    int status;", f"    {prefix}default_params(&p);"]
@@ -245,8 +248,9 @@ def _degraded_driver(precision: str, function: str, n_joints: int, names: Sequen
         L.append(f"    p.v[{list(names).index('T')}] = {literal(ctype, 0.0)};  /* T = 0: ERR_PARAMS */")
     L += _fill(ctype, "m.v", meas) + _fill(ctype, "r.v", ref) + _fill(ctype, "s.v", state)
     L += [f"    {prefix}degraded_init(&dg);",
-          f"    dg.n_bad = Frama_C_long_interval(0L, {macro}DEGRADED_HOLD_PERIODS + {macro}DEGRADED_RAMP_PERIODS);"]
-    L += _fill(ctype, "dg.u_last", u_last)
+          f"    dg.n_bad = Frama_C_long_interval(0L, {macro}DEGRADED_HOLD_PERIODS + "
+          f"{macro}DEGRADED_HOLDING_RAMP_PERIODS + {macro}DEGRADED_HOLDING_PERIODS + {macro}DEGRADED_RAMP_PERIODS);"]
+    L += _fill(ctype, "dg.u_last", u_last) + _fill(ctype, "dg.u_hold", u_hold)
     L += [f"    status = {prefix}aci_step_degraded(&p, &s, &m, &r, &dg, &o);", "    Frama_C_show_each_status(status);",
           "    Frama_C_show_each_n_bad(dg.n_bad);"]
     L += [f"    Frama_C_show_each_u(o.f.j{j + 1}_u);" for j in range(n_joints)]
@@ -254,8 +258,9 @@ def _degraded_driver(precision: str, function: str, n_joints: int, names: Sequen
         L += [f"    Frama_C_show_each_{what}(o.f.j{j + 1}_{what});"
               for what in ("l", "ldot", "U") for j in range(n_joints)]
     L += ["    return status;", "}", ""]
-    # the counter's box [0, K + R] is written with the header's macros (not a float hull)
-    boxes = {"meas": _hull(meas), "ref": _hull(ref), "state": _hull(state), "u_last": _hull(u_last)}
+    # the counter's box [0, K + Rh + H + R] is written with the header's macros (not a float hull)
+    boxes = {"meas": _hull(meas), "ref": _hull(ref), "state": _hull(state), "u_last": _hull(u_last),
+             "u_hold": _hull(u_hold)}
     return Driver(f"{function}_{precision}", precision, f"{prefix}aci_step_degraded", source, "\n".join(L), boxes)
 
 
