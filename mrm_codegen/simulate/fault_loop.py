@@ -228,8 +228,11 @@ def _p(a: np.ndarray | None):
 
 
 def run_fault(s: Scenario, fault: Fault | None, mask: np.ndarray | None, log_every: int = 4,
-              precision: str = "double") -> FaultLog:
-    """One run of the proposed controller with ``fault`` on the samples of ``mask`` (None: no fault)."""
+              precision: str = "double", params: np.ndarray | None = None) -> FaultLog:
+    """One run of the proposed controller with ``fault`` on the samples of ``mask`` (None: no fault).
+    ``params``: the controller parameters the step is given at run time (default the scenario's, which are
+    also the library's compiled defaults); other values run on the same compiled library, e.g. the
+    scenario's parameters moved by a few ulp (``tests/test_faults.py``)."""
     if s.method != "proposed":
         raise ValueError("fault runs use the proposed controller (the generated library)")
     f = compiled_fault_loop(s.st, s.ps, library_defaults(s), precision)
@@ -246,8 +249,10 @@ def run_fault(s: Scenario, fault: Fault | None, mask: np.ndarray | None, log_eve
     log_u, log_meas = np.zeros((n_log, n)), np.zeros((n_log, n_meas))
     log_status, log_x, log_ref = np.zeros(n_log, dtype=np.int64), np.zeros((n_log, len(x))), np.zeros((n_log, 3 * n))
     stats = np.zeros(3 + n)
-    arrays = [np.ascontiguousarray(a, dtype=float) for a in (s.ctrl_params, s.plant_params, s.ref_params,
-                                                             s.pulse_table)]
+    cparams = s.ctrl_params if params is None else params
+    if len(cparams) != len(s.ctrl_params):
+        raise ValueError(f"params: {len(cparams)} values for {len(s.ctrl_params)} controller parameters")
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in (cparams, s.plant_params, s.ref_params, s.pulse_table)]
     index = np.ascontiguousarray(s.pulse_index, dtype=np.int64)
     noise = None if s.noise is None else np.ascontiguousarray(s.noise, dtype=float)
     m = np.zeros(K, dtype=np.int64) if mask is None else np.ascontiguousarray(mask, dtype=np.int64)

@@ -45,8 +45,10 @@ L_SETTLE_S = 1.0
 LOG_EVERY = 4  # 1 kHz logs, as the normal runs
 
 
-def run_plan(s: Scenario, plan: FaultPlan, precision: str, quiet: bool) -> tuple[FaultLog, list[FaultLog]]:
-    """The fault-free run and one run per fault, two at a time (ctypes releases the GIL)."""
+def run_plan(s: Scenario, plan: FaultPlan, precision: str, quiet: bool,
+             params: np.ndarray | None = None) -> tuple[FaultLog, list[FaultLog]]:
+    """The fault-free run and one run per fault, two at a time (ctypes releases the GIL); ``params``: the
+    controller parameters given at run time (default the scenario's, :func:`run_fault`)."""
     from mrm_codegen.simulate.c_loop import library_defaults
 
     compiled_fault_loop(s.st, s.ps, library_defaults(s), precision)  # compile once, before the threads
@@ -54,7 +56,7 @@ def run_plan(s: Scenario, plan: FaultPlan, precision: str, quiet: bool) -> tuple
     jobs += [(f, f.mask(s.T, s.K, plan.seed, k)) for k, f in enumerate(plan.faults)]
     with stage("faults", len(jobs), quiet, unit="run") as bar, ThreadPoolExecutor(max_workers=2) as pool:
         def one(job: tuple[Fault | None, np.ndarray | None]) -> FaultLog:
-            log = run_fault(s, job[0], job[1], LOG_EVERY, precision)
+            log = run_fault(s, job[0], job[1], LOG_EVERY, precision, params)
             bar.update(1)
             return log
         logs = list(pool.map(one, jobs))
