@@ -10,9 +10,9 @@ detect it and the report must say FAIL.
 The loop is chaotic at the encoder-count level (docs/simulation.md): one controller parameter a few ulp
 different -- another machine's rounding of the critic's initial weights w_c0, say -- is another draw of the
 count sequence, and a bound met on one draw can be a lucky one (with the degraded mode before the holding
-torque the step-error burst gave 0.0085 rad on one machine and 0.136 rad on one whose w_c0 differed in its
-last bits). So every bound is asserted on the worst case over the shipped values and the six draws of
-:data:`PERTURBATIONS`: controller parameters (w_c0, RISE gains, the friction model) and plant parameters
+torque the step-error burst gave 0.0086 rad on joint 1 on one machine and 0.136 rad on one whose w_c0
+differed in its last bits). So every bound is asserted on the worst case over the shipped values and the six
+draws of :data:`PERTURBATIONS`: controller parameters (w_c0, RISE gains, the friction model) and plant parameters
 (friction, a link mass) moved by 1-4 ulp with np.nextafter, with two fault seeds (the draws of the
 intermittent faults). Why seven draws suffice (docs/faults.md, "Robustness over rounding"): over 25 such
 draws the old degraded mode broke the excursion bound for the step-error burst on 13, so seven draws would

@@ -210,6 +210,8 @@ CASES: list[tuple[str, str, str, Edit]] = [
     ("tan_clamp_product", "model.tau_clamp", "c_F*tau_clamp", sub('tau_clamp = "30 Nm"', 'tau_clamp = "1e6 Nm"')),
     ("degraded_safe_torque_above_u_max", "degraded.safe_torque", "u_max", append('\n[degraded]\nsafe_torque = "2 Nm"\n')),
     ("degraded_ramp_zero", "degraded.ramp_periods", "[1, 1000000]", append("\n[degraded]\nramp_periods = 0\n")),
+    ("degraded_holding_ramp_zero", "degraded.holding_ramp_periods", "[1, 1000000]", append("\n[degraded]\nholding_ramp_periods = 0\n")),
+    ("degraded_holding_filter_negative", "degraded.holding_filter_periods", "[0, 1000000]", append("\n[degraded]\nholding_filter_periods = -1\n")),
     ("axes_not_planar", "robot.z_link[1]", "parallel to robot.z_link[0]",
      sub("[0.0, 1.0, 0.0]]\nz_motor", "[1.0, 0.0, 0.0]]\nz_motor")),
     # --- robot.urdf (docs/spec.md): the file and its elements ---------------------------------------------
