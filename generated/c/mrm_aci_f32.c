@@ -2621,9 +2621,10 @@ void mrm_f32_degraded_init(mrm_f32_degraded* dg)
  * floating point stays between them whatever the rounding, so |x| <= max(|a|, |b|) */
 static float mrm_f32_between(float x, float a, float b)
 {
-    const float lo = (a < b) ? a : b;
-    const float hi = (a < b) ? b : a;
-    return (x < lo) ? lo : ((x > hi) ? hi : x);
+    if (a < b) {
+        return (x < a) ? a : ((x > b) ? b : x);
+    }
+    return (x < b) ? b : ((x > a) ? a : x);
 }
 
 /* the linear ramp from a to b at k of R periods (0 < k < R), between a and b */
@@ -2638,11 +2639,18 @@ static const int mrm_f32_resume_state[8] = {
     27, 28, 29, 30, 58, 59, 60, 61
 };
 
-/* the holding torque's sample of joint i: out->v[holding_tau[i]] / params->v[holding_gear[i]] (tau_F_hat / gear,
- * the load term of (32)) within +-params->v[holding_u_max[i]] */
+/* where the holding torque's sample of joint i reads tau_F_hat (in out), gear and u_max (in params) */
 static const int mrm_f32_holding_tau[MRM_F32_N_U] = {6, 23};
 static const int mrm_f32_holding_gear[MRM_F32_N_U] = {1, 67};
 static const int mrm_f32_holding_u_max[MRM_F32_N_U] = {12, 78};
+
+/* the holding torque's sample of joint i (docs/faults.md): tau_F_hat / gear, the load term of (32), within
+ * +-u_max */
+static float mrm_f32_holding_sample(const mrm_f32_params* params, const mrm_f32_output* out, int i)
+{
+    return mrm_f32_between(out->v[mrm_f32_holding_tau[i]] / params->v[mrm_f32_holding_gear[i]], -params->v[mrm_f32_holding_u_max[i]],
+                      params->v[mrm_f32_holding_u_max[i]]);
+}
 
 int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state, const mrm_f32_meas* meas, const mrm_f32_ref* ref,
     mrm_f32_degraded* dg, mrm_f32_output* out)
@@ -2690,8 +2698,7 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
         for (i = 0; i < MRM_F32_N_U; ++i) {
             dg->u_last[i] = out->v[i];
             if (F > 0 && params != 0) {  /* params != 0: the step was OK */
-                const float sample = mrm_f32_between(out->v[mrm_f32_holding_tau[i]] / params->v[mrm_f32_holding_gear[i]],
-                                               -params->v[mrm_f32_holding_u_max[i]], params->v[mrm_f32_holding_u_max[i]]);
+                const float sample = mrm_f32_holding_sample(params, out, i);  /* (32) load term, docs/faults.md */
                 if (!mrm_f32_all_finite(&dg->u_hold[i], 1)) {
                     dg->u_hold[i] = sample;
                 }
@@ -2718,7 +2725,7 @@ int mrm_f32_aci_step_degraded(const mrm_f32_params* params, mrm_f32_state* state
     m = dg->n_bad < 0 ? 1 : (dg->n_bad < end ? dg->n_bad + 1 : end);  /* saturates: no overflow */
     dg->n_bad = m;
     for (i = 0; i < MRM_F32_N_U; ++i) {
-        const float target = (F > 0) ? dg->u_hold[i] : dg->u_safe[i];  /* the holding torque; u_safe if F = 0 */
+        const float target = (F > 0) ? dg->u_hold[i] : dg->u_safe[i];  /* docs/faults.md holding torque */
         if (m <= K) {
             out->v[i] = dg->u_last[i];
         } else if (m < K + Rh) {
