@@ -2528,10 +2528,7 @@ void mrm_degraded_init(mrm_degraded* dg)
  * floating point stays between them whatever the rounding, so |x| <= max(|a|, |b|) */
 static double mrm_between(double x, double a, double b)
 {
-    if (a < b) {
-        return (x < a) ? a : ((x > b) ? b : x);
-    }
-    return (x < b) ? b : ((x > a) ? a : x);
+    return (a < b) ? ((x < a) ? a : ((x > b) ? b : x)) : ((x < b) ? b : ((x > a) ? a : x));
 }
 
 /* the linear ramp from a to b at k of R periods (0 < k < R), between a and b */
@@ -2546,17 +2543,14 @@ static const int mrm_resume_state[8] = {
     27, 28, 29, 30, 58, 59, 60, 61
 };
 
-/* where the holding torque's sample of joint i reads tau_F_hat (in out), gear and u_max (in params) */
-static const int mrm_holding_tau[MRM_N_U] = {6, 23};
-static const int mrm_holding_gear[MRM_N_U] = {1, 67};
-static const int mrm_holding_u_max[MRM_N_U] = {12, 78};
-
 /* the holding torque's sample of joint i (docs/faults.md): tau_F_hat / gear, the load term of (32), within
- * +-u_max */
+ * +-u_max; the tables give where tau_F_hat (in out), gear and u_max (in params) of joint i sit */
 static double mrm_holding_sample(const mrm_params* params, const mrm_output* out, int i)
 {
-    return mrm_between(out->v[mrm_holding_tau[i]] / params->v[mrm_holding_gear[i]], -params->v[mrm_holding_u_max[i]],
-                      params->v[mrm_holding_u_max[i]]);
+    static const int tau[MRM_N_U] = {6, 23};
+    static const int gear[MRM_N_U] = {1, 67};
+    static const int u_max[MRM_N_U] = {12, 78};
+    return mrm_between(out->v[tau[i]] / params->v[gear[i]], -params->v[u_max[i]], params->v[u_max[i]]);
 }
 
 int mrm_aci_step_degraded(const mrm_params* params, mrm_state* state, const mrm_meas* meas, const mrm_ref* ref,
