@@ -4,8 +4,8 @@ report (``faults.json``, ``faults.md``, a figure per fault) in the simulate outp
 The bounds (docs/faults.md gives the reasons):
 
 * **torque**: at every sample the command reaching the plant is finite and |u_i| <= u_max_i (the
-  saturation (71) on OK steps; the degraded rule on the others, whose u_last comes from an OK step and
-  whose |u_safe| <= u_max is checked by the spec validation);
+  saturation (71) on OK steps; the degraded rule on the others, whose u_last comes from an OK step, whose
+  holding torque is clamped to u_max and whose |u_safe| <= u_max is checked by the spec validation);
 * **excursion**: |e_i| <= :data:`E_FAULT_RAD` from the fault's start to the end of the recovery window;
 * **recovery**: |e_i| back inside the steady band |e_i| < :data:`E_STEADY_RAD` (the paper's steady-state
   bound, Section IV), and staying there for :data:`DWELL_S`, within T_rec of the fault's end, where
@@ -45,8 +45,10 @@ L_SETTLE_S = 1.0
 LOG_EVERY = 4  # 1 kHz logs, as the normal runs
 
 
-def run_plan(s: Scenario, plan: FaultPlan, precision: str, quiet: bool) -> tuple[FaultLog, list[FaultLog]]:
-    """The fault-free run and one run per fault, two at a time (ctypes releases the GIL)."""
+def run_plan(s: Scenario, plan: FaultPlan, precision: str, quiet: bool,
+             params: np.ndarray | None = None) -> tuple[FaultLog, list[FaultLog]]:
+    """The fault-free run and one run per fault, two at a time (ctypes releases the GIL); ``params``: the
+    controller parameters given at run time (default the scenario's, :func:`run_fault`)."""
     from mrm_codegen.simulate.c_loop import library_defaults
 
     compiled_fault_loop(s.st, s.ps, library_defaults(s), precision)  # compile once, before the threads
@@ -54,7 +56,7 @@ def run_plan(s: Scenario, plan: FaultPlan, precision: str, quiet: bool) -> tuple
     jobs += [(f, f.mask(s.T, s.K, plan.seed, k)) for k, f in enumerate(plan.faults)]
     with stage("faults", len(jobs), quiet, unit="run") as bar, ThreadPoolExecutor(max_workers=2) as pool:
         def one(job: tuple[Fault | None, np.ndarray | None]) -> FaultLog:
-            log = run_fault(s, job[0], job[1], LOG_EVERY, precision)
+            log = run_fault(s, job[0], job[1], LOG_EVERY, precision, params)
             bar.update(1)
             return log
         logs = list(pool.map(one, jobs))
@@ -125,8 +127,9 @@ def report(s: Scenario, plan: FaultPlan, shown: str, sha: str, precision: str, n
             "faults_file": shown, "faults_sha256": sha, "seed": plan.seed, "controller_precision": precision,
             "duration_s": s.duration, "controller_period_s": s.T, "collision_mode": "none (collision-free twin)",
             "log_rate_hz": 1.0 / (s.T * LOG_EVERY), "steady_start_s": STEADY_START_S,
-            "degraded": {"hold_periods": d.hold_periods, "ramp_periods": d.ramp_periods,
-                         "safe_torque_Nm": list(d.safe_torque)},
+            "degraded": {"hold_periods": d.hold_periods, "holding_ramp_periods": d.holding_ramp_periods,
+                         "holding_periods": d.holding_periods, "ramp_periods": d.ramp_periods,
+                         "holding_filter_periods": d.holding_filter_periods, "safe_torque_Nm": list(d.safe_torque)},
             "bounds": {"excursion_rad": E_FAULT_RAD, "steady_band_rad": E_STEADY_RAD, "recovery_s": bound,
                        "recovery": "ln(excursion / steady band) / alpha_e + l settling time",
                        "l_settle_s": L_SETTLE_S, "dwell_s": DWELL_S,
@@ -156,7 +159,10 @@ def markdown(doc: dict[str, Any]) -> str:
         "# Fault injection — closed loop through the degraded mode", "",
         f"Faults file `{st['faults_file']}` (seed {st['seed']}), controller precision {st['controller_precision']}, "
         f"{st['duration_s']:g} s per run, collision-free plant; one run per fault. Degraded mode: hold "
-        f"{st['degraded']['hold_periods']} periods, ramp {st['degraded']['ramp_periods']} periods to "
+        f"{st['degraded']['hold_periods']} periods, ramp {st['degraded']['holding_ramp_periods']} periods to the "
+        f"holding torque (tau_F_hat / gear low-passed over {st['degraded']['holding_filter_periods']} periods; "
+        "0: off), "
+        f"hold it {st['degraded']['holding_periods']} periods, ramp {st['degraded']['ramp_periods']} periods to "
         f"{_fmt(st['degraded']['safe_torque_Nm'])} Nm (docs/faults.md).", "",
         f"Bounds: torque finite and \\|u_i\\| <= u_max_i at every sample; \\|e_i\\| <= {b['excursion_rad']:g} rad "
         f"from the fault's start to the end of the recovery window; back in the steady band \\|e_i\\| < "
