@@ -157,10 +157,13 @@ static void dg_check_holding(const mrmf_ctx* c, const API(degraded)* was, const 
     for (j = 0; j < MRMF_N_JOINTS; ++j) {
         double umax = (double)c->P.v[mrmf_p_u_max[j]];
         double s = (double)c->O.v[mrmf_out_tau_F_hat[j]] / (double)c->P.v[mrmf_p_gear[j]];
-        double h = all_finite(&was->u_hold[j], 1) ? (double)was->u_hold[j] : s;
+        double h;
         double got = (double)dg->u_hold[j];
         double expect, tol;
         s = s > umax ? umax : (s < -umax ? -umax : s);
+        /* a non-finite u_hold restarts from the clamped sample (the header; found by the campaign: the check
+         * restarted from the unclamped one) */
+        h = all_finite(&was->u_hold[j], 1) ? (double)was->u_hold[j] : s;
         /* the sample within one rounding of R of tau/gear, then a difference, a quotient and a sum */
         expect = h + (s - h) / (double)F;
         tol = 8.0 * (double)R_EPS * fmax(fabs(h), fabs(s)) + (double)R_MIN;
