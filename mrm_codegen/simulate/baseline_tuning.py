@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from mrm_codegen.progress import stage
 from mrm_codegen.simulate.runs import run_many, run_scenario
-from mrm_codegen.simulate.scenario import make_scenario, timing
+from mrm_codegen.simulate.scenario import ParamEdit, make_scenario, timing
 from mrm_codegen.spec.schema import Spec
 
 #: Table 2 mean |u| [mNm]: (existing, proposed) per joint
@@ -47,33 +47,39 @@ class Tuning:
 
 
 def _mean_abs_u(spec: Spec, duration: float | None, seed: int | None, gains_list: list[np.ndarray],
-                progress: Callable[[int], None] | None = None) -> np.ndarray:
-    scens = [make_scenario(spec, "baseline", duration, (), seed, tuple(float(k) for k in g)) for g in gains_list]
+                progress: Callable[[int], None] | None = None, edit_params: ParamEdit | None = None) -> np.ndarray:
+    scens = [make_scenario(spec, "baseline", duration, (), seed, tuple(float(k) for k in g), edit_params=edit_params)
+             for g in gains_list]
     logs = run_many(scens, "c", log_every=4, progress=progress)
     return np.array([np.abs(lg.u).mean(axis=0) for lg in logs])
 
 
 @cache
-def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = None, quiet: bool = True) -> Tuning:
+def tune_baseline(spec: Spec, duration: float | None = None, seed: int | None = None, quiet: bool = True, *,
+                  edit_params: ParamEdit | None = None) -> Tuning:
     """k_r per joint such that the baseline's mean |u| is the Table 2 ratio times the proposed method's.
 
     mean |u| can jump with k_r (the onset of chattering of the sampled switching term), so the target may
     fall into a gap of the achievable values; the bisection then ends on the jump (bracket narrower than
     0.1 % in k_r) and the side closer to the target is kept. ``quiet=False`` shows a progress bar (on a
-    terminal): the tuning's runs take most of ``simulate``'s time."""
+    terminal): the tuning's runs take most of ``simulate``'s time. ``edit_params`` edits the parameter
+    vectors of every run, the proposed one and the baseline's (:mod:`mrm_codegen.simulate.scenario`); being
+    cached, it must be hashable (a function or a frozen dataclass)."""
     K = timing(spec, duration)[3]
     with stage("baseline tuning", (GRID + BISECTIONS + 2) * K, quiet, unit="sample") as bar:
-        return _tune(spec, duration, seed, bar, K)
+        return _tune(spec, duration, seed, bar, K, edit_params)
 
 
-def _tune(spec: Spec, duration: float | None, seed: int | None, bar: tqdm, K: int) -> Tuning:
+def _tune(spec: Spec, duration: float | None, seed: int | None, bar: tqdm, K: int,
+          edit_params: ParamEdit | None) -> Tuning:
     n = spec.n
-    prop = run_scenario(make_scenario(spec, "proposed", duration, (), seed), "c", log_every=4, progress=bar.update)
+    prop = run_scenario(make_scenario(spec, "proposed", duration, (), seed, edit_params=edit_params), "c",
+                        log_every=4, progress=bar.update)
     u_prop = np.abs(prop.u).mean(axis=0)
     target = np.array([target_ratio(i) * u_prop[i] for i in range(n)])
     u_max = np.array(spec.model.u_max)
     grid = np.exp(np.linspace(np.full(n, np.log(K_MIN)), np.log(u_max), GRID))  # (GRID, n)
-    f = _mean_abs_u(spec, duration, seed, list(grid), bar.update)
+    f = _mean_abs_u(spec, duration, seed, list(grid), bar.update, edit_params)
     runs = GRID + 1
     lo, hi = grid[0].copy(), grid[-1].copy()
     f_lo, f_hi = f[0].copy(), f[-1].copy()
@@ -94,7 +100,7 @@ def _tune(spec: Spec, duration: float | None, seed: int | None, bar: tqdm, K: in
         bar.refresh()
     for _ in range(BISECTIONS if matched.any() else 0):
         mid = np.where(matched, np.sqrt(lo * hi), lo)
-        fm = _mean_abs_u(spec, duration, seed, [mid], bar.update)[0]
+        fm = _mean_abs_u(spec, duration, seed, [mid], bar.update, edit_params)[0]
         runs += 1
         for i in np.flatnonzero(matched):
             if fm[i] < target[i]:
@@ -102,7 +108,7 @@ def _tune(spec: Spec, duration: float | None, seed: int | None, bar: tqdm, K: in
             else:
                 hi[i], f_hi[i] = mid[i], fm[i]
     k = np.where(np.abs(f_lo - target) <= np.abs(f_hi - target), lo, hi)
-    achieved = _mean_abs_u(spec, duration, seed, [k], bar.update)[0]
+    achieved = _mean_abs_u(spec, duration, seed, [k], bar.update, edit_params)[0]
     runs += 1
     return Tuning(tuple(float(x) for x in k), tuple(float(x) for x in target), tuple(float(x) for x in achieved),
                   tuple(float(x) for x in u_prop), tuple(bool(m) for m in matched),

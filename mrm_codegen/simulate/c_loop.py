@@ -160,12 +160,13 @@ def compiled_loop(st: Structure, ps: PlantStructure, method: str, values: Librar
 
 
 def library_defaults(s: Scenario) -> LibraryValues:
-    """The values printed into the generated library: the params initializer and the degraded rule (proposed
-    method only; the run itself passes its parameters at run time, so other methods compile once per
-    structure)."""
+    """The values printed into the generated library: the params initializer (the spec's values, also when
+    ``make_scenario(edit_params=...)`` changed the run's) and the degraded rule (proposed method only; the run
+    itself passes its parameters at run time, so other methods compile once per structure, and an edited run
+    shares the unedited run's library)."""
     if s.method != "proposed":
         return LibraryValues((), None)
-    return LibraryValues(tuple(float(v) for v in s.ctrl_params), degraded_rule(s.spec))
+    return LibraryValues(s.library_params or tuple(float(v) for v in s.ctrl_params), degraded_rule(s.spec))
 
 
 def _p(a: np.ndarray | None):

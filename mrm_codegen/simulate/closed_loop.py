@@ -16,7 +16,7 @@ from pathlib import Path
 from mrm_codegen.simulate.baseline_tuning import tune_baseline
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.runs import IMPLS, run_many, run_scenario
-from mrm_codegen.simulate.scenario import make_scenario
+from mrm_codegen.simulate.scenario import ParamEdit, make_scenario
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.validation import load_valid_spec
 
@@ -30,16 +30,19 @@ def as_spec(spec: Spec | str | Path | None) -> Spec:
 def run_closed_loop(spec: Spec | str | Path | None, method: str = "proposed", duration: float | None = None,
                     ablations: Sequence[str] = (), controller_impl: str = "c", seed: int | None = None, *,
                     baseline_gains: Sequence[float] | None = None, log_every: int = 1, quantised: bool = True,
-                    progress: Callable[[int], None] | None = None, precision: str = "double") -> SimulationLog:
+                    progress: Callable[[int], None] | None = None, precision: str = "double",
+                    edit_params: ParamEdit | None = None) -> SimulationLog:
     """One closed-loop run of the paper's experiment on the reference plant (docs/plant.md).
 
     ``seed`` replaces the spec's collision seed. For ``method="baseline"`` without ``baseline_gains`` the
     switching gain k_r is tuned first (:func:`mrm_codegen.simulate.baseline_tuning.tune_baseline`).
     ``log_every`` keeps every n-th controller sample; ``quantised=False`` gives ideal sensors.
+    ``edit_params(kind, names, values)`` runs other controller and plant parameter vectors than the spec's
+    (:mod:`mrm_codegen.simulate.scenario`), also in the baseline's tuning.
     """
     sp_ = as_spec(spec)
     if method == "baseline" and baseline_gains is None:
-        baseline_gains = tune_baseline(sp_, duration, seed).gains
+        baseline_gains = tune_baseline(sp_, duration, seed, edit_params=edit_params).gains
     s = make_scenario(sp_, method, duration, tuple(ablations), seed,
-                      None if baseline_gains is None else tuple(baseline_gains), quantised)
+                      None if baseline_gains is None else tuple(baseline_gains), quantised, edit_params=edit_params)
     return run_scenario(s, controller_impl, log_every, progress, precision)

@@ -1,18 +1,29 @@
 """One closed-loop experiment, fully numeric: the controller and plant structures, their parameter
-vectors, the collision schedule, the timing and the initial state (docs/plant.md §7, §8)."""
+vectors, the collision schedule, the timing and the initial state (docs/plant.md §7, §8).
+
+``make_scenario(..., edit_params=f)`` runs other parameter vectors than the spec's: ``f(kind, names, values)``
+is called once with ``kind = "controller"`` (the method's ``params`` port) and once with ``kind = "plant"``
+(:func:`mrm_codegen.plant.plant_param_values`), ``names`` the element names of that vector and ``values`` a
+copy of the spec's values, and returns the vector to run (same length, finite). It exists to run what another
+machine could compute (a least-squares w_c0 or a libm value a few ulp off, docs/simulation.md "Bounds over
+perturbations"); the generated library's printed initializer keeps the spec's values
+(``Scenario.library_params``), so an edited run shares the compiled library of the unedited one.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
 
 from mrm_codegen.errors import UserError
-from mrm_codegen.pipeline.build import METHODS
+from mrm_codegen.pipeline.build import METHODS, controller_functions
 from mrm_codegen.plant import PlantStructure, build_gravity, plant_param_values
 from mrm_codegen.plant import collisions as col
+from mrm_codegen.plant.layout import plant_param_layout
 from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.simulate.reference import reference_param_values
 from mrm_codegen.spec.relations import plant_substeps
@@ -45,6 +56,9 @@ class Scenario:
     tau_J0: np.ndarray
     u_hold0: np.ndarray
     baseline_gains: tuple[float, ...] | None
+    #: the controller parameters as the spec gives them (the generated library's initializer); equal to
+    #: ``ctrl_params`` unless ``edit_params`` changed it
+    library_params: tuple[float, ...] = ()
 
     @property
     def duration(self) -> float:
@@ -69,9 +83,24 @@ def timing(spec: Spec, duration: float | None) -> tuple[float, float, int, int]:
     return T, h, n_sub, K
 
 
+#: ``edit_params(kind, names, values) -> values``: the parameter vector to run instead of the spec's (module
+#: docstring); ``kind`` is "controller" or "plant"
+ParamEdit = Callable[[str, tuple[str, ...], np.ndarray], np.ndarray]
+
+
+def _edited(edit: ParamEdit, kind: str, names: tuple[str, ...], values: np.ndarray) -> np.ndarray:
+    out = np.array(edit(kind, names, values.copy()), dtype=float)
+    if out.shape != values.shape or not np.all(np.isfinite(out)):
+        raise ValueError(f"edit_params({kind!r}, ...) returned {out.shape} values (finite: "
+                         f"{bool(np.all(np.isfinite(out)))}); expected {values.shape[0]} finite values")
+    return out
+
+
 def make_scenario(spec: Spec, method: str = "proposed", duration: float | None = None,
                   ablations: tuple[str, ...] = (), seed: int | None = None,
-                  baseline_gains: tuple[float, ...] | None = None, quantised: bool = True) -> Scenario:
+                  baseline_gains: tuple[float, ...] | None = None, quantised: bool = True, *,
+                  edit_params: ParamEdit | None = None) -> Scenario:
+    """The scenario of one run; ``edit_params`` replaces the parameter vectors (module docstring)."""
     if method not in METHODS:
         raise UserError(f"method = {method!r}: expected one of {', '.join(METHODS)}")
     try:
@@ -90,6 +119,11 @@ def make_scenario(spec: Spec, method: str = "proposed", duration: float | None =
             raise UserError(f"baseline_gains = {baseline_gains!r}: expected {n} values of k_r [Nm]")
         cparams = np.array(baseline.baseline_param_values(spec, list(baseline_gains)))
     pparams = np.array(plant_param_values(spec))
+    library = tuple(float(v) for v in cparams)
+    if edit_params is not None:
+        names = tuple(g.name for g in controller_functions(st, method)[1].port("params").signals)
+        cparams = _edited(edit_params, "controller", names, cparams)
+        pparams = _edited(edit_params, "plant", tuple(plant_param_layout(n).names()), pparams)
     seed_ = spec.plant.collisions.seed if seed is None else int(seed)
     pulses = col.schedule(spec.plant.collisions, n, K * T, seed_)
     table = col.pulse_rows(pulses, n, spec.plant.collisions.mode)
@@ -111,4 +145,5 @@ def make_scenario(spec: Spec, method: str = "proposed", duration: float | None =
                     seed=seed_, ctrl_params=cparams, plant_params=pparams,
                     ref_params=np.array(reference_param_values(spec)), pulses=tuple(pulses), pulse_table=table,
                     pulse_index=index, noise=noise, x0=x0, tau_J0=G, u_hold0=G / gear,
-                    baseline_gains=None if baseline_gains is None else tuple(float(k) for k in baseline_gains))
+                    baseline_gains=None if baseline_gains is None else tuple(float(k) for k in baseline_gains),
+                    library_params=library)
