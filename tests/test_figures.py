@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from closed_loop_cases import perturbations, shipped_run
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -125,6 +126,16 @@ def test_tracking_figure_zooms_where_the_error_is_largest(sim_figs):
         assert (lo + hi) / 2 == pytest.approx(log.t[k], abs=1e-9)
         # the zoom's y range is the data's in the window: the two curves are apart at this scale
         y0, y1 = zax.get_ylim()
+        assert y1 - y0 < 0.1 * (log.q_d[:, j].max() - log.q_d[:, j].min())
+
+
+@pytest.mark.parametrize("edit", perturbations(4)[1:], ids=str)
+def test_tracking_zoom_separates_the_curves_over_perturbations(edit):
+    """The zoom's y range above (< 0.1 of q_d's range) depends on the run; the same run with the parameters a few
+    ulp off (tests/closed_loop_cases.py) must meet it too. Measured over 9 cases: at most 0.67 of it (joint 2)."""
+    log = shipped_run(duration=DURATION, edit=edit)
+    for j in range(2):
+        _, _, (y0, y1) = sim_figures.zoom_window(log, j)
         assert y1 - y0 < 0.1 * (log.q_d[:, j].max() - log.q_d[:, j].min())
 
 

@@ -129,6 +129,20 @@ def _torque_figure(path: Path, title: str, log: SimulationLog) -> None:
     _finish(fig, path, title, handles + _collision_handles(log))
 
 
+def zoom_window(log: SimulationLog, j: int) -> tuple[int, tuple[float, float], tuple[float, float] | None]:
+    """The tracking figure's zoom of joint j: (sample of the largest |e|, x limits ±ZOOM_HALF_WIDTH_S around it,
+    y limits: the range of q_d and q in the window padded by 10 %, None when nothing there is finite)."""
+    k = int(np.nanargmax(np.abs(log.e[:, j]))) if np.isfinite(log.e[:, j]).any() else 0
+    lo, hi = log.t[k] - ZOOM_HALF_WIDTH_S, log.t[k] + ZOOM_HALF_WIDTH_S
+    w = (log.t >= lo) & (log.t <= hi)
+    ys = np.concatenate([log.q_d[w, j], log.q[w, j]])
+    ys = ys[np.isfinite(ys)]
+    if not ys.size:
+        return k, (lo, hi), None
+    pad = 0.1 * max(float(ys.max() - ys.min()), 1e-9)
+    return k, (lo, hi), (float(ys.min() - pad), float(ys.max() + pad))
+
+
 def _tracking_figure(path: Path, title: str, log: SimulationLog) -> None:
     """Desired and actual position over the run, and a zoom around the largest |e| of each joint: at the
     80-s scale the two curves are one line."""
@@ -143,18 +157,14 @@ def _tracking_figure(path: Path, title: str, log: SimulationLog) -> None:
         ax.lines[-1].set_linestyle("--")
         h[-1].set_linestyle("--")
         ax.set_title(f"({chr(97 + j)}) Joint {j + 1}", fontsize=9, pad=9)
-        k = int(np.nanargmax(np.abs(log.e[:, j]))) if np.isfinite(log.e[:, j]).any() else 0
-        lo, hi = log.t[k] - ZOOM_HALF_WIDTH_S, log.t[k] + ZOOM_HALF_WIDTH_S
+        k, (lo, hi), ylim = zoom_window(log, j)
         w = (log.t >= lo) & (log.t <= hi)
         _collisions(zax, log, j, (lo, hi))
         zax.plot(log.t[w], log.q_d[w, j], lw=1.0)
         zax.plot(log.t[w], log.q[w, j], lw=1.0, ls="--")
         zax.set_xlim(lo, hi)
-        ys = np.concatenate([log.q_d[w, j], log.q[w, j]])
-        ys = ys[np.isfinite(ys)]
-        if ys.size:
-            pad = 0.1 * max(float(ys.max() - ys.min()), 1e-9)
-            zax.set_ylim(ys.min() - pad, ys.max() + pad)
+        if ylim is not None:
+            zax.set_ylim(*ylim)
         zax.grid(alpha=0.3)
         zax.set_title(f"zoom at the largest |e| ({abs(log.e[k, j]):.2g} rad)", fontsize=8, pad=9)
         zax.tick_params(labelsize=7)
