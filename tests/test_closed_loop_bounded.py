@@ -7,20 +7,31 @@ Bounded: after the first second (the transient of l(0) = −q̇_d(0), I2) |e| < 
 collisions included (2.5× the paper's steady bound 2e-3 rad for the proposed method), and the steady band
 (outside the windows [t0, t0 + D + 1 s]) meets the paper's |e| < 2e-3 rad.
 Recovers, with the design's own time scales as the yardstick:
-* velocity: |ė| is back inside the steady |ė| band (for 0.1 s) within 1 s of every pulse's end — the RISE
+* velocity: |ė| is back within 1.5× the steady |ė| band (for 0.1 s) within 0.5 s of every pulse's end — the RISE
   velocity loop (|s| ≈ 529 rad/s) rejects the disturbance;
 * position: the excursion is transient — where a pulse moved |e| beyond twice the steady band, |e| at the
   next pulse (≥ 2.5 s later) is below half of that peak. The design returns e through l = ė + α_e e → 0,
   i.e. with the time constant 1/α_e = 2 s (e^{−2.5/2} = 0.29 < 0.5).
 Both precisions of the generated library (double, and float32 on the same double plant: issue 11 item 5)
-must meet the same bounds.
+must meet the same bounds. Each Hypothesis example also draws a parameter perturbation (this machine's values
+or a few ulp off, tests/closed_loop_cases.py), and the fixed example runs over all of them: the loop is chaotic
+at the count level, so a bound must hold on what another machine computes, not on one lucky draw.
+
+The velocity bound was "back inside the steady band (1×) within 1 s" until issue 20 measured it over draws and
+perturbations: its worst case was 0.999 s, no margin, and it cannot have one — the steady samples that define
+the band begin 1 s after each pulse (the windows [t0, t0 + D + 1 s]), so that recovery time is bounded by the
+window by construction and measures how long the count noise stays just above its own maximum (after a pulse
+it does so intermittently for up to a second; 1.25× the band: worst 0.53 s). Measured worst cases (1206 runs:
+201 draws × 3 parameter cases × 2 precisions, docs/simulation.md "Bounds over perturbations"), as a fraction
+of each bound: max |e| 0.30, steady band 0.12, velocity recovery 0.33 (0.17 s), position decay 0.49; the old
+1× band recovery over the same runs 0.999 s.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from closed_loop_cases import with_collisions, with_friction_mismatch
+from closed_loop_cases import perturbations, with_collisions, with_friction_mismatch
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -32,28 +43,59 @@ DURATION = 9.0
 GAP = (2.5, 4.0)
 
 
+PERTURBATIONS = perturbations(4)
+FIXED = dict(seed=0, amp_max=0.5, fr=(0.0, -1.0, -1.0, 0.0))  # its last pulse ends 0.76 s before the run does
+
+
 @pytest.mark.parametrize("precision", ["double", "single"])
 @settings(max_examples=8, deadline=None)
-@example(seed=0, amp_max=0.5, fr=(0.0, -1.0, -1.0, 0.0))  # its last pulse ends 0.76 s before the run does
-@given(st.integers(0, 2**31 - 1), st.floats(0.2, 0.5), st.tuples(*[st.floats(-1.0, 1.0)] * 4))
-def test_bounded_and_recovers(precision, seed, amp_max, fr):
-    spec = with_friction_mismatch(with_collisions(start=1.0, gap=GAP, amplitude=(0.2, amp_max), seed=seed), fr)
-    log = run_c(make_scenario(spec, "proposed", DURATION), log_every=4, precision=precision)
+@example(**FIXED, edit=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.2, 0.5), st.tuples(*[st.floats(-1.0, 1.0)] * 4),
+       st.sampled_from(PERTURBATIONS))
+def test_bounded_and_recovers(precision, seed, amp_max, fr, edit):
+    _check(precision, seed, amp_max, fr, edit)
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
+@pytest.mark.parametrize("edit", PERTURBATIONS[1:], ids=str)
+def test_fixed_example_bounded_over_perturbations(precision, edit):
+    _check(precision, **FIXED, edit=edit)
+
+
+MAX_E = 5e-3  # rad, after the first second
+BAND_E = 2e-3  # rad, the paper's steady bound
+VELOCITY_BAND = 1.5  # × the steady |ė| band ...
+VELOCITY_S = 0.5  # s ... reached (for DWELL_S) within this long after a pulse's end
+DECAY = 0.5  # |e| at the next pulse over the pulse's peak
+
+
+def margins(log) -> dict[str, float]:
+    """Each bounded quantity of the run as a fraction of its bound (< 1 passes)."""
     assert len(log.collisions) >= 2
     after = log.t >= 1.0
-    assert np.max(np.abs(log.e[after])) < 5e-3
     band_e, band_ed = metrics.steady_band(log, start=1.0)
-    assert np.all(band_e < 2e-3), band_e
-    rec_velocity = metrics.recovery_times(log, np.full(2, np.inf), band_ed)
+    rec_velocity = metrics.recovery_times(log, np.full(2, np.inf), VELOCITY_BAND * band_ed)
     # a pulse ending less than POST_S + DWELL_S before the run ends cannot show its recovery (censored)
     observed = np.array([t0 + dur + metrics.POST_S + metrics.DWELL_S <= log.t[-1] for t0, dur, _, _ in log.collisions])
     assert observed.any()
-    assert np.all(rec_velocity[observed] < metrics.POST_S), rec_velocity
+    decay = 0.0
     starts = [c[0] for c in log.collisions[1:]] + [log.t[-1]]
     for (t0, dur, _, _), t_next in zip(log.collisions, starts, strict=True):
         w = (log.t >= t0) & (log.t <= t0 + dur + metrics.POST_S)
         peak = np.abs(log.e[w]).max(axis=0)
         at_next = np.abs(log.e[np.searchsorted(log.t, t_next) - 1])
         big = peak > 2 * band_e
-        if t_next - (t0 + dur) >= GAP[0]:
-            assert np.all(at_next[big] < 0.5 * peak[big]), (t0, peak, at_next, band_e)
+        if t_next - (t0 + dur) >= GAP[0] and big.any():
+            decay = max(decay, float(np.max(at_next[big] / (DECAY * peak[big]))))
+    return {"max_e": float(np.max(np.abs(log.e[after]))) / MAX_E, "band_e": float(np.max(band_e)) / BAND_E,
+            "velocity_recovery": float(np.max(rec_velocity[observed])) / VELOCITY_S, "position_decay": decay}
+
+
+def run(precision, seed, amp_max, fr, edit):
+    spec = with_friction_mismatch(with_collisions(start=1.0, gap=GAP, amplitude=(0.2, amp_max), seed=seed), fr)
+    return run_c(make_scenario(spec, "proposed", DURATION, edit_params=edit), log_every=4, precision=precision)
+
+
+def _check(precision, seed, amp_max, fr, edit):
+    m = margins(run(precision, seed, amp_max, fr, edit))
+    assert all(v < 1.0 for v in m.values()), m
