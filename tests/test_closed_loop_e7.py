@@ -2,7 +2,9 @@
 gravity the sign-corrected estimate (13) returns the holding torque τ̂_iF = +G_i(q), and
 u_i1 (32) = G_i/γ_i + (friction at rest = 0) + B_i⁻¹(q̈_id − α_ie ė_i).
 
-G is the closed form of docs/plant.md §2 (an oracle independent of the plant's Lagrangian code)."""
+G is the closed form of docs/plant.md §2 (an oracle independent of the plant's Lagrangian code). Checked at the
+first sample, before feedback acts, so it does not depend on a chaotic draw; it runs over parameter perturbations
+of a few ulp (tests/closed_loop_cases.py) anyway, at no cost: they move these values by ~1e-16 relative."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import dataclasses
 import math
 
 import pytest
+from closed_loop_cases import perturbations
 from plant_cases import reference
 
 from mrm_codegen.simulate.closed_loop import run_closed_loop
@@ -22,13 +25,14 @@ def _holding_torque(spec, q1: float, q2: float) -> tuple[float, float]:
     return (L.mass[0] * L.com[0] + L.mass[1] * L.length[0]) * g * math.cos(q1) + g2, g2
 
 
+@pytest.mark.parametrize("edit", perturbations(2), ids=str)
 @pytest.mark.parametrize("torsion_sign", ["motor_minus_link", "link_minus_motor"])
-def test_E7_torque_estimate_is_the_holding_torque_at_rest(torsion_sign):
+def test_E7_torque_estimate_is_the_holding_torque_at_rest(torsion_sign, edit):
     spec = reference()
     spec = dataclasses.replace(
         spec, interpretation=dataclasses.replace(spec.interpretation, torsion_sign=torsion_sign),
         plant=dataclasses.replace(spec.plant, collisions=dataclasses.replace(spec.plant.collisions, mode="none")))
-    log = run_closed_loop(spec, duration=0.001, log_every=1, quantised=False)
+    log = run_closed_loop(spec, duration=0.001, log_every=1, quantised=False, edit_params=edit)
     G = _holding_torque(spec, float(log.q[0, 0]), float(log.q[0, 1]))
     for j in range(spec.n):
         tau = float(log.diag_of("tau_F_hat", j)[0])

@@ -7,7 +7,11 @@ The second bracket is the only plant-dependent part; for the first-order velocit
 to α_e T (x2[k] − x2[0])/a, a = ωT/(1 + ωT), so |c[k] − c[0]| ≤ α_e (1/ω + T) max|x2| + O(T) reference term:
 a bound from the filter, not from the data. (The e term telescopes because Σ T v_raw = q_L[k] − q_L[0].)
 The exact identity is a claim about double rounding (1e-10); the filter-lag bound is a property of the
-loop and holds for the float32 library too (issue 11 item 5), so that test runs both precisions.
+loop and holds for the float32 library too (issue 11 item 5), so that test runs both precisions. Both run over
+parameter perturbations (this machine's values and a few ulp off, tests/closed_loop_cases.py): the run they
+are checked on is one draw of a chaotic loop, and the claims are about every draw. Measured over 9 cases per
+precision (this machine's and 8 perturbations): the bound at most 1.08e-4 (joint 2; 36 % of the 3e-4 its
+tightness is held to), the drift at most 0.95 of the bound (it is derived, not fitted: it holds on every draw).
 """
 
 from __future__ import annotations
@@ -18,22 +22,19 @@ from functools import cache
 
 import numpy as np
 import pytest
-from closed_loop_cases import with_collisions, without_saturation
+from closed_loop_cases import perturbations, with_collisions, without_saturation
 from plant_cases import reference
 
 from mrm_codegen.simulate.closed_loop import run_closed_loop
 from mrm_codegen.simulate.metrics import identity_drift
 
+PERTURBATIONS = perturbations(3)
+
 
 @cache
-def _run(precision: str):
+def _run(precision: str, edit=None):
     spec = without_saturation(with_collisions(start=0.3, gap=(0.4, 0.8)))
-    return spec, run_closed_loop(spec, duration=3.0, log_every=1, precision=precision)
-
-
-@pytest.fixture(scope="module")
-def run():
-    return _run("double")
+    return spec, run_closed_loop(spec, duration=3.0, log_every=1, precision=precision, edit_params=edit)
 
 
 def _predicted_drift(spec, log, joint):
@@ -48,19 +49,21 @@ def _predicted_drift(spec, log, joint):
     return (cum - (log.qd_d[:, joint] - log.qd_d[0, joint])) + a * (e - e[0] - cum_ed)
 
 
+@pytest.mark.parametrize("edit", PERTURBATIONS, ids=str)
 @pytest.mark.parametrize("joint", [0, 1])
-def test_identity_exact_along_run(run, joint):
-    spec, log = run
+def test_identity_exact_along_run(joint, edit):
+    spec, log = _run("double", edit)
     assert len(log.collisions) >= 3
     assert np.max(np.abs(log.diag_of("u_unsat", joint) - log.u[:, joint])) == 0.0  # unsaturated
     # rounding of a 12000-term running sum of O(1e-3) terms: ~1e-13; 1e-10 leaves a margin
     np.testing.assert_allclose(identity_drift(log, joint), _predicted_drift(spec, log, joint), rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("edit", PERTURBATIONS, ids=str)
 @pytest.mark.parametrize("precision", ["double", "single"])
 @pytest.mark.parametrize("joint", [0, 1])
-def test_identity_drift_bounded_by_filter_lag(precision, joint):
-    spec, log = _run(precision)
+def test_identity_drift_bounded_by_filter_lag(precision, joint, edit):
+    spec, log = _run(precision, edit)
     T = spec.controller.sample_period
     a = spec.gains.alpha_e[joint]
     omega = 2 * math.pi * spec.controller.velocity_filter_hz

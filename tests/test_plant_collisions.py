@@ -7,6 +7,8 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
+from closed_loop_cases import perturbations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from plant_cases import reference
@@ -58,11 +60,13 @@ def _spec(mode: str):
     return dataclasses.replace(s, plant=dataclasses.replace(s.plant, collisions=c))
 
 
-def test_simulated_disturbances_mode_a_and_b():
+@pytest.mark.parametrize("edit", perturbations(2), ids=str)
+def test_simulated_disturbances_mode_a_and_b(edit):
     """In the closed loop the plant sees exactly the scheduled pulses: mode A as motor-side d_c bounded by
-    ρ_dic, mode B as link-side τ_ext, and nothing in between."""
+    ρ_dic, mode B as link-side τ_ext, and nothing in between. The pulses are functions of time only, so this holds
+    on every draw of the loop: also with the parameters a few ulp off (tests/closed_loop_cases.py)."""
     for mode in ("A", "B"):
-        log = run_closed_loop(_spec(mode), duration=0.8)
+        log = run_closed_loop(_spec(mode), duration=0.8, edit_params=edit)
         on, off = (log.d_c, log.tau_ext) if mode == "A" else (log.tau_ext, log.d_c)
         assert np.all(off == 0.0)
         assert np.max(np.abs(log.d_c)) <= max(reference().bounds.rho_dic)
