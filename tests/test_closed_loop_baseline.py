@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import sympy as sp
+from closed_loop_cases import perturbations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from plant_cases import reference
@@ -52,12 +54,16 @@ def test_baseline_has_no_identifier_and_no_p_player():
         assert np.all(np.sign(fit[grid != 0]) == np.sign(grid[grid != 0]))
 
 
-def test_tuning_hits_the_table2_torque_ratio():
+@pytest.mark.parametrize("edit", perturbations(2), ids=str)
+def test_tuning_hits_the_table2_torque_ratio(edit):
     """Short run: the tuned k_r gives mean |u| = Table 2 ratio × proposed mean |u| within 5 % per joint, or
     the target lies in a jump of mean |u| (onset of chattering): then the bisection bracket is < 0.1 %
-    wide in k_r and the achieved value is the side closer to the target."""
+    wide in k_r and the achieved value is the side closer to the target. Over this machine's parameters and
+    perturbations of a few ulp (tests/closed_loop_cases.py; every run of the tuning is another chaotic draw).
+    Measured over 7 cases: both joints matched on all; joint 1 within 1.2 % of its target, joint 2 in a jump
+    (10-13 % below, bracket 8.4e-4: ten bisections of one grid step, (1000^(1/8))^(1/1024) - 1)."""
     spec = reference()
-    t = tune_baseline(spec, 3.0, None)
+    t = tune_baseline(spec, 3.0, None, edit_params=edit)
     assert all(t.matched)
     for i in range(2):
         assert math.isclose(t.target_mean_abs_u[i], target_ratio(i) * t.proposed_mean_abs_u[i], rel_tol=1e-12)
@@ -65,6 +71,6 @@ def test_tuning_hits_the_table2_torque_ratio():
         close = math.isclose(t.achieved_mean_abs_u[i], t.target_mean_abs_u[i], rel_tol=0.05)
         assert close or hi / lo - 1 < 1e-3, (t, i)
         assert lo <= t.gains[i] <= hi
-    log = run_closed_loop(spec, "baseline", duration=3.0, baseline_gains=t.gains, log_every=4)
+    log = run_closed_loop(spec, "baseline", duration=3.0, baseline_gains=t.gains, log_every=4, edit_params=edit)
     np.testing.assert_allclose(np.abs(log.u).mean(axis=0), t.achieved_mean_abs_u, rtol=1e-12)
     assert np.all(np.isfinite(log.q))

@@ -25,6 +25,10 @@ Tolerances:
   state is not compared
   element-wise: values that cross zero (û3, p̂) have no useful relative error in float32. Quantised
   encoders: the same bounds as double (the loops diverge at the count level either way; observed 3.6e-5 rad).
+* the quantised comparison runs each draw with this machine's parameters and three perturbations of a few ulp
+  (tests/closed_loop_cases.py): where the loops part is a chaotic draw, so the bounds must hold on the draws
+  another machine makes. Worst over 6 draws x 5 cases x 3 loops (the two here and four random draws):
+  |Δq| 3.2e-5 rad (13 % of the bound), mean |e| 3.3 % apart (13 % of the 25 %).
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from closed_loop_cases import with_collisions, with_friction_mismatch
+from closed_loop_cases import perturbations, with_collisions, with_friction_mismatch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from plant_cases import reference
@@ -54,11 +58,11 @@ def _f32_du() -> np.ndarray:
     return np.array([s["error_budget"]["single_sampled"] for s in u["signals"]])
 
 
-def _scenarios(draws, quantised: bool):
+def _scenarios(draws, quantised: bool, edits=(None,)):
     out = []
     for seed, start, gap, fr in draws:
         spec = with_friction_mismatch(with_collisions(start=start, gap=(gap, 2 * gap), seed=seed), fr)
-        out.append(make_scenario(spec, "proposed", DURATION, quantised=quantised))
+        out += [make_scenario(spec, "proposed", DURATION, quantised=quantised, edit_params=e) for e in edits]
     return out
 
 
@@ -86,7 +90,7 @@ def test_generated_controllers_match_symbolic_ideal_sensors(draws):
 
 def test_generated_controllers_match_symbolic_quantised():
     draws = [(1, 0.02, 0.05, (0.5, 0.5, 0.5, 0.5)), (7, 0.05, 0.03, (-0.3, 1.0, -1.0, 0.2))]
-    scens = _scenarios(draws, quantised=True)
+    scens = _scenarios(draws, quantised=True, edits=perturbations(3))  # one vectorised batch: ~free in time
     ref = run_python(scens, "symbolic")
     npy = run_python(scens, "numpy")
     for s, r, n in zip(scens, ref, npy, strict=True):

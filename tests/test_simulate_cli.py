@@ -9,10 +9,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+from closed_loop_cases import perturbations, shipped_run
 from tests_paths import SPECS
 
 from mrm_codegen.cli import main
+from mrm_codegen.simulate.metrics import joint_metrics
 
 KEYS = {"mean_abs_e", "mean_abs_edot", "mean_abs_u_mNm", "steady_max_abs_e", "steady_max_abs_edot",
         "collision_recovery_s", "torque_estimate_rms_Nm"}
@@ -148,3 +151,21 @@ def test_single_precision_runs_the_float32_library(tmp_path, sim_out):
     for j, m in doc["methods"]["proposed"].items():
         assert m["steady_max_abs_e"] < 2e-3
         assert m["mean_abs_u_mNm"] == pytest.approx(double[j]["mean_abs_u_mNm"], rel=0.05)
+
+
+@pytest.mark.parametrize("edit", perturbations(4)[1:], ids=str)
+def test_the_cli_bounds_hold_over_perturbations(edit):
+    """The 6-s experiment of the tests above (the same scenarios: the API builds them as the CLI does) with the
+    parameters a few ulp off (tests/closed_loop_cases.py), so that what the CLI runs assert is not one lucky
+    draw of the chaotic loop: no method diverges (the CLI's exit 0; the baseline at the 80-s tuned k_r of
+    docs/simulation.md, its tuning over perturbations is in test_closed_loop_baseline.py), float32 and double
+    within the steady bound, mean |u| within 5 %. Measured over 9 cases: steady max |e| at most 2.8e-5 rad
+    (1.4 % of 2e-3), float32 vs double mean |u| within 0.4 %, u2 off max |e| 6.6 rad (lost, finite)."""
+    metrics = {p: joint_metrics(shipped_run(precision=p, edit=edit))[0] for p in ("double", "single")}
+    for j, m in metrics["single"].items():
+        for p in ("double", "single"):
+            assert metrics[p][j]["steady_max_abs_e"] < 2e-3
+        assert m["mean_abs_u_mNm"] == pytest.approx(metrics["double"][j]["mean_abs_u_mNm"], rel=0.05)
+    for abl in ("u3", "u2", "tauF"):  # finite (not diverged) for the 6 s; u2 off loses tracking, does not diverge
+        assert np.isfinite(shipped_run(edit=edit, ablations=(abl,)).q).all()
+    assert np.isfinite(shipped_run("baseline", edit=edit, baseline_gains=(0.373, 0.604)).q).all()
