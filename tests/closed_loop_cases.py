@@ -76,12 +76,13 @@ def perturbed_cases(count: int, seeds: tuple[int | None, ...] = (None,)
 @cache
 def shipped_run(method: str = "proposed", duration: float = 6.0, precision: str = "double",
                 edit: UlpPerturbation | None = None, ablations: tuple[str, ...] = (),
-                baseline_gains: tuple[float, ...] | None = None):
+                baseline_gains: tuple[float, ...] | None = None, seed: int | None = None):
     """One run of the shipped reference spec through the Python API, logged at 1 kHz, cached for the session
-    (the CLI, report and figure tests check their bounds on the same perturbed runs; do not modify the log)."""
+    (the CLI, report and figure tests check their bounds on the same perturbed runs; do not modify the log).
+    ``seed`` replaces the spec's collision seed."""
     from mrm_codegen.simulate import run_closed_loop
 
-    return run_closed_loop(reference(), method, duration, ablations, log_every=4, precision=precision,
+    return run_closed_loop(reference(), method, duration, ablations, seed=seed, log_every=4, precision=precision,
                            edit_params=edit, baseline_gains=baseline_gains)
 
 

@@ -9,7 +9,7 @@ import re
 
 import numpy as np
 import pytest
-from closed_loop_cases import perturbations, shipped_run
+from closed_loop_cases import case_id, perturbed_cases, shipped_run
 
 from mrm_codegen.simulate import metrics as mx
 from mrm_codegen.simulate import run_closed_loop
@@ -154,8 +154,10 @@ def test_tracking_lost_check(short_run):
         bad.q[:] = saved
 
 
-@pytest.mark.parametrize("edit", perturbations(4)[1:], ids=str)
-def test_tracking_not_lost_over_perturbations(edit):
+@pytest.mark.parametrize("case", list(perturbed_cases(3, seeds=(None, 2, 3)))[1:], ids=case_id)
+def test_tracking_not_lost_over_perturbations(case):
     """The check's "not lost" above is a closed-loop claim: it holds on the same run with the parameters a few ulp
-    off (tests/closed_loop_cases.py). Measured over 9 cases: max |e| at most 0.33 % of the reference amplitude."""
-    assert mx.joint_metrics(shipped_run(edit=edit))[1]["tracking_lost"] == [False, False]
+    off, and with two other collision seeds (tests/closed_loop_cases.py). Measured over these 12 cases: max |e|
+    at most 0.33 % of the reference amplitude (the start-up transient)."""
+    seed, edit = case
+    assert mx.joint_metrics(shipped_run(edit=edit, seed=seed))[1]["tracking_lost"] == [False, False]
