@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from closed_loop_cases import UlpPerturbation, perturbations
+from closed_loop_cases import UlpPerturbation, perturbations, with_collisions
 from plant_cases import reference
 
 from mrm_codegen.plant.layout import plant_param_layout
@@ -23,8 +23,6 @@ DURATION = 2.0  # s: long enough for the first collision of the run below (start
 
 
 def _spec():
-    from closed_loop_cases import with_collisions
-
     return with_collisions(start=0.1, gap=(0.3, 0.5))
 
 
