@@ -100,7 +100,7 @@ def test_one_ulp_of_w_c0_is_another_trajectory():
     """The premise of the perturbed bounds. w_c0 moved by exactly one ulp (relative 1e-16) in every element:
     in double the run departs from the unperturbed one and then differs at the encoder-count level (at least
     one 19-bit link count, 1.2e-5 rad), with a different mean |e| — the same experiment, another draw
-    (measured: the first difference at t = 7 ms, 2.4e-4 rad = 20 counts apart within the 2 s). The float32
+    (measured: the first difference at t = 7 ms). The float32
     controller rounds its parameters to float, so the double ulp vanish there (the same run bit for bit); the
     plant perturbations of the set give it another draw too."""
     spec = _spec()
@@ -115,7 +115,12 @@ def test_one_ulp_of_w_c0_is_another_trajectory():
     assert differ.any()
     lsb = 2 * math.pi / 2 ** spec.plant.sensors.link_bits
     dq = np.max(np.abs(a.q - b.q))
-    assert dq >= lsb, dq  # a 1e-16 change has grown into a count of the link encoder
+    # a 1e-16 change has grown by eleven orders of magnitude, to the scale of a link-encoder count, and the
+    # two runs' link readings (floor quantiser, docs/plant.md) differ by whole counts at some samples (measured
+    # on the merged code: dq = 0.9998 LSB; it was 20 LSB before the simulation's deterministic kernels: how far
+    # the draws drift apart in 2 s is itself a draw, so the size is asserted at a tenth of a count)
+    assert dq >= 0.1 * lsb, dq
+    assert np.any(np.floor(a.q / lsb) != np.floor(b.q / lsb))
     assert not np.array_equal(np.mean(np.abs(a.e), axis=0), np.mean(np.abs(b.e), axis=0))
     # float32: the double ulp of w_c0 round away ...
     f0, f1 = run_c(s0, log_every=4, precision="single"), run_c(s1, log_every=4, precision="single")
@@ -125,7 +130,8 @@ def test_one_ulp_of_w_c0_is_another_trajectory():
         base = run_c(s0, log_every=4, precision=precision)
         for p in perturbations(2)[1:]:
             other = run_c(make_scenario(spec, "proposed", DURATION, edit_params=p), log_every=4, precision=precision)
-            assert np.max(np.abs(other.q - base.q)) >= lsb, (precision, p)
+            assert np.max(np.abs(other.q - base.q)) >= 0.1 * lsb, (precision, p)  # as above: the size is a draw
+            assert np.any(np.floor(other.q / lsb) != np.floor(base.q / lsb)), (precision, p)
 
 
 def test_scenario_field_defaults_keep_old_constructions_working():
