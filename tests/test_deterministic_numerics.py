@@ -1,5 +1,5 @@
 """The machine-independent numerics behind the committed reports (docs/reproducibility.md): the exp kernel's NumPy
-twin (backends/numpy_exp.py) and the Jacobi eigenvalues (verify/jacobi.py), each against an independent oracle."""
+twin (backends/numpy_exp.py) and the Jacobi eigenvalues (backends/jacobi.py), each against an independent oracle."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from mrm_codegen.backends import numpy_exp
 from mrm_codegen.backends.exp_bound import KERNEL, SUBNORMAL_MIN, bound_u
-from mrm_codegen.verify.jacobi import symmetric_eigenvalues
+from mrm_codegen.backends.jacobi import symmetric_eigenvalues
 
 U = 2.0**-53
 

@@ -163,6 +163,13 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                                 "achieved_mean_abs_u_Nm": list(tuning.achieved_mean_abs_u),
                                 "matched": list(tuning.matched), "tuning_runs": tuning.runs}
     doc = {"settings": settings, "methods": results, "measured": measured, "checks": checks}
+    learning = None
+    if "proposed" in logs:  # the Fig. 15 analogue and table2.md's critic learning (one more run: ŵ_c(0) = 0)
+        from mrm_codegen.simulate.learning import for_simulate
+
+        learning = for_simulate(spec, duration, logs["proposed"], prec["proposed"], LOG_EVERY)
+        settings["zero_init_run"] = learning.settings["zero_init_run"]
+        doc["learning"] = learning.summary()
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
 
@@ -183,11 +190,16 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
             fault_report.write_report(tmp, fdoc, nominal, flogs, plan)
 
     def writer(tmp: Path) -> None:
-        write_figures(tmp, logs, clean, quiet)
+        write_figures(tmp, logs, clean, quiet, learning)
         if write_faults is not None:
             write_faults(tmp)
 
-    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks, note), writer)
+    table2 = table2_markdown(results, measured, checks, note)
+    if learning is not None:
+        from mrm_codegen.simulate.learning import learning_markdown
+
+        table2 += learning_markdown(doc["learning"], first.duration)
+    _write_atomic(out, out_dir, doc, table2, writer)
     if not quiet:
         what = "" if precision == "double" else f" ({precision} precision)"
         print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s{what} -> {out}")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -177,8 +178,10 @@ def _tracking_figure(path: Path, title: str, log: SimulationLog) -> None:
     _finish(fig, path, title, handles + [zoom] + _collision_handles(log))
 
 
-def figure_plan(logs: dict[str, SimulationLog], clean: dict[str, SimulationLog]) -> list[tuple[str, Callable]]:
-    """(file name, draw(path)) of every figure the available runs allow, in the paper's order."""
+def figure_plan(logs: dict[str, SimulationLog], clean: dict[str, SimulationLog],
+                learning: Any = None) -> list[tuple[str, Callable]]:
+    """(file name, draw(path)) of every figure the available runs allow, in the paper's order; ``learning``
+    (:class:`mrm_codegen.simulate.learning.Learning`, when given) draws the Fig. 15 analogue."""
     plan: list[tuple[str, Callable]] = []
 
     def fig(name: str, title: str, log: SimulationLog, series: Series, ylabel: str) -> None:
@@ -204,7 +207,9 @@ def figure_plan(logs: dict[str, SimulationLog], clean: dict[str, SimulationLog])
             lambda g, j: [(g.edot[:, j], "ė = q̇ − q̇_d (plant truth)")], "ė [rad/s]")
         fig(f"fig{num[3]:02d}_control_torque_{key}.png", f"Fig. {num[3]} analogue: control torque, {tag}", lg,
             lambda g, j: [(1e3 * g.u[:, j], "u (applied motor torque)")], "u [mNm]")
-    if "proposed" in logs:
+    if "proposed" in logs and learning is not None:
+        plan.append(("fig15_critic_weights.png", learning.draw))
+    elif "proposed" in logs:
         nc = sum(1 for s in logs["proposed"].state_names if s.startswith("j1_w_c_"))
         fig("fig15_critic_weights.png", "Fig. 15 analogue: critic weights ŵ_ic, proposed method", logs["proposed"],
             lambda g, j: [(g.state_of(f"w_c_{k}", j), f"ŵ_c{k}") for k in range(nc)], "ŵ_c")
@@ -212,9 +217,9 @@ def figure_plan(logs: dict[str, SimulationLog], clean: dict[str, SimulationLog])
 
 
 def write_figures(out: Path, logs: dict[str, SimulationLog], clean: dict[str, SimulationLog],
-                  quiet: bool = True) -> list[str]:
+                  quiet: bool = True, learning: Any = None) -> list[str]:
     """Write the figures that the available runs allow; returns the file names."""
-    plan = figure_plan(logs, clean)
+    plan = figure_plan(logs, clean, learning)
     with stage("figures", len(plan), quiet, unit="figure") as bar:
         for name, draw in plan:
             draw(out / name)

@@ -15,7 +15,7 @@ not proof. A sample that violates a condition is a genuine counterexample (``DIS
 Every number here is computed with the same bits on every machine (docs/reproducibility.md): the controller's
 expressions are evaluated with the exp kernel's NumPy twin (:mod:`mrm_codegen.backends.numpy_exp`, not ``np.exp``,
 which NumPy dispatches by CPU), sums are elementwise reductions in a fixed order (no BLAS), and the Gram matrices'
-eigenvalues come from the Jacobi method of :mod:`mrm_codegen.verify.jacobi` (not LAPACK).
+eigenvalues come from the Jacobi method of :mod:`mrm_codegen.backends.jacobi` (not LAPACK).
 """
 
 from __future__ import annotations
@@ -28,12 +28,13 @@ import numpy as np
 import sympy as sp
 
 from mrm_codegen.backends import numpy_exp
-from mrm_codegen.verify.jacobi import symmetric_eigenvalues
+from mrm_codegen.backends.jacobi import symmetric_eigenvalues
+from mrm_codegen.simulate.learning import PE_STRIDE, PE_WINDOW, critic_regressor, resolution, window_grams
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.verdict import Condition, Verdict
 
-PE_WINDOW = 2.0      #: T_w [s] (1–5 s are reasonable, docs/conditions.md §3)
-PE_STRIDE = 0.05     #: spacing of the evaluated windows [s]
+#: the PE window T_w and its stride, the critic regressor and its Gram matrices are simulate/learning.py's
+#: definitions (the figure and table2.md of ``simulate`` state the same numbers)
 SAMPLED_NOTE = "evidence at the samples of one simulated run, not a proof"
 
 
@@ -161,8 +162,7 @@ def _critic_signals(model: ControllerModel, log: Any, i: int) -> tuple[np.ndarra
     for k in range(model.structure.n_hidden_c):
         g = _lambdify(model, f"j{i + 1}_grad_sigma_c_{k}", [f"j{i + 1}_l"])
         grads.append(np.broadcast_to(g(l), l.shape))
-    psi = np.stack(grads, axis=1) * ldot[:, None]
-    m = np.sum(psi * psi, axis=1) + 1.0
+    psi, m = critic_regressor(np.stack(grads, axis=1), ldot)
     return ldot, psi, m
 
 
@@ -218,21 +218,19 @@ def condition_pe(model: ControllerModel, log: Any, data: TrajectoryData,
     for i in range(model.spec.n):
         _, psi, m = _critic_signals(model, log, i)
         n = psi / m[:, None]
-        outer = n[:, :, None] * n[:, None, :]
-        ends = np.arange(w, len(n) + 1, step)
+        # (1/T_w)∫ n nᵀ dt with the rectangle rule, each window summed on its own (no cancellation of running sums)
+        ends, G = window_grams(n, w, step)
         if ends.size == 0:
             out.append(_unknown_pe(model, i, "run shorter than one PE window"))
             continue
-        # (1/T_w)∫ n nᵀ dt with the rectangle rule, each window summed on its own (no cancellation of running sums)
-        G = np.stack([outer[e - w:e].sum(axis=0) for e in ends]) / w
         lam = symmetric_eigenvalues(G)
         lam_min, lam_max = lam[:, 0], lam[:, -1]
         data.pe_t = log.t[ends - 1]
         data.pe_level.append(lam_min)
         k = int(np.argmin(lam_min))
         beta_pe = float(lam_min[k])
-        resolution = 64 * np.finfo(float).eps * float(np.max(lam_max)) * n.shape[1]
-        excited = beta_pe > resolution
+        res = resolution(float(np.max(lam_max)), n.shape[1])
+        excited = beta_pe > res
         out.append(Condition(
             id=f"PE[j{i + 1}]", equations=["(57)", "(58)", "(B3)", "E22", "Theorem 2"],
             statement=f"persistence of excitation of the critic regressor: beta_PE = min_t lambda_min("
@@ -241,11 +239,11 @@ def condition_pe(model: ControllerModel, log: Any, data: TrajectoryData,
             method=f"sampled: {ends.size} windows every {stride:g} s along the run, eigenvalues of the windowed Gram "
                    "matrix by the Jacobi method",
             margin=beta_pe,
-            assumptions=[run, SAMPLED_NOTE, f"lambda_min below {resolution:.3g} (64 eps N_c max lambda_max) is "
+            assumptions=[run, SAMPLED_NOTE, f"lambda_min below {res:.3g} (64 eps N_c max lambda_max) is "
                          "not distinguishable from 0 in float64"],
             required=False, joint=i + 1,
             details={"beta_PE": beta_pe, "t_of_min_s": float(data.pe_t[k]), "window_s": window,
-                     "max_lambda_max": float(np.max(lam_max)), "numerical_resolution": resolution,
+                     "max_lambda_max": float(np.max(lam_max)), "numerical_resolution": res,
                      "median_lambda_min": float(np.median(lam_min))},
             remedy=None if excited else "not persistently exciting at working precision (steady tracking: "
             "l and ldot ~ 0); the critic weights cannot converge to w_ic (docs/conditions.md §3)",
