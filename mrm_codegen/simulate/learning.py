@@ -138,6 +138,7 @@ def joint_learning(log: SimulationLog, joint: int, grad: Callable[[np.ndarray], 
         "beta_pe_windowed": beta_pe, "windowed_resolution": res_win,
         "pe_windowed": None if beta_pe is None else bool(beta_pe > res_win),
         "median_norm_psi": float(np.median(_norm(psi))), "median_m": float(np.median(m)),
+        "mean_abs_e": float(np.mean(np.abs(log.e[:, joint]))), "max_abs_e": float(np.max(np.abs(log.e[:, joint]))),
     }
     return JointLearning(W, log.t[ends - 1] if len(ends) else ends.astype(float), lam[:, 0], lam[:, -1], s)
 
@@ -233,13 +234,14 @@ def learning_markdown(summary: dict[str, Any], duration: float) -> str:
     """The "Critic learning" section of table2.md from metrics.json's ``learning`` entry."""
     heads = ["run", "joint", "‖ŵ_c(0)‖", "‖ŵ_c(end)‖", "‖ŵ_c(end) − ŵ_c(0)‖", "relative drift",
              "path outside collision windows", "time outside collision windows", "λ_min / λ_max of the run's Gram",
-             "PE?", "β_PE (windows)", "median ‖ψ‖", "median m"]
+             "β_PE (windows)", "PE?", "median ‖ψ‖", "median m", "mean \\|e\\| [rad]", "max \\|e\\| [rad]"]
     lines = ["", "## Critic learning (proposed method; docs/simulation.md, docs/conditions.md §3)", "",
              f"The critic weights ŵ_ic of (57) over the {duration:g}-s run, and the excitation of their normalised "
              f"regressor n = ψ/(ψᵀψ + 1), ψ = ∇σ_c(l) l̇: eigenvalues of the Gram matrix of n averaged over the run "
              f"and over windows of {summary['pe_window_s']:g} s (β_PE: the smallest windowed λ_min). "
-             "\"PE? no\": λ_min below 64·eps·N_c·λ_max, not distinguishable from 0 in float64. The path is "
-             "Σ‖Δŵ_c‖ over the 1-kHz log; the collision windows are the pulses plus 1 s.", "",
+             "\"PE? no\": β_PE below 64·eps·N_c·λ_max, not distinguishable from 0 in float64 (a run-averaged Gram "
+             "of full rank is not persistence of excitation). The path is Σ‖Δŵ_c‖ over the 1-kHz log; the "
+             "collision windows are the pulses plus 1 s. mean/max \\|e\\|: the run's plant-truth tracking.", "",
              "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     runs = [("proposed", "proposed")]
     if "proposed_zero_init" in summary:
@@ -250,20 +252,30 @@ def learning_markdown(summary: dict[str, Any], duration: float) -> str:
                 label, j[5:], _g(s["norm_w_c_start"]), _g(s["norm_w_c_end"]), _g(s["drift"]),
                 _pct(s["relative_drift"]), _pct(s["path_share_outside_collisions"]),
                 _pct(s["time_share_outside_collisions"]),
-                f"{_g(s['gram_run_lambda_min'])} / {_g(s['gram_run_lambda_max'])}", "yes" if s["pe_run"] else "no",
-                _g(s["beta_pe_windowed"]), _g(s["median_norm_psi"]), _g(s["median_m"])]) + " |")
+                f"{_g(s['gram_run_lambda_min'])} / {_g(s['gram_run_lambda_max'])}", _g(s["beta_pe_windowed"]),
+                {True: "yes", False: "no", None: "—"}[s["pe_windowed"]], _g(s["median_norm_psi"]), _g(s["median_m"]),
+                _g(s["mean_abs_e"]), _g(s["max_abs_e"])]) + " |")
     for j, s in summary["proposed"].items():
-        if s["relative_drift"] is None:
-            continue
         lines.append("")
         t_out = s["time_share_outside_collisions"]
-        lines.append(f"Joint {j[5:]}: ŵ_c moves by {_pct(s['relative_drift'])} of ‖ŵ_c(0)‖ = "
-                     f"{_g(s['norm_w_c_start'])} in {duration:g} s (at most {_pct(s['max_relative_change'])}); "
+        rank = ("spans all N_c directions" if s["pe_run"] else "does not span all N_c directions at working "
+                "precision")
+        moved = (f"ŵ_c moves by {_pct(s['relative_drift'])} of ‖ŵ_c(0)‖ = {_g(s['norm_w_c_start'])} in "
+                 f"{duration:g} s (at most {_pct(s['max_relative_change'])})" if s["relative_drift"] is not None else
+                 f"ŵ_c starts at 0 (the spec's critic_init) and ends at ‖ŵ_c‖ = {_g(s['norm_w_c_end'])} after "
+                 f"{duration:g} s")
+        lines.append(f"Joint {j[5:]}: {moved}; "
                      f"{_pct(s['path_share_outside_collisions'])} of its path lies outside the collision windows, "
-                     f"which take {_pct(None if t_out is None else 1 - t_out)} of the run; the regressor is "
-                     f"{'' if s['pe_run'] else 'not '}persistently exciting over the run (λ_min/λ_max = "
-                     f"{_g(s['gram_run_lambda_min'])}/{_g(s['gram_run_lambda_max'])}), "
-                     f"{'' if s['pe_windowed'] else 'not '}in every {summary['pe_window_s']:g}-s window "
-                     f"(β_PE = {_g(s['beta_pe_windowed'])}); the normalisation of (57) divides each step by m², "
-                     f"median m = {_g(s['median_m'])}.")
+                     f"which take {_pct(None if t_out is None else 1 - t_out)} of the run. Over the whole run the "
+                     f"regressor {rank} (λ_min/λ_max = {_g(s['gram_run_lambda_min'])}/"
+                     f"{_g(s['gram_run_lambda_max'])}); in {summary['pe_window_s']:g}-s windows β_PE = "
+                     f"{_g(s['beta_pe_windowed'])}: {'' if s['pe_windowed'] else 'not '}persistently exciting. The "
+                     f"normalisation of (57) divides each step by m², median m = {_g(s['median_m'])}.")
+        z = summary.get("proposed_zero_init", {}).get(j)
+        if z is not None:
+            lines.append("")
+            lines.append(f"Joint {j[5:]} with ŵ_c(0) = 0: ‖ŵ_c(end)‖ = {_g(z['norm_w_c_end'])} "
+                         f"({_g(z['norm_w_c_end'] / s['norm_w_c_start'] if s['norm_w_c_start'] else None)} × the "
+                         f"spec's ‖ŵ_c(0)‖), mean \\|e\\| {_g(z['mean_abs_e'])} rad (spec's ŵ_c(0): "
+                         f"{_g(s['mean_abs_e'])}), max \\|e\\| {_g(z['max_abs_e'])} rad ({_g(s['max_abs_e'])}).")
     return "\n".join(lines) + "\n"
