@@ -84,6 +84,17 @@ def scalar_game_value(Q: float, R: float, B: float, gamma_p: float) -> float:
     return math.sqrt(Q / den)
 
 
+def p_player_relative_change(R: float, B: float, gamma_p: float) -> float:
+    """How much the p-player changes the scalar game's value: P/P₀ − 1 with P₀ = √(QR)/B the value without it
+    (γ_p → ∞), = (1 − x)^(−1/2) − 1 with x = R/(B²γ_p²) (Q cancels; docs/conditions.md §4). The same relative
+    change applies to the critic's initial weights and to û3's gain B²P/R; to first order it is x/2. Computed
+    as expm1(−½ log1p(−x)), so that a tiny x keeps its digits."""
+    x = R / (B * B * gamma_p * gamma_p)
+    if not x < 1.0:
+        raise ValueError("scalar game infeasible: gamma_p <= sqrt(R)/B")
+    return math.expm1(-0.5 * math.log1p(-x))
+
+
 #: decimal digits of the arithmetic the derived parameters are computed in before their one rounding to double
 FIT_DPS = 50
 #: the fit grid: 2·FIT_HALF + 1 equally spaced points on [−fit_range, fit_range], both ends included
