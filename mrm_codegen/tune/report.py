@@ -38,9 +38,10 @@ def sweep_json(shown: str, name: str, duration: float, seeds: int, draws: int, v
         "tool": {"name": "mrm-codegen sweep", "version": __version__},
         "spec": {"name": name, "file": shown},
         "settings": {"duration_s": duration, "seeds": seeds, "draws": draws,
-                     "vary": [{"path": v.path, "low": v.low, "high": v.high} for v in vary],
+                     "vary": [{"path": v.path, "low": v.low, "high": v.high, "log": v.log} for v in vary],
                      "draws_mean": "draw 0: the spec's plant; draw k > 0: true friction uniform in model ± rho "
-                                   "(Table 1, Property 1) and every --vary field uniform in its range"},
+                                   "(Table 1, Property 1) and every --vary field uniform (log-uniform with :log) in "
+                                   "its range"},
         "nominal": {**nominal.get("verdicts", {}), "conditions": nominal.get("conditions", [])},
         "summary": {k: distribution([r[k] for r in rows]) for k in task.METRICS}
         | {"runs": len(rows), "diverged": sum(r["diverged"] is not None for r in rows),
@@ -85,12 +86,52 @@ def sweep_markdown(doc: dict[str, Any], out_shown: str) -> str:
         e = "diverged" if w["diverged"] else fmt(w["steady_max_abs_e"])
         lines.append(f"| {w['seed']} | {w['draw']} | {e} | {fmt(w['mean_abs_e'])} | {fmt(w['mean_abs_u_mNm'])} | "
                      f"`{out_shown}/{w['spec']}` |")
+    lines += _by_vary(doc)
     lines += ["", "![distributions](sweep.png)", ""]
     return "\n".join(lines)
 
 
+#: runs listed one by one under "By --vary value" (a larger sweep: report.json's runs)
+MAX_LISTED = 100
+
+
+def _by_vary(doc: dict[str, Any]) -> list[str]:
+    """The runs sorted by their first --vary field, with its drawn values and the p-player's relative change of
+    the game value at them (docs/conditions.md §4): whether tracking follows the varied field (e.g. cost.R)."""
+    vary = doc["settings"]["vary"]
+    runs = [r for r in doc["runs"] if r.get("vary")]
+    if not vary or not runs:
+        return []
+    first = vary[0]["path"]
+
+    def key(r: dict[str, Any]) -> float:
+        v = r["vary"].get(first)
+        v = max(v) if isinstance(v, list) else v
+        return math.inf if v is None else float(v)
+
+    heads = ["seed", "draw", *(f"`{v['path']}`" for v in vary), "p-player P/P₀ − 1", "mean \\|e\\| [rad]",
+             "steady max \\|e\\| [rad]"]
+    lines = ["", f"By --vary value (sorted by `{first}`; draw 0 is the spec's own, unvaried; P/P₀ − 1 is how much "
+             "the p-player changes the scalar game's value, docs/conditions.md §4):", "",
+             "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+
+    def cell(v: Any) -> str:
+        return " / ".join(fmt(x) for x in v) if isinstance(v, list) else fmt(v)
+
+    for r in sorted(runs, key=key)[:MAX_LISTED]:
+        e = "diverged" if r.get("diverged") else fmt(r.get("mean_abs_e"))
+        lines.append("| " + " | ".join([str(r["seed"]), str(r["draw"]), *(cell(r["vary"].get(v["path"]))
+                                                                        for v in vary),
+                                        cell(r.get("p_player_relative_change")), e,
+                                        fmt(r.get("steady_max_abs_e"))]) + " |")
+    if len(runs) > MAX_LISTED:
+        lines.append(f"| … {len(runs) - MAX_LISTED} more in report.json |" + " |" * (len(heads) - 1))
+    return lines
+
+
 def _varied(vary: list[dict[str, Any]]) -> str:
-    return ", ".join("`{path}` in [{low:g}, {high:g}]".format(**v) for v in vary) or "none"
+    return ", ".join("`{path}` in [{low:g}, {high:g}]".format(**v) + (" (log-uniform)" if v.get("log") else "")
+                     for v in vary) or "none"
 
 
 def _pyplot() -> Any:

@@ -20,6 +20,7 @@ import numpy as np
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec import loader, schema
 from mrm_codegen.spec.dump import dump_spec
+from mrm_codegen.symbolic.parameters import p_player_relative_change
 from mrm_codegen.validation import check_parameters
 
 #: the gains ``tune`` may search: every field of ``[gains]`` (schema.Gains), each per joint
@@ -90,19 +91,29 @@ def gain_space(table: dict[str, Any] | None, n: int, source: str) -> list[Param]
 
 @dataclass(frozen=True)
 class Vary:
-    """One ``--vary NAME=LOW:HIGH``: a numeric spec field drawn uniformly (per joint for per-joint fields)."""
+    """One ``--vary NAME=LOW:HIGH[:log]``: a numeric spec field drawn uniformly, or log-uniformly with ``:log``
+    (per joint for per-joint fields)."""
 
     path: str
     low: float
     high: float
+    log: bool = False
+
+    def draw(self, rng: np.random.Generator) -> float:
+        if self.log:
+            return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
+        return float(rng.uniform(self.low, self.high))
 
 
 def parse_vary(text: str) -> Vary:
-    """``NAME=LOW:HIGH`` with NAME a dotted spec field (``plant.links.mass``), values in SI."""
+    """``NAME=LOW:HIGH`` or ``NAME=LOW:HIGH:log`` with NAME a dotted spec field (``plant.links.mass``,
+    ``cost.R``), values in SI; ``:log`` draws log-uniformly (for a field that spans decades, LOW > 0)."""
     name, sep, rng = text.partition("=")
     lo, sep2, hi = rng.partition(":")
-    if not (sep and sep2 and name):
-        raise UserError(f"--vary {text!r}: expected NAME=LOW:HIGH (a spec field such as plant.links.mass=1.2:1.8)")
+    hi, sep3, scale = hi.partition(":")
+    if not (sep and sep2 and name) or (sep3 and scale != "log"):
+        raise UserError(f"--vary {text!r}: expected NAME=LOW:HIGH or NAME=LOW:HIGH:log (a spec field such as "
+                        "plant.links.mass=1.2:1.8 or cost.R=0.01:100:log)")
     f = schema.field_at(name)
     if f is None or "dim" not in f.metadata or name.split(".")[0] in ("meta", "robot"):
         raise UserError(f"--vary {text!r}: {name!r} is not a numeric spec field; expected a dotted path such as "
@@ -113,7 +124,9 @@ def parse_vary(text: str) -> Vary:
         raise UserError(f"--vary {text!r}: expected numbers LOW:HIGH") from None
     if not (math.isfinite(low) and math.isfinite(high) and low < high):
         raise UserError(f"--vary {text!r}: expected a non-empty finite range, LOW < HIGH")
-    return Vary(name, low, high)
+    if sep3 and not low > 0:
+        raise UserError(f"--vary {text!r}: a log-uniform range needs LOW > 0")
+    return Vary(name, low, high, bool(sep3))
 
 
 def set_field(doc: dict[str, Any], path: str, value: Any) -> None:
@@ -168,7 +181,22 @@ def plant_draw(doc: dict[str, Any], draw: int, seed: int, vary: tuple[Vary, ...]
     for v in vary:
         old = get_field(out, v.path)
         if isinstance(old, list):
-            set_field(out, v.path, [float(rng.uniform(v.low, v.high)) for _ in old])
+            set_field(out, v.path, [v.draw(rng) for _ in old])
         else:
-            set_field(out, v.path, float(rng.uniform(v.low, v.high)))
+            set_field(out, v.path, v.draw(rng))
     return out
+
+
+def drawn(doc: dict[str, Any], draw: int, seed: int, vary: tuple[Vary, ...]) -> dict[str, Any]:
+    """What run (seed, draw) used: each ``--vary`` field's value, and the p-player's relative change of the
+    scalar game's value P/P₀ − 1 per joint (docs/conditions.md §4: whether the game part matters at this cost;
+    None where the game has no solution), from the document :func:`plant_draw` gives."""
+    d = plant_draw(doc, draw, seed, vary)
+    m, R, g = d["model"], d["cost"]["R"], d["gains"]["gamma_p"]
+    change: list[float | None] = []
+    for i in range(len(R)):
+        try:
+            change.append(p_player_relative_change(R[i], 1.0 / (m["motor_inertia"][i] * m["gear"][i]), g[i]))
+        except ValueError:
+            change.append(None)
+    return {"vary": {v.path: get_field(d, v.path) for v in vary}, "p_player_relative_change": change}

@@ -55,6 +55,9 @@ def run_sweep(spec_path: str | None, out_dir: str, seeds: int, draws: int, vary_
                 bar.update(1)
             engine.run_all(client, task.evaluate, calls, done)
     rows = [_row(r) for r in results if r is not None]
+    for row in rows:  # the drawn --vary values and the p-player's effect at them (docs/tuning.md)
+        if row["seed"] is not None:
+            row.update(space.drawn(doc, row["draw"], row["seed"], vary))
     shown = output.shown_spec(spec_path)
     doc_json = report.sweep_json(shown, spec.meta.name, duration, seeds, draws, vary, nominal, rows)
     worst = report.worst_cases(rows, N_WORST)
