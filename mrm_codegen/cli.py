@@ -174,9 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
     swp.add_argument("--seeds", type=_count, default=10, help="collision seeds 1..N (default: %(default)s)")
     swp.add_argument("--draws", type=_count, default=4,
                      help="plant draws per seed; draw 0 is the spec's own plant (default: %(default)s)")
-    swp.add_argument("--vary", action="append", default=[], metavar="NAME=LOW:HIGH",
-                     help="also draw this numeric spec field uniformly in [LOW, HIGH] (SI), e.g. "
-                          "plant.links.mass=1.2:1.8; repeatable (default: none)")
+    swp.add_argument("--vary", action="append", default=[], metavar="NAME=LOW:HIGH[:log]",
+                     help="also draw this numeric spec field uniformly in [LOW, HIGH] (SI; log-uniformly with :log), "
+                          "e.g. plant.links.mass=1.2:1.8 or cost.R=1:1e6:log; repeatable (default: none)")
     _engine(swp, "sweep")
 
     tun = _command(sub, "tune", "search for certified gains (every required condition PROVED)",
