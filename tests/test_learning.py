@@ -119,8 +119,9 @@ def test_fig15_shows_relative_weights_excitation_and_the_zero_initialised_run(ru
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Figure, "savefig", record)
-        names = sim_figures.write_figures(tmp_path, {"proposed": log}, {}, learning=learn)
-    assert "fig15_critic_weights.png" in names and (tmp_path / "fig15_critic_weights.png").stat().st_size > 0
+        plan = dict(sim_figures.figure_plan({"proposed": log}, {}, learn))  # what write_figures draws
+        plan["fig15_critic_weights.png"](tmp_path / "fig15_critic_weights.png")
+    assert (tmp_path / "fig15_critic_weights.png").stat().st_size > 0
     fig = saved["fig15_critic_weights.png"]
     assert "excitation" in fig.get_suptitle()
     n, nc = 2, _weights(log, 0).shape[1]

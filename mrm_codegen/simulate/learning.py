@@ -33,7 +33,7 @@ import sympy as sp
 from mrm_codegen.backends import numpy_exp
 from mrm_codegen.backends.jacobi import symmetric_eigenvalues
 from mrm_codegen.simulate.log import SimulationLog
-from mrm_codegen.simulate.metrics import collision_mask
+from mrm_codegen.simulate.metrics import collision_mask, joint_metrics
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic import basis
 from mrm_codegen.symbolic.layout import Structure
@@ -174,6 +174,11 @@ def analyse(spec: Spec, log: SimulationLog, zero_log: SimulationLog | None = Non
     joints = [joint_learning(log, j, grads[j], window, stride) for j in range(spec.n)]
     zero = None if zero_log is None else [joint_learning(zero_log, j, grads[j], window, stride)
                                           for j in range(spec.n)]
+    for lg, jls in ((log, joints), (zero_log, zero)):
+        if lg is not None and jls is not None:  # simulate's own "tracking lost" check (simulate/metrics.py)
+            lost = joint_metrics(lg)[1]["tracking_lost"]
+            for j, jl in enumerate(jls):
+                jl.summary["tracking_lost"] = bool(lost[j])
     settings = {"pe_window_s": window, "pe_stride_s": stride, "log_rate_hz": 1.0 / float(log.t[1] - log.t[0]),
                 "regressor": "psi = grad sigma_c(l) ldot (57), n = psi/(psi'psi + 1); Gram matrices of n n' "
                              "(run average, and windows of pe_window_s every pe_stride_s); eigenvalues by Jacobi",
@@ -254,7 +259,8 @@ def learning_markdown(summary: dict[str, Any], duration: float) -> str:
                 _pct(s["time_share_outside_collisions"]),
                 f"{_g(s['gram_run_lambda_min'])} / {_g(s['gram_run_lambda_max'])}", _g(s["beta_pe_windowed"]),
                 {True: "yes", False: "no", None: "—"}[s["pe_windowed"]], _g(s["median_norm_psi"]), _g(s["median_m"]),
-                _g(s["mean_abs_e"]), _g(s["max_abs_e"])]) + " |")
+                _g(s["mean_abs_e"]), _g(s["max_abs_e"]) + (" (**tracking lost**)" if s.get("tracking_lost") else "")])
+                         + " |")
     for j, s in summary["proposed"].items():
         lines.append("")
         t_out = s["time_share_outside_collisions"]
@@ -277,5 +283,6 @@ def learning_markdown(summary: dict[str, Any], duration: float) -> str:
             lines.append(f"Joint {j[5:]} with ŵ_c(0) = 0: ‖ŵ_c(end)‖ = {_g(z['norm_w_c_end'])} "
                          f"({_g(z['norm_w_c_end'] / s['norm_w_c_start'] if s['norm_w_c_start'] else None)} × the "
                          f"spec's ‖ŵ_c(0)‖), mean \\|e\\| {_g(z['mean_abs_e'])} rad (spec's ŵ_c(0): "
-                         f"{_g(s['mean_abs_e'])}), max \\|e\\| {_g(z['max_abs_e'])} rad ({_g(s['max_abs_e'])}).")
+                         f"{_g(s['mean_abs_e'])}), max \\|e\\| {_g(z['max_abs_e'])} rad ({_g(s['max_abs_e'])})"
+                         + ("; **tracking lost** (simulate/metrics.py)." if z.get("tracking_lost") else "."))
     return "\n".join(lines) + "\n"
