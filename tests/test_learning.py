@@ -99,7 +99,7 @@ def test_simulate_gradient_is_verify_s_and_the_run_gram_matches_lapack(runs, ref
         s = learn.summary()["proposed"][f"joint{j + 1}"]
         assert s["gram_run_lambda_max"] == pytest.approx(lam[-1], rel=1e-9)
         assert abs(s["gram_run_lambda_min"] - lam[0]) < 1e-12 * lam[-1]
-        assert s["pe_run"] == (s["gram_run_lambda_min"] > s["gram_run_resolution"])
+        assert s["gram_run_full_rank"] == (s["gram_run_lambda_min"] > s["gram_run_resolution"])
         jl = learn.joints[j]  # the windowed level is verify's β_PE on the same log
         d = trajectory.TrajectoryData(t=log.t)
         cond = trajectory.condition_pe(model, log, d)[j]

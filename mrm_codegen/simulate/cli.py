@@ -164,7 +164,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                                 "matched": list(tuning.matched), "tuning_runs": tuning.runs}
     doc = {"settings": settings, "methods": results, "measured": measured, "checks": checks}
     learning = None
-    if "proposed" in logs:  # the Fig. 15 analogue and table2.md's critic learning (one more run: ŵ_c(0) = 0)
+    if "proposed" in logs and len(logs["proposed"].t) >= 3:  # Fig. 15 analogue, table2.md's critic learning
         from mrm_codegen.simulate.learning import for_simulate
 
         learning = for_simulate(spec, duration, logs["proposed"], prec["proposed"], LOG_EVERY)

@@ -134,7 +134,7 @@ def joint_learning(log: SimulationLog, joint: int, grad: Callable[[np.ndarray], 
         "path_share_outside_collisions": float(steps[~inside].sum() / path) if path > 0 else None,
         "time_share_outside_collisions": float(np.mean(~inside)) if inside.size else None,
         "gram_run_lambda_min": float(lam_run[0]), "gram_run_lambda_max": float(lam_run[-1]),
-        "gram_run_resolution": res_run, "pe_run": bool(lam_run[0] > res_run),
+        "gram_run_resolution": res_run, "gram_run_full_rank": bool(lam_run[0] > res_run),
         "beta_pe_windowed": beta_pe, "windowed_resolution": res_win,
         "pe_windowed": None if beta_pe is None else bool(beta_pe > res_win),
         "median_norm_psi": float(np.median(_norm(psi))), "median_m": float(np.median(m)),
@@ -264,8 +264,8 @@ def learning_markdown(summary: dict[str, Any], duration: float) -> str:
     for j, s in summary["proposed"].items():
         lines.append("")
         t_out = s["time_share_outside_collisions"]
-        rank = ("spans all N_c directions" if s["pe_run"] else "does not span all N_c directions at working "
-                "precision")
+        rank = ("spans all N_c directions" if s["gram_run_full_rank"]
+                else "does not span all N_c directions at working precision")
         moved = (f"ŵ_c moves by {_pct(s['relative_drift'])} of ‖ŵ_c(0)‖ = {_g(s['norm_w_c_start'])} in "
                  f"{duration:g} s (at most {_pct(s['max_relative_change'])})" if s["relative_drift"] is not None else
                  f"ŵ_c starts at 0 (the spec's critic_init) and ends at ‖ŵ_c‖ = {_g(s['norm_w_c_end'])} after "
