@@ -35,7 +35,9 @@ from mrm_codegen.validation import load_valid_spec
 
 #: (name, method, ablations) of every run of ``--method all``
 RUNS = (("proposed", "proposed", ()), ("baseline", "baseline", ()), ("proposed_u3_off", "proposed", ("u3",)),
-        ("proposed_u2_off", "proposed", ("u2",)), ("proposed_tauF_off", "proposed", ("tauF",)))
+        ("proposed_u2_off", "proposed", ("u2",)), ("proposed_tauF_off", "proposed", ("tauF",)),
+        # docs/baseline.md B3: no identifier NN, no p-player (no game); and without û3 as well
+        ("b3_no_game", "proposed", ("nn", "p_player")), ("b3_no_game_u3_off", "proposed", ("nn", "p_player", "u3")))
 SELECT = {"proposed": ("proposed",), "baseline": ("baseline",), "all": tuple(r[0] for r in RUNS)}
 LOG_EVERY = 4  # 1 kHz logs at T = 0.25 ms: metrics and figures resolve 20-80 ms pulses
 

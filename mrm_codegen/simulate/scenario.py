@@ -29,7 +29,7 @@ from mrm_codegen.simulate.reference import reference_param_values
 from mrm_codegen.spec.relations import plant_substeps
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic import baseline
-from mrm_codegen.symbolic.layout import Structure
+from mrm_codegen.symbolic.layout import ABLATIONS, Structure
 from mrm_codegen.symbolic.parameters import param_values
 
 
@@ -106,14 +106,14 @@ def make_scenario(spec: Spec, method: str = "proposed", duration: float | None =
     try:
         st = Structure.from_spec(spec, ablations=tuple(ablations))
     except ValueError as exc:
-        raise UserError(f"ablations = {list(ablations)!r}: {exc}; expected any of u2, u3, tauF") from None
+        raise UserError(f"ablations = {list(ablations)!r}: {exc}; expected any of {', '.join(ABLATIONS)}") from None
     if method == "baseline" and ablations:
         raise UserError("ablations apply to the proposed method only (docs/baseline.md B2)")
     ps = PlantStructure.from_spec(spec, quantised=quantised)
     T, h, n_sub, K = timing(spec, duration)
     n = spec.n
     if method == "proposed":
-        cparams = np.array(param_values(spec))
+        cparams = np.array(param_values(spec, tuple(ablations)))
     else:
         if baseline_gains is None or len(baseline_gains) != n:
             raise UserError(f"baseline_gains = {baseline_gains!r}: expected {n} values of k_r [Nm]")

@@ -120,6 +120,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     delta_iv = b.let(J + "delta_iv", identifier.rise_feedback(e_iv, x["xi_lin"][0], x["xi_sgn"][0], P.alpha_iv),
                      "(37)", "RISE feedback")
     nn = b.let(J + "nn_iv", identifier.nn_output(x["w_iv"], sigma), "(36)", "identifier NN output")
+    if "nn" in st.ablations:  # docs/baseline.md B3: ŵ_ivᵀσ_iv ≡ 0 in (36), (39), (50); RISE (37) stays
+        nn = sp.Integer(0)
     nu_hat = b.let(J + "nu_hat", identifier.lumped_uncertainty_estimate(nn, delta_iv), "(39)", "nu_i + p_i estimate")
     # 6. learning compensation (50)
     u2 = b.let(J + "u2", control_law.learning_compensation(nn, e_iv, x["xi_lin"][0], x["xi_sgn"][0], P.alpha_iv,
@@ -135,6 +137,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     p_c = b.let(J + "p_critic", control_law.worst_case_disturbance(gJ, P.gamma_p), "(65)", "worst-case p")
     u3_a = b.let(J + "u3_actor", identifier.nn_output(w_a, sig_c), "(61)", "u-actor output (A12)")
     p_a = b.let(J + "p_actor", identifier.nn_output(w_p, sig_c), "(62)", "p-actor output (A12)")
+    if "p_player" in st.ablations:  # docs/baseline.md B3: γ_ip → ∞, so (65) p̂_i ≡ 0 and the p-actor (62) ≡ 0;
+        p_c = p_a = sp.Integer(0)   # with it the p² term of the utility (26) (A11) and p̂ in l̇ (A9c) vanish
     u3 = u3_c if st.u3_source == "critic" else u3_a
     if "u3" in st.ablations:  # docs/baseline.md B2: no zero-sum term
         u3 = sp.Integer(0)
@@ -151,6 +155,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     w_iv_step = b.let_vector(J + "w_iv_euler", euler_step(x["w_iv"], w_iv_dot, T), "(42)",
                              "identifier weight Euler step")
     w_iv_next = identifier.ball_projection(w_iv_step, P.W_bar)
+    if "nn" in st.ablations:  # docs/baseline.md B3: no identifier NN, its weights (42) not updated
+        w_iv_next = list(x["w_iv"])
     # critic regressor: l-dot source (A9)
     _, ldot_filt = measured_ldot(b, J, l, x, P.s, T)
     if st.ldot_source == "measured":
@@ -177,7 +183,7 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
         "w_iv": w_iv_next,
         "w_c": w_c_next,
         "w_a": euler_step(w_a, w_a_dot, T),
-        "w_p": euler_step(w_p, w_p_dot, T),
+        "w_p": list(w_p) if "p_player" in st.ablations else euler_step(w_p, w_p_dot, T),  # B3: (68) not run
         "pos_prev": [pos],
         "vel_filt": [x2],
         "l_prev": [l],

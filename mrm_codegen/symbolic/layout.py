@@ -100,6 +100,12 @@ DIAG: tuple[tuple[str, str, str], ...] = (
 )
 
 
+#: the simulation-only ablations of the proposed law: docs/baseline.md B2 ("u2", "u3", "tauF": one term of (71)
+#: or (32) set to 0) and B3 ("nn": the identifier NN output ŵ_ivᵀσ_iv ≡ 0 in (36), (39), (50) and its weights
+#: frozen, the RISE term (37) kept; "p_player": p̂_i ≡ 0 wherever it enters, i.e. γ_ip → ∞)
+ABLATIONS: tuple[str, ...] = ("u2", "u3", "tauF", "nn", "p_player")
+
+
 @dataclass(frozen=True)
 class Structure:
     """Everything structural about the controller (fixes the generated code's shape)."""
@@ -120,12 +126,12 @@ class Structure:
     u3_source: str
     u2_sgn: bool
     friction_smoothing: bool
-    #: simulation-only ablations of the proposed law (docs/baseline.md B2): any of "u2", "u3", "tauF"
+    #: simulation-only ablations of the proposed law (:data:`ABLATIONS`; docs/baseline.md B2, B3)
     ablations: tuple[str, ...] = ()
 
     @classmethod
     def from_spec(cls, spec: Spec, ablations: tuple[str, ...] = ()) -> Structure:
-        unknown = set(ablations) - {"u2", "u3", "tauF"}
+        unknown = set(ablations) - set(ABLATIONS)
         if unknown:
             raise ValueError(f"unknown ablations {sorted(unknown)}")
         it = spec.interpretation

@@ -166,9 +166,11 @@ def joint_param_values(spec: Spec, i: int) -> dict[str, float]:
     return out
 
 
-def param_values(spec: Spec) -> list[float]:
-    """The ``params`` vector in the order of :func:`~mrm_codegen.symbolic.layout.param_layout`."""
-    st = Structure.from_spec(spec)
+def param_values(spec: Spec, ablations: tuple[str, ...] = ()) -> list[float]:
+    """The ``params`` vector in the order of :func:`~mrm_codegen.symbolic.layout.param_layout`. With the
+    ``p_player`` ablation (docs/baseline.md B3) the "game" critic initialisation (A13) is the HJB solution
+    without the p-player, γ_ip → ∞ (as for the baseline): the same layout, only w_c0 differs."""
+    st = Structure.from_spec(spec, ablations)
     joints = []
     for i in range(spec.n):
         jp: dict[str, Any] = dict(joint_param_values(spec, i))
@@ -178,7 +180,8 @@ def param_values(spec: Spec) -> list[float]:
         if st.critic_init == "game":
             B = 1.0 / (jp["motor_inertia"] * jp["gear"])
             try:
-                P = scalar_game_value(jp["Q"], jp["R"], B, jp["gamma_p"])
+                P = scalar_game_value(jp["Q"], jp["R"], B,
+                                      math.inf if "p_player" in st.ablations else jp["gamma_p"])
             except ValueError:
                 raise InfeasibleGame(i, math.sqrt(jp["R"]) / B) from None
             jp["w_c0"] = list(critic_game_weights(st.critic_basis, st.n_hidden_c, jp["critic_scale"],
