@@ -131,19 +131,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = _command(sub, "simulate", "run the reference simulation of the paper's experiment",
                    "Run the paper's two-joint experiment with collisions on the reference plant (compiled C), "
-                   "for the proposed method, the baseline and the ablations, and write metrics.json, table2.md "
+                   "for the proposed method, the baselines and the ablations, and write metrics.json, table2.md "
                    "and the figures. docs/simulation.md describes the runs and the metrics.")
     sim.add_argument("--spec", default=None, help=SPEC_HELP)
     sim.add_argument("--out", default="simulation", help="output folder (default: %(default)s)")
-    sim.add_argument("--method", choices=("proposed", "baseline", "all"), default="all",
-                     help="proposed, baseline, or all: both plus the three ablations of the proposed method "
-                          "(default: %(default)s)")
+    sim.add_argument("--method", choices=("proposed", "baseline", "super_twisting", "b3", "all"), default="all",
+                     help="proposed; baseline (B1, the weak reconstruction of the existing method); super_twisting "
+                          "(the proposed method and B4, the strong existing method, tuned at its torque total "
+                          "variation); b3 (the proposed method, proposed_u3_off and the component-matched "
+                          "b3_no_game, b3_no_game_u3_off); or all: every one of these plus the ablations "
+                          "proposed_u2_off, proposed_tauF_off (docs/baseline.md) (default: %(default)s)")
     sim.add_argument("--duration", type=_seconds, default=None,
                      help="length of the experiment in seconds (default: the spec's reference.duration, "
                           "80 s in the shipped specs)")
     sim.add_argument("--precision", choices=("double", "single"), default="double",
                      help="controller precision: double, or single (the float32 generated library, on the same "
-                          "double plant; the baseline stays double) (default: %(default)s)")
+                          "double plant; the baselines stay double) (default: %(default)s)")
     sim.add_argument("--faults", default=None, metavar="FILE",
                      help="TOML faults file: also run the proposed controller once per fault (encoder glitches, "
                           "stuck/NaN/out-of-range readings, missed periods, step errors) through the degraded "

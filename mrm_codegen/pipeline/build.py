@@ -9,7 +9,7 @@ extended at run time, as ``tests/test_layout.py`` does, never meets functions bu
 
 | what | function | methods |
 |---|---|---|
-| ``init``, ``step`` | :func:`controller_functions` | proposed, baseline (docs/baseline.md B1) |
+| ``init``, ``step`` | :func:`controller_functions` | proposed, baseline (docs/baseline.md B1), super_twisting (B4) |
 | the component laws | :func:`component_functions` | proposed |
 | ``[init, step, *components]`` in the library's order | :func:`library_functions` | proposed |
 | their schedules (lowering) | :func:`programs` | proposed |
@@ -37,8 +37,9 @@ from mrm_codegen.symbolic.ir import Function
 from mrm_codegen.symbolic.layout import Structure, joint_param_fields
 from mrm_codegen.symbolic.port_layout import Field
 
-#: the controllers the tool builds: the paper's and the "existing method" baseline (docs/baseline.md B1)
-METHODS = ("proposed", "baseline")
+#: the controllers the tool builds: the paper's and the "existing method" baselines (docs/baseline.md B1, the
+#: weak reconstruction; B4, super-twisting with integral action), the baselines simulation-only
+METHODS = ("proposed", "baseline", "super_twisting")
 
 _Declared = tuple[Field, ...]
 
@@ -47,8 +48,8 @@ _Declared = tuple[Field, ...]
 def _functions(st: Structure, method: str, declared: _Declared) -> tuple[Function, Function]:
     if method == "proposed":
         return build_init(st), build_step(st)
-    if method == "baseline":
-        return baseline.build_baseline_init(st), baseline.build_baseline_step(st)
+    if method in baseline.ROBUST:
+        return baseline.build_baseline_init(st, method), baseline.build_baseline_step(st, method)
     raise UserError(f"method = {method!r}: expected one of {', '.join(METHODS)}")
 
 

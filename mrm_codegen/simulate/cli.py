@@ -37,8 +37,11 @@ from mrm_codegen.validation import load_valid_spec
 RUNS = (("proposed", "proposed", ()), ("baseline", "baseline", ()), ("proposed_u3_off", "proposed", ("u3",)),
         ("proposed_u2_off", "proposed", ("u2",)), ("proposed_tauF_off", "proposed", ("tauF",)),
         # docs/baseline.md B3: no identifier NN, no p-player (no game); and without û3 as well
-        ("b3_no_game", "proposed", ("nn", "p_player")), ("b3_no_game_u3_off", "proposed", ("nn", "p_player", "u3")))
-SELECT = {"proposed": ("proposed",), "baseline": ("baseline",), "all": tuple(r[0] for r in RUNS)}
+        ("b3_no_game", "proposed", ("nn", "p_player")), ("b3_no_game_u3_off", "proposed", ("nn", "p_player", "u3")),
+        # docs/baseline.md B4: the strong existing method, tuned at the proposed method's torque variation
+        ("super_twisting", "super_twisting", ()))
+SELECT = {"proposed": ("proposed",), "baseline": ("baseline",), "super_twisting": ("proposed", "super_twisting"),
+          "b3": ("proposed", "proposed_u3_off", "b3_no_game", "b3_no_game_u3_off"), "all": tuple(r[0] for r in RUNS)}
 LOG_EVERY = 4  # 1 kHz logs at T = 0.25 ms: metrics and figures resolve 20-80 ms pulses
 
 
@@ -87,23 +90,29 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                         mx.STEADY_START_S)
     runs = [r for r in RUNS if r[0] in SELECT[method]]
     from mrm_codegen.simulate.baseline_tuning import tune_baseline
+    from mrm_codegen.simulate.super_twisting_tuning import tune_super_twisting
     from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
 
     scen = {}
     prec: dict[str, str] = {}  # controller precision of each run
-    tuning = None
+    tuning = st_tuning = None
     diverged: dict[str, Divergence] = {}
     for name, m, abl in runs:
         gains = None
-        if m == "baseline":
+        if m in ("baseline", "super_twisting"):
             try:
-                tuning = tune_baseline(spec, duration, None, quiet)
-            except SimulationDiverged as exc:  # the k_r search runs the proposed method and baselines
+                if m == "baseline":
+                    tuning = tune_baseline(spec, duration, None, quiet)
+                    gains = tuning.gains
+                else:  # docs/baseline.md B4: (k1, k2) at the proposed method's torque total variation
+                    st_tuning = tune_super_twisting(spec, duration, None, quiet)
+                    gains = st_tuning.gains
+            except SimulationDiverged as exc:  # the gain search runs the proposed method and baselines
                 d = exc.divergence
-                diverged[name] = dataclasses.replace(d, method=name, reason=f"{d.method} run of the k_r tuning: "
+                what = "k_r" if m == "baseline" else "(k1, k2)"
+                diverged[name] = dataclasses.replace(d, method=name, reason=f"{d.method} run of the {what} tuning: "
                                                      f"{d.reason}")
                 continue
-            gains = tuning.gains
         # the collision-free twin of the proposed run gives the Fig. 5 analogue
         prec[name] = precision if m == "proposed" else "double"
         scen[name] = (make_scenario(spec, m, duration, abl, None, gains),
@@ -156,14 +165,16 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     note = None
     if precision != "double":  # recorded only when not the default, so a double run's files stay as they were
         settings["controller_precision"] = {"proposed": "single (float32 library mrm_f32_*, double plant)",
-                                            "baseline": "double"}
+                                            "baseline": "double", "super_twisting": "double"}
         note = ("Controller precision: the proposed method and its ablations run the **float32** generated "
-                "library (mrm_f32_*) on the same double plant; the baseline runs in double.")
+                "library (mrm_f32_*) on the same double plant; the baselines (B1, B4) run in double.")
     if tuning is not None:
         settings["baseline"] = {"k_r_Nm": list(tuning.gains), "phi_b_rad_s": BOUNDARY_LAYER,
                                 "target_mean_abs_u_Nm": list(tuning.target_mean_abs_u),
                                 "achieved_mean_abs_u_Nm": list(tuning.achieved_mean_abs_u),
                                 "matched": list(tuning.matched), "tuning_runs": tuning.runs}
+    if st_tuning is not None:
+        settings["super_twisting"] = st_tuning.record()
     doc = {"settings": settings, "methods": results, "measured": measured, "checks": checks}
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
@@ -189,7 +200,8 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         if write_faults is not None:
             write_faults(tmp)
 
-    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks, note), writer)
+    tunings = {k: settings.get(k) for k in ("baseline", "super_twisting")}
+    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks, note, tunings=tunings), writer)
     if not quiet:
         what = "" if precision == "double" else f" ({precision} precision)"
         print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s{what} -> {out}")

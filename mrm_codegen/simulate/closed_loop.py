@@ -17,6 +17,7 @@ from mrm_codegen.simulate.baseline_tuning import tune_baseline
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.runs import IMPLS, run_many, run_scenario
 from mrm_codegen.simulate.scenario import ParamEdit, make_scenario
+from mrm_codegen.simulate.super_twisting_tuning import tune_super_twisting
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.validation import load_valid_spec
 
@@ -35,7 +36,9 @@ def run_closed_loop(spec: Spec | str | Path | None, method: str = "proposed", du
     """One closed-loop run of the paper's experiment on the reference plant (docs/plant.md).
 
     ``seed`` replaces the spec's collision seed. For ``method="baseline"`` without ``baseline_gains`` the
-    switching gain k_r is tuned first (:func:`mrm_codegen.simulate.baseline_tuning.tune_baseline`).
+    switching gain k_r is tuned first (:func:`mrm_codegen.simulate.baseline_tuning.tune_baseline`), for
+    ``method="super_twisting"`` its (k1, k2) (:func:`mrm_codegen.simulate.super_twisting_tuning.tune_super_twisting`;
+    ``baseline_gains`` then k1, k2 of each joint in turn).
     ``log_every`` keeps every n-th controller sample; ``quantised=False`` gives ideal sensors.
     ``edit_params(kind, names, values)`` runs other controller and plant parameter vectors than the spec's
     (:mod:`mrm_codegen.simulate.scenario`), also in the baseline's tuning.
@@ -43,6 +46,8 @@ def run_closed_loop(spec: Spec | str | Path | None, method: str = "proposed", du
     sp_ = as_spec(spec)
     if method == "baseline" and baseline_gains is None:
         baseline_gains = tune_baseline(sp_, duration, seed, edit_params=edit_params).gains
+    if method == "super_twisting" and baseline_gains is None:
+        baseline_gains = tune_super_twisting(sp_, duration, seed, edit_params=edit_params).gains
     s = make_scenario(sp_, method, duration, tuple(ablations), seed,
                       None if baseline_gains is None else tuple(baseline_gains), quantised, edit_params=edit_params)
     return run_scenario(s, controller_impl, log_every, progress, precision)

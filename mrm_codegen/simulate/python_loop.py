@@ -19,7 +19,7 @@ from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.simulate.reference import build_reference
 from mrm_codegen.simulate.scenario import Scenario
-from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
+from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER, ST_BOUNDARY_LAYER
 from mrm_codegen.symbolic.evaluate import Evaluator
 from mrm_codegen.symbolic.layout import Structure
 
@@ -127,6 +127,8 @@ def settings_of(s: Scenario, impl: str, log_every: int) -> dict:
         "zero_order_hold": True, "plant_level": s.ps.level, "quantised_sensors": s.ps.quantised,
         "collision_mode": c.mode, "seed": s.seed, "n_collisions": len(s.pulses), "log_every": log_every,
         "B": [1.0 / (s.spec.model.motor_inertia[i] * s.spec.model.gear[i]) for i in range(s.st.n)],
-        "baseline_k_r_Nm": None if s.baseline_gains is None else list(s.baseline_gains),
+        "baseline_k_r_Nm": None if s.method != "baseline" or s.baseline_gains is None else list(s.baseline_gains),
         "baseline_phi_b_rad_s": None if s.method != "baseline" else BOUNDARY_LAYER,
+        **({"super_twisting_k1_k2": list(s.baseline_gains or ()), "super_twisting_phi_rad_s": ST_BOUNDARY_LAYER}
+           if s.method == "super_twisting" else {}),
     }

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from mrm_codegen.simulate.tuning_report import tuning_markdown
+
 #: Table 2 of the paper (mean absolute values; units printed as "1.32e-3/rad", meaning rad)
 PAPER_TABLE2: dict[str, dict[str, dict[str, float]]] = {
     "baseline": {"joint1": {"mean_abs_e": 1.32e-3, "mean_abs_edot": 3.95e-4, "mean_abs_u_mNm": 95.65},
@@ -28,7 +30,19 @@ COLUMNS = (("mean_abs_e", "mean \\|e\\| [rad]", "{:.3g}", True),
            ("mean_abs_edot", "mean \\|ė\\| [rad/s]", "{:.3g}", True),
            ("mean_abs_u_mNm", "mean \\|u\\| [mNm]", "{:.2f}", False))
 CORE = tuple(c[0] for c in COLUMNS)
-LABELS = {"baseline": "existing method (baseline B1)", "proposed": "proposed method"}
+LABELS = {"baseline": "existing method, weak reconstruction (B1)",
+          "super_twisting": "existing method, strong (B4 super-twisting)", "proposed": "proposed method"}
+#: the paper's row each of our methods is compared with: both baselines reconstruct its "existing method"
+PAPER_ROW = {"baseline": "baseline", "super_twisting": "baseline", "proposed": "proposed"}
+#: the existing-method reconstructions, each with the footnote on what holds by construction of its tuning
+REFERENCES = {
+    "baseline": "¹ By construction, not a result: the baseline's switching gain k_r is tuned per joint so that its "
+                "mean |u| is the Table 2 ratio (95.65/85.27, 64.72/57.36) times the proposed method's on the same "
+                "run (docs/baseline.md).",
+    "super_twisting": "¹ A result: B4's gains are tuned for its lowest mean |e| at a total variation of u per second "
+                      "not above the proposed method's on the same run (docs/baseline.md B4); that budget, "
+                      "not mean |u|, holds by construction.",
+}
 TRUTH, SENSORS = "plant truth", "sensors"
 DIVERGED, LOST = "diverged", "tracking lost"
 
@@ -94,10 +108,12 @@ def _passes(value: Any, bound: float | None) -> str:
 
 
 def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any] | None = None,
-                    checks: dict[str, Any] | None = None, note: str | None = None) -> str:
+                    checks: dict[str, Any] | None = None, note: str | None = None, *,
+                    tunings: dict[str, Any] | None = None) -> str:
     """``methods`` and ``checks`` as in metrics.json; ``measured`` the sensor-based metrics
     (:func:`mrm_codegen.simulate.metrics.measured_metrics`) per method, or None; ``note`` a paragraph
-    under the title (e.g. which controller precision ran)."""
+    under the title (e.g. which controller precision ran); ``tunings`` the baselines' tuning records
+    (metrics.json ``settings.baseline``, ``settings.super_twisting``)."""
     joints = sorted({j for m in methods.values() if isinstance(m, dict) for j in m if j.startswith("joint")},
                     key=lambda s: int(s[5:]))
     sources = [(TRUTH, methods)] + ([(SENSORS, measured)] if measured else [])
@@ -125,11 +141,11 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
              "its encoders, so its Table 2 compares best with the sensor columns. The plant is this project's "
              "reference plant (docs/plant.md), not the paper's: compare the relative changes, not absolute "
              "values.", "", *([note, ""] if note else []), row(main_heads), "|" + "---|" * len(main_heads)]
-    for name in ("baseline", "proposed"):
+    for name in ("baseline", "super_twisting", "proposed"):
         if name not in methods:
             continue
         for j in joints:
-            paper = PAPER_TABLE2.get(name, {}).get(j, {})
+            paper = PAPER_TABLE2.get(PAPER_ROW[name], {}).get(j, {})
             status = run_status(methods, checks, name, j)
             cells = [LABELS[name], j[5:]]
             for key, _, fmt, both in COLUMNS:
@@ -137,11 +153,14 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
                 cells += (_marked(methods, checks, name, j, len(sources) if both else 1, cells) if status
                           else ours(name, j, key, fmt, both))
             lines.append(row(cells))
-    if "baseline" in methods and "proposed" in methods:
+    for ref, footnote in REFERENCES.items():
+        if ref not in methods or "proposed" not in methods:
+            continue
         rel_heads = ["joint", *heads()]
-        lines += ["", "## Relative change, proposed vs baseline", "", row(rel_heads), "|" + "---|" * len(rel_heads)]
+        lines += ["", f"## Relative change, proposed vs {LABELS[ref]}", "", row(rel_heads),
+                  "|" + "---|" * len(rel_heads)]
         for j in joints:
-            bad = [n for n in ("proposed", "baseline") if run_status(methods, checks, n, j)]
+            bad = [n for n in ("proposed", ref) if run_status(methods, checks, n, j)]
             cells = [j[5:]]
             for key, _, _, both in COLUMNS:
                 cells.append(_rel(_value(PAPER_TABLE2, "proposed", j, key), _value(PAPER_TABLE2, "baseline", j, key)))
@@ -149,16 +168,14 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
                     if bad:
                         cells.append(f"— ({', '.join(bad)}: {run_status(methods, checks, bad[0], j)})")
                     else:
-                        cells.append(_rel(_value(src, "proposed", j, key), _value(src, "baseline", j, key))
+                        cells.append(_rel(_value(src, "proposed", j, key), _value(src, ref, j, key))
                                      + ("" if both else " ¹"))
             lines.append(row(cells))
-        lines += ["", "¹ By construction, not a result: the baseline's switching gain k_r is tuned per joint so that "
-                  "its mean |u| is the Table 2 ratio (95.65/85.27, 64.72/57.36) times the proposed method's on the "
-                  "same run (docs/baseline.md)."]
-    others = [m for m in methods if m not in ("baseline", "proposed")]
+        lines += ["", footnote]
+    others = [m for m in methods if m not in PAPER_ROW]
     if others:
         abl_heads = ["method", "joint", *heads(paper=False), "change of mean \\|e\\| (plant truth) vs proposed"]
-        lines += ["", "## Ablations of the proposed method (docs/baseline.md)", "", row(abl_heads),
+        lines += ["", "## Ablations of the proposed method (docs/baseline.md B2, B3)", "", row(abl_heads),
                   "|" + "---|" * len(abl_heads)]
         for m in others:
             for j in joints:
@@ -179,10 +196,10 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
     steady_heads += ["worst recovery [s]", "τ̂_F error RMS [Nm]"]
     lines += ["", "## Steady state (t ≥ 5 s, outside collision windows) vs the Section IV bounds", "",
               "Pass/fail against the paper's text bounds: proposed |e| < 2e-3 rad, |ė| < 1e-3 rad/s; existing "
-              "method |e| < 4e-3 rad, |ė| < 2e-3 rad/s. The ablations have no bound in the paper.", "",
+              "method (B1, B4) |e| < 4e-3 rad, |ė| < 2e-3 rad/s. The ablations have no bound in the paper.", "",
               row(steady_heads), "|" + "---|" * len(steady_heads)]
     for m in methods:
-        bounds = PAPER_STEADY.get(m, (None, None))
+        bounds = PAPER_STEADY.get(PAPER_ROW.get(m, ""), (None, None))
         for j in joints:
             status = run_status(methods, checks, m, j)
             if status:
@@ -196,6 +213,7 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
             cells += [_fmt("{:.3g}", _value(methods, m, j, "collision_recovery_s")),
                       _fmt("{:.3g}", _value(methods, m, j, "torque_estimate_rms_Nm"))]
             lines.append(row(cells))
+    lines += tuning_markdown(tunings)
     if diverged:
         lines += ["", "## Diverged runs (no metrics)", "", "| method | t [s] | joint | reason |", "|---|---|---|---|"]
         for m, d in diverged.items():

@@ -107,17 +107,19 @@ def make_scenario(spec: Spec, method: str = "proposed", duration: float | None =
         st = Structure.from_spec(spec, ablations=tuple(ablations))
     except ValueError as exc:
         raise UserError(f"ablations = {list(ablations)!r}: {exc}; expected any of {', '.join(ABLATIONS)}") from None
-    if method == "baseline" and ablations:
-        raise UserError("ablations apply to the proposed method only (docs/baseline.md B2)")
+    if method != "proposed" and ablations:
+        raise UserError("ablations apply to the proposed method only (docs/baseline.md B2, B3)")
     ps = PlantStructure.from_spec(spec, quantised=quantised)
     T, h, n_sub, K = timing(spec, duration)
     n = spec.n
     if method == "proposed":
         cparams = np.array(param_values(spec, tuple(ablations)))
     else:
-        if baseline_gains is None or len(baseline_gains) != n:
-            raise UserError(f"baseline_gains = {baseline_gains!r}: expected {n} values of k_r [Nm]")
-        cparams = np.array(baseline.baseline_param_values(spec, list(baseline_gains)))
+        names_ = baseline.GAINS[method]
+        if baseline_gains is None or len(baseline_gains) != len(names_) * n:
+            raise UserError(f"baseline_gains = {baseline_gains!r}: expected {len(names_) * n} values, "
+                            f"{', '.join(names_)} per joint (docs/baseline.md)")
+        cparams = np.array(baseline.baseline_param_values(spec, list(baseline_gains), method=method))
     pparams = np.array(plant_param_values(spec))
     library = tuple(float(v) for v in cparams)
     if edit_params is not None:
