@@ -34,6 +34,9 @@ LABELS = {"baseline": "existing method, weak reconstruction (B1)",
           "super_twisting": "existing method, strong (B4 super-twisting)", "proposed": "proposed method"}
 #: the paper's row each of our methods is compared with: both baselines reconstruct its "existing method"
 PAPER_ROW = {"baseline": "baseline", "super_twisting": "baseline", "proposed": "proposed"}
+#: the heading of each existing-method reconstruction's relative-change section
+VERSUS = {"baseline": "baseline (B1, the weak reconstruction of the existing method)",
+          "super_twisting": "the strong existing method (B4 super-twisting)"}
 #: the existing-method reconstructions, each with the footnote on what holds by construction of its tuning
 REFERENCES = {
     "baseline": "¹ By construction, not a result: the baseline's switching gain k_r is tuned per joint so that its "
@@ -157,7 +160,7 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
         if ref not in methods or "proposed" not in methods:
             continue
         rel_heads = ["joint", *heads()]
-        lines += ["", f"## Relative change, proposed vs {LABELS[ref]}", "", row(rel_heads),
+        lines += ["", f"## Relative change, proposed vs {VERSUS[ref]}", "", row(rel_heads),
                   "|" + "---|" * len(rel_heads)]
         for j in joints:
             bad = [n for n in ("proposed", ref) if run_status(methods, checks, n, j)]
