@@ -38,7 +38,7 @@ def sim_out(tmp_path_factory):
 def test_metrics_json_keys_and_settings(sim_out):
     doc = json.loads((sim_out / "metrics.json").read_text())
     assert set(doc["methods"]) == {"proposed", "baseline", "proposed_u3_off", "proposed_u2_off",
-                                   "proposed_tauF_off"}
+                                   "proposed_tauF_off", "b3_no_game", "b3_no_game_u3_off", "super_twisting"}
     for m in doc["methods"].values():
         assert set(m) == {"joint1", "joint2"}
         for j in m.values():
@@ -65,6 +65,22 @@ def test_table2_has_paper_numbers_beside_ours(sim_out):
     for paper in ("0.00132", "0.00074", "95.65", "85.27", "-43.9 %", "-51.2 %", "-10.9 %"):
         assert paper in text
     assert "Relative change, proposed vs baseline" in text and "proposed_u2_off" in text
+
+
+def test_b3_and_b4_runs_and_the_b4_tuning_are_recorded(sim_out):
+    """docs/baseline.md B3, B4: the component-matched runs and the strong baseline are in both files; B4's
+    tuning (budget, every run, the choice) is in the settings and in table2.md, within its budget."""
+    doc = json.loads((sim_out / "metrics.json").read_text())
+    b4 = doc["settings"]["super_twisting"]
+    assert len(b4["runs"]) + 2 == b4["tuning_runs"] and len(b4["k1"]) == len(b4["k2"]) == 2
+    assert b4["target_u_total_variation_Nm_per_s"] == doc["checks"]["proposed"]["u_total_variation_Nm_per_s"]
+    achieved = doc["checks"]["super_twisting"]["u_total_variation_Nm_per_s"]
+    assert b4["achieved_u_total_variation_Nm_per_s"] == achieved
+    assert all(a <= 1.1 * t for a, t in zip(achieved, b4["target_u_total_variation_Nm_per_s"], strict=True))
+    text = (sim_out / "table2.md").read_text()
+    assert "## Relative change, proposed vs the strong existing method (B4 super-twisting)" in text
+    assert "| existing method, strong (B4 super-twisting) | 1 |" in text and "| b3_no_game_u3_off | 2 |" in text
+    assert "## Tuning of the baselines" in text and f"k1 = {b4['k1'][0]:.4g}" in text
 
 
 def test_figures_written_and_stale_files_gone(sim_out):
