@@ -83,7 +83,8 @@ def test_every_declared_operator_is_admitted():
 
 def _tool_functions(spec) -> list[Function]:
     st = Structure.from_spec(spec)
-    fns = [build_init(st), build_step(st), build_baseline_init(st), build_baseline_step(st), *build_components(st)]
+    fns = [build_init(st), build_step(st), build_baseline_init(st), build_baseline_step(st), *build_components(st),
+           build_baseline_init(st, "super_twisting"), build_baseline_step(st, "super_twisting")]
     for level in ("P0", "P1"):
         for quantised in (True, False):
             ps = PlantStructure(spec.n, level, quantised)
