@@ -60,15 +60,16 @@ def test_culprit_elements_are_the_reference_paper_differences():
     assert set(diff) == {k for keys in sv.ELEMENTS.values() for k in keys}
     assert diff["interpretation.utility_u"] == ("u3", "full") and diff["interpretation.u2_sgn"] == (True, False)
     printed, fixed = sv.culprit_variants()
-    assert [v.key for v in printed][:2] == ["reference", "+E9 model"] and len(printed) == len(fixed) == 9
+    assert [v.key for v in printed][:2] == ["reference", "+E9 model"] and (len(printed), len(fixed)) == (9, 10)
+    assert sv.expand("A10 + A13") == ("A10", "A13 basis", "A13 init")
     for v in printed[1:]:
-        names = sv.GROUPS.get(v.key[1:], (v.key[1:],))
-        keys = {k for e in names for k in sv.ELEMENTS[e]}
+        keys = {k for e in sv.expand(v.key[1:]) for k in sv.ELEMENTS[e]}
         _only_differs_in(v.document(), ref, keys)
         _only_differs_in(v.document(), pap, set(diff) - keys)  # the paper's value, nothing else
     for v in fixed[1:]:
-        names = sv.GROUPS.get(v.key[1:], (v.key[1:],))
-        _only_differs_in(v.document(), ref, set(diff) - {k for e in names for k in sv.ELEMENTS[e]})
+        keys = {k for e in sv.expand(v.key[1:]) for k in sv.ELEMENTS[e]}
+        _only_differs_in(v.document(), ref, set(diff) - keys)
+        _only_differs_in(v.document(), pap, keys)
 
 
 def test_a_new_difference_without_an_element_is_refused(monkeypatch):
@@ -128,6 +129,10 @@ def test_paper_minfix_is_the_paper_with_exactly_the_fixes_the_section_names():
     assert sorted(k for e in fixes for k in sv.ELEMENTS[e]) == sorted(keys)
     assert not sv.differences(minfix, sv.minfix_document(fixes))
     assert spec.interpretation.utility_u == ("u3" if "interpretation.utility_u" in keys else "full")
+    from mrm_codegen.spec import parse_spec
+    from mrm_codegen.spec.dump import dump_spec
+
+    assert parse_spec(dump_spec(spec)) == spec  # what `mrm-codegen spec` prints reads back (as the shipped specs)
 
 
 def test_short_runs_through_the_runner_and_the_section_writer():

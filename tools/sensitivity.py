@@ -61,6 +61,7 @@ def run_culprit(duration: float | None, workers: int, log) -> str:
     runner = sv.Runner(duration, workers, log)
     printed, fixed = runner.run(printed_v), runner.run(fixed_v)
     elim = sv.minimal_fixes(runner, printed)
+    bound_elim = sv.minimal_fixes(runner, printed, accept=sv.meets_steady_e_bound)
     minfix = matches = None
     path = ROOT / "specs" / "paper_minfix.toml"
     if path.exists():
@@ -69,7 +70,8 @@ def run_culprit(duration: float | None, workers: int, log) -> str:
         minfix = runner.run([sv.Variant("paper_minfix", "specs/paper_minfix.toml", "paper_minfix.toml")])[0]
     s = make_scenario(printed_v[0].spec(), "proposed", duration)
     log(f"culprit: {runner.runs} runs")
-    return rep.culprit_section(printed, fixed, elim, minfix, matches, {"duration_s": s.duration, "seed": s.seed})
+    return rep.culprit_section(printed, fixed, elim, bound_elim, minfix, matches,
+                               {"duration_s": s.duration, "seed": s.seed})
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -58,6 +58,13 @@ ELEMENT_TEXT = {
 }
 #: rows of two elements together (what paper.toml changes as one decision)
 GROUPS: dict[str, tuple[str, ...]] = {"E9": ("E9 model", "E9 plant"), "A13": ("A13 basis", "A13 init")}
+#: further rows of the paper-with-fixes table: A10 and A13 fixed together (issue 21 states their result)
+FIXED_TOGETHER: tuple[str, ...] = ("A10 + A13",)
+
+
+def expand(row: str) -> tuple[str, ...]:
+    """The elements of a row name: an element, a group, or names joined by " + "."""
+    return tuple(e for part in row.split(" + ") for e in GROUPS.get(part, (part,)))
 
 
 def document(name: str) -> dict[str, Any]:
@@ -160,6 +167,7 @@ def culprit_variants(reference: str = "reference.toml",
     printed += [Variant(f"+{k}", k, reference, element_edits(v, pap)) for k, v in rows.items()]
     fixed = [Variant("paper", f"{paper} as shipped", paper)]
     fixed += [Variant(f"-{k}", k, paper, element_edits(v, ref)) for k, v in rows.items()]
+    fixed += [Variant(f"-{k}", k, paper, element_edits(expand(k), ref)) for k in FIXED_TOGETHER]
     return printed, fixed
 
 
@@ -247,27 +255,39 @@ class Elimination:
     necessity: tuple[tuple[str, Outcome], ...]  # the paper with the minimal set but that one fix
 
 
+def tracks(o: Outcome) -> bool:
+    """Neither diverged nor lost tracking (the criterion of ``specs/paper_minfix.toml``)."""
+    return o.tracks
+
+
+def meets_steady_e_bound(o: Outcome, bound: float = 2e-3) -> bool:
+    """Tracks, and the steady max |e| of every joint is below the paper's bound (Section IV: 2e-3 rad)."""
+    vals = [m.get("steady_max_abs_e") for m in o.joints.values()]
+    return o.tracks and bool(vals) and all(v is not None and v < bound for v in vals)
+
+
 def minimal_fixes(runner: Runner, printed: Sequence[Outcome], reference: str = "reference.toml",
-                  paper: str = "paper.toml") -> Elimination:
+                  paper: str = "paper.toml", accept: Callable[[Outcome], bool] = tracks) -> Elimination:
     """Backward elimination: start from the paper with every element fixed (the reference's values) and drop
     the fixes one at a time, least harmful printed element first (the reference's max |e| with that element
-    as printed, ``printed``: rows of :func:`culprit_variants`), keeping a fix dropped when the run still
-    tracks. Every fix left is then necessary: the paper with the others but not it loses tracking (rerun as
-    ``necessity``; the last step's run for most)."""
+    as printed, ``printed``: rows of :func:`culprit_variants`), keeping a fix dropped when the run is still
+    ``accept``-ed (default: it tracks). Every fix left is then necessary: the paper with the others but not
+    it fails ``accept`` (rerun as ``necessity``; the last step's run for most)."""
     harm = {o.variant.key[1:]: max_abs_e(o) for o in printed if o.variant.key[1:] in ELEMENTS}
     order = tuple(sorted(ELEMENTS, key=lambda e: (harm[e], list(ELEMENTS).index(e))))
     ref = document(reference)
 
     def paper_with(fixes: Iterable[str]) -> Variant:
-        fixes = [e for e in ELEMENTS if e in set(fixes)]
-        return Variant("fixed: " + (", ".join(fixes) or "none"), "", paper, element_edits(fixes, ref))
+        chosen = set(fixes)
+        names = [e for e in ELEMENTS if e in chosen]
+        return Variant("fixed: " + (", ".join(names) or "none"), "", paper, element_edits(names, ref))
 
     kept, steps = list(ELEMENTS), []
     for e in order:
         trial = [f for f in kept if f != e]
         out = runner.run([paper_with(trial)])[0]
-        steps.append((e, out.tracks, out))
-        if out.tracks:
+        steps.append((e, accept(out), out))
+        if accept(out):
             kept = trial
     necessity = tuple((e, runner.run([paper_with(f for f in kept if f != e)])[0]) for e in kept)
     return Elimination(order, tuple(steps), tuple(kept), necessity)

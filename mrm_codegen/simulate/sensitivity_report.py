@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from mrm_codegen.simulate.report import PAPER_STEADY
-from mrm_codegen.simulate.sensitivity import ELEMENT_TEXT, ELEMENTS, GROUPS, Elimination, Outcome
+from mrm_codegen.simulate.sensitivity import ELEMENT_TEXT, ELEMENTS, Elimination, Outcome, expand
 
 OK, FAIL = "✓", "✗"
 
@@ -120,22 +120,46 @@ def _verdict(o: Outcome) -> str:
     if o.diverged is not None:
         return _status(o, 0)
     lost = [j + 1 for j in range(len(o.joints)) if o.status(j)]
-    return "tracks" if not lost else "**tracking lost** (joint " + ", ".join(map(str, lost)) + ")"
+    if lost:
+        return "**tracking lost** (joint " + ", ".join(map(str, lost)) + ")"
+    near = [j + 1 for j, s in enumerate(_shares(o)) if s >= 50]
+    return "tracks" if not near else ("tracks by the definition, but max \\|e\\| ≥ half the amplitude (joint "
+                                      + ", ".join(map(str, near)) + ")")
+
+
+def _shares(o: Outcome) -> list[float]:
+    """max |e| as a share of the reference amplitude (the "tracking lost" threshold) per joint, in %."""
+    return [100 * e / a for e, a in zip(o.checks["max_abs_e"], o.checks["reference_amplitude"], strict=True)]
+
+
+def _share(o: Outcome) -> str:
+    if o.diverged is not None:
+        return "—"
+    return " / ".join(f"{s:.0f} %" if s >= 10 else f"{s:.2g} %" for s in _shares(o))
+
+
+def _steady_mark(o: Outcome, bound: float) -> str:
+    if o.diverged is not None:
+        return "—"
+    return " / ".join(_mark(o.joints[j].get("steady_max_abs_e"), bound) for j in sorted(o.joints))
 
 
 def culprit_table(outcomes: Sequence[Outcome], head: str) -> list[str]:
-    lines = [f"| {head} | keys | mean \\|e\\| J1 / J2 [rad] | max \\|e\\| J1 / J2 [rad] | steady max \\|e\\| J1 / J2 "
-             "[rad] | result |", "|---|---|---:|---:|---:|---|"]
+    be = PAPER_STEADY["proposed"][0]
+    lines = [f"| {head} | keys | mean \\|e\\| J1 / J2 [rad] | max \\|e\\| J1 / J2 [rad] | max \\|e\\| / amplitude | "
+             f"steady max \\|e\\| J1 / J2 [rad] (< {be:g}) | result |", "|---|---|---:|---:|---:|---:|---|"]
     for o in outcomes:
         name = o.variant.key.lstrip("+-")
-        if name in ELEMENTS:
+        if name in ELEMENTS and o.variant.key.startswith("-"):
+            what, keys = f"{name} fixed (as printed: {ELEMENT_TEXT[name]})", ELEMENTS[name]
+        elif name in ELEMENTS:
             what, keys = f"{name}: {ELEMENT_TEXT[name]}", ELEMENTS[name]
-        elif name in GROUPS:
-            what, keys = f"{name} ({' + '.join(GROUPS[name])})", tuple(k for e in GROUPS[name] for k in ELEMENTS[e])
+        elif all(e in ELEMENTS for e in expand(name)):
+            what, keys = f"{name} ({' + '.join(expand(name))})", tuple(k for e in expand(name) for k in ELEMENTS[e])
         else:
             what, keys = o.variant.label, ()
         lines.append(f"| {what} | {', '.join(f'`{k}`' for k in keys) or '—'} | {_pair(o, 'mean_abs_e')} | "
-                     f"{_pair(o, 'max_abs_e', 'checks')} | {_pair(o, 'steady_max_abs_e')} | {_verdict(o)} |")
+                     f"{_pair(o, 'max_abs_e', 'checks')} | {_share(o)} | {_steady_mark(o, be)} | {_verdict(o)} |")
     return lines
 
 
@@ -143,8 +167,27 @@ def fix_keys(fixes: Sequence[str]) -> list[str]:
     return [k for e in fixes for k in ELEMENTS[e]]
 
 
+def elimination_lines(elim: Elimination, criterion: str, title: str) -> list[str]:
+    """The steps of a backward elimination (:func:`~mrm_codegen.simulate.sensitivity.minimal_fixes`)."""
+    be = PAPER_STEADY["proposed"][0]
+    lines = [f"**{title}** (backward elimination: from the paper with every element fixed, drop one fix at a "
+             f"time, least harmful printed element of the first table first; a fix stays dropped when the run "
+             f"still {criterion})", "",
+             "| step | fix dropped | fixes still applied | mean \\|e\\| J1 / J2 [rad] | max \\|e\\| / amplitude | "
+             f"steady max \\|e\\| J1 / J2 [rad] (< {be:g}) | result | fix |", "|---|---|---|---:|---:|---:|---|---|"]
+    applied = list(ELEMENTS)
+    for k, (e, dropped, o) in enumerate(elim.steps):
+        trial = [f for f in applied if f != e]
+        lines.append(f"| {k + 1} | {e} | {', '.join(trial) or 'none'} | {_pair(o, 'mean_abs_e')} | {_share(o)} | "
+                     f"{_steady_mark(o, be)} | {_verdict(o)} | {'not needed' if dropped else '**needed**'} |")
+        if dropped:
+            applied = trial
+    return lines
+
+
 def culprit_section(printed: Sequence[Outcome], fixed: Sequence[Outcome], elim: Elimination,
-                    minfix: Outcome | None, minfix_matches: bool | None, settings: Mapping[str, Any]) -> str:
+                    bound_elim: Elimination | None, minfix: Outcome | None, minfix_matches: bool | None,
+                    settings: Mapping[str, Any]) -> str:
     be = PAPER_STEADY["proposed"][0]
     lines = [f"The proposed method, {settings['duration_s']:g} s, collision seed {settings['seed']}, compiled loop, "
              "plant truth. Every key in which `specs/paper.toml` differs from `specs/reference.toml` belongs to one "
@@ -154,18 +197,7 @@ def culprit_section(printed: Sequence[Outcome], fixed: Sequence[Outcome], elim: 
              "**The reference spec with one element as printed**", "", *culprit_table(printed, "printed element"),
              "", "**The paper as printed with one element fixed** (set to the reference's value)", "",
              *culprit_table(fixed, "fixed element"), "",
-             "**Which fixes are necessary** (backward elimination: from the paper with every element fixed, drop "
-             "one fix at a time, least harmful printed element of the first table first; a fix stays dropped "
-             "when the run still tracks)", "",
-             "| step | fix dropped | fixes still applied | mean \\|e\\| J1 / J2 [rad] | max \\|e\\| J1 / J2 [rad] | "
-             "result | fix |", "|---|---|---|---:|---:|---|---|"]
-    applied = list(ELEMENTS)
-    for k, (e, dropped, o) in enumerate(elim.steps):
-        trial = [f for f in applied if f != e]
-        lines.append(f"| {k + 1} | {e} | {', '.join(trial) or 'none'} | {_pair(o, 'mean_abs_e')} | "
-                     f"{_pair(o, 'max_abs_e', 'checks')} | {_verdict(o)} | {'not needed' if dropped else 'needed'} |")
-        if dropped:
-            applied = trial
+             *elimination_lines(elim, "tracks", "Which fixes the paper needs to track")]
     keys = fix_keys(elim.fixes)
     lines += ["", f"Minimal fix set: {', '.join(elim.fixes) or 'none'} (keys {', '.join(f'`{k}`' for k in keys)})."]
     for e, o in elim.necessity:
@@ -180,4 +212,11 @@ def culprit_section(printed: Sequence[Outcome], fixed: Sequence[Outcome], elim: 
                   f"{_pair(m, 'mean_abs_edot')} rad/s, steady max \\|e\\| {_pair(m, 'steady_max_abs_e')} rad "
                   f"({'within' if meets else '**not** within'} the paper's {be:g} rad), steady max \\|ė\\| "
                   f"{_pair(m, 'steady_max_abs_edot')} rad/s."]
+    if bound_elim is not None:
+        lines += ["", *elimination_lines(bound_elim, f"tracks with steady max \\|e\\| < {be:g} rad on both joints",
+                                         "Which fixes the paper needs to meet the steady \\|e\\| bound"), "",
+                  f"Fixes needed for the steady bound: {', '.join(bound_elim.fixes) or 'none'}."]
+        for e, o in bound_elim.necessity:
+            lines.append(f"Without {e} (the other fixes of that set applied): {_verdict(o)}, steady max \\|e\\| "
+                         f"{_steady_mark(o, be)} rad.")
     return "\n".join(lines) + "\n"
