@@ -95,6 +95,8 @@ def test_sensitivity_variants_are_the_edits_they_name():
     assert nominal.interpretation.friction_sgn_smoothing == 0.0
     assert variants["no_collisions"].spec().plant.collisions.mode == "none"
     assert not variants["ideal_sensors"].quantised and variants["ideal_sensors"].edits == ()
+    assert variants["u3_off"].ablations == variants["link_bits_u3_off"].ablations == ("u3",)
+    assert variants["link_bits_u3_off"].edits == variants["link_bits"].edits
     ref = sv.document("reference.toml")
     for v in variants.values():
         _only_differs_in(v.document(), ref, {k for k, _ in v.edits})

@@ -40,7 +40,7 @@ def run_sensitivity(duration: float | None, workers: int, log) -> str:
     proposed = runner.run(variants)
     nominal = variants[0].spec()
     tuning = tune_baseline(nominal, duration, None)
-    baseline = runner.run(variants, "baseline", tuning.gains)
+    baseline = runner.run([v for v in variants if not v.ablations], "baseline", tuning.gains)
     from mrm_codegen.simulate.scenario import make_scenario
 
     s = make_scenario(nominal, "proposed", duration)

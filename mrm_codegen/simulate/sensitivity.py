@@ -118,6 +118,7 @@ class Variant:
     base: str  # shipped spec file the edits apply to
     edits: tuple[tuple[str, Any], ...] = ()
     quantised: bool = True
+    ablations: tuple[str, ...] = ()  # of the proposed method (docs/baseline.md B2); no baseline run then
 
     def document(self) -> dict[str, Any]:
         return edited(document(self.base), dict(self.edits))
@@ -143,6 +144,9 @@ def sensitivity_variants(base: str = "reference.toml") -> list[Variant]:
         Variant("T_0.5ms", "T = 0.5 ms", base, (("controller.sample_period", "0.5 ms"),)),
         Variant("T_1ms", "T = 1 ms", base, (("controller.sample_period", "1 ms"),)),
         Variant("no_collisions", "no collisions", base, (("plant.collisions.mode", "none"),)),
+        Variant("u3_off", "û3 off (ablation)", base, ablations=("u3",)),
+        Variant("link_bits_u3_off", f"link encoder {bits + 4} bits, û3 off", base,
+                (("plant.sensors.link_bits", bits + 4),), ablations=("u3",)),
     ]
 
 
@@ -197,8 +201,8 @@ class Outcome:
 
 
 def _key(v: Variant, method: str, duration: float | None, gains: Sequence[float] | None) -> str:
-    return json.dumps([v.document(), v.quantised, method, duration, None if gains is None else list(gains)],
-                      sort_keys=True, default=str)
+    return json.dumps([v.document(), v.quantised, list(v.ablations), method, duration,
+                       None if gains is None else list(gains)], sort_keys=True, default=str)
 
 
 class Runner:
@@ -219,7 +223,7 @@ class Runner:
         for v in variants:
             k = _key(v, method, self.duration, gains)
             if k not in self.cache and k not in todo:
-                todo[k] = (v, make_scenario(v.spec(), method, self.duration, (), None,
+                todo[k] = (v, make_scenario(v.spec(), method, self.duration, v.ablations, None,
                                             None if gains is None else tuple(gains), v.quantised))
         for _, s in todo.values():  # compile one after the other before the threads start
             compiled_loop(s.st, s.ps, s.method, library_defaults(s))

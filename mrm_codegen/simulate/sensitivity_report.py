@@ -97,7 +97,10 @@ def sensitivity_section(proposed: Sequence[Outcome], baseline: Sequence[Outcome]
     lines = [f"The shipped `{settings['spec']}` with one thing changed per row, {settings['duration_s']:g} s, "
              f"collision seed {settings['seed']} ({settings['n_collisions']} mode-A pulses in the nominal run), "
              "compiled loop, plant truth (metrics as in Metrics above); pass/fail against the paper's Section IV "
-             "bounds. Each row is one run of one draw (the loop is chaotic at the count level, Variation above).",
+             "bounds. Each row is one run of one draw (the loop is chaotic at the count level, Variation above). "
+             "The two û3-off rows are the proposed method's ablation (docs/baseline.md B2), nominal and with the "
+             "finer link encoder, so that the encoder's effect with and without the critic's û3 can be read "
+             "side by side; B1 has no such rows.",
              "", "**Proposed method**", "", *sensitivity_table(proposed, "proposed"), "",
              "Proposed, " + bound_summary(proposed, "proposed")]
     if baseline is not None:
