@@ -156,3 +156,13 @@ def test_short_runs_through_the_runner_and_the_section_writer():
         ed = o.joints["joint1"]["steady_max_abs_edot"]
         assert f"{ed:.2g} {'✓' if ed < 1e-3 else '✗'}" in row
     assert "steady \\|e\\| < 0.002 on both joints: nominal (the shipped spec), ideal sensors" in text
+
+
+def test_paper_minfix_tracks_where_the_paper_does_not():
+    """8 s are enough to tell them apart: the printed paper's joint 1 is off by 0.8 rad by then (the reference
+    amplitude covered so far is 0.25 rad), the minfix spec within 1.4e-3 rad (measured; 80 s: the culprit
+    section). A factor of ~500, far beyond the count-level chaos of one draw."""
+    runner = sv.Runner(8.0)
+    paper, minfix = runner.run([sv.Variant("paper", "", "paper.toml"), sv.Variant("minfix", "", "paper_minfix.toml")])
+    assert paper.diverged is None and paper.checks["max_abs_e"][0] > 0.1
+    assert minfix.tracks and max(minfix.checks["max_abs_e"]) < 5e-3
