@@ -166,3 +166,18 @@ def test_paper_minfix_tracks_where_the_paper_does_not():
     paper, minfix = runner.run([sv.Variant("paper", "", "paper.toml"), sv.Variant("minfix", "", "paper_minfix.toml")])
     assert paper.diverged is None and paper.checks["max_abs_e"][0] > 0.1
     assert minfix.tracks and max(minfix.checks["max_abs_e"]) < 5e-3
+
+
+def test_lost_and_diverged_runs_are_marked_not_passed_or_failed():
+    v = sv.Variant("x", "x", "reference.toml")
+    diverged = sv.Outcome(v, "proposed", diverged={"t_s": 0.028, "joint": 2, "reason": "r"})
+    m = {"mean_abs_e": 0.7, "mean_abs_edot": 0.2, "steady_max_abs_e": 0.9, "steady_max_abs_edot": 0.3}
+    lost = sv.Outcome(v, "proposed", {"joint1": dict(m), "joint2": {**m, "steady_max_abs_e": 1e-4}},
+                      {"max_abs_e": [0.8, 0.1], "reference_amplitude": [0.52, 0.79], "tracking_lost": [True, False]})
+    rows = rep.sensitivity_table([diverged, lost], "proposed")[2:]
+    assert rows[0] == "| x | 1 | — | — | — | — | **diverged** at t = 0.028 s (joint 2) |"
+    assert "**tracking lost** (max \\|e\\| 0.8 rad)" in rows[2] and "✓" not in rows[2] and "✗" not in rows[2]
+    assert "0.0001 ✓" in rows[3]  # the other joint of a lost run keeps its figures
+    assert not diverged.tracks and not lost.tracks and rep._share(lost) == "154 % / 13 %"
+    table = rep.culprit_table([lost], "printed element")
+    assert table[-1].endswith("| **tracking lost** (joint 1) |")

@@ -188,9 +188,10 @@ class Outcome:
     joints: dict[str, dict[str, Any]] = field(default_factory=dict)
     checks: dict[str, Any] = field(default_factory=dict)
     diverged: dict[str, Any] | None = None
+    n: int = 2  # joints
 
     def status(self, j: int) -> str | None:
-        """"diverged", "tracking lost" or None (j 0-based)."""
+        """The status of joint j (0-based): "diverged", "tracking lost" or None (a performance figure)."""
         if self.diverged is not None:
             return "diverged"
         return "tracking lost" if self.checks.get("tracking_lost", [False] * (j + 1))[j] else None
@@ -232,9 +233,9 @@ class Runner:
             k, (v, s) = item
             try:
                 joints, checks = mx.joint_metrics(run_c(s, log_every=4))
-                out = Outcome(v, method, joints, checks)
+                out = Outcome(v, method, joints, checks, n=s.st.n)
             except SimulationDiverged as exc:
-                out = Outcome(v, method, diverged=exc.divergence.as_json())
+                out = Outcome(v, method, diverged=exc.divergence.as_json(), n=s.st.n)
             if self.progress is not None:
                 self.progress(f"{method} {v.base} [{v.key}]: {'tracks' if out.tracks else 'lost/diverged'}")
             return k, out

@@ -63,7 +63,7 @@ def sensitivity_table(outcomes: Sequence[Outcome], method: str) -> list[str]:
     lines = [f"| variant | joint | mean \\|e\\| [rad] | mean \\|ė\\| [rad/s] | steady max \\|e\\| [rad] (< {be:g}) | "
              f"steady max \\|ė\\| [rad/s] (< {bed:g}) | status |", "|---|---|---:|---:|---:|---:|---|"]
     for o in outcomes:
-        for j in range(len(o.joints) or 2):
+        for j in range(o.n):
             m = o.joints.get(f"joint{j + 1}", {})
             bad = o.status(j) is not None
             cells = ([_g(m.get("mean_abs_e")), _g(m.get("mean_abs_edot")), "—", "—"] if bad else
