@@ -36,7 +36,8 @@ def test_tests_pass_against_a_copy_of_the_package_outside_the_checkout(tmp_path:
                            cwd=work, capture_output=True, text=True, check=True).stdout.strip()
     assert Path(where).is_relative_to(site), f"the copy was not the one imported: {where}"
     files, keyword = SELECTION
-    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", "-k", keyword,
-                          *(str(ROOT / f) for f in files)], env=env, cwd=work, capture_output=True, text=True,
-                         timeout=900)
+    # -n 0: one process (the checkout's addopts would start a worker per core for three small files)
+    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-n", "0", "-p", "no:cacheprovider",
+                          "-k", keyword, *(str(ROOT / f) for f in files)], env=env, cwd=work, capture_output=True,
+                         text=True, timeout=900)
     assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-2000:]
