@@ -140,11 +140,15 @@ def test_sensor_metrics_are_the_encoder_and_velocity_estimate(short_run, referen
         assert m["steady_max_abs_edot"] == pytest.approx(np.abs(edot_meas[steady]).max(), rel=1e-12)
 
 
-def test_tracking_lost_check(short_run):
+def test_tracking_lost_check(short_run, reference_spec):
+    """The threshold is the reference's amplitude |A_i| (the spec's, -30° and 45°), not half the range the 6-s run
+    covers (0.41 of it: sin(2π 6/40) = 0.81 of A from q_d(0) = offset)."""
     _, checks = mx.joint_metrics(short_run)
     assert checks["tracking_lost"] == [False, False]
-    amp = (short_run.q_d.max(axis=0) - short_run.q_d.min(axis=0)) / 2
-    assert checks["reference_amplitude"] == pytest.approx(list(amp), rel=1e-12)
+    amp = np.abs(reference_spec.reference.amplitude)
+    assert checks["reference_amplitude"] == pytest.approx(list(amp), rel=1e-15)
+    covered = (short_run.q_d.max(axis=0) - short_run.q_d.min(axis=0)) / 2
+    assert np.all(covered < 0.45 * amp)
     bad = short_run
     saved = bad.q.copy()
     try:

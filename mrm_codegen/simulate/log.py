@@ -16,6 +16,8 @@ class SimulationLog:
     (state before the update). Plant truth ``q, qd`` is the state at t_k; ``qdd, tau_J, d_c, tau_ext``
     are evaluated at t_k with the command held over the preceding interval (what the torque sensor reads
     at the sample). ``collisions`` lists (t0, duration, joint (0-based), amplitude [Nm]).
+    ``reference_amplitude`` is the reference's A_i of E23 (the spec's ``reference.amplitude``, signed), None
+    for a log built by hand: the motion the run follows, however little of it a short run covers.
     """
 
     t: np.ndarray
@@ -34,6 +36,7 @@ class SimulationLog:
     qd_d: np.ndarray
     collisions: list[tuple[float, float, int, float]]
     settings: dict[str, Any] = field(default_factory=dict)
+    reference_amplitude: np.ndarray | None = None
 
     def diag_of(self, name: str, joint: int) -> np.ndarray:
         """Diagnostic ``name`` of joint ``joint`` (0-based), e.g. ``diag_of("e_iv", 0)``."""

@@ -11,8 +11,10 @@ Definitions (docs/simulation.md):
   closes the value is :data:`POST_S` (flagged in ``checks``: the errors were still out of the band, and
   the tail after the window then counts as steady and inflates the band);
 * torque-estimate error: RMS of τ̂_F − τ_J over the run (τ_J = the joint torque sensor, ground truth);
-* tracking lost (a check, not a metric): the largest |e| of the run exceeds the reference's amplitude
-  (half its range), i.e. the error is as large as the motion it should follow.
+* tracking lost (a check, not a metric): the largest |e| of the run exceeds the reference's amplitude |A_i|
+  (E23, the spec's ``reference.amplitude``; not the range a shortened run happens to cover), i.e. the error is
+  as large as the motion it should follow. A log built by hand without the amplitude falls back to half
+  the range of its q_d.
 
 :func:`measured_metrics` gives the same means and steady maxima from what the controller measured: e from
 the quantised link encoder, ė from the controller's velocity estimate x_i2 (the paper's platform measured ė
@@ -72,6 +74,13 @@ def recovery_times(log: SimulationLog, band_e: np.ndarray, band_ed: np.ndarray,
     return out
 
 
+def reference_amplitude(log: SimulationLog) -> np.ndarray:
+    """|A_i| of the reference the run followed (half the range of q_d for a log without it)."""
+    if log.reference_amplitude is not None:
+        return np.abs(np.asarray(log.reference_amplitude, dtype=float))
+    return (log.q_d.max(axis=0) - log.q_d.min(axis=0)) / 2
+
+
 def _none_if_nan(x: float) -> float | None:
     return None if not np.isfinite(x) else float(x)
 
@@ -98,7 +107,7 @@ def joint_metrics(log: SimulationLog) -> tuple[dict[str, dict[str, Any]], dict]:
         }
     checks: dict[str, Any] = {"n_collisions": len(log.collisions)}
     max_e = np.abs(log.e).max(axis=0)
-    amplitude = (log.q_d.max(axis=0) - log.q_d.min(axis=0)) / 2
+    amplitude = reference_amplitude(log)
     checks["max_abs_e"] = [_none_if_nan(x) for x in max_e]
     checks["reference_amplitude"] = [float(a) for a in amplitude]
     # NaN (a diverged state) compares False, so it is not "lost" here; divergence is recorded on its own

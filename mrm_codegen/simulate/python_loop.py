@@ -116,6 +116,7 @@ def assemble_log(s: Scenario, t: np.ndarray, lg: dict[str, np.ndarray], impl: st
         q_d=lg["ref"][:, 0::3], qd_d=lg["ref"][:, 1::3],
         collisions=[(p.t0, p.duration, p.joint, p.amplitude) for p in s.pulses],
         settings=settings_of(s, impl, log_every),
+        reference_amplitude=np.array(s.ref_params[1::2], dtype=float),  # (omega, A_1, offset_1, A_2, ...)
     )
 
 
