@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 
 import numpy as np
@@ -83,6 +83,27 @@ def timing(spec: Spec, duration: float | None) -> tuple[float, float, int, int]:
     return T, h, n_sub, K
 
 
+def _draws(spec: Spec, K: int, T: float, seed: int | None):
+    """What the collision seed draws: (seed, pulses, pulse table, active row per sample, torque noise)."""
+    n = spec.n
+    seed_ = spec.plant.collisions.seed if seed is None else int(seed)
+    pulses = col.schedule(spec.plant.collisions, n, K * T, seed_)
+    table = col.pulse_rows(pulses, n, spec.plant.collisions.mode)
+    tk = np.arange(K) * T
+    index = col.active_row(pulses, tk, tk + T)
+    std = spec.plant.sensors.torque_noise
+    noise = np.random.default_rng([seed_, 7]).normal(0.0, std, (K, n)) if std > 0 else None
+    return seed_, tuple(pulses), table, index, noise
+
+
+def reseeded(s: Scenario, seed: int) -> Scenario:
+    """The same scenario (method, gains, edited parameters, timing, initial state) with the collision
+    schedule and torque noise of another seed: ``make_scenario(..., seed=seed)`` with everything else as
+    ``s`` was built (``simulate --seeds``)."""
+    seed_, pulses, table, index, noise = _draws(s.spec, s.K, s.T, seed)
+    return replace(s, seed=seed_, pulses=pulses, pulse_table=table, pulse_index=index, noise=noise)
+
+
 #: ``edit_params(kind, names, values) -> values``: the parameter vector to run instead of the spec's (module
 #: docstring); ``kind`` is "controller" or "plant"
 ParamEdit = Callable[[str, tuple[str, ...], np.ndarray], np.ndarray]
@@ -124,13 +145,7 @@ def make_scenario(spec: Spec, method: str = "proposed", duration: float | None =
         names = tuple(g.name for g in controller_functions(st, method)[1].port("params").signals)
         cparams = _edited(edit_params, "controller", names, cparams)
         pparams = _edited(edit_params, "plant", tuple(plant_param_layout(n).names()), pparams)
-    seed_ = spec.plant.collisions.seed if seed is None else int(seed)
-    pulses = col.schedule(spec.plant.collisions, n, K * T, seed_)
-    table = col.pulse_rows(pulses, n, spec.plant.collisions.mode)
-    tk = np.arange(K) * T
-    index = col.active_row(pulses, tk, tk + T)
-    std = spec.plant.sensors.torque_noise
-    noise = np.random.default_rng([seed_, 7]).normal(0.0, std, (K, n)) if std > 0 else None
+    seed_, pulses, table, index, noise = _draws(spec, K, T, seed)
     q0 = np.array([spec.reference.offset[i] for i in range(n)])  # q(0) = q_d(0) (Section IV, docs/plant.md §8)
     x0 = np.zeros(len(ps.state_names()))
     names = ps.state_names()
