@@ -50,12 +50,14 @@ DESCRIPTION = ("Embedded C and NumPy code, verification and simulation for the A
 SPEC_HELP = "TOML spec file (default: the shipped reference spec, specs/reference.toml)"
 _CODE_LINES = {
     0: "  0    success",
-    1: "  1    verify: a required condition is not PROVED; simulate: a run diverged; tune: no certified gains",
+    1: "  1    verify: a required condition is not PROVED; simulate: a run diverged or lost tracking; tune: no\n"
+       "       certified gains",
     2: "  2    user error: malformed spec, bad argument or unwritable output (one line on stderr)",
     130: "  130  interrupted (Ctrl-C)",
 }
 _ONE = {"verify": "  1    a required condition is not PROVED (see report.md)",
-        "simulate": "  1    a run diverged (marked in metrics.json and table2.md)",
+        "simulate": "  1    a run diverged or lost tracking, on any seed (one stderr line per method;\n"
+                    "       marked in metrics.json and table2.md)",
         "tune": "  1    no certified gain set found within the budget (report.md says why)"}
 
 
@@ -141,6 +143,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=_seconds, default=None,
                      help="length of the experiment in seconds (default: the spec's reference.duration, "
                           "80 s in the shipped specs)")
+    sim.add_argument("--seeds", type=_count, default=1, metavar="N",
+                     help="run every method on N collision seeds (the spec's seed and the next N-1; the baseline "
+                          "tuned once, on the spec's seed) and add Table 2 over the seeds with 95%% intervals and "
+                          "paired Wilcoxon tests to table2.md and metrics.json; figures of the first seed "
+                          "(default: %(default)s)")
     sim.add_argument("--precision", choices=("double", "single"), default="double",
                      help="controller precision: double, or single (the float32 generated library, on the same "
                           "double plant; the baseline stays double) (default: %(default)s)")
@@ -284,7 +291,7 @@ def _run(argv: Sequence[str] | None) -> int:
             from mrm_codegen.simulate import run_simulate
 
             return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet, args.precision,
-                                args.faults)
+                                args.faults, args.seeds)
     except UserError as exc:
         sys.stderr.write(f"mrm-codegen: error: {_one_line(str(exc))}\n")
         return exc.exit_code

@@ -1,9 +1,12 @@
 """``mrm-codegen simulate`` end to end: outputs (metrics.json with the exact keys, Table 2 in Markdown,
-figures), atomic replacement, and one-line errors with exit code 2 on bad input."""
+figures), atomic replacement, one-line errors with exit code 2 on bad input, exit code 1 with one stderr line
+per method that lost tracking, and the statistics over seeds (``--seeds``)."""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import json
 import subprocess
 import sys
@@ -12,10 +15,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from closed_loop_cases import perturbations, shipped_run
+from scipy.stats import sem as scipy_sem
+from scipy.stats import t as scipy_t
 from tests_paths import SPECS
 
 from mrm_codegen.cli import main
-from mrm_codegen.simulate.metrics import joint_metrics
+from mrm_codegen.simulate import statistics as st
+from mrm_codegen.simulate.metrics import joint_metrics, measured_metrics
+from mrm_codegen.spec import load_spec
+
+SPEC_AMPLITUDE = load_spec(SPECS / "reference.toml").reference.amplitude
 
 KEYS = {"mean_abs_e", "mean_abs_edot", "mean_abs_u_mNm", "steady_max_abs_e", "steady_max_abs_edot",
         "collision_recovery_s", "torque_estimate_rms_Nm"}
@@ -30,9 +39,87 @@ def sim_out(tmp_path_factory):
     digest = hashlib.sha256(b"from an earlier run").hexdigest()
     (out / "metrics.json").write_text(json.dumps({"settings": {"mrm_codegen_version": "0.0.0"},
                                                   "files": {"stale.txt": digest}}))
-    # 6 s: the spec's first pulse is at 2 s, the steady window starts at 5 s
-    assert main(["simulate", "--out", str(out), "--method", "all", "--duration", "6", "--quiet"]) == 0
+    # 6 s: the spec's first pulse is at 2 s, the steady window starts at 5 s; 3 collision seeds (1, 2, 3)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main(["simulate", "--out", str(out), "--method", "all", "--duration", "6", "--quiet", "--seeds", "3"])
+    SIM_RUN.update(rc=rc, stderr=err.getvalue())
     return out
+
+
+#: the exit code and stderr of the ``sim_out`` run
+SIM_RUN: dict = {}
+
+
+def test_lost_tracking_is_exit_1_with_one_line_per_method(sim_out):
+    """The u2 ablation loses tracking on the shipped spec (docs/simulation.md): exit 1, one stderr line for it
+    naming the seeds, the joint, its max |e| and the reference's amplitude (the spec's |A_i|, not half the range
+    the 6-s run covers)."""
+    doc = json.loads((sim_out / "metrics.json").read_text())
+    per_seed = doc["statistics"]["per_seed"]
+
+    def lost_seeds(m: str) -> list[int]:
+        status = per_seed[m]["status"]
+        return [k for k in range(3) if any(status[j][k] == "tracking lost" for j in status)]
+
+    assert [m for m in doc["methods"] if lost_seeds(m)] == ["proposed_u2_off"]  # measured: joint 2, seeds 1, 3
+    lines = SIM_RUN["stderr"].splitlines()
+    assert SIM_RUN["rc"] == 1 and len(lines) == 1
+    ks = lost_seeds("proposed_u2_off")
+    assert lines[0].startswith(f"mrm-codegen: simulate: proposed_u2_off lost tracking on {len(ks)}") or len(ks) == 3
+    rec, amp = per_seed["proposed_u2_off"], np.abs(SPEC_AMPLITUDE)
+    for j in (1, 2):
+        if rec["status"][f"joint{j}"][ks[0]] == "tracking lost":
+            max_e = rec["max_abs_e"][f"joint{j}"][ks[0]]
+            assert f"joint {j}: max |e| {max_e:.3g} rad > reference amplitude {amp[j - 1]:.3g} rad" in lines[0]
+    assert f"(seed {ks[0] + 1}: joint " in lines[0]
+    for m, c in doc["checks"].items():
+        assert c["reference_amplitude"] == pytest.approx(list(amp), rel=1e-15), m
+
+
+def test_statistics_over_seeds_end_to_end(sim_out):
+    doc = json.loads((sim_out / "metrics.json").read_text())
+    stats = doc["statistics"]
+    assert stats["seeds"] == [1, 2, 3] and stats["tuning_seed"] == 1 and stats["figures_seed"] == 1
+    for m, per in doc["methods"].items():  # the first seed is the run of the tables above
+        for j, vals in per.items():
+            for key in ("mean_abs_e", "mean_abs_edot", "mean_abs_u_mNm"):
+                assert stats["per_seed"][m]["truth"][j][key][0] == vals[key]
+            assert stats["per_seed"][m]["sensors"][j]["mean_abs_edot"][0] == doc["measured"][m][j]["mean_abs_edot"]
+    x = np.array(stats["per_seed"]["proposed"]["truth"]["joint1"]["mean_abs_e"])
+    s = stats["summary"]["proposed"]["joint1"]["truth"]["mean_abs_e"]
+    lo, hi = scipy_t.interval(0.95, 2, loc=x.mean(), scale=scipy_sem(x))
+    assert s["n"] == 3 and (s["lo"], s["hi"]) == pytest.approx((lo, hi), rel=1e-12)
+    comp = {(c["method"], c["versus"], c["joint"], c["source"], c["key"]): c for c in stats["comparisons"]}
+    assert {k[:2] for k in comp} == {("proposed", "baseline"), ("proposed_u3_off", "proposed"),
+                                     ("proposed_u2_off", "proposed"), ("proposed_tauF_off", "proposed")}
+    c = comp[("proposed", "baseline", "joint2", "truth", "mean_abs_e")]
+    b = np.array(stats["per_seed"]["baseline"]["truth"]["joint2"]["mean_abs_e"])
+    p = np.array(stats["per_seed"]["proposed"]["truth"]["joint2"]["mean_abs_e"])
+    assert c["per_seed"] == pytest.approx(list((p - b) / b), rel=1e-12)
+    # with 3 pairs the smallest exact two-sided signed-rank p is 2/2^3: nothing can be significant at 0.05
+    assert all(x["wilcoxon_p"] >= 0.25 and not x["significant"] for x in stats["comparisons"] if x["n"] == 3)
+    assert st.ALPHA == 0.05
+    text = (sim_out / "table2.md").read_text()
+    assert "## Over 3 collision seeds" in text and "no significant difference (p = " in text
+    assert "## Runs not averaged" in text and "## What the disagreements are made of" in text
+    assert set(doc["decomposition"]["methods"]) == set(doc["methods"])
+
+
+def test_another_seed_is_the_run_of_that_seed(sim_out):
+    """Seed 3 of the proposed method and seed 2 of the baseline (with the k_r tuned on seed 1) are the runs the
+    Python API gives for those seeds: bit for bit."""
+    doc = json.loads((sim_out / "metrics.json").read_text())
+    per_seed = doc["statistics"]["per_seed"]
+    k_r = tuple(doc["settings"]["baseline"]["k_r_Nm"])
+    for m, seed, log in (("proposed", 3, shipped_run(seed=3)),
+                         ("baseline", 2, shipped_run("baseline", seed=2, baseline_gains=k_r))):
+        truth, meas = joint_metrics(log)[0], measured_metrics(log)
+        for j in ("joint1", "joint2"):
+            for key, v in truth[j].items():
+                if key in per_seed[m]["truth"][j]:
+                    assert per_seed[m]["truth"][j][key][seed - 1] == v, (m, j, key)
+            assert per_seed[m]["sensors"][j]["mean_abs_e"][seed - 1] == meas[j]["mean_abs_e"]
 
 
 def test_metrics_json_keys_and_settings(sim_out):
@@ -85,6 +172,10 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     (("--duration", "-1"), "duration"),
     (("--duration", "nan"), "duration"),
     (("--precision", "half"), "--precision"),
+    (("--seeds", "0"), "--seeds"),
+    (("--seeds", "-1"), "--seeds"),
+    (("--seeds", "2.5"), "--seeds"),
+    (("--seeds", "many"), "--seeds"),
     (("--spec", str(SPECS / "does-not-exist.toml")), "does-not-exist"),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, args, needle):
@@ -146,6 +237,8 @@ def test_single_precision_runs_the_float32_library(tmp_path, sim_out):
     assert "float32" in (out / "table2.md").read_text()
     assert "controller_precision" not in json.loads((sim_out / "metrics.json").read_text())["settings"]
     assert "float32" not in (sim_out / "table2.md").read_text()
+    # one seed (the default): no statistics section, only the spec's seed
+    assert "statistics" not in doc and "collision seeds" not in (out / "table2.md").read_text()
     # a different controller, the same plant and experiment: close, not equal (the loop is chaotic at the
     # count level, docs/simulation.md), and within the paper's steady bound like double
     double = json.loads((sim_out / "metrics.json").read_text())["methods"]["proposed"]

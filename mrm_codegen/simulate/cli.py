@@ -26,6 +26,8 @@ from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
 from mrm_codegen.progress import stage
 from mrm_codegen.simulate import metrics as mx
+from mrm_codegen.simulate import seeds as sd
+from mrm_codegen.simulate.decompose import PERCENTILE, REVERSAL_WINDOW_S, decomposition
 from mrm_codegen.simulate.divergence import Divergence, SimulationDiverged
 from mrm_codegen.simulate.runs import run_scenario
 from mrm_codegen.simulate.scenario import make_scenario
@@ -64,7 +66,9 @@ PRECISIONS = ("double", "single")
 
 
 def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", duration: float | None = None,
-                 quiet: bool = False, precision: str = "double", faults: str | None = None) -> int:
+                 quiet: bool = False, precision: str = "double", faults: str | None = None, seeds: int = 1) -> int:
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise UserError(f"--seeds {seeds!r}: expected a positive whole number of collision seeds")
     if method not in SELECT:
         raise UserError(f"--method {method!r}: expected one of {', '.join(SELECT)}")
     if precision not in PRECISIONS:
@@ -123,15 +127,24 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                     clean[name] = run_scenario(s_free, "c", LOG_EVERY, bar.update, prec[name])
                 except SimulationDiverged as exc:
                     clean_diverged[name] = exc.divergence
-    results, checks, measured = {}, {}, {}
-    for name, _, _ in runs:
+    results, checks, measured, decomposed = {}, {}, {}, {}
+    for name, m, _ in runs:
         if name in diverged:
             results[name], checks[name] = {"diverged": diverged[name].as_json()}, {}
+            decomposed[name] = None
         else:
             results[name], checks[name] = mx.joint_metrics(logs[name])
             measured[name] = mx.measured_metrics(logs[name])
+            decomposed[name] = decomposition(logs[name], spec.gains.alpha_e, *paper_bound(m))
             if name in clean_diverged:
                 checks[name]["collision_free_diverged"] = clean_diverged[name].as_json()
+    seed_ids = sd.seed_list(spec.plant.collisions.seed, seeds)
+    records = {name: [sd.seed_record(results[name], measured.get(name), checks[name], spec.n)] for name, _, _ in runs}
+    if seeds > 1:  # the other seeds: the same scenarios, metrics only (the figures are of the first seed)
+        more = sd.run_seeds({k: v[0] for k, v in scen.items()}, prec, seed_ids[1:], LOG_EVERY, quiet)
+        for name in records:
+            records[name] += [more[name][s] for s in seed_ids[1:]] if name in more else [
+                sd.not_run(spec.n) for _ in seed_ids[1:]]
     from mrm_codegen.simulate.generated import SIM_MATH_RECORD  # here: the C back end is loaded by the run anyway
 
     first = next(iter(scen.values()))[0] if scen else make_scenario(spec, "proposed", duration, (), None, None)
@@ -162,9 +175,17 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                                 "target_mean_abs_u_Nm": list(tuning.target_mean_abs_u),
                                 "achieved_mean_abs_u_Nm": list(tuning.achieved_mean_abs_u),
                                 "matched": list(tuning.matched), "tuning_runs": tuning.runs}
-    doc = {"settings": settings, "methods": results, "measured": measured, "checks": checks}
+    doc = {"settings": settings, "methods": results, "measured": measured, "checks": checks,
+           "decomposition": {"reversal_window_s": REVERSAL_WINDOW_S, "percentile": PERCENTILE,
+                             "methods": decomposed}}
+    names = [r[0] for r in runs]
+    stats = sd.statistics(names, seed_ids, records, spec.n, spec.plant.collisions.seed if tuning else None) \
+        if seeds > 1 else None
+    if stats is not None:
+        doc["statistics"] = stats
     from mrm_codegen.simulate.figures import write_figures
     from mrm_codegen.simulate.report import table2_markdown
+    from mrm_codegen.simulate.report_stats import decomposition_markdown, statistics_markdown
 
     write_faults = None
     fault_diverged: list[Divergence] = []
@@ -187,13 +208,32 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         if write_faults is not None:
             write_faults(tmp)
 
-    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks, note), writer)
+    sections = [decomposition_markdown(decomposed, results, checks), statistics_markdown(stats) if stats else ""]
+    _write_atomic(out, out_dir, doc, table2_markdown(results, measured, checks, note, sections), writer)
+    problems = sd.problem_lines(names, seed_ids, records)
     if not quiet:
         what = "" if precision == "double" else f" ({precision} precision)"
-        print(f"simulate: {', '.join(r[0] for r in runs)} over {first.duration:g} s{what} -> {out}")
+        on = "" if seeds == 1 else f" on {seeds} collision seeds ({seed_ids[0]}-{seed_ids[-1]})"
+        print(f"simulate: {', '.join(names)} over {first.duration:g} s{on}{what} -> {out}")
+        lost = [n for n in names if any(sd.LOST in r["status"].values() for r in records[n])]
+        bad = [n for n in names if any(r["diverged"] for r in records[n])]
+        if lost or bad:
+            print("simulate: " + "; ".join(f"{k}: {', '.join(v)}" for k, v in (("tracking lost", lost),
+                                                                              ("diverged", bad)) if v)
+                  + " (not performance figures; exit code 1)")
     for name, _, _ in runs:
         if name in diverged:
             sys.stderr.write(f"mrm-codegen: simulate: {diverged[name].line()}\n")
+    for line in problems:
+        sys.stderr.write(f"mrm-codegen: simulate: {line}\n")
     for d in fault_diverged:
         sys.stderr.write(f"mrm-codegen: simulate: {d.line()}\n")
-    return 1 if diverged or fault_diverged else 0
+    return 1 if diverged or fault_diverged or problems else 0
+
+
+def paper_bound(kind: str) -> tuple[tuple[float, float], str]:
+    """The paper's Section IV steady bound that applies to a run of this method kind, and whose it is: the
+    proposed method's for the proposed controller and its variants, the existing method's for the others."""
+    from mrm_codegen.simulate.report import PAPER_STEADY
+
+    return (PAPER_STEADY["proposed"], "proposed") if kind == "proposed" else (PAPER_STEADY["baseline"], "existing")

@@ -11,6 +11,7 @@ and a relative change to it would be a meaningless huge percentage.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 #: Table 2 of the paper (mean absolute values; units printed as "1.32e-3/rad", meaning rad)
@@ -94,10 +95,13 @@ def _passes(value: Any, bound: float | None) -> str:
 
 
 def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any] | None = None,
-                    checks: dict[str, Any] | None = None, note: str | None = None) -> str:
+                    checks: dict[str, Any] | None = None, note: str | None = None,
+                    sections: Sequence[str] = ()) -> str:
     """``methods`` and ``checks`` as in metrics.json; ``measured`` the sensor-based metrics
     (:func:`mrm_codegen.simulate.metrics.measured_metrics`) per method, or None; ``note`` a paragraph
-    under the title (e.g. which controller precision ran)."""
+    under the title (e.g. which controller precision ran). ``sections``: further Markdown sections (each
+    starting with an empty line and its ``## `` title, e.g. :mod:`.report_stats`), in order after the steady
+    state and before the list of diverged runs ("" adds nothing)."""
     joints = sorted({j for m in methods.values() if isinstance(m, dict) for j in m if j.startswith("joint")},
                     key=lambda s: int(s[5:]))
     sources = [(TRUTH, methods)] + ([(SENSORS, measured)] if measured else [])
@@ -196,6 +200,7 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
             cells += [_fmt("{:.3g}", _value(methods, m, j, "collision_recovery_s")),
                       _fmt("{:.3g}", _value(methods, m, j, "torque_estimate_rms_Nm"))]
             lines.append(row(cells))
+    lines += [sec for sec in sections if sec]
     if diverged:
         lines += ["", "## Diverged runs (no metrics)", "", "| method | t [s] | joint | reason |", "|---|---|---|---|"]
         for m, d in diverged.items():
