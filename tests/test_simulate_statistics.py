@@ -157,3 +157,24 @@ def test_reseeded_is_the_scenario_of_that_seed(method):
 def test_seed_list_is_the_specs_seed_and_the_next():
     assert sd.seed_list(7, 3) == [7, 8, 9] and sd.seed_list(1, 1) == [1]
     assert math.isclose(st.ALPHA, 0.05)
+
+
+def test_run_seeds_records_a_divergence_on_one_seed_and_runs_the_others():
+    """A run that diverges on one seed is recorded as such on that seed only (and named on stderr); the
+    others are the runs of their seeds."""
+    from mrm_codegen.simulate.divergence import Divergence, SimulationDiverged
+    from mrm_codegen.simulate.runs import run_scenario
+
+    def run(s, *args):
+        if s.seed == 3:
+            raise SimulationDiverged(Divergence("proposed", 0.01, 2, "a test"))
+        return run_scenario(s, *args)
+
+    scen = make_scenario(reference(), "proposed", 0.05)
+    out = sd.run_seeds({"proposed": scen}, {"proposed": "double"}, [2, 3], 4, True, run=run)
+    assert out["proposed"][3]["diverged"] == {"t_s": 0.01, "joint": 2, "reason": "a test"}
+    assert set(out["proposed"][3]["status"].values()) == {"diverged"}
+    assert out["proposed"][2]["diverged"] is None and set(out["proposed"][2]["status"].values()) == {None}
+    lines = sd.problem_lines(["proposed"], [1, 2, 3], {"proposed": [out["proposed"][2]] * 2 + [out["proposed"][3]]})
+    assert lines == ["proposed diverged on 1 of the 2 seeds after the first (3; seed 3: at t = 0.01 s, joint 2, "
+                     "a test)"]

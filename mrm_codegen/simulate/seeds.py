@@ -68,7 +68,8 @@ def not_run(n: int) -> dict[str, Any]:
 
 def run_seeds(scen: dict[str, Scenario], prec: dict[str, str], seeds: list[int], log_every: int, quiet: bool,
               run: Callable[..., Any] = run_scenario) -> dict[str, dict[int, dict[str, Any]]]:
-    """``seed_record`` of every scenario of ``scen`` re-run on each of ``seeds``, two at a time."""
+    """``seed_record`` of every scenario of ``scen`` re-run on each of ``seeds``, two at a time (``run``: how one
+    scenario is run, :func:`.runs.run_scenario`)."""
     tasks = [(name, seed) for seed in seeds for name in scen]
     total = sum(scen[name].K for name, _ in tasks)
 
@@ -84,8 +85,12 @@ def run_seeds(scen: dict[str, Scenario], prec: dict[str, str], seeds: list[int],
             results, checks = mx.joint_metrics(log)
             return seed_record(results, mx.measured_metrics(log), checks, s.spec.n)
 
-        with ThreadPoolExecutor(max_workers=WORKERS) as pool:
-            done = list(pool.map(one, tasks))
+        pool = ThreadPoolExecutor(max_workers=WORKERS)
+        try:
+            futures = [pool.submit(one, task) for task in tasks]
+            done = [f.result() for f in futures]
+        finally:  # on Ctrl-C / SIGTERM: drop the queued runs, wait only for the two under way
+            pool.shutdown(wait=True, cancel_futures=True)
     out: dict[str, dict[int, dict[str, Any]]] = {name: {} for name in scen}
     for (name, seed), rec in zip(tasks, done, strict=True):
         out[name][seed] = rec
