@@ -76,12 +76,17 @@ def _pm(s: dict[str, Any], fmt: str = "{:.3g}") -> str:
     return f"{fmt.format(s['mean'])} ± {s['half_width']:.2g}"
 
 
+def _num(v: float, sign: str = "") -> str:
+    """A percentage: one decimal from 1 % up, two significant digits below (a 0.03 % change is not "0.0")."""
+    return f"{v:{sign}.1f}" if abs(v) >= 1 else f"{v:{sign}.2g}"
+
+
 def _pct(s: dict[str, Any]) -> str:
     if s.get("mean") is None:
         return "—"
     if s.get("half_width") is None:
-        return f"{100 * s['mean']:+.1f} % (n = 1)"
-    return f"{100 * s['mean']:+.1f} ± {100 * s['half_width']:.1f} %"
+        return f"{_num(100 * s['mean'], '+')} % (n = 1)"
+    return f"{_num(100 * s['mean'], '+')} ± {_num(100 * s['half_width'])} %"
 
 
 #: (source, key, header) of the table over seeds
@@ -133,7 +138,15 @@ def statistics_markdown(stats: dict[str, Any]) -> str:
                   "Holm-adjusted, and the verdict uses the adjusted p (the raw p beside it).", "",
                   *_head(["method", "versus", "joint", "quantity", "paper", "mean change ± 95 %", "Wilcoxon p",
                           "Holm p", "verdict", "pairs"])]
+        empty = set()
         for c in comps:
+            group = (c["method"], c["versus"], c["joint"])
+            if not any(x["n"] for x in comps if (x["method"], x["versus"], x["joint"]) == group):
+                if group not in empty:  # one row, not one per quantity: "Runs not averaged" says why
+                    empty.add(group)
+                    lines.append(_row([*group[:2], group[2][5:], "all", "—", "— (no seed on which both runs are "
+                                       "valid)", "—", "—", "—", "0"]))
+                continue
             paper = "—"
             if (c["method"], c["versus"]) == ("proposed", "baseline") and c["source"] == "truth":
                 pp, pb = (PAPER_TABLE2[k].get(c["joint"], {}).get(c["key"]) for k in ("proposed", "baseline"))
@@ -160,7 +173,9 @@ def _not_averaged(stats: dict[str, Any]) -> list[str]:
             if lost or bad:
                 worst = max((v for v, x in zip(per["max_abs_e"][j], status, strict=True) if x == LOST and v),
                             default=None)
-                rows.append(_row([m, j[5:], ", ".join(lost) or "—", _fmt("{:.3g}", worst), ", ".join(bad) or "—"]))
+                every = f"all {len(seeds)}"
+                rows.append(_row([m, j[5:], (every if len(lost) == len(seeds) else ", ".join(lost)) or "—",
+                                  _fmt("{:.3g}", worst), (every if len(bad) == len(seeds) else ", ".join(bad)) or "—"]))
     if not rows:
         return []
     return ["", "## Runs not averaged (lost tracking or diverged on a seed)", "",
