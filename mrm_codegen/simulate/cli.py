@@ -8,7 +8,12 @@ stays double and is tuned against the double proposed run, so it is the same in 
 
 A run that diverges on a valid spec is a result: its entry in metrics.json is
 ``{"diverged": {"t_s", "joint", "reason"}}`` instead of the metrics, the other runs are reported as usual,
-one line per diverged run goes to stderr and the exit code is 1.
+one line per diverged run goes to stderr and the exit code is 1. So is a run that loses tracking (its max |e|
+exceeds the reference's amplitude, :mod:`.metrics`): reported, one stderr line per method, exit code 1.
+
+``seeds = N`` > 1 runs every selected method on N collision seeds (:mod:`.seeds`): metrics.json gets
+``statistics`` and table2.md its sections over the seeds (:mod:`.report_stats`); the figures are of the first.
+Every run also gets the decomposition metrics of :mod:`.decompose` (``decomposition`` in metrics.json).
 
 ``metrics.json`` ``files`` lists every other file with its sha256, so
 that a later run replaces only the tool's own files (:mod:`mrm_codegen.output`).
