@@ -77,6 +77,24 @@ def test_lost_tracking_is_exit_1_with_one_line_per_method(sim_out):
         assert c["reference_amplitude"] == pytest.approx(list(amp), rel=1e-15), m
 
 
+def test_a_proposed_run_that_loses_tracking_exits_1(tmp_path):
+    """A reference of 1e-4 degrees on joint 1 (1.7e-6 rad, below one link-encoder count): the proposed method's
+    start-up error exceeds it, so the run asked for lost tracking — outputs written, stdout and one stderr line
+    say so, exit 1 (before issue 21: exit 0)."""
+    spec = tmp_path / "tiny.toml"
+    text = (SPECS / "reference.toml").read_text()
+    assert text.count('amplitude = ["-30 deg", "45 deg"]') == 1
+    spec.write_text(text.replace('amplitude = ["-30 deg", "45 deg"]', 'amplitude = ["-0.0001 deg", "45 deg"]'))
+    r = _cli("--spec", str(spec), "--out", str(tmp_path / "o"), "--method", "proposed", "--duration", "0.5")
+    c = json.loads((tmp_path / "o" / "metrics.json").read_text())["checks"]["proposed"]
+    assert c["tracking_lost"] == [True, False] and c["reference_amplitude"][0] == pytest.approx(1e-4 * np.pi / 180)
+    assert r.returncode == 1 and "tracking lost: proposed" in r.stdout
+    assert r.stderr.splitlines() == [f"mrm-codegen: simulate: proposed lost tracking (joint 1: max |e| "
+                                     f"{c['max_abs_e'][0]:.3g} rad > reference amplitude "
+                                     f"{c['reference_amplitude'][0]:.3g} rad)"]
+    assert "**tracking lost**" in (tmp_path / "o" / "table2.md").read_text()
+
+
 def test_statistics_over_seeds_end_to_end(sim_out):
     doc = json.loads((sim_out / "metrics.json").read_text())
     stats = doc["statistics"]
