@@ -11,6 +11,7 @@ and a relative change to it would be a meaningless huge percentage.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 from mrm_codegen.simulate.tuning_report import tuning_markdown
@@ -111,12 +112,14 @@ def _passes(value: Any, bound: float | None) -> str:
 
 
 def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any] | None = None,
-                    checks: dict[str, Any] | None = None, note: str | None = None, *,
-                    tunings: dict[str, Any] | None = None) -> str:
+                    checks: dict[str, Any] | None = None, note: str | None = None,
+                    sections: Sequence[str] = (), *, tunings: dict[str, Any] | None = None) -> str:
     """``methods`` and ``checks`` as in metrics.json; ``measured`` the sensor-based metrics
     (:func:`mrm_codegen.simulate.metrics.measured_metrics`) per method, or None; ``note`` a paragraph
-    under the title (e.g. which controller precision ran); ``tunings`` the baselines' tuning records
-    (metrics.json ``settings.baseline``, ``settings.super_twisting``)."""
+    under the title (e.g. which controller precision ran). ``sections``: further Markdown sections (each
+    starting with an empty line and its ``## `` title, e.g. :mod:`.report_stats`), in order after the steady
+    state and the baselines' tuning and before the list of diverged runs ("" adds nothing); ``tunings`` the
+    baselines' tuning records (metrics.json ``settings.baseline``, ``settings.super_twisting``)."""
     joints = sorted({j for m in methods.values() if isinstance(m, dict) for j in m if j.startswith("joint")},
                     key=lambda s: int(s[5:]))
     sources = [(TRUTH, methods)] + ([(SENSORS, measured)] if measured else [])
@@ -217,6 +220,7 @@ def table2_markdown(methods: dict[str, dict[str, Any]], measured: dict[str, Any]
                       _fmt("{:.3g}", _value(methods, m, j, "torque_estimate_rms_Nm"))]
             lines.append(row(cells))
     lines += tuning_markdown(tunings)
+    lines += [sec for sec in sections if sec]
     if diverged:
         lines += ["", "## Diverged runs (no metrics)", "", "| method | t [s] | joint | reason |", "|---|---|---|---|"]
         for m, d in diverged.items():
