@@ -109,8 +109,10 @@ def test_statistics_over_seeds_end_to_end(sim_out):
     lo, hi = scipy_t.interval(0.95, 2, loc=x.mean(), scale=scipy_sem(x))
     assert s["n"] == 3 and (s["lo"], s["hi"]) == pytest.approx((lo, hi), rel=1e-12)
     comp = {(c["method"], c["versus"], c["joint"], c["source"], c["key"]): c for c in stats["comparisons"]}
-    assert {k[:2] for k in comp} == {("proposed", "baseline"), ("proposed_u3_off", "proposed"),
-                                     ("proposed_u2_off", "proposed"), ("proposed_tauF_off", "proposed")}
+    assert {k[:2] for k in comp} == {("proposed", "baseline"), ("proposed", "super_twisting"),
+                                     ("proposed_u3_off", "proposed"), ("proposed_u2_off", "proposed"),
+                                     ("proposed_tauF_off", "proposed"), ("b3_no_game", "proposed"),
+                                     ("b3_no_game_u3_off", "proposed")}
     c = comp[("proposed", "baseline", "joint2", "truth", "mean_abs_e")]
     b = np.array(stats["per_seed"]["baseline"]["truth"]["joint2"]["mean_abs_e"])
     p = np.array(stats["per_seed"]["proposed"]["truth"]["joint2"]["mean_abs_e"])

@@ -9,6 +9,7 @@ from typing import Any
 from mrm_codegen.simulate import statistics as st
 from mrm_codegen.simulate.decompose import PERCENTILE, REVERSAL_WINDOW_S
 from mrm_codegen.simulate.report import LOST, PAPER_TABLE2, _fmt, _marked, _rel, run_status
+from mrm_codegen.simulate.seeds import EXISTING
 
 
 def _row(cells: list[str]) -> str:
@@ -148,7 +149,7 @@ def statistics_markdown(stats: dict[str, Any]) -> str:
                                        "valid)", "—", "—", "—", "0"]))
                 continue
             paper = "—"
-            if (c["method"], c["versus"]) == ("proposed", "baseline") and c["source"] == "truth":
+            if c["method"] == "proposed" and c["versus"] in EXISTING and c["source"] == "truth":
                 pp, pb = (PAPER_TABLE2[k].get(c["joint"], {}).get(c["key"]) for k in ("proposed", "baseline"))
                 paper = _rel(pp, pb)
             by_construction = c["key"] == "mean_abs_u_mNm" and {c["method"], c["versus"]} == {"proposed", "baseline"}

@@ -101,10 +101,17 @@ def _valid(rec: dict[str, Any], joint: str) -> bool:
     return rec["status"][joint] is None
 
 
+#: the "existing methods" (docs/baseline.md B1, B4): the proposed method is compared against each, as Table 2 does
+EXISTING = ("baseline", "super_twisting")
+
+
 def comparisons_of(names: list[str]) -> list[tuple[str, str]]:
-    """(method, versus): proposed vs baseline as the paper's Table 2, then every other run vs proposed."""
-    out = [("proposed", "baseline")] if "proposed" in names and "baseline" in names else []
-    return out + [(m, "proposed") for m in names if m not in ("proposed", "baseline") and "proposed" in names]
+    """(method, versus): proposed vs each existing method (B1, B4) as the paper's Table 2, then every other run
+    (the ablations B2, B3) vs proposed."""
+    if "proposed" not in names:
+        return []
+    out = [("proposed", m) for m in EXISTING if m in names]
+    return out + [(m, "proposed") for m in names if m != "proposed" and m not in EXISTING]
 
 
 def statistics(names: list[str], seeds: list[int], records: dict[str, list[dict[str, Any]]], n: int,
