@@ -119,8 +119,9 @@ def statistics_markdown(stats: dict[str, Any]) -> str:
         ", ".join(map(str, seeds)))
     lines = ["", f"## Over {n_seeds} collision seeds: mean ± {st.CONFIDENCE:.0%} interval", "",
              f"Seeds {seed_text} (the spec's collision seed and the next {n_seeds - 1}); the figures and the "
-             f"tables above are of seed {stats['figures_seed']}. The baseline's k_r is tuned once, on seed "
-             f"{stats['tuning_seed']} (the tuning seed), and used on every seed, so the other seeds are held out. "
+             f"tables above are of seed {stats['figures_seed']}. The baselines' gains (B1's k_r, B4's k1, k2) are "
+             f"tuned once, on seed {stats['tuning_seed']} (the tuning seed), and used on every seed, so the other "
+             "seeds are held out. "
              f"Each entry: the mean over the seeds on which the run is valid ± the half width of the two-sided "
              f"{st.CONFIDENCE:.0%} Student t interval of the mean; runs that lost tracking or diverged on a joint "
              "are counted in the third column, not averaged.", "",
