@@ -66,9 +66,10 @@ def _block_imports(path) -> set[str]:
 @pytest.mark.parametrize("law", LAWS)
 def test_laws_do_not_rebuild_a_block(law: str) -> None:
     """A scalar ``control_law.forward_euler`` of a state scalar is allowed in the controller (its RISE and
-    identifier states are scalars); every other wrapped equation is reached through its block only."""
+    identifier states are scalars) and in the baselines (B4's super-twisting integral v_i is a scalar); every
+    other wrapped equation is reached through its block only."""
     found = [(alias, attr, line) for alias, attr, line in _calls(SYMBOLIC / law) if (alias, attr) in WRAPPED]
-    if law == "controller.py":
+    if law in ("controller.py", "baseline.py"):
         found = [c for c in found if c[:2] != ("control_law", "forward_euler")]
     assert not found, "\n".join(f"{law}:{line}: {alias}.{attr} — use blocks.{WRAPPED[(alias, attr)]}"
                                 for alias, attr, line in found)

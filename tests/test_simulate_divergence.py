@@ -18,6 +18,7 @@ from tests_paths import SPECS
 
 from mrm_codegen.cli import main
 from mrm_codegen.simulate import run_closed_loop
+from mrm_codegen.simulate.cli import RUNS
 from mrm_codegen.simulate.divergence import SimulationDiverged
 from mrm_codegen.validation import load_valid_spec
 from mrm_codegen.verify.runner import verify_spec
@@ -56,8 +57,7 @@ def test_simulate_records_the_divergence_and_exits_1(tmp_path: Path, capsys: pyt
     assert rc == 1 and captured.out == ""
     lines = captured.err.splitlines()
     doc = json.loads((out / "metrics.json").read_text())
-    assert set(doc["methods"]) == {"proposed", "baseline", "proposed_u3_off", "proposed_u2_off",
-                                   "proposed_tauF_off"}
+    assert set(doc["methods"]) == {name for name, _, _ in RUNS}  # every run of --method all is recorded
     d = doc["methods"]["proposed"]["diverged"]
     assert d["joint"] == 2 and "ERR_RESULT" in d["reason"]
     assert 0 < d["t_s"] < 0.05 and abs(d["t_s"] / T - round(d["t_s"] / T)) < 1e-9  # a sample instant
