@@ -18,11 +18,12 @@ import argparse
 import dataclasses
 import importlib.util
 import math
-import re
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+
+from doc_section import write_section  # bench/: the script's own folder
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "faults.md"
@@ -124,10 +125,7 @@ def main() -> int:
     lines.append(END)
     section = "\n".join(lines)
     print(section)
-    doc = DOC.read_text()
-    if START not in doc:
-        raise SystemExit(f"{DOC}: no {START} marker")
-    DOC.write_text(re.sub(re.escape(START) + ".*?" + re.escape(END), lambda _: section, doc, flags=re.S))
+    write_section(DOC, START, END, section)
     return 0
 
 

@@ -17,11 +17,12 @@ alone) and prints it. Not a timed test: 200 runs of 80 s take minutes on two cor
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+
+from doc_section import write_section  # bench/: the script's own folder
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "simulation.md"
@@ -113,10 +114,7 @@ def main() -> int:
     section = "\n".join(lines)
     print(section)
     if not args.quick:
-        text = DOC.read_text()
-        if START not in text:
-            raise SystemExit(f"{DOC}: no {START} marker")
-        DOC.write_text(re.sub(re.escape(START) + ".*?" + re.escape(END), lambda _: section, text, flags=re.S))
+        write_section(DOC, START, END, section)
     return 0
 
 
