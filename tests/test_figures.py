@@ -12,6 +12,7 @@ from matplotlib.figure import Figure
 
 from mrm_codegen.simulate import figures as sim_figures
 from mrm_codegen.simulate import run_closed_loop
+from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.verify import report as verify_report
 from mrm_codegen.verify import sampled_loop
 from mrm_codegen.verify.model import ControllerModel
@@ -173,3 +174,46 @@ def test_envelope_keeps_every_extreme_in_time_order():
             assert drawn.size == seg.size
     short_t, short_y = sim_figures.envelope(t[:900], y[:900], bins=500)
     assert short_t.size == 900
+
+
+def _hand_log(n: int, collisions: list[tuple[float, float, int, float]]) -> SimulationLog:
+    """A log of ``n`` joints built by hand (2 s at 1 kHz): only what the full-run figures read."""
+    t = np.arange(2000) * 1e-3
+    z = np.zeros((t.size, n))
+    q_d = np.sin(np.outer(t, np.arange(1, n + 1)))
+    return SimulationLog(t=t, u=z, diag=np.zeros((t.size, 0)), diag_names=[], state=np.zeros((t.size, 0)),
+                         state_names=[], q=q_d + 1e-3 * np.cos(np.outer(t, np.arange(1, n + 1))), qd=z, qdd=z,
+                         tau_J=z, d_c=z, tau_ext=z, q_d=q_d, qd_d=z, collisions=collisions)
+
+
+def _legend_and_panels(log: SimulationLog, tmp_path, monkeypatch) -> tuple[dict[str, tuple], list]:
+    saved = _recording(monkeypatch)
+    sim_figures._figure(tmp_path / "e.png", "e", log, lambda lg, j: [(lg.e[:, j], "e")], "e [rad]")
+    fig = saved["e.png"]
+    patches = {t.get_text(): tuple(h.get_facecolor()[:3]) for lg in fig.legends
+               for t, h in zip(lg.get_texts(), lg.legend_handles, strict=True) if hasattr(h, "get_facecolor")}
+    return patches, _time_axes(fig, float(log.t[-1]))
+
+
+def test_legend_names_the_colliding_joint_with_more_than_two_joints(tmp_path, monkeypatch):
+    """With three joints "the other joint" names none: one legend entry per colliding joint, and every shaded
+    pulse in every panel has the colour of the entry naming the joint it hit."""
+    pulses = [(0.3, 0.05, 0, 0.2), (0.9, 0.05, 2, 0.3), (1.5, 0.05, 2, 0.4)]  # on joints 1 and 3, none on 2
+    log = _hand_log(3, pulses)
+    legend, panels = _legend_and_panels(log, tmp_path, monkeypatch)
+    labels = list(legend)
+    assert not any("other joint" in s for s in labels), labels
+    named = {k: next(c for s, c in legend.items() if s.startswith(f"collision on joint {k}")) for k in (1, 3)}
+    assert not any(s.startswith("collision on joint 2") for s in labels)  # joint 2 had no pulse
+    assert len(panels) == 3
+    for ax in panels:
+        spans = sorted((p for p in ax.patches if p.get_width() > 0), key=lambda p: p.get_x())
+        assert len(spans) == len(pulses)
+        for p, (_, _, joint, _) in zip(spans, pulses, strict=True):
+            assert tuple(p.get_facecolor()[:3]) == pytest.approx(named[joint + 1], abs=1e-12)
+
+
+def test_legend_of_two_joints_keeps_this_and_the_other_joint(tmp_path, monkeypatch):
+    legend, _ = _legend_and_panels(_hand_log(2, [(0.3, 0.05, 0, 0.2), (0.9, 0.05, 1, 0.3)]), tmp_path, monkeypatch)
+    assert any(s.startswith("collision on this joint") for s in legend)
+    assert "collision on the other joint" in legend

@@ -30,6 +30,9 @@ MIN_SPAN_FRACTION = 0.004
 #: half-width [s] of the tracking zoom, centred on the largest |e| of the joint
 ZOOM_HALF_WIDTH_S = 0.15
 OWN, OTHER = "tab:red", "tab:pink"
+#: with more than two joints "the other joint" names no joint: each colliding joint has its own colour (a
+#: qualitative map apart from the curves' default cycle), darker in that joint's own panel
+JOINT_COLOURS = matplotlib.colormaps["Dark2"].colors
 #: a full-run curve longer than this is drawn as its min/max envelope over this many time bins (about 2.3 bins
 #: per pixel of the 880-px-wide figure): the picture keeps every peak, and drawing 7 joints × 80,000 samples no
 #: longer dominates ``simulate`` (issue 12: a 7-joint run spent 25 s in savefig)
@@ -41,22 +44,39 @@ def _collisions(ax, log: SimulationLog, j: int, span: tuple[float, float] | None
     it on the top edge; the joint's own pulses darker."""
     t_lo, t_hi = span if span is not None else (float(log.t[0]), float(log.t[-1]))
     min_w = MIN_SPAN_FRACTION * max(t_hi - t_lo, 1e-9)
+    n = log.q.shape[1]
     for t0, dur, joint, _ in log.collisions:
         own = joint == j
         mid, half = t0 + dur / 2, max(dur, min_w) / 2
         if mid + half < t_lo or mid - half > t_hi:
             continue
-        ax.axvspan(mid - half, mid + half, color=OWN if own else OTHER, alpha=0.3 if own else 0.15, lw=0, zorder=0)
-        ax.plot([mid], [1.0], marker="v", ms=6 if own else 4, color=OWN if own else OTHER,
+        colour = _pulse_colour(n, joint, own)
+        ax.axvspan(mid - half, mid + half, color=colour, alpha=0.3 if own else 0.15, lw=0, zorder=0)
+        ax.plot([mid], [1.0], marker="v", ms=6 if own else 4, color=colour,
                 transform=ax.get_xaxis_transform(), clip_on=False, zorder=5)
 
 
+def _pulse_colour(n: int, joint: int, own: bool) -> Any:
+    """Two joints: own / other pulse (the paper's pair of panels); more: the colliding joint's colour."""
+    if n <= 2:
+        return OWN if own else OTHER
+    return JOINT_COLOURS[joint % len(JOINT_COLOURS)]
+
+
 def _collision_handles(log: SimulationLog) -> list:
+    """The legend's collision entries: with two joints "this joint" and "the other joint" (each panel has
+    exactly one other); with more, one entry per colliding joint, named by its number."""
     if not log.collisions:
         return []
     shown = f"shaded ≥ {MIN_SPAN_FRACTION * (log.t[-1] - log.t[0]):.2g} s wide"
-    return [Patch(color=OWN, alpha=0.5, label=f"collision on this joint (▼, {shown})"),
-            Patch(color=OTHER, alpha=0.4, label="collision on the other joint")]
+    n = log.q.shape[1]
+    if n <= 2:
+        return [Patch(color=OWN, alpha=0.5, label=f"collision on this joint (▼, {shown})"),
+                Patch(color=OTHER, alpha=0.4, label="collision on the other joint")]
+    joints = sorted({int(joint) for _, _, joint, _ in log.collisions})
+    return [Patch(color=_pulse_colour(n, k, True), alpha=0.5,
+                  label=f"collision on joint {k + 1}" + (f" (▼, {shown}; darker in its own panel)" if i == 0 else ""))
+            for i, k in enumerate(joints)]
 
 
 def envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS) -> tuple[np.ndarray, np.ndarray]:
