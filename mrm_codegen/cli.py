@@ -221,10 +221,13 @@ def _count(text: str) -> int:
 
 def _engine(cmd: argparse.ArgumentParser, name: str) -> None:
     cmd.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                     help="a running Dask scheduler, tcp://host:port (default: a local cluster of 2 worker "
-                          "processes on this machine)")
+                     help="a running Dask scheduler: any address Dask accepts, host:port (tcp) or "
+                          "tcp://, tls://, ws://, inproc:// (default: a local cluster of 2 worker processes on this "
+                          "machine)")
     cmd.add_argument("--duration", type=_seconds, default=20.0,
-                     help="length of each closed-loop run in seconds (default: %(default)s)")
+                     help="length of each closed-loop run in seconds; a run no longer than the start of the "
+                          "steady window (docs/simulation.md) is refused: its steady max |e| would be undefined "
+                          "(default: %(default)s)")
     cmd.add_argument("--out", default=name, help="output folder (default: %(default)s)")
     _quiet(cmd)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
+import warnings
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,7 @@ from mrm_codegen.simulate import run_closed_loop
 from mrm_codegen.simulate.metrics import joint_metrics
 from mrm_codegen.spec.dump import dump_spec
 from mrm_codegen.spec.loader import load_spec
-from mrm_codegen.tune import task
+from mrm_codegen.tune import front, task
 from mrm_codegen.validation import load_valid_spec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,22 +51,31 @@ def test_sweep_reports_distributions_and_rerunnable_worst_cases(tmp_path, capsys
     assert rep["files"] and all((out / f).is_file() for f in rep["files"])
 
 
-def test_tune_finds_certified_gains_and_writes_a_spec_that_verify_passes(tmp_path, capsys):
-    """(Resuming is tested with an interrupt below.)"""
+def test_tune_finds_certified_gains_and_writes_a_spec_that_verify_passes(tmp_path, capfd):
+    """(Resuming mid-run is tested with an interrupt below; here the same command again says it resumed, and
+    neither run writes a warning to stderr, the Dask workers' included: capfd reads file descriptor 2.)"""
     spec = tuned_spec(tmp_path)
     out = tmp_path / "tu"
     args = ["tune", "--spec", str(spec), "--seeds", "1", "--duration", DURATION, "--out", str(out), "--quiet"]
-    assert main([*args, "--budget", "2"]) == 0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main([*args, "--budget", "2"]) == 0
+        assert main([a for a in args if a != "--quiet"] + ["--budget", "2"]) == 0  # nothing left to evaluate
+    assert not caught, [str(w.message) for w in caught]
+    ran = capfd.readouterr()
+    assert ran.err == "", ran.err
+    assert ran.out.splitlines()[0] == "resumed: 2 of 2 candidates done (study.db in the --out folder)", ran.out
     rep = json.loads((out / "report.json").read_text())
     assert rep["candidates_evaluated"] == 2 and rep["certified"] == 2
     best = rep["best"]
     assert best["certified"] and best["confirmed_at_verify_tolerance"]["certified"] and best["spec"] == "best.toml"
+    assert best["ranked_by"] == front.BY_STEADY_E
     assert rep["pareto_front"] and all(c["certified"] for c in rep["pareto_front"])
     assert rep["shipped"]["gains"]["W_bar[j1]"] == 0.6  # the shipped 50 clipped into the box: the first candidate
     # best.toml round-trips `mrm-codegen spec` and every required condition is PROVED (verify exit 0)
     text = (out / "best.toml").read_text()
     assert dump_spec(load_spec(out / "best.toml")) == text
-    assert main(["spec", "--spec", str(out / "best.toml")]) == 0 and capsys.readouterr().out == text
+    assert main(["spec", "--spec", str(out / "best.toml")]) == 0 and capfd.readouterr().out == text
     from mrm_codegen.verify.runner import verify_spec
 
     result = verify_spec(load_valid_spec(out / "best.toml"), out / "best.toml", checks=task.CONDITION_CHECKS)
@@ -83,7 +93,13 @@ def test_tune_finds_certified_gains_and_writes_a_spec_that_verify_passes(tmp_pat
     (["sweep", "--vary", "plant.links.masss=1:2"], "", "--vary"),
     (["tune", "--scheduler", "tcp://127.0.0.1:9"], "", "--scheduler tcp://127.0.0.1:9: no Dask scheduler answers"),
     (["sweep", "--scheduler", "tcp://127.0.0.1:9"], "", "--scheduler tcp://127.0.0.1:9: no Dask scheduler answers"),
-    (["tune", "--scheduler", "127.0.0.1:9"], "", "expected a Dask scheduler address"),
+    # a bare host:port is an address Dask accepts (tcp): parsed, then refused for want of a scheduler
+    (["tune", "--scheduler", "127.0.0.1:9"], "", "--scheduler 127.0.0.1:9: no Dask scheduler answers"),
+    (["tune", "--scheduler", "http://127.0.0.1:9"], "", "unknown scheme 'http'"),
+    (["sweep", "--scheduler", "127.0.0.1:port"], "", "expected a Dask scheduler address"),
+    # a run that ends before the steady window: every steady max |e| would be null (issue 22)
+    (["tune", "--duration", "5"], "", "--duration 5 s is not longer than the steady window's start (5 s)"),
+    (["sweep", "--duration", "4.5"], "", "--duration 4.5 s is not longer than the steady window's start (5 s)"),
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, argv, table, needle):
     out = tmp_path / "out"

@@ -60,6 +60,14 @@ CLI_CASES: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("simulate, malformed --spec", ("simulate", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
     ("verify, malformed --spec", ("verify", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
     ("fmu, malformed --spec", ("fmu", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
+    ("tune, --duration before the steady window", ("tune", "--duration", "5", "--out", "{dir}/out"),
+     "--duration 5 s is not longer than the steady window's start"),
+    ("sweep, --duration before the steady window", ("sweep", "--duration", "2", "--out", "{dir}/out"),
+     "--duration 2 s is not longer than the steady window's start"),
+    ("tune, unknown --scheduler scheme", ("tune", "--scheduler", "http://127.0.0.1:8786", "--out", "{dir}/out"),
+     "--scheduler 'http://127.0.0.1:8786': unknown scheme 'http'"),
+    ("sweep, --scheduler without a port", ("sweep", "--scheduler", "127.0.0.1", "--out", "{dir}/out"),
+     "--scheduler '127.0.0.1': expected a Dask scheduler address"),
 )
 #: The malformed spec substituted for ``{bad}``.
 BAD_SPEC = "nan_gain.toml"

@@ -1,5 +1,6 @@
 """The Dask distributed client of ``sweep`` and ``tune``: an embedded ``LocalCluster`` of worker processes on
-this machine, or a running scheduler (``--scheduler tcp://host:port``) — the same code path either way.
+this machine, or a running scheduler (``--scheduler host:port``, ``tcp://host:port``, ``tls://…``) — the same
+code path either way.
 
 Tasks are pure (:func:`mrm_codegen.tune.task.evaluate`), so a worker lost mid-run costs only a re-run: Dask's
 scheduler re-assigns the tasks that worker held to the others, and the client receives every result once.
@@ -10,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import re
 import warnings
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -19,13 +19,36 @@ from mrm_codegen.errors import UserError
 
 #: how long a scheduler may take to answer before the address is refused [s]
 CONNECT_TIMEOUT_S = 5.0
-_ADDRESS = re.compile(r"^(tcp|tls|ws|wss|inproc|ucx)://[^\s/]+$")
 
 
 def check_address(address: str | None) -> None:
-    """Refuse a malformed ``--scheduler`` before anything runs."""
-    if address is not None and not _ADDRESS.match(address):
-        raise UserError(f"--scheduler {address!r}: expected a Dask scheduler address such as tcp://host:8786")
+    """Refuse a malformed ``--scheduler`` before anything runs. Dask's own parser decides what an address is
+    (``distributed.comm.addressing``: a bare ``host:port`` is tcp, any scheme of its comm registry — tcp, tls,
+    ws, wss, inproc, ucx), so every address ``Client`` accepts is accepted here; on top of it a host-based
+    scheme needs a host without whitespace and a port 1–65535 (Dask would only fail on connecting)."""
+    if address is None:
+        return
+    from distributed.comm import registry
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    expected = "expected a Dask scheduler address such as 127.0.0.1:8786 or tcp://host:8786"
+    try:
+        scheme, location = parse_address(address, strict=False)
+    except ValueError:
+        raise UserError(f"--scheduler {address!r}: {expected}") from None
+    if scheme not in registry.backends:
+        raise UserError(f"--scheduler {address!r}: unknown scheme {scheme!r} (Dask knows "
+                        f"{', '.join(sorted(registry.backends))}); {expected}")
+    if scheme == "inproc":  # an in-process address names a process and a listener, not a host
+        ok = bool(location) and not any(c.isspace() for c in location)
+    else:
+        try:
+            host, port = parse_host_port(location)
+        except ValueError:
+            host, port = "", 0
+        ok = bool(host) and not any(c.isspace() for c in host) and 0 < int(port) < 65536
+    if not ok:
+        raise UserError(f"--scheduler {address!r}: {expected}")
 
 
 @contextlib.contextmanager

@@ -59,6 +59,26 @@ def pareto(cands: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return sorted(front, key=lambda c: c["steady_max_abs_e"])
 
 
+#: how the best certified candidate was chosen (report.json's ``best.ranked_by``)
+BY_STEADY_E = "lowest steady max |e| on the Pareto front"
+BY_MARGIN = ("largest certified margin (fallback: no certified candidate has a steady max |e| and a mean |u| "
+             "— a run diverged or its steady window was empty — so the Pareto front is empty)")
+
+
+def choose_best(cands: list[dict[str, Any]], front: list[dict[str, Any]]) -> tuple[dict[str, Any] | None, str]:
+    """The best certified candidate and how it was chosen: the Pareto front's lowest steady max |e|; when the
+    front is empty but certified candidates exist, the one with the largest certified margin (a candidate
+    without one last; ties: the earlier candidate) — a certified gain set is never discarded for want of a
+    ranking metric."""
+    if front:
+        return front[0], BY_STEADY_E
+    certified = [c for c in cands if c["certified"]]
+    if not certified:
+        return None, ""
+    best = max(certified, key=lambda c: (c["margin"] is not None, c["margin"] or 0.0, -c["number"]))
+    return best, BY_MARGIN
+
+
 def _brief(c: dict[str, Any] | None) -> dict[str, Any] | None:
     return None if c is None else {k: v for k, v in c.items() if k != "conditions"}
 
@@ -68,7 +88,7 @@ def write_outputs(out: Path, shown: str, study: Any, spec: Spec, doc: dict[str, 
     cands = candidates(study, frozenset(p.name for p in params))
     front = pareto(cands)
     shipped = next((c for c in cands if c["number"] == 0), None)
-    best = front[0] if front else None
+    best, ranked_by = choose_best(cands, front)
     confirmed = None
     if best is not None:  # once more at verify's own tolerance, on the cluster: best.toml must pass verify
         res = client.submit(task.evaluate, doc, best["gains"], (), duration=kw["duration"], pure=False).result()
@@ -84,7 +104,8 @@ def write_outputs(out: Path, shown: str, study: Any, spec: Spec, doc: dict[str, 
         "shipped": _brief(shipped),
         "shipped_clipped": shipped is not None and any(
             shipped["gains"][p.key] != doc["gains"][p.name][p.joint - 1] for p in params),
-        "best": None if best is None else {**_brief(best), "confirmed_at_verify_tolerance": confirmed,
+        "best": None if best is None else {**_brief(best), "ranked_by": ranked_by,
+                                           "confirmed_at_verify_tolerance": confirmed,
                                            "spec": "best.toml" if confirmed and confirmed["certified"] else None},
         "pareto_front": [_brief(c) for c in front],
         "uncertified_binding": dict(Counter(c["binding"] for c in uncertified).most_common()),
@@ -112,8 +133,13 @@ def _atomic_write(path: Path, text: str) -> None:
 def summary_line(name: str, result: dict[str, Any], out: Path) -> str:
     b = result["best"]
     if b and b["spec"]:
-        what = (f"best certified: steady max |e| {fmt(b['steady_max_abs_e'])} rad, mean |u| "
+        by = "" if b["ranked_by"] == BY_STEADY_E else " (by certified margin: no certified candidate has a steady " \
+                                                       "max |e|)"
+        what = (f"best certified{by}: steady max |e| {fmt(b['steady_max_abs_e'])} rad, mean |u| "
                 f"{fmt(b['mean_abs_u_mNm'])} mNm, margin {fmt(b['margin'])} -> {out}/best.toml")
+    elif b:  # certified in the search, not when evaluated once more: say so, not "none found"
+        what = (f"the best certified candidate #{b['number']} is not certified when evaluated again "
+                f"(binding {(b['confirmed_at_verify_tolerance'] or {}).get('binding')}); no best.toml")
     else:
         c = result["closest_uncertified"] or {}
         what = f"no certified gain set found; closest binds on {c.get('binding')}"
@@ -146,7 +172,8 @@ def markdown(r: dict[str, Any], shown: str) -> str:
              "binding the condition that has it; for an uncertified one verify's failing condition", ""]
     b = r["best"]
     if b and b["spec"]:
-        lines += ["## Best certified gain set (`best.toml`, passes `mrm-codegen verify`)", "", head,
+        lines += ["## Best certified gain set (`best.toml`, passes `mrm-codegen verify`)", "",
+                  f"Chosen by {md(b['ranked_by'])}.", "", head,
                   _metrics_row("best certified", b), _metrics_row(_shipped_label(r), r["shipped"]), "",
                   "| gain | best | shipped |", "|---|---|---|"]
         for k, v in b["gains"].items():
@@ -154,8 +181,12 @@ def markdown(r: dict[str, Any], shown: str) -> str:
             lines.append(f"| `{k}` | {fmt(v)} | {fmt(sv)} |")
     else:
         c = r["closest_uncertified"]
+        if b:  # certified in the search, not when evaluated once more (the summary line says the same)
+            lines += ["## The best certified candidate is not confirmed", "",
+                      f"Candidate #{b['number']} was certified in the search but not when evaluated again; no "
+                      "`best.toml` is written.", ""]
         lines += ["## No certified gain set found within the budget", "",
-                  "This is not a proof that none exists in the searched space.", ""]
+                  "This is not a proof that none exists in the searched space.", ""] if not b else []
         if c:
             lines += [head, _metrics_row("closest", c), _metrics_row(_shipped_label(r), r["shipped"]), "",
                       f"Closest candidate binds on `{c['binding']}`: {c.get('binding_remedy') or 'no remedy stated'}."]
@@ -190,7 +221,11 @@ def _figure(cands: list[dict[str, Any]], front: list[dict[str, Any]], shipped: d
     ax.axhline(0.0, c="k", lw=0.5)
     ax.set_xlabel("steady max |e| [rad] (mean over runs)")
     ax.set_ylabel("certified margin (>= 0 with all PROVED)")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # no point has both numbers (e.g. every run diverged): no legend
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no candidate has a steady max |e| and a margin", ha="center", va="center",
+                transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path, dpi=110, metadata={"Software": None})
     plt.close(fig)

@@ -118,6 +118,7 @@ def run_tune(spec_path: str | None, out_dir: str, budget: int, seeds: int, sched
 
     out = Path(out_dir)
     check_tune_out(out, out_dir)
+    task.check_duration(duration)
     engine.check_address(scheduler)
     data, source = read_document(spec_path)
     spec = load_valid_spec(spec_path)
@@ -154,6 +155,10 @@ def _search(client: Any, study: Any, doc: dict[str, Any], params: list[space.Par
     stale = [t for t in trials if t.state == state.RUNNING]  # in flight when a previous run was interrupted
     if not trials:
         study.enqueue_trial(_shipped(doc, params))
+    elif not quiet:  # the same command continues a stored study: say so before any work (docs/tuning.md)
+        again = f"; {len(stale)} in flight at the interrupt are evaluated again" if stale else ""
+        print(f"resumed: {done} of {budget} candidates done{again} ({STUDY} in the --out folder)",
+              file=sys.stdout, flush=True)
     pending: dict[Any, int] = {}
     ac = as_completed()
 

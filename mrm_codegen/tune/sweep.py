@@ -29,6 +29,7 @@ def run_sweep(spec_path: str | None, out_dir: str, seeds: int, draws: int, vary_
               scheduler: str | None, duration: float, quiet: bool = False) -> int:
     out = Path(out_dir)
     output.check_out(out, out_dir, RECORD)
+    task.check_duration(duration)
     vary = tuple(space.parse_vary(v) for v in vary_texts)
     engine.check_address(scheduler)
     spec = load_valid_spec(spec_path)

@@ -106,6 +106,19 @@ def verdict_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "binding_verdict": binding["verdict"], "binding_remedy": binding["remedy"], "not_proved": not_proved}
 
 
+def check_duration(duration: float) -> None:
+    """Refuse a run that ends before the steady window starts (``simulate/metrics.py``, docs/simulation.md):
+    every run's steady max |e| — the metric ``tune`` ranks by and ``sweep`` reports — would be undefined.
+    Refused rather than replaced by another metric: a ranking on mean |e| of the start-up transient would rank
+    something else than ``tune`` says it does."""
+    from mrm_codegen.simulate.metrics import STEADY_START_S
+
+    if not duration > STEADY_START_S:
+        raise UserError(f"--duration {duration:g} s is not longer than the steady window's start "
+                        f"({STEADY_START_S:g} s); the steady max |e| would be undefined (expected --duration > "
+                        f"{STEADY_START_S:g})")
+
+
 def run_metrics(doc: dict[str, Any], duration: float) -> dict[str, Any]:
     """mean |e|, steady max |e| and mean |u| (max over joints) of one run of the proposed controller."""
     from mrm_codegen.simulate import run_closed_loop
