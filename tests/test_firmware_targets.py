@@ -1,9 +1,11 @@
 """Cortex-M targets (issue 11, item 1): ``generate --target`` writes a CMake toolchain file and Makefile
 rules for arm-none-eabi-gcc; every target builds with -Wall -Wextra -Wpedantic -Werror through both, the
-host output is unchanged, and a missing toolchain is one line naming the Debian package (exit 2)."""
+host output is unchanged. Without the toolchain or QEMU (issue 22) the same files are written and only the
+manifest's resource report is marked not measured, with a one-line note naming the missing package."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -94,12 +96,43 @@ def test_cli_targets_are_the_table():
     assert tuple(gen.choices) == tuple(targets.TARGETS) and gen.default == "host"
 
 
-def test_generate_target_adds_only_its_files(tmp_path):
+@pytest.fixture(scope="module")
+def m4f_measured(tmp_path_factory) -> Path:
+    """``generate --target cortex-m4f`` with the cross toolchain and QEMU: the output with the resource report."""
+    require("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-objdump", "arm-none-eabi-size", "qemu-system-arm")
+    out = tmp_path_factory.mktemp("measured") / "gen"
+    assert cli.main(["generate", "--out", str(out), "--target", "cortex-m4f"]) == 0
+    return out
+
+
+def _files(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+#: the manifest fields that depend on whether the resource report could be measured (nothing else may)
+RESOURCE_FIELDS = ("resources_status", "resources", "resources_not_measured")
+
+
+def _without_resources(manifest: bytes) -> dict:
+    m = json.loads(manifest)
+    for key in RESOURCE_FIELDS:
+        m["target"].pop(key, None)
+    return m
+
+
+def _path_with(tmp_path: Path, tools: tuple[str, ...] = ()) -> str:
+    """A PATH of one folder holding links to ``tools`` only (no other arm-none-eabi-* or QEMU on it)."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    for name in tools:
+        (bin_dir / name).symlink_to(shutil.which(name))
+    return str(bin_dir)
+
+
+def test_generate_target_adds_only_its_files(m4f_measured):
     """``--target cortex-m4f``: the host files byte for byte, plus the toolchain file and the Makefile
     rules, and the manifest's ``target`` entry with the resource report of the float32 library."""
-    require("arm-none-eabi-gcc", "qemu-system-arm")
-    out = tmp_path / "gen"
-    assert cli.main(["generate", "--out", str(out), "--target", "cortex-m4f"]) == 0
+    out = m4f_measured
     extra = {"c/toolchain-cortex-m4f.cmake", "c/cortex-m4f.mk"}
     names = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()}
     committed = {str(p.relative_to(ROOT / "generated")) for p in (ROOT / "generated").rglob("*") if p.is_file()}
@@ -110,17 +143,63 @@ def test_generate_target_adds_only_its_files(tmp_path):
     assert m["target"]["name"] == "cortex-m4f" and m["target"]["libraries"] == ["c/mrm_aci_f32.c"]
     assert m["target"]["arch_flags"] == list(M4F.arch_flags)
     assert set(m["files"]) >= extra
+    assert m["target"]["resources_status"] == "measured" and "resources_not_measured" not in m["target"]
     r = m["target"]["resources"]["mrm_aci_f32"]  # tests/test_firmware_resources.py checks the measurements
     assert set(m["target"]["resources"]) == {"mrm_aci_f32"}
     assert r["linked"]["flash_bytes"] > 0 and r["stack"]["step_bytes"] > 0 and r["step"]["instructions_max"] > 0
 
 
-def test_missing_toolchain_is_one_line_naming_the_package(tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv("PATH", str(tmp_path))  # no arm-none-eabi-gcc on it
-    assert cli.main(["generate", "--out", str(tmp_path / "gen"), "--target", "cortex-m7"]) == 2
+def test_generate_without_the_toolchain_writes_the_same_files(tmp_path, monkeypatch, capsys, m4f_measured):
+    """Issue 22: with no arm-none-eabi-* and no QEMU on PATH, ``generate --target cortex-m4f`` still writes
+    every file (exit 0, one note on stderr), and every byte but the manifest's resource fields is the one
+    the run with the toolchain wrote: one machine can generate the sources another builds."""
+    monkeypatch.setenv("PATH", _path_with(tmp_path))
+    out = tmp_path / "gen"
+    assert cli.main(["generate", "--out", str(out), "--target", "cortex-m4f"]) == 0
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "gcc-arm-none-eabi" in err and "arm-none-eabi-gcc" in err, err
-    assert not (tmp_path / "gen").exists()
+    assert err.splitlines() == [
+        "mrm-codegen: note: --target cortex-m4f: resource report not measured: arm-none-eabi-gcc not found; "
+        "install the Debian package gcc-arm-none-eabi"], err
+    bare, measured = _files(out), _files(m4f_measured)
+    assert bare.keys() == measured.keys()
+    for name in bare.keys() - {"manifest.json"}:
+        assert bare[name] == measured[name], name
+    assert _without_resources(bare["manifest.json"]) == _without_resources(measured["manifest.json"])
+    target = json.loads(bare["manifest.json"])["target"]
+    assert target["resources_status"] == "not measured" and "resources" not in target
+    assert target["resources_not_measured"]["missing"] == "arm-none-eabi-gcc"
+    assert target["resources_not_measured"]["debian_package"] == "gcc-arm-none-eabi"
+
+
+@pytest.mark.parametrize("precision", ["both", "single"])
+def test_m7_without_the_toolchain_writes_its_build_files(tmp_path, monkeypatch, capsys, precision):
+    """The other target and precisions: the build files are those ``targets.target_files`` gives for the
+    generated libraries, and the manifest's file hashes cover them."""
+    monkeypatch.setenv("PATH", _path_with(tmp_path))
+    out = tmp_path / "gen"
+    assert cli.main(["generate", "--out", str(out), "--target", "cortex-m7", "--precision", precision]) == 0
+    assert "resource report not measured: arm-none-eabi-gcc not found" in capsys.readouterr().err
+    libraries = LIBRARIES if precision == "both" else LIBRARIES[1:]
+    m = json.loads((out / "manifest.json").read_text())
+    for name, text in targets.target_files(M7, libraries).items():
+        assert (out / "c" / name).read_text() == text, name
+        assert m["files"][f"c/{name}"] == hashlib.sha256(text.encode()).hexdigest()
+    assert m["target"]["resources_status"] == "not measured"
+
+
+def test_missing_newlib_is_named_in_the_note(tmp_path, monkeypatch, capsys):
+    """A cross compiler without newlib (it cannot give libm.a's path) is the libm package's note."""
+    bin_dir = Path(_path_with(tmp_path))
+    fake = bin_dir / "arm-none-eabi-gcc"
+    fake.write_text("#!/bin/sh\necho libm.a\n")  # what gcc prints for a file it does not have
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", str(bin_dir))
+    out = tmp_path / "gen"
+    assert cli.main(["generate", "--out", str(out), "--target", "cortex-m4f"]) == 0
+    err = capsys.readouterr().err
+    assert "newlib's libm.a not found" in err and "libnewlib-arm-none-eabi" in err, err
+    entry = json.loads((out / "manifest.json").read_text())["target"]["resources_not_measured"]
+    assert entry["missing"] == "libm.a" and entry["debian_package"] == "libnewlib-arm-none-eabi"
 
 
 def test_m4f_refuses_a_double_only_generation(tmp_path, capsys):
@@ -134,13 +213,15 @@ def test_toolchain_version_is_read():
     assert cross.toolchain_version().startswith("arm-none-eabi-gcc")
 
 
-def test_missing_qemu_is_one_line_naming_the_package(tmp_path, monkeypatch, capsys):
-    """With the cross compiler but no QEMU (the resource report counts instructions on it)."""
-    require("arm-none-eabi-gcc")
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    (bin_dir / "arm-none-eabi-gcc").symlink_to(shutil.which("arm-none-eabi-gcc"))
-    monkeypatch.setenv("PATH", str(bin_dir))
-    assert cli.main(["generate", "--out", str(tmp_path / "gen"), "--target", "cortex-m4f"]) == 2
+def test_missing_qemu_is_named_in_the_note(tmp_path, monkeypatch, capsys):
+    """With the cross compiler and its binutils but no QEMU (the resource report counts instructions on it):
+    the sources are written and the note names QEMU's package."""
+    require("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-objdump", "arm-none-eabi-size")
+    tools = tuple(f"arm-none-eabi-{name}" for name in ("gcc", *cross.MEASUREMENT_BINUTILS))
+    monkeypatch.setenv("PATH", _path_with(tmp_path, tools))
+    out = tmp_path / "gen"
+    assert cli.main(["generate", "--out", str(out), "--target", "cortex-m4f"]) == 0
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "qemu-system-arm not found" in err, err
+    assert json.loads((out / "manifest.json").read_text())["target"]["resources_not_measured"]["missing"] == \
+        "qemu-system-arm"

@@ -1,8 +1,10 @@
 """The cross toolchain (arm-none-eabi-gcc, newlib) and QEMU: finding them, compiling for a Cortex-M target,
 reading the objects back (symbols, disassembly, sizes, stack) and running a program under emulation.
 
-A missing tool is a :class:`UserError` naming the Debian package that ships it, so that
-``generate --target`` prints one line and exits 2 instead of a traceback.
+A missing tool is a :class:`MissingTool` (a :class:`UserError`) naming the Debian package that ships it,
+so that a command needing it prints one line and exits 2 instead of a traceback. ``generate --target``
+does not need them to write the sources: :func:`missing_for_measurement` tells it which one is missing,
+and it then records its resource report as not measured.
 """
 
 from __future__ import annotations
@@ -20,10 +22,20 @@ from mrm_codegen.backends.c.targets import CFLAGS, CROSS_PREFIX, PACKAGES, Targe
 from mrm_codegen.errors import UserError
 
 
+class MissingTool(UserError):
+    """A tool of the cross build is not installed: ``tool`` (the program, or newlib's ``libm.a``) and the
+    Debian ``package`` that ships it."""
+
+    def __init__(self, what: str, tool: str, package: str, message: str) -> None:
+        self.tool = tool
+        self.package = package
+        super().__init__(f"{what}: {message}; install the Debian package {package}")
+
+
 def tool(name: str, package: str, what: str) -> str:
     path = shutil.which(name)
     if path is None:
-        raise UserError(f"{what}: {name} not found; install the Debian package {package}")
+        raise MissingTool(what, name, package, f"{name} not found")
     return path
 
 
@@ -32,8 +44,7 @@ def cross_gcc(what: str) -> str:
     gcc = tool(f"{CROSS_PREFIX}gcc", PACKAGES["gcc"], what)
     libm = subprocess.run([gcc, "-print-file-name=libm.a"], capture_output=True, text=True).stdout.strip()
     if not pathlib.Path(libm).is_absolute() or not pathlib.Path(libm).exists():
-        raise UserError(f"{what}: newlib's libm.a not found for {CROSS_PREFIX}gcc; install the Debian package "
-                        f"{PACKAGES['libm']}")
+        raise MissingTool(what, "libm.a", PACKAGES["libm"], f"newlib's libm.a not found for {CROSS_PREFIX}gcc")
     return gcc
 
 
@@ -43,6 +54,24 @@ def binutil(name: str, what: str) -> str:
 
 def qemu(what: str) -> str:
     return tool("qemu-system-arm", PACKAGES["qemu"], what)
+
+
+#: the binutils the resource report reads the objects with (:mod:`mrm_codegen.backends.resources`)
+MEASUREMENT_BINUTILS = ("nm", "objdump", "size")
+
+
+def missing_for_measurement(what: str) -> MissingTool | None:
+    """The first tool the resource report needs (the cross compiler with newlib's libm, its binutils,
+    QEMU) that is not installed, or None when all are. In the order a build uses them, so the note names
+    the package to install first."""
+    try:
+        cross_gcc(what)
+        for name in MEASUREMENT_BINUTILS:
+            binutil(name, what)
+        qemu(what)
+    except MissingTool as exc:
+        return exc
+    return None
 
 
 def toolchain_version(what: str = "cross toolchain") -> str:
