@@ -129,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "each condition.")
     ver.add_argument("--spec", default=None, help=SPEC_HELP)
     ver.add_argument("--out", default="verify", help="output folder (default: %(default)s)")
+    ver.add_argument("--generated", default=None, metavar="DIR",
+                     help="the output of `mrm-codegen generate` the report speaks for: DIR/manifest.json, covered "
+                          "when made from this spec with every file it lists unchanged (default: generated, "
+                          "'not covered' when it is absent)")
     _quiet(ver)
 
     sim = _command(sub, "simulate", "run the reference simulation of the paper's experiment",
@@ -275,7 +279,7 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "verify":
             from mrm_codegen.verify import run_verify
 
-            return run_verify(args.spec, args.out, quiet=args.quiet)
+            return run_verify(args.spec, args.out, quiet=args.quiet, generated=args.generated)
         if args.command == "fmu":
             from mrm_codegen.fmu import run_fmu
 

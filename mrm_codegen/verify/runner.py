@@ -25,7 +25,8 @@ from mrm_codegen.verify.verdict import Condition, Verdict, summarize
 #: the simulated run the sampled conditions use: the spec's experiment, cut to this length [s]
 VERIFY_DURATION = 20.0
 CHECKS = ("theorem1", "constants", "loop", "trajectory")
-MANIFEST = Path("generated") / "manifest.json"
+#: the generate output a report speaks for unless ``--generated`` names another (``generate``'s default --out)
+DEFAULT_GENERATED = Path("generated")
 
 
 @dataclass
@@ -53,20 +54,73 @@ def exit_code(summary: dict[str, Any]) -> int:
     return 0 if summary["pass"] else 1
 
 
-def generated_files(spec_sha: str, manifest: Path = MANIFEST) -> dict[str, Any]:
-    """The generated files this report speaks for: those of ``generated/manifest.json`` if it was made from
-    the same spec (same sha256), else none."""
+def _read_manifest(manifest: Path) -> tuple[bytes, dict[str, Any]]:
+    """The bytes and the document of a ``generate`` manifest; ValueError saying why it is not one."""
     try:
         raw = manifest.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{manifest}: {exc.strerror or 'cannot be read'}") from None
+    try:
         doc = json.loads(raw)
-    except (OSError, ValueError):
-        return {"manifest": None, "manifest_sha256": None, "files": None, "note": f"no {manifest}"}
-    made_for = (doc.get("spec") or {}).get("sha256") if isinstance(doc, dict) else None
+    except ValueError:
+        raise ValueError(f"{manifest}: not JSON") from None
+    if not (isinstance(doc, dict) and isinstance(doc.get("files"), dict) and isinstance(doc.get("spec"), dict)):
+        raise ValueError(f"{manifest}: not a manifest of `mrm-codegen generate` (no spec and files entries)")
+    return raw, doc
+
+
+def _changed_file(folder: Path, shown: Path, files: dict[str, Any]) -> str | None:
+    """The first file the manifest lists that is missing from ``folder`` or differs from its sha256
+    (named under ``shown``, the folder as the report records it)."""
+    for name in sorted(files):
+        try:
+            data = (folder / name).read_bytes()
+        except OSError:
+            return f"{shown / name} is missing"
+        if hashlib.sha256(data).hexdigest() != files[name]:
+            return f"{shown / name} differs from its manifest"
+    return None
+
+
+def check_generated(folder: str) -> Path:
+    """``--generated DIR`` before any work: DIR must hold a ``generate`` manifest (UserError naming the
+    option otherwise); whether it was made from this spec is a result of the report, not an error."""
+    path = Path(folder)
+    if not path.is_dir():
+        raise UserError(f"--generated = {folder!r}: expected a folder written by `mrm-codegen generate` "
+                        f"({'not a folder' if path.exists() else 'no such folder'})")
+    try:
+        _read_manifest(path / "manifest.json")
+    except ValueError as exc:
+        raise UserError(f"--generated = {folder!r}: expected a folder written by `mrm-codegen generate` ({exc})"
+                        ) from None
+    return path
+
+
+def generated_files(spec_sha: str, folder: Path = DEFAULT_GENERATED) -> dict[str, Any]:
+    """The generated files this report speaks for: those of ``folder/manifest.json`` if it was made from
+    the same spec (same sha256) and every file it lists is in ``folder`` with its sha256, else none (the
+    note says why). Paths are recorded as :func:`output.shown_path` gives them (relative to the working
+    folder when inside it), so that the report is the same on every machine."""
+    manifest = folder / "manifest.json"
+    shown = Path(output.shown_path(folder))
+    try:
+        raw, doc = _read_manifest(manifest)
+    except ValueError as exc:
+        note = str(exc).replace(str(manifest), str(shown / "manifest.json")) if manifest.is_file() else \
+            f"no {shown / 'manifest.json'}"
+        return {"manifest": None, "manifest_sha256": None, "files": None, "note": note}
+    sha = hashlib.sha256(raw).hexdigest()
+    made_for = doc["spec"].get("sha256")
+    entry = str(shown / "manifest.json")
     if made_for != spec_sha:
-        return {"manifest": str(manifest), "manifest_sha256": hashlib.sha256(raw).hexdigest(), "files": None,
-                "note": f"{manifest} was generated from another spec (sha256 {made_for})"}
-    return {"manifest": str(manifest), "manifest_sha256": hashlib.sha256(raw).hexdigest(),
-            "files": doc.get("files"), "note": "generated from this spec"}
+        return {"manifest": entry, "manifest_sha256": sha, "files": None,
+                "note": f"{entry} was generated from another spec (sha256 {made_for})"}
+    changed = _changed_file(folder, shown, doc["files"])
+    if changed is not None:
+        return {"manifest": entry, "manifest_sha256": sha, "files": None, "note": changed}
+    return {"manifest": entry, "manifest_sha256": sha, "files": doc["files"],
+            "note": "generated from this spec"}
 
 
 def _simulate(spec: Spec, duration: float, quiet: bool = True) -> Any:
@@ -80,9 +134,10 @@ def _simulate(spec: Spec, duration: float, quiet: bool = True) -> Any:
 
 def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, log: Any | None = None,
                 duration: float | None = None, rel_tol: float = 1e-10, spec_shown: str | None = None,
-                quiet: bool = True) -> VerifyResult:
+                quiet: bool = True, generated: Path = DEFAULT_GENERATED) -> VerifyResult:
     """Evaluate the selected groups of conditions (all by default). ``log`` replaces the simulation;
     ``spec_shown`` is how the report names the spec file (default: ``spec_file`` as given);
+    ``generated`` the generate output the report speaks for (:func:`generated_files`);
     ``quiet=False`` shows progress of the long stages (branch and bound, simulation) on a terminal."""
     unknown = set(checks) - set(CHECKS)
     if unknown:
@@ -148,7 +203,7 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
         "tool": report.tool_header(),
         "spec": {"name": spec.meta.name, "file": spec_shown if spec_shown is not None else output.shown_path(spec_file),
                  "sha256": sha, **({"urdf": spec.urdf_chain.record()} if spec.urdf_chain is not None else {})},
-        "generated": generated_files(sha),
+        "generated": generated_files(sha, generated),
         "simulation": sim_header,
         "checks": list(checks),
     }
@@ -167,18 +222,22 @@ def _blocked(spec: Spec, why: str) -> list[Condition]:
 
 
 def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = CHECKS,
-               duration: float | None = None, quiet: bool = False, timings: dict[str, float] | None = None) -> int:
+               duration: float | None = None, quiet: bool = False, timings: dict[str, float] | None = None,
+               generated: str | None = None) -> int:
     """The ``verify`` command: exit 0 when every required condition is PROVED, 1 otherwise; user errors
-    (bad spec, unwritable output) raise :class:`~mrm_codegen.errors.UserError` (exit 2)."""
+    (bad spec, unwritable output, a ``generated`` folder without a generate manifest) raise
+    :class:`~mrm_codegen.errors.UserError` (exit 2). ``generated``: the generate output the report speaks
+    for (default ``generated/``, "not covered" when it is absent)."""
     out = Path(out_dir)
     report.check_out(out, out_dir)
+    gen = DEFAULT_GENERATED if generated is None else check_generated(generated)
     unknown = set(checks) - set(CHECKS)
     if unknown:
         raise UserError(f"verify: unknown checks {sorted(unknown)} (expected some of {', '.join(CHECKS)})")
     spec = load_valid_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
     result = verify_spec(spec, spec_file, checks=checks, duration=duration, spec_shown=output.shown_spec(spec_path),
-                         quiet=quiet)
+                         quiet=quiet, generated=gen)
     t_report = time.perf_counter()
     report.write_report(out, out_dir, result.header, result.conditions, result.summary, result.trajectory,
                         result.loop)
