@@ -59,6 +59,10 @@ CLI_CASES: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("generate, malformed --spec", ("generate", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
     ("simulate, malformed --spec", ("simulate", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
     ("verify, malformed --spec", ("verify", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
+    ("verify --generated missing", ("verify", "--generated", "{dir}/missing", "--out", "{dir}/out"),
+     "--generated = "),
+    ("verify --generated without a manifest", ("verify", "--generated", "{dir}", "--out", "{dir}/out"),
+     "manifest.json: No such file or directory"),
     ("fmu, malformed --spec", ("fmu", "--spec", "{bad}", "--out", "{dir}/out"), ": gains.alpha_iv = "),
 )
 #: The malformed spec substituted for ``{bad}``.
