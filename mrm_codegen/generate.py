@@ -181,6 +181,19 @@ def _target(name: str, precs: list[str]) -> targets.Target | None:
     return t
 
 
+def build_system_files(precs: list[str], tgt: targets.Target | None) -> dict[str, str]:
+    """The build files of ``generate`` for these precisions and target: ``c/Makefile``, ``c/CMakeLists.txt``
+    and, with a target, its Makefile rules and toolchain file. The library names in them follow from the
+    first precision (``lib<basename>.a``); docs/embedded.md's table of names is checked against these."""
+    bases = [FILE_BASE[p] for p in precs]
+    single = FILE_BASE["single"] if "single" in precs else None
+    files = {"c/Makefile": c.emit_makefile(bases, single), "c/CMakeLists.txt": c.emit_cmake(bases, single)}
+    if tgt is not None:
+        libraries = [(p, FILE_BASE[p]) for p in precs]
+        files.update({f"c/{name}": text for name, text in targets.target_files(tgt, libraries).items()})
+    return files
+
+
 def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, target: str = "host",
                 math: str = "libm") -> dict[str, bytes]:
     """Every generated file (relative path → bytes), manifest included; ``target`` adds its build files
@@ -207,12 +220,8 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
                                     amplitude=spec.reference.amplitude, offset=spec.reference.offset,
                                     period=spec.reference.period)
     bases = [FILE_BASE[p] for p in precs]
-    single = FILE_BASE["single"] if "single" in precs else None
-    files["c/Makefile"] = c.emit_makefile(bases, single)
-    files["c/CMakeLists.txt"] = c.emit_cmake(bases, single)
     libraries = [(p, FILE_BASE[p]) for p in precs]
-    if tgt is not None:
-        files.update({f"c/{name}": text for name, text in targets.target_files(tgt, libraries).items()})
+    files.update(build_system_files(precs, tgt))
     np_text = build.numpy_module(st, NUMPY_PREFIX, banner, defaults)
     files[f"numpy/{BASENAME}.py"] = np_text
 
