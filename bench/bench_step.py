@@ -37,10 +37,11 @@ sys.path.insert(0, str(ROOT))
 
 import step_f32  # noqa: E402  (bench/, beside this script)
 
-from mrm_codegen.generate import build_files, spec_with_joints  # noqa: E402
+from mrm_codegen.generate import build_files  # noqa: E402
 from mrm_codegen.pipeline.build import build_functions  # noqa: E402
 from mrm_codegen.pipeline.inputs import n_draws, physical_inputs  # noqa: E402
 from mrm_codegen.spec import load_spec, shipped_spec_path  # noqa: E402
+from mrm_codegen.validation import spec_with_joints  # noqa: E402
 
 CFLAGS = ["-std=c99", "-O2"]
 

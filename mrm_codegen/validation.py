@@ -85,3 +85,31 @@ def _field_value(spec: Spec, data: dict[str, Any] | None, field: str, joint: int
     if joint is not None and f is not None and f.metadata.get("per_joint"):
         return relations.joint_path(data, field, joint), node[joint]
     return field, node
+
+
+def spec_with_joints(n: int, base: str | Path | None = None) -> str:
+    """TOML text of ``base`` (default: the shipped spec) with n joints: every per-joint field (schema
+    metadata ``per_joint`` or ``length = "n"``) cycled to length n. For scaling studies (benchmarks,
+    tests of generation for n = 2, 4, 7, 16)."""
+    import dataclasses
+
+    from mrm_codegen.spec.dump import dump_spec
+
+    base_spec = load_valid_spec(base)
+    n0 = base_spec.n
+
+    def cycle(obj):
+        changes = {}
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if dataclasses.is_dataclass(v):
+                changes[f.name] = cycle(v)
+            elif (f.metadata.get("per_joint") or f.metadata.get("length") == "n") and isinstance(v, tuple):
+                changes[f.name] = tuple(v[k % n0] for k in range(n))
+        return dataclasses.replace(obj, **changes)
+
+    spec = cycle(base_spec)
+    spec = dataclasses.replace(spec, robot=dataclasses.replace(spec.robot, n_joints=n))
+    text = dump_spec(spec)
+    parse_valid_spec(text, source=f"spec_with_joints({n})")  # validate
+    return text

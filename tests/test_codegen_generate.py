@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from mrm_codegen import generate
+from mrm_codegen import generate, validation
 from mrm_codegen.cli import main
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
@@ -98,7 +98,7 @@ def test_precision_variants(tmp_path):
 
 def test_other_joint_counts_generate_and_compile(tmp_path):
     spec = tmp_path / "three.toml"
-    spec.write_text(generate.spec_with_joints(3))
+    spec.write_text(validation.spec_with_joints(3))
     out = tmp_path / "g3"
     assert main(["generate", "--spec", str(spec), "--out", str(out), "--precision", "double"]) == 0
     res = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1", "-c",

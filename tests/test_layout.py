@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrm_codegen.generate import build_files, spec_with_joints
+from mrm_codegen.generate import build_files
 from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import schema
 from mrm_codegen.symbolic import layout
@@ -20,7 +20,7 @@ from mrm_codegen.symbolic.baseline import baseline_param_layout, baseline_param_
 from mrm_codegen.symbolic.layout import Structure, param_layout
 from mrm_codegen.symbolic.parameters import joint_param_values, param_values
 from mrm_codegen.symbolic.port_layout import Field, Layout
-from mrm_codegen.validation import load_valid_spec
+from mrm_codegen.validation import load_valid_spec, spec_with_joints
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "fuzz"))

@@ -10,7 +10,8 @@ import pytest
 from tests_paths import ROOT
 
 from mrm_codegen.backends.c import targets
-from mrm_codegen.generate import _precisions, build_system_files
+from mrm_codegen.backends.c.build_system import build_system_files
+from mrm_codegen.generate import _precisions
 
 DOC = ROOT / "docs" / "embedded.md"
 HEADER = "| `--precision` | `make` (static, `c/Makefile`) |"

@@ -74,6 +74,18 @@ def missing_for_measurement(what: str) -> MissingTool | None:
     return None
 
 
+#: what the resource report needs, as the manifest's not-measured entry names it
+RESOURCE_TOOLS = (f"{CROSS_PREFIX}gcc", "newlib's libm", "qemu-system-arm")
+
+
+def not_measured_entry(t: Target, missing: MissingTool) -> dict[str, str]:
+    """The manifest's ``target.resources_not_measured``: the missing tool, its package, the note
+    ``generate`` prints, and how to measure."""
+    return {"missing": missing.tool, "debian_package": missing.package, "note": str(missing),
+            "to_measure": f"run `mrm-codegen generate --target {t.name}` again on a machine with "
+                          f"{', '.join(RESOURCE_TOOLS)}"}
+
+
 def toolchain_version(what: str = "cross toolchain") -> str:
     """The first line of ``arm-none-eabi-gcc --version`` (Debian's carries the package version)."""
     out = subprocess.run([cross_gcc(what), "--version"], capture_output=True, text=True).stdout
