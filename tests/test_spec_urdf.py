@@ -24,7 +24,7 @@ from spatial_cases import evaluator, urdf_model
 
 from mrm_codegen.spec.arm import ArmGeometry, arm_geometry, load_urdf, misaligned
 from mrm_codegen.spec.dump import dump_spec
-from mrm_codegen.validation import load_valid_spec, parse_valid_spec
+from mrm_codegen.validation import load_valid_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -178,16 +178,21 @@ def test_a_relative_urdf_is_relative_to_the_spec_file(tmp_path: Path, monkeypatc
     assert spec.urdf_chain is not None and spec.urdf_chain.path == str((EXAMPLES / "urdf/ur5.urdf").resolve())
 
 
-def test_dump_of_a_urdf_spec_reads_back_from_anywhere(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """``mrm-codegen spec`` prints the URDF's resolved path and leaves out what the URDF gives; the text reads back
-    (from another folder) to the same arm and the same values."""
+def test_dump_of_a_urdf_spec_reads_back_next_to_the_spec(tmp_path: Path) -> None:
+    """``mrm-codegen spec`` prints ``robot.urdf`` as the spec wrote it (relative to the spec file) and leaves out
+    what the URDF gives; saved next to the spec (here: a copy of examples/ with the URDF beside it), the text reads
+    back to the same arm and the same values."""
+    import shutil
+
     spec = load_valid_spec(EXAMPLES / "panda.toml")
     text = dump_spec(spec)
-    assert "length =" not in text and f'urdf = "{spec.urdf_chain.path}"' in text
-    monkeypatch.chdir(tmp_path)
-    back = parse_valid_spec(text)
+    assert "length =" not in text and 'urdf = "urdf/panda.urdf"' in text and str(EXAMPLES) not in text
+    (tmp_path / "urdf").mkdir()
+    shutil.copy(EXAMPLES / "urdf/panda.urdf", tmp_path / "urdf/panda.urdf")
+    (tmp_path / "dumped.toml").write_text(text, encoding="utf-8")
+    back = load_valid_spec(tmp_path / "dumped.toml")
     assert back.urdf_chain.bodies == spec.urdf_chain.bodies and back.urdf_chain.sha256 == spec.urdf_chain.sha256
-    same = dataclasses.replace(back, robot=spec.robot, urdf_chain=spec.urdf_chain)
+    same = dataclasses.replace(back, urdf_chain=spec.urdf_chain)
     assert same == spec
 
 

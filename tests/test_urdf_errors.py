@@ -54,6 +54,16 @@ def urdf_spec(urdf: str = "arm.urdf", extra: str = "", keep_links: bool = False)
 
 
 THIRD = LINK.format(name="l3", cx=0.1, m=0.3, ixx=0.001, iyy=0.002, izz=0.002)
+#: a tool fixed to l2, and joint limits of ±0.5 rad
+TOOL = ('<joint name="tool" type="fixed"><parent link="l2"/><child link="l3"/><origin xyz="0.3 0 0" rpy="0 0 0"/>'
+        '</joint>')
+LIMIT = '<limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>'
+
+
+def planar_spec(extra: str) -> str:
+    """specs/reference.toml (planar, no URDF) with ``extra`` in [robot]."""
+    text = (ROOT / "specs" / "reference.toml").read_text(encoding="utf-8")
+    return text.replace("\nn_joints = 2", f"\nn_joints = 2\n{extra}", 1)
 
 #: name → (URDF text or None for no file, spec text, texts the one line must show)
 CASES: dict[str, tuple[str | None, str, tuple[str, ...]]] = {
@@ -77,12 +87,40 @@ CASES: dict[str, tuple[str | None, str, tuple[str, ...]]] = {
     "mimic joint": (arm(j2_extra='<mimic joint="j1"/>'), urdf_spec(), ('joint "j2"', "mimic")),
     "joint names an unknown link": (arm(j2_parent="nowhere"), urdf_spec(), ('joint "j2"', "'nowhere'")),
     "link table with a URDF": (arm(), urdf_spec(keep_links=True), ("plant.links.length = ", "robot.urdf")),
-    "reference beyond the joint's limits": (arm(j2_extra='<limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>'),
+    "reference beyond the joint's limits": (arm(j2_extra=LIMIT),
                                             urdf_spec(), ("reference.amplitude[1] = ", '"j2"', "[-0.5, 0.5]")),
     "limits reversed": (arm(j2_extra='<limit lower="0.5" upper="-0.5" effort="1" velocity="1"/>'), urdf_spec(),
                         ('joint "j2"', "lower <= upper")),
     "axis disagrees with the URDF": (arm(), urdf_spec(extra="z_link = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]"),
                                      ("robot.z_link[0] = ", 'joint "j1"')),
+    # robot.base_link / tip_link / locked (docs/spec.md): the name and a few valid ones, or the chain's defect
+    "tip_link names no link": (arm(), urdf_spec(extra='tip_link = "l_2"'),
+                               ("robot.tip_link = 'l_2'", "a link of arm.urdf", "3 links: base, l1, l2",
+                                "did you mean 'l2'?")),
+    "base_link names no link": (arm(), urdf_spec(extra='base_link = "foo"'),
+                                ("robot.base_link = 'foo'", "3 links: base, l1, l2")),
+    "locked names no joint": (arm(), urdf_spec(extra='locked = {j3 = 0.1}'),
+                              ("robot.locked.j3 = 0.1", "a joint of arm.urdf", "2 joints: j1, j2")),
+    "locked joint is fixed": (arm(extra_link=THIRD, extra_joint=TOOL), urdf_spec(extra='locked = {tool = 0.0}'),
+                              ("robot.locked.tool = 0.0", "revolute, continuous or prismatic", "is fixed")),
+    "locked beyond the joint's limits": (arm(j2_extra=LIMIT), urdf_spec(extra='locked = {j2 = "40 deg"}'),
+                                         ("robot.locked.j2 = '40 deg'", "within joint \"j2\"'s URDF limits",
+                                          "[-0.5, 0.5] rad")),
+    "locked revolute joint in a length unit": (arm(), urdf_spec(extra='locked = {j2 = "3 mm"}'),
+                                               ("robot.locked.j2 = '3 mm'", "unit of angle", "revolute joint")),
+    "locked is not a table": (arm(), urdf_spec(extra="locked = 0.5"), ("robot.locked = 0.5", "{joint_name = ")),
+    "tip not below the base": (arm(), urdf_spec(extra='base_link = "l2"\ntip_link = "l1"'),
+                               ("robot.tip_link = 'l1'", "below robot.base_link 'l2'", "root link 'base'")),
+    "prismatic joint on the chain": (arm(j2_type="prismatic"), urdf_spec(extra='tip_link = "l2"'),
+                                     ('joint "j2"', "'prismatic'", "robot.locked")),
+    "unlocked joint off the chain on a moving body": (
+        arm(extra_link=THIRD, extra_joint=JOINT.format(name="grip", type="revolute", parent="l2", child="l3", x=0.1,
+                                                       z=0, extra="")),
+        urdf_spec(extra='tip_link = "l2"'), ('joint "grip"', "robot.locked to hold it", 'joint "j2"')),
+    "chain shorter than n_joints": (arm(), urdf_spec(extra='tip_link = "l1"\nlocked = {j2 = 0.0}'),
+                                    ("robot.n_joints = 2", "the chain from 'base' to 'l1' has 1: j1", "robot.locked")),
+    "tip_link without a URDF": (None, planar_spec('tip_link = "l2"'),
+                                ("robot.tip_link = 'l2'", "no value without robot.urdf")),
 }
 
 

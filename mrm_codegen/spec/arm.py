@@ -117,14 +117,17 @@ def planar_geometry(spec: Spec, source: str = "spec built in code") -> ArmGeomet
 
 def urdf_geometry(chain: UrdfChain, misalignment: float, gravity: float) -> ArmGeometry:
     """The ArmGeometry of a URDF chain: the rotor of joint i turns about the joint axis seen from the parent
-    frame, R_i⁰ a_i, misaligned by ``misalignment`` (:func:`misaligned`); gravity (0, 0, −g) in the base
-    (root link) frame, URDF's convention (z up)."""
+    frame, R_i⁰ a_i, misaligned by ``misalignment`` (:func:`misaligned`); gravity (0, 0, −g) in the root link's
+    frame, URDF's convention (z up), seen from the base frame: −g times the chain's ``up`` (the root's z axis in
+    the base link's frame; (0, 0, 1) when the base is the root)."""
     links = []
     for b in chain.bodies:
         nominal = np.array(b.rotation) @ np.array(b.axis)
         links.append(LinkFrame(rotation=b.rotation, translation=b.translation, axis=b.axis, mass=b.mass, com=b.com,
                                inertia=b.inertia, motor_axis=misaligned(nominal, misalignment)))
-    return ArmGeometry(tuple(links), (0.0, 0.0, -float(gravity)), chain.given)
+    g = float(gravity)
+    down = tuple(-g * u + 0.0 for u in chain.up)  # + 0.0: a zero component is +0.0, as (0, 0, -g) writes it
+    return ArmGeometry(tuple(links), (down[0], down[1], down[2]), chain.given)
 
 
 def load_urdf(path: str | Path, n: int, misalignment: float, source: str, gravity: float = 9.81,

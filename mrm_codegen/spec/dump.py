@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import typing
 from typing import Any
 
@@ -19,6 +20,7 @@ from mrm_codegen.spec.urdf import UrdfChain
 HEADER = "# mrm-codegen spec, all values in SI units (written by mrm_codegen.spec.dump)\n"
 
 #: TOML basic-string escapes; every other control character becomes \\uXXXX (TOML forbids them raw).
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
 
 
@@ -31,8 +33,8 @@ def dump_spec(spec: schema.Spec) -> str:
 
 def _table(obj: Any, prefix: str, out: list[str], urdf: UrdfChain | None) -> None:
     """``urdf``: the chain of the spec's ``robot.urdf`` (None: a planar spec); the keys the URDF gives are then
-    left out, and ``robot.urdf`` is written as the absolute path that was read, so the text reads back from any
-    folder."""
+    left out, and ``robot.urdf`` is written as the spec wrote it (relative to the spec file: the text reads back
+    to the same spec next to it, as the spec itself does)."""
     hints = typing.get_type_hints(type(obj))
     nested = []
     scalars = []
@@ -40,11 +42,15 @@ def _table(obj: Any, prefix: str, out: list[str], urdf: UrdfChain | None) -> Non
         value = getattr(obj, f.name)
         if f.metadata.get("derived") or (urdf is not None and f.metadata.get("urdf") == "absent"):
             continue
-        if prefix == "robot" and f.name == "urdf":
+        if prefix == "robot" and f.name in ("urdf", *schema.URDF_ONLY):
             if urdf is None:
-                continue  # a planar spec's text is what it was before the field existed
-            value = urdf.path
-        if dataclasses.is_dataclass(hints[f.name]):
+                continue  # a planar spec's text is what it was before the fields existed
+            if f.name == "urdf":
+                value = urdf.given
+        if f.metadata.get("joint_positions"):
+            scalars.append(f"{f.name} = {{" + ", ".join(f"{_toml_key(k)} = {toml_value(v)}" for k, v in value)
+                           + "}\n")
+        elif dataclasses.is_dataclass(hints[f.name]):
             nested.append(f.name)
         else:
             scalars.append(f"{f.name} = {toml_value(value)}\n")
@@ -70,6 +76,11 @@ def toml_value(value: Any) -> str:
     if isinstance(value, (tuple, list)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot dump {type(value).__name__}")
+
+
+def _toml_key(key: str) -> str:
+    """A TOML key: bare when it may be, else a basic string (a URDF joint name may hold any character)."""
+    return key if _BARE_KEY.fullmatch(key) else toml_value(key)
 
 
 def _escape(c: str) -> str:

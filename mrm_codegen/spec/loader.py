@@ -55,7 +55,7 @@ from typing import Any
 from mrm_codegen.errors import SpecError
 from mrm_codegen.spec import axes, schema, units
 from mrm_codegen.spec.relations import FLT_MAX, FLT_MIN, check_relations, joint_path
-from mrm_codegen.spec.urdf import UrdfChain, read_urdf
+from mrm_codegen.spec.urdf import Selection, UrdfChain, read_urdf
 
 DEFAULT_SPEC = "reference.toml"
 #: how errors name the shipped default (its absolute path differs between checkouts and installs)
@@ -193,12 +193,23 @@ def spec_from_dict(data: dict[str, Any], source: str = "<document>", base: Path 
 def _peek_urdf(data: dict[str, Any], n: int, source: str, base: Path | None) -> UrdfChain | None:
     """The chain of ``robot.urdf`` (None when the spec has none), read before the tables are built because it
     decides which [plant.links] and [robot] keys the spec must give."""
-    raw = data["robot"].get("urdf", "")  # _peek_n checked that [robot] is a table
+    robot = data["robot"]  # _peek_n checked that [robot] is a table
+    raw = robot.get("urdf", "")
     if raw == "":
+        for key in schema.URDF_ONLY:
+            if robot.get(key, "") not in ("", {}):
+                raise SpecError(f"robot.{key}", robot[key], "no value without robot.urdf (it selects joints of a "
+                                "URDF file; the planar [plant.links] tables have none)", source=source)
         return None
     given = _text(raw, "robot.urdf", source)
+    base_link, tip_link = (_text(robot.get(key, ""), f"robot.{key}", source) for key in ("base_link", "tip_link"))
+    locked = robot.get("locked", {})
+    if not isinstance(locked, dict):
+        raise SpecError("robot.locked", locked, "a table of joint positions, {joint_name = position}",
+                        source=source)
     p = Path(given)
-    return read_urdf(p if p.is_absolute() else (base or Path.cwd()) / p, n, given, source)
+    select = Selection(base_link, tip_link, tuple(locked.items()))
+    return read_urdf(p if p.is_absolute() else (base or Path.cwd()) / p, n, given, source, select)
 
 
 def _check_urdf_limits(spec: schema.Spec, chain: UrdfChain, data: dict[str, Any], source: str) -> None:
@@ -264,6 +275,9 @@ def _build(cls: type, data: object, prefix: str, n: int, source: str, chain: Urd
     for name, f in fields.items():
         path = f"{prefix}{name}"
         if f.metadata.get("derived"):  # not TOML: set after the build (urdf_chain)
+            continue
+        if f.metadata.get("joint_positions"):  # robot.locked: read (and checked) with the URDF by _peek_urdf
+            values[name] = chain.locked if chain is not None else ()
             continue
         urdf = f.metadata.get("urdf") if chain is not None else None
         if urdf == "absent":

@@ -89,6 +89,14 @@ class Robot:
                                                doc="motor rotation axis z_mi of each joint (unit 3-vector)")
     urdf: str = text(default="", doc="URDF file of the arm's links, relative to the spec file (docs/spec.md); "
                      "empty: the planar [plant.links] tables")
+    base_link: str = text(default="", doc="with robot.urdf: the link the arm is mounted on, its frame the base frame "
+                          "(empty: the file's root link)")
+    tip_link: str = text(default="", doc="with robot.urdf: the last link of the chain; the chain is the path of "
+                         "joints from base_link to it (empty: the one serial chain below base_link)")
+    #: with ``urdf``: joint name → position, each joint read as a fixed one there (docs/spec.md)
+    locked: tuple[tuple[str, float], ...] = field(default=(), metadata={
+        "joint_positions": True, "doc": "with robot.urdf: joints fixed at a position, {name = position} in rad "
+        "(revolute, continuous) or m (prismatic)"})
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -322,6 +330,9 @@ class Spec:
     def n(self) -> int:
         return self.robot.n_joints
 
+
+#: [robot] keys that only mean something with ``robot.urdf`` (a planar spec may not give them)
+URDF_ONLY: tuple[str, ...] = ("base_link", "tip_link", "locked")
 
 #: Tables a spec may carry for one command, outside the Spec: validated by that command, ignored by the others
 #: (``[tune]``: bounds per gain for ``mrm-codegen tune``, mrm_codegen/tune/space.py).

@@ -2,16 +2,30 @@
 
 The file is parsed by yourdfpy (an existing URDF parser; Pinocchio's own parser is the independent check in the
 tests, so it must not be the one used here). From the parsed links and joints, the chain is walked from the root
-link along the joints:
+link (or ``robot.base_link``) along the joints; ``robot.tip_link`` picks the path to one link, and a joint of
+``robot.locked`` is read as a fixed joint at its given position:
 
 - a fixed joint merges its child link into the body it hangs from: placements compose, and the inertias combine by
   the parallel-axis theorem (mass, first moment and rotational inertia about the body's frame origin add);
 - a revolute or continuous joint starts a new moving body: frame i is the joint's frame (its placement in frame
   i − 1 is the joint ``origin`` composed with the fixed placements since the previous moving joint), its axis the
   joint ``axis`` normalised, and the body is the child link with every link fixed to it;
-- anything else (prismatic, floating, planar joints, a mimic joint, a link with two moving children, a moving body
-  with no mass or a rotational inertia that is not positive definite, a chain of other than ``robot.n_joints``
-  moving joints) is refused with one :class:`~mrm_codegen.errors.SpecError` naming the element.
+- a locked joint (``robot.locked = {name = position}``, any revolute, continuous or prismatic joint, a mimic one
+  too) is a fixed joint whose placement is its ``origin`` composed with its motion at that position: what its
+  child carries merges into the body it hangs from, as for a fixed joint;
+- with ``robot.tip_link``, the moving joints of the path from the base link to the tip are the chain; a moving
+  joint off that path that hangs from the base (the base link, the links fixed to it, another arm of a dual-arm
+  robot, the legs of a humanoid) is not part of the arm and is ignored with everything after it, and so is
+  whatever is not below the base link; a moving joint off the path that hangs from a moving body of the chain
+  (a gripper) is refused unless locked, because it would move mass the plant carries rigidly;
+- anything else (prismatic, floating, planar joints on the chain, a mimic joint, a link with two moving children
+  without ``robot.tip_link``, a moving body with no mass or a rotational inertia that is not positive definite, a
+  chain of other than ``robot.n_joints`` moving joints, a base or tip link or locked joint the file does not
+  have) is refused with one :class:`~mrm_codegen.errors.SpecError` naming the element.
+
+The base frame is the base link's. Gravity is (0, 0, −g) in the root link's frame (URDF's convention, z up);
+the joints between the root and the base link stand at their ``robot.locked`` position, 0 when not locked,
+and :attr:`UrdfChain.up` is the root's z axis seen from the base frame.
 
 Conventions are those of :mod:`mrm_codegen.spec.arm` (and Pinocchio's); the numbers of one body are in its own
 joint frame. The result, :class:`UrdfChain`, holds no spec value (no misalignment, no gravity): ``spec/arm.py``
@@ -20,9 +34,13 @@ turns it into an :class:`~mrm_codegen.spec.arm.ArmGeometry`.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import io
+import json
 import logging
+import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from mrm_codegen.errors import SpecError
+from mrm_codegen.spec import units
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -37,6 +56,9 @@ Mat3 = tuple[Vec3, Vec3, Vec3]
 #: URDF files of real arms are 10–100 KB (without meshes); the cap keeps a wrong path from being parsed.
 MAX_URDF_BYTES = 16 << 20
 MOVING = ("revolute", "continuous")
+#: joints ``robot.locked`` may fix: one position each (a floating or planar joint has several)
+LOCKABLE = ("revolute", "continuous", "prismatic")
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 #: Cholesky of the body's rotational inertia must succeed, and its smallest eigenvalue must exceed this fraction of
 #: the largest: a rank-deficient inertia (a point mass, a rod) typed with 7 digits comes out at ~1e-16 relative,
 #: which makes M(q) singular in float64 (the plant divides by it); every real link is far above 1e-9.
@@ -65,8 +87,12 @@ class UrdfChain:
     given: str  #: the path as the spec wrote it (reports show this)
     path: str  #: the resolved absolute path that was read
     sha256: str  #: of the bytes parsed, recorded by the manifest so a changed URDF changes the output
-    root: str  #: name of the root link (the base frame)
+    root: str  #: name of the base link (the base frame): ``robot.base_link``, or the file's root link
     bodies: tuple[UrdfBody, ...]
+    #: the root link's z axis (URDF's up) in the base frame, unit: gravity is −g times it
+    up: Vec3 = (0.0, 0.0, 1.0)
+    #: ``robot.locked`` as read: (joint name, position in rad or m, SI), in the spec's order
+    locked: tuple[tuple[str, float], ...] = ()
 
     @property
     def n(self) -> int:
@@ -98,26 +124,41 @@ class _Shown:
 
 
 class _Fail(Exception):
-    """A defect of the URDF: the element it is about and what was expected."""
+    """A defect of the URDF: the element it is about and what was expected. ``field``: the spec field the line
+    names when it is not ``robot.urdf`` (a base or tip link, a locked joint), ``value`` the value it shows."""
 
-    def __init__(self, element: str, expected: str) -> None:
+    def __init__(self, element: str, expected: str, field: str = "", value: object = None) -> None:
         super().__init__(element, expected)
-        self.element, self.expected = element, expected
+        self.element, self.expected, self.field, self.value = element, expected, field, value
 
 
-def read_urdf(path: str | Path, n: int, given: str, source: str) -> UrdfChain:
+@dataclass(frozen=True)
+class Selection:
+    """What the spec says of the chain besides the file: ``robot.base_link``, ``robot.tip_link`` (empty: the
+    file's root link, the one serial chain below the base) and ``robot.locked`` (joint name → position as the
+    spec wrote it: a number, rad or m, or a quantity string of the angle or length units)."""
+
+    base_link: str = ""
+    tip_link: str = ""
+    locked: tuple[tuple[str, object], ...] = ()
+
+
+def read_urdf(path: str | Path, n: int, given: str, source: str, select: Selection | None = None) -> UrdfChain:
     """The chain of the URDF at ``path`` (``given``: as the spec wrote it); ``n`` the spec's ``robot.n_joints``,
-    ``source`` the spec file errors name. Every defect is one SpecError on ``robot.urdf``."""
+    ``source`` the spec file errors name, ``select`` the base, tip and locked joints. Every defect of the file is
+    one SpecError on ``robot.urdf``; a name the file does not have, on the field that gives it."""
     p = Path(path)
+    select = select or Selection()
     try:
         raw = _read(p)
-        chain = _chain(_parse(raw), n)
+        base, bodies, up, locked = _chain(_parse(raw), n, select, given)
     except _Fail as exc:
+        if exc.field:
+            raise SpecError(exc.field, exc.value, exc.expected, source=source) from None
         where = given if not exc.element else f"{given}, {exc.element}"
         raise SpecError("robot.urdf", _Shown(where), exc.expected, source=source) from None
-    root, bodies = chain
-    return UrdfChain(given=given, path=str(p.resolve()), sha256=hashlib.sha256(raw).hexdigest(), root=root,
-                     bodies=tuple(bodies))
+    return UrdfChain(given=given, path=str(p.resolve()), sha256=hashlib.sha256(raw).hexdigest(), root=base,
+                     bodies=tuple(bodies), up=up, locked=locked)
 
 
 def _read(p: Path) -> bytes:
@@ -258,8 +299,72 @@ def _mat(A: np.ndarray) -> Mat3:
     return (_vec(A[0]), _vec(A[1]), _vec(A[2]))
 
 
-def _chain(robot: Any, n: int) -> tuple[str, list[UrdfBody]]:
+def _listing(name: str, names: list[str], what: str, limit: int = 6) -> str:
+    """A few valid names for a one-line error (the file's first ones), and the closest to ``name``."""
+    close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+    more = ", ..." if len(names) > limit else ""
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"{len(names)} {what}: " + ", ".join(names[:limit]) + more + hint
+
+
+def _key(name: str) -> str:
+    """A TOML key as it appears in a field path (quoted unless bare, as the loader shows keys)."""
+    return name if _BARE_KEY.fullmatch(name) else json.dumps(name)
+
+
+def _unit_axis(j: Any, element: str) -> np.ndarray:
+    axis = _finite(j.axis if j.axis is not None else (1.0, 0.0, 0.0), element, "<axis xyz>")
+    norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else 0.0
+    if not norm > 0:
+        raise _Fail(element, "a nonzero 3-vector <axis xyz>")
+    return axis / norm
+
+
+def _motion(j: Any, value: float) -> np.ndarray:
+    """The joint's motion at position ``value`` in its own frame (URDF: child = origin · motion): a rotation
+    about the unit axis (Rodrigues) or a translation along it."""
+    a = _unit_axis(j, f'joint "{j.name}"')
+    T = np.eye(4)
+    if j.type == "prismatic":
+        T[:3, 3] = a * value
+    else:
+        K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        T[:3, :3] = np.eye(3) + np.sin(value) * K + (1.0 - np.cos(value)) * (K @ K)
+    return T
+
+
+def _locked(select: Selection, joints: dict[str, Any], given: str) -> dict[str, float]:
+    """``robot.locked`` in SI: each name a lockable joint of the file, each position in its unit and limits."""
+    out: dict[str, float] = {}
+    for name, raw in select.locked:
+        field = f"robot.locked.{_key(name)}"
+        j = joints.get(name)
+        if j is None:
+            raise _Fail("", f"a joint of {given} ({_listing(name, list(joints), 'joints')})", field, raw)
+        if j.type not in LOCKABLE:
+            raise _Fail("", f"a revolute, continuous or prismatic joint to lock (joint {name!r} of {given} is "
+                        f"{j.type})", field, raw)
+        dim, unit = ("length", "m") if j.type == "prismatic" else ("angle", "rad")
+        try:
+            value = units.to_si(raw, dim)
+        except ValueError as exc:
+            raise _Fail("", f"{exc}: the position of a {j.type} joint, a number in {unit}", field, raw) from None
+        if not math.isfinite(value):
+            raise _Fail("", "a finite position", field, raw)
+        lim = j.limit
+        if j.type != "continuous" and lim is not None and lim.lower is not None and lim.upper is not None:
+            lo, hi = float(lim.lower), float(lim.upper)
+            if not lo <= value <= hi:
+                raise _Fail("", f"a position within joint \"{name}\"'s URDF limits [{lo:.6g}, {hi:.6g}] {unit}",
+                            field, raw)
+        out[name] = value
+    return out
+
+
+def _chain(robot: Any, n: int, select: Selection, given: str) -> tuple[str, list[UrdfBody], Vec3,
+                                                                        tuple[tuple[str, float], ...]]:
     links = {link.name: link for link in robot.links}
+    joints = {j.name: j for j in robot.joints}
     children: dict[str, list[Any]] = {}
     parent_of: dict[str, str] = {}
     for j in robot.joints:
@@ -276,10 +381,33 @@ def _chain(robot: Any, n: int) -> tuple[str, list[UrdfBody]]:
     if len(roots) != 1:
         raise _Fail("", "one root link, the base (found " + (", ".join(roots) if roots else "none: a cycle") + ")")
     root = roots[0]
+    base = select.base_link or root
+    for field, name in (("robot.base_link", base), ("robot.tip_link", select.tip_link)):
+        if name and name not in links:
+            raise _Fail("", f"a link of {given} ({_listing(name, list(links), 'links')})", field, name)
+    locked = _locked(select, joints, given)
+    # the base link's pose in the root frame, every joint between them at its locked position (0 if not locked)
+    T_base, link = np.eye(4), base
+    while link != root:
+        j = joints[parent_of[link]]
+        origin = _finite(j.origin if j.origin is not None else np.eye(4), f'joint "{j.name}"', "<origin>")
+        T_base = origin @ (_motion(j, locked[j.name]) if j.name in locked else np.eye(4)) @ T_base
+        link = j.parent
+    up = (0.0, 0.0, 1.0) if base == root else _vec(T_base[:3, :3].T @ np.array([0.0, 0.0, 1.0]))
+    path: set[str] | None = None
+    if select.tip_link:
+        path, link = set(), select.tip_link
+        while link != base:
+            if link == root:
+                raise _Fail("", f"a link below robot.base_link {base!r} in {given} (the path up from "
+                            f"{select.tip_link!r} reaches the root link {root!r} without passing it)",
+                            "robot.tip_link", select.tip_link)
+            path.add(parent_of[link])
+            link = joints[parent_of[link]].parent
     bodies: list[_Body] = []
-    base = _Base()
-    stack: list[tuple[str, np.ndarray, _Body | None]] = [(root, np.eye(4), None)]
-    seen = {root}
+    holder_of_base = _Base()
+    stack: list[tuple[str, np.ndarray, _Body | None]] = [(base, np.eye(4), None)]
+    seen = {base}
     while stack:  # depth first; the bodies come in chain order because each one has a single moving child
         name, T, body = stack.pop()
         if body is not None:
@@ -290,30 +418,39 @@ def _chain(robot: Any, n: int) -> tuple[str, list[UrdfBody]]:
             if j.child in seen:
                 raise _Fail(element, "a tree (its child link is reached twice)")
             seen.add(j.child)
+            if j.name in locked:  # a fixed joint at the locked position
+                stack.append((j.child, T @ origin @ _motion(j, locked[j.name]), body))
+                continue
             if j.type == "fixed":
                 stack.append((j.child, T @ origin, body))
                 continue
+            if path is not None and j.name not in path:
+                if body is None:
+                    continue  # hangs from the base, which does not move: not part of the arm
+                raise _Fail(element, f"robot.locked to hold it (it is off the chain from {base!r} to "
+                            f"{select.tip_link!r} and hangs from the body of joint \"{body.joint}\", whose mass "
+                            f"the plant carries rigidly: robot.locked = {{{_key(j.name)} = <position>}})")
             if j.type not in MOVING:
                 raise _Fail(element, f"a revolute, continuous or fixed joint (got type {j.type!r}; the arm's joint "
-                            "modules are revolute)")
+                            "modules are revolute: robot.locked fixes it at a position)")
             if j.mimic is not None:
                 raise _Fail(element, "an independent joint (a <mimic> joint is driven by another; every joint here "
-                            "has its own motor)")
-            axis = _finite(j.axis if j.axis is not None else (1.0, 0.0, 0.0), element, "<axis xyz>")
-            norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else 0.0
-            if not norm > 0:
-                raise _Fail(element, "a nonzero 3-vector <axis xyz>")
-            holder: _Body | _Base = body if body is not None else base
+                            "has its own motor: robot.locked fixes it at a position)")
+            axis = _unit_axis(j, element)
+            holder: _Body | _Base = body if body is not None else holder_of_base
             if holder.moving_child is not None:
                 where = f'link "{name}"' + ("" if body is None or name == body.links[0] else
                                             f' (fixed to the body of joint "{body.joint}")')
                 raise _Fail(where, f"a serial chain: one moving joint after each body (found \"{holder.moving_child}\" "
-                            f"and \"{j.name}\")")
+                            f"and \"{j.name}\"; robot.tip_link picks one path)")
             holder.moving_child = j.name
-            new = _Body(j.name, j.child, T @ origin, axis / norm, _limits(j, element))
+            new = _Body(j.name, j.child, T @ origin, axis, _limits(j, element))
             bodies.append(new)
             stack.append((j.child, np.eye(4), new))
     if len(bodies) != n:
         names = ", ".join(b.joint for b in bodies) or "none"
-        raise _Fail("", f"robot.n_joints = {n} revolute joints (the file has {len(bodies)}: {names})")
-    return root, [b.freeze() for b in bodies]
+        where = "the file has" if not (select.base_link or select.tip_link) else \
+            f"the chain from {base!r} to {select.tip_link or 'its end'!r} has"
+        raise _Fail("", f"robot.n_joints = {n} revolute joints ({where} {len(bodies)}: {names}; "
+                    "robot.locked = {name = position} fixes a joint, robot.tip_link ends the chain)")
+    return base, [b.freeze() for b in bodies], up, tuple(locked.items())
