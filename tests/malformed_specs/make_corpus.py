@@ -112,7 +112,13 @@ URDFS: dict[str, str] = {
     "inertia_negative": _arm(i2="-0.005"),
     "three_joints": _arm(more=_L3 + _JOINT.format("j3", "revolute", "l2", "l3", 0.25, "")),
     "mimic": _arm(j2_extra='<mimic joint="j1"/>'),
+    "gripper": _arm(more=_L3 + _JOINT.format("grip", "revolute", "l2", "l3", 0.1, "")),
 }
+
+
+def urdf_robot(name: str, keys: str) -> Edit:
+    """:func:`urdf` with more [robot] keys (robot.base_link, tip_link, locked) after ``robot.urdf``."""
+    return both(urdf(name), sub(f'urdf = "urdf/{name}.urdf"\n', f'urdf = "urdf/{name}.urdf"\n{keys}\n'))
 
 # (file stem, expected path, substring the message shows or "", edit)
 CASES: list[tuple[str, str, str, Edit]] = [
@@ -227,6 +233,16 @@ CASES: list[tuple[str, str, str, Edit]] = [
      both(urdf("two"), sub("[plant.links]\n", '[plant.links]\nlength = ["0.25 m", "0.25 m"]\n'))),
     ("urdf_axis_disagrees", "robot.z_link[0]", "joint \"j1\"",
      both(urdf("two"), sub("n_joints = 2\n", "n_joints = 2\nz_link = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]\n"))),
+    # --- robot.base_link, tip_link, locked (docs/spec.md): names of the URDF, the chain they select --------------
+    ("urdf_tip_link_unknown", "robot.tip_link", "did you mean 'l2'", urdf_robot("two", 'tip_link = "l_2"')),
+    ("urdf_base_link_unknown", "robot.base_link", "3 links: base, l1, l2", urdf_robot("two", 'base_link = "foo"')),
+    ("urdf_locked_unknown_joint", "robot.locked.j3", "2 joints: j1, j2", urdf_robot("two", "locked = {j3 = 0.1}")),
+    ("urdf_locked_wrong_unit", "robot.locked.j2", "unit of angle", urdf_robot("two", 'locked = {j2 = "3 mm"}')),
+    ("urdf_tip_not_below_base", "robot.tip_link", "below robot.base_link 'l2'",
+     urdf_robot("two", 'base_link = "l2"\ntip_link = "l1"')),
+    ("urdf_gripper_not_locked", "robot.urdf", "robot.locked to hold it", urdf_robot("gripper", 'tip_link = "l2"')),
+    ("urdf_tip_link_without_urdf", "robot.tip_link", "no value without robot.urdf",
+     sub("n_joints = 2\n", 'n_joints = 2\ntip_link = "l2"\n')),
     # --- the controller's parameter vector (mrm_codegen.validation) ---------------------------------------
     ("divisor_out_of_range", "cost.R", "j1_R in [2^-40, 2^40]",
      both(sub("R = 1.0", "R = 2e12"), sub('critic_init = "game"', 'critic_init = "zero"'))),
