@@ -7,8 +7,8 @@ keeps the whole tree (the other arm, the legs, the head, the locked gripper) and
 link's, so the comparison also checks what the tool leaves out (only what hangs from the fixed base) and its
 gravity direction when the base link is not the root (a locked torso joint tilts it). Tolerance as in
 tests/test_spec_urdf.py: 1e-12 relative with a floor of 1 (Nm, kg·m²), two float64 computations of one quantity
-in different operation orders; a lock at the wrong position or a dropped gripper shows at 1e-4 or more, which
-``test_the_lock_position_matters`` shows for the smallest of the locked masses here.
+in different operation orders; a lock at another position shows at 1e-5 kg·m² or more
+(``test_the_lock_position_matters``).
 """
 
 from __future__ import annotations
@@ -83,15 +83,22 @@ def test_the_selected_locked_chain_agrees_with_pinocchio(name: str) -> None:
         _close(G, pin.computeGeneralizedGravity(model, data, q), f"{name}: G(q)")
 
 
-def test_the_lock_position_matters() -> None:
-    """The comparison above can fail: Pinocchio's Z1 with its gripper at another position (its lightest locked
-    body here, 0.2 rad away) differs from the tool's M(q) by far more than the tolerance."""
-    rel, _, _, locked, n = CHAINS["z1 gripper locked"]
-    geometry, joints = chain_geometry("z1 gripper locked")
-    model = reduced_model(rel, joints, {"jointGripper": locked["jointGripper"] + 0.2})
+#: each chain's locks moved (the gripper 0.2 rad, the fingers 1 cm): what the comparison must be able to see
+MOVED = {"z1 gripper locked": {"jointGripper": -0.5},
+         "talos left arm": {"gripper_left_joint": -0.3, "torso_2_joint": 0.3},
+         "baxter left arm": {"l_gripper_l_finger_joint": 0.0, "l_gripper_r_finger_joint": 0.0}}
+
+
+@pytest.mark.parametrize("name", sorted(MOVED))
+def test_the_lock_position_matters(name: str) -> None:
+    """The comparison above can fail: Pinocchio's model with the locks elsewhere differs from the tool's M(q) by
+    far more than the tolerance (seen: 2.2e-4, 4.2e-4 and 1.1e-5 kg·m² for the Z1, Talos and Baxter)."""
+    rel, _, _, _, n = CHAINS[name]
+    geometry, joints = chain_geometry(name)
+    model = reduced_model(rel, joints, MOVED[name])
     data = model.createData()
     q = np.random.default_rng(3).uniform(-1, 1, n)
-    M = evaluator("chain z1 gripper locked", rows(geometry), geometry.gravity)(q, np.zeros(n), np.zeros(n))[0]
+    M = evaluator(f"chain {name}", rows(geometry), geometry.gravity)(q, np.zeros(n), np.zeros(n))[0]
     Mp = pin.crba(model, data, q)
     err = np.abs(M.reshape(n, n) - (np.triu(Mp) + np.triu(Mp, 1).T)).max()
     assert err > 1e3 * REL * max(np.abs(Mp).max(), 1.0), err
@@ -145,14 +152,19 @@ def talos_spec(tmp_path: Path) -> Path:
 
 
 def test_spec_and_generate_on_one_arm_of_a_humanoid(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """`mrm-codegen spec` prints the selection as read (the lock in rad, SI) and `generate` builds the arm."""
+    """`mrm-codegen spec` prints the selection as read (the lock in rad, SI), the printed text loads to the same
+    spec (the same chain and locks), and `generate` builds the arm."""
     from test_spec_validation import run
+
+    from mrm_codegen.validation import load_valid_spec
 
     spec = talos_spec(tmp_path)
     rc, out, err = run(["spec", "--spec", str(spec)], capsys)
     assert rc == 0, err
     assert 'base_link = "torso_2_link"' in out and 'tip_link = "arm_left_7_link"' in out
     assert "locked = {gripper_left_joint = -0.5, torso_2_joint = 0.3}" in out
+    (tmp_path / "printed.toml").write_text(out, encoding="utf-8")
+    assert load_valid_spec(tmp_path / "printed.toml") == load_valid_spec(spec)
     rc, _, err = run(["generate", "--spec", str(spec), "--out", str(tmp_path / "out"), "--precision", "double"],
                      capsys)
     assert rc == 0, err
