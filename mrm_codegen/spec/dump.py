@@ -3,7 +3,9 @@
 ``parse_spec(dump_spec(s)) == s`` for every valid spec ``s``: floats are written with ``repr`` (the
 shortest text that reads back to the same double), per-joint values always as lists of n values, and
 fields with defaults explicitly. ``mrm-codegen spec`` prints this text, so a user sees exactly the SI
-values the loader derived from the units they wrote.
+values the loader derived from the units they wrote. A URDF spec's ``robot.urdf`` is written as the spec wrote
+it, relative to the spec file: the text reads back to ``s`` from a file next to the spec (``load_spec``), or
+with ``base`` that folder (``spec_from_dict``), as the spec itself does.
 """
 
 from __future__ import annotations
