@@ -65,6 +65,8 @@ class LoopModel:
     params: np.ndarray
     plant: np.ndarray
     equilibrium_residual: float = 0.0
+    #: ∂F/∂w at w = 0: the encoder readings' perturbation w (link q, motor θ_M per joint) as an input
+    Jw: ca.Function | None = None
 
     def args(self, T: float | None = None) -> list[np.ndarray]:
         params = self.params
@@ -83,6 +85,22 @@ class LoopModel:
         with precision(PREC):
             ins = [[to_arb(float(v)) for v in a] for a in self.args(T)]
             return eval_casadi_tape(self.J, ins)[0]
+
+    def measurement_jacobian_ball(self, T: float | None = None) -> list[list[arb]]:
+        """B = ∂z⁺/∂w at w = 0 enclosed entry by entry (the AD tape in ball arithmetic, as :meth:`jacobian_ball`);
+        column 2i is joint i's link-encoder reading, column 2i + 1 its motor-encoder reading."""
+        if self.Jw is None:
+            raise RuntimeError("the loop was built without the measurement input")
+        z0, frozen, params, plant = self.args(T)
+        with precision(PREC):
+            ins = [[to_arb(float(v)) for v in a] for a in (z0, np.zeros(self.Jw.size1_in(1)), frozen, params, plant)]
+            return eval_casadi_tape(self.Jw, ins)[0]
+
+    def measurement_jacobian_float(self, T: float | None = None) -> np.ndarray:
+        """B in float64 (CasADi's numeric evaluation)."""
+        z0, frozen, params, plant = self.args(T)
+        return np.asarray(self.Jw.call([ca.DM(a) for a in (z0, np.zeros(self.Jw.size1_in(1)), frozen, params,
+                                                            plant)])[0], dtype=float)
 
     def enclosure(self, T: float | None = None, joint: int | None = None,
                   skip_unit: bool = False) -> RadiusEnclosure:
@@ -137,45 +155,59 @@ def build_loop(model: ControllerModel, T: float | None = None, inertias: list[fl
     for k, idx in enumerate(frozen_idx):
         x_c[idx] = frozen[k]
     base = len(loop_idx)
-    meas, plant_next = [], []
-    u_prev = [z[base + 3 * i + 2] for i in range(n)]
     plant_vals = []
     for i in range(n):
-        q, qd = z[base + 3 * i], z[base + 3 * i + 1]
-        M, Im, gear, fb, cF, eF, cW, eW, tdir = (pp[9 * i + k] for k in range(9))
-        m_eff = M + Im * gear**2
-        qdd = gear * (u_prev[i] - fb * qd) / m_eff
-        tau_J = M * qdd
-        meas += [q, gear * (q + tdir * _torsion_casadi(tau_J, gear, cF, eF, cW, eW)), u_prev[i]]
         tc = spec.plant.compliance
         plant_vals += [inertias[i], spec.model.motor_inertia[i], spec.model.gear[i], spec.plant.friction.fb[i],
                        tc.c_F[i], tc.e_F10[i], tc.c_W[i], tc.e_W10[i],
                        1.0 if st.torsion_sign == "motor_minus_link" else -1.0]
-    u, x_next, _ = model.step_casadi.call([ca.vertcat(*x_c), ca.vertcat(*meas), ca.DM(ref0), p])
-    for i in range(n):
-        q, qd = z[base + 3 * i], z[base + 3 * i + 1]
-        M, Im, gear, fb = (pp[9 * i + k] for k in range(4))
-        m_eff = M + Im * gear**2
-        a, c = gear / m_eff, gear * fb / m_eff
-        h = p[0]
-        if spec.plant.friction.fb[i] > 0:
-            decay = ca.exp(-c * h)
-            g1 = -ca.expm1(-c * h) / c            # ∫_0^T e^{-cs} ds
-            q_next = q + g1 * qd + a * (h - g1) / c * u[i]
-            qd_next = decay * qd + a * g1 * u[i]
-        else:
-            q_next = q + h * qd + a * h**2 / 2 * u[i]
-            qd_next = qd + a * h * u[i]
-        plant_next += [q_next, qd_next, u[i]]
-    z_next = ca.vertcat(*[x_next[idx] for idx in loop_idx], *plant_next)
+
+    def closed_loop(w: ca.SX | None) -> ca.SX:
+        """z⁺ of the loop; ``w`` (2n: link q, motor θ_M per joint) is added to the encoder readings (their
+        quantisation errors, docs/conditions.md §8), None for ideal encoders."""
+        meas, plant_next = [], []
+        u_prev = [z[base + 3 * i + 2] for i in range(n)]
+        for i in range(n):
+            q, qd = z[base + 3 * i], z[base + 3 * i + 1]
+            M, Im, gear, fb, cF, eF, cW, eW, tdir = (pp[9 * i + k] for k in range(9))
+            m_eff = M + Im * gear**2
+            qdd = gear * (u_prev[i] - fb * qd) / m_eff
+            tau_J = M * qdd
+            q_meas = q if w is None else q + w[2 * i]
+            theta = gear * (q + tdir * _torsion_casadi(tau_J, gear, cF, eF, cW, eW))
+            meas += [q_meas, theta if w is None else theta + w[2 * i + 1], u_prev[i]]
+        u, x_next, _ = model.step_casadi.call([ca.vertcat(*x_c), ca.vertcat(*meas), ca.DM(ref0), p])
+        for i in range(n):
+            q, qd = z[base + 3 * i], z[base + 3 * i + 1]
+            M, Im, gear, fb = (pp[9 * i + k] for k in range(4))
+            m_eff = M + Im * gear**2
+            a, c = gear / m_eff, gear * fb / m_eff
+            h = p[0]
+            if spec.plant.friction.fb[i] > 0:
+                decay = ca.exp(-c * h)
+                g1 = -ca.expm1(-c * h) / c            # ∫_0^T e^{-cs} ds
+                q_next = q + g1 * qd + a * (h - g1) / c * u[i]
+                qd_next = decay * qd + a * g1 * u[i]
+            else:
+                q_next = q + h * qd + a * h**2 / 2 * u[i]
+                qd_next = qd + a * h * u[i]
+            plant_next += [q_next, qd_next, u[i]]
+        return ca.vertcat(*[x_next[idx] for idx in loop_idx], *plant_next)
+
+    z_next = closed_loop(None)
+    w = ca.SX.sym("w", 2 * n)
+    z_next_w = closed_loop(w)
     F = ca.Function("closed_loop", [z, frozen, p, pp], [z_next], ["z", "frozen", "params", "plant"], ["z_next"])
     J = ca.Function("closed_loop_jac", [z, frozen, p, pp], [ca.jacobian(z_next, z)],
                     ["z", "frozen", "params", "plant"], ["A"]).expand()
+    Jw = ca.Function("closed_loop_jac_meas", [z, w, frozen, p, pp], [ca.jacobian(z_next_w, w)],
+                     ["z", "w", "frozen", "params", "plant"], ["B"]).expand()
     names = [state_names[idx] for idx in loop_idx] + [f"j{i + 1}_{f}" for i in range(n)
                                                       for f in ("plant_q", "plant_qd", "u_held")]
     joint_of = [int(nm.split("_", 1)[0][1:]) - 1 for nm in names]
     z0 = np.concatenate([x_c0[loop_idx], np.array([v for i in range(n) for v in (q0[i], 0.0, 0.0)])])
-    lm = LoopModel(T, list(inertias), names, joint_of, z0, F, J, x_c0[frozen_idx], params, np.array(plant_vals))
+    lm = LoopModel(T, list(inertias), names, joint_of, z0, F, J, x_c0[frozen_idx], params, np.array(plant_vals),
+                   Jw=Jw)
     lm.equilibrium_residual = float(np.max(np.abs(np.asarray(F.call([ca.DM(a) for a in lm.args()])[0]).ravel()
                                                 - z0)))
     return lm

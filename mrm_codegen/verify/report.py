@@ -172,6 +172,7 @@ def _cell(s: str) -> str:
 SECTIONS = (
     ("Theorem 1 (identifier), certified", ("T1a", "T1b")),
     ("Sampled-data loop stability (I3, docs/conditions.md §6)", ("rho",)),
+    ("Encoder quantisation through the loop (docs/conditions.md §8)", ("Q[",)),
     ("Game feasibility and Theorem 3 (C4)", ("game", "C4-")),
     ("Theorem 2 (B4)-(B5) as printed and the PE replacement", ("B4", "B5", "PE")),
     ("(48) corrected", ("48",)),

@@ -18,7 +18,7 @@ from mrm_codegen.simulate.divergence import SimulationDiverged
 from mrm_codegen.spec.loader import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.validation import load_valid_spec
-from mrm_codegen.verify import constants, report, sampled_loop, theorem1, trajectory
+from mrm_codegen.verify import constants, quantisation, report, sampled_loop, theorem1, trajectory
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.verdict import Condition, Verdict, summarize
 
@@ -114,6 +114,9 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
         c, loop = sampled_loop.loop_conditions(model)
         conds += c
         timings["loop"] = time.perf_counter() - t
+        t = time.perf_counter()
+        conds += quantisation.quantisation_conditions(spec, loop.loop if loop is not None else None)
+        timings["quantisation"] = time.perf_counter() - t
     if "constants" in checks:
         t = time.perf_counter()
         conds += constants.game_feasibility(spec) + constants.c4_conditions(spec)
@@ -139,6 +142,7 @@ def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, 
         if log is not None:
             c, traj_data = trajectory.trajectory_conditions(model, log)
             conds += c
+            quantisation.compare_with_run([c for c in conds if c.id.startswith("Q[")], log)
             sim_header = {"description": trajectory.run_description(log), "settings": log.settings}
         timings["trajectory"] = time.perf_counter() - t
     if blocked is not None:
@@ -159,7 +163,7 @@ def _blocked(spec: Spec, why: str) -> list[Condition]:
     """UNKNOWN rows for the model-dependent required conditions when the model cannot be built."""
     out = []
     for i in range(spec.n):
-        for cid, eqs in (("T1a", ["Theorem 1"]), ("T1b", ["Theorem 1"]), ("rho", ["I3"])):
+        for cid, eqs in (("T1a", ["Theorem 1"]), ("T1b", ["Theorem 1"]), ("rho", ["I3"]), ("Q", ["I3"])):
             out.append(Condition(id=f"{cid}[j{i + 1}]", equations=eqs, statement="needs the controller model",
                                  verdict=Verdict.UNKNOWN, method="not evaluated", margin=None, assumptions=[why],
                                  required=True, joint=i + 1))
