@@ -125,24 +125,29 @@ def encoder_responses(loop: LoopModel) -> list[tuple[EncoderResponse, EncoderRes
     return out
 
 
-def _bits_needed(resp: EncoderResponse, lm: float, margin: float) -> str:
-    """The remedy: the link encoder resolution that brings the bound below the margin at this motor encoder,
-    or the motor encoder lines too, or that no realisable encoder does."""
+def _bits_needed(resp: EncoderResponse, lm: float, quadrature: int, margin: float) -> str:
+    """The remedy: the link encoder resolution that brings the bound below the margin at this motor encoder, or
+    the motor encoder lines when the motor encoder alone exceeds it, or that no realisable encoder does (beyond
+    the spec validation's range: :data:`MAX_LINK_BITS`, :data:`MAX_MOTOR_LINES`)."""
     (Pq, Nq), (Pm, Nm) = resp.link, resp.motor
-    motor_part = max(lm * Pm, lm * Nm)
+    gains = "lower RISE gains (alpha_iv, beta_iv) or velocity-filter cutoff, as far as rho allows (I3)"
     if margin <= 0:
-        return ("the reference and gravity alone need more than u_max: no encoder helps; raise u_max or slow the "
+        return ("no encoder helps: the reference and gravity alone need more than u_max; raise u_max or slow the "
                 "reference")
-    if motor_part >= margin:
-        # the link part at zero: lines L with 2π/(L·quad) · max(Pm, Nm) < margin
-        return ("the motor encoder alone exceeds the margin: no link encoder helps; a motor encoder with LSB < "
-                f"{margin / max(Pm, Nm):.3g} rad, or lower RISE / filter gains (I3)")
+    if max(lm * Pm, lm * Nm) >= margin:
+        lm_max = margin / max(Pm, Nm)
+        lines = math.ceil(2.0 * math.pi / (lm_max * quadrature))
+        if lines > MAX_MOTOR_LINES:
+            return (f"no realisable motor encoder: the motor encoder alone exceeds the margin and would need "
+                    f"{lines} lines (LSB < {lm_max:.3g} rad; the spec allows at most {MAX_MOTOR_LINES}); {gains}")
+        return (f"the motor encoder alone exceeds the margin: motor_lines > {lines} (LSB < {lm_max:.3g} rad), "
+                f"then a finer link encoder; or {gains}")
     lq_max = min((margin - lm * Pm) / Pq if Pq > 0 else math.inf, (margin - lm * Nm) / Nq if Nq > 0 else math.inf)
     bits = math.ceil(math.log2(2.0 * math.pi / lq_max))
     if bits > MAX_LINK_BITS:
-        return (f"a link encoder of {bits} bits (LSB < {lq_max:.3g} rad): no realisable encoder (the spec allows at "
-                f"most {MAX_LINK_BITS} bits); lower the RISE / filter gains (I3) or u_need")
-    return f"link_bits >= {bits} (LSB < {lq_max:.3g} rad at this motor encoder), or lower RISE / filter gains (I3)"
+        return (f"no realisable link encoder: it would need {bits} bits (LSB < {lq_max:.3g} rad; the spec allows at "
+                f"most {MAX_LINK_BITS}); {gains}")
+    return f"link_bits >= {bits} (LSB < {lq_max:.3g} rad at this motor encoder), or {gains}"
 
 
 def quantisation_conditions(spec: Spec, loop: LoopModel | None) -> list[Condition]:
@@ -161,8 +166,9 @@ def quantisation_conditions(spec: Spec, loop: LoopModel | None) -> list[Conditio
     for i in range(spec.n):
         r = responses[i]
         if r is None:
-            out.append(_unknown(spec, i, "the tail certificate of the l1 gain failed (I - |V^-1 A V| is not "
-                                         "certified an M-matrix)"))
+            out.append(_unknown(spec, i, "the l1 gain is not certified: I - |V^-1 A V| is not certified a "
+                                         "nonsingular M-matrix (the loop is not certified stable, see rho, or is "
+                                         "too close to an eigenvalue of modulus 1 for the float eigenvector basis)"))
             continue
         ru, re = r
         margin = spec.model.u_max[i] - need[i]
@@ -171,10 +177,10 @@ def quantisation_conditions(spec: Spec, loop: LoopModel | None) -> list[Conditio
         if qu < margin:
             verdict, remedy = Verdict.PROVED, None
         elif qu_lo > margin:
-            verdict, remedy = Verdict.DISPROVED, _bits_needed(ru, lm, margin)
+            verdict, remedy = Verdict.DISPROVED, _bits_needed(ru, lm, spec.plant.sensors.quadrature, margin)
         else:
-            verdict, remedy = Verdict.UNKNOWN, "the certified bound straddles the margin: " + _bits_needed(ru, lm,
-                                                                                                           margin)
+            verdict, remedy = Verdict.UNKNOWN, ("the certified bound straddles the margin: "
+                                              + _bits_needed(ru, lm, spec.plant.sensors.quadrature, margin))
         out.append(Condition(
             id=f"Q[j{i + 1}]", equations=EQUATIONS,
             statement=(f"encoder quantisation (link {spec.plant.sensors.link_bits} bits, LSB {lq:.3g} rad; motor "

@@ -29,6 +29,9 @@ ENCLOSURE_METHOD = ("eigenvalues enclosed in ball arithmetic (the exact zero pat
                     "powers of 2, python-flint acb_mat.eig); rho and the margin 1 - rho from the enclosures")
 STEIN_METHOD = ("Stein certificates P > 0, P - A'PA > 0 (or the inertia form) checked by Cholesky in ball arithmetic "
                 "(the eigenvalues could not be isolated)")
+#: the shortest sampling period a remedy may propose [s]: a joint controller sampled faster than 1 MHz needs
+#: encoders, current loops and a bus no joint module has (the spec's 4 kHz is typical, 40 kHz fast)
+MIN_REALISABLE_T = 1e-6
 FROZEN_NOTE = "NN weights w_iv, w_c, w_a, w_p and the sgn integral Xi_sgn held frozen at the operating point"
 
 
@@ -96,10 +99,10 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
                       "I1 invariant l - e_iv - int B u3 = const is conserved when u3 has zero slope in l at "
                       "rest (zero critic weights, critic_init = 'zero'); a stabilising critic (critic_init = "
                       "'game') moves it inside the unit circle. "
-                      + (f"The other modes need T < {T_star:.4g} s." if T_star else how))
+                      + ((f"The other modes need T < {T_star:.4g} s." if T_star >= MIN_REALISABLE_T else
+                          "The other modes: " + period_remedy(T_star, how)) if T_star else how))
         else:
-            remedy = (f"T < {T_star:.4g} s ({how})" if T_star else how) + \
-                "; or a higher velocity-filter cutoff / lower RISE gains (I3)"
+            remedy = period_remedy(T_star, how)
         out.append(Condition(
             id=f"rho[j{i + 1}]", equations=["I3", "(24)", "(13)", "(32)", "(36)-(38)", "(50)", "(64)", "(71)"],
             statement=f"spectral radius of the linearised sampled-data loop at T = {loop.T:g} s is < 1 (the "
@@ -137,6 +140,18 @@ def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalys
             remedy=remedy,
         ))
     return out, analysis
+
+
+def period_remedy(T_star: float | None, how: str) -> str:
+    """The remedy from the largest stable period: T < T* when T* is realisable (>= :data:`MIN_REALISABLE_T`), else
+    that no sampling period is, and the gains must change."""
+    if T_star is None:
+        return how + "; or a higher velocity-filter cutoff / lower RISE gains (I3)"
+    if T_star < MIN_REALISABLE_T:
+        return (f"no realisable sampling period: rho < 1 would need T < {T_star:.4g} s, below "
+                f"{MIN_REALISABLE_T:g} s ({how}); change the gains instead: lower RISE gains (alpha_iv, beta_iv) or "
+                "a higher velocity-filter cutoff (I3)")
+    return f"T < {T_star:.4g} s ({how}); or a higher velocity-filter cutoff / lower RISE gains (I3)"
 
 
 def _loop_unknown(spec: Spec, i: int, why: str) -> Condition:
