@@ -193,8 +193,9 @@ def quantisation_conditions(spec: Spec, loop: LoopModel | None) -> list[Conditio
             verdict=verdict,
             method=("CasADi AD Jacobians A = dz+/dz and B = dz+/dw (w: the errors added to the link and motor encoder "
                     "readings) of the rho condition's loop, run in ball arithmetic; peak-to-peak gain sum_k |c A^k B| "
-                    f"in ball arithmetic in a float eigenvector basis taken exactly ({ru.steps} terms) plus a "
-                    "certified tail |c~| (I - |T|)^-1 |T^K b~| (M-matrix certificate); u_need sampled"),
+                    f"in ball arithmetic in a near-diagonal float basis taken exactly ({ru.steps} terms, iterated as "
+                    "points with their rounding bounded) plus a certified tail |c~| (I - M)^-1 |T^K b~|, M >= |T| "
+                    "(M-matrix by semipositivity); u_need sampled"),
             margin=(margin - qu) / spec.model.u_max[i],
             assumptions=[
                 "linearisation at rest at q_d(0) with constant reference, no gravity in the loop (gravity and the "
