@@ -159,8 +159,21 @@ def test_reference_gain_is_reached_by_worst_case_sign_sequences(reference_spec, 
 def test_floor_bound_is_the_larger_signed_sum() -> None:
     """Errors in (-LSB, 0]: y in [-(lq Pq + lm Pm), lq Nq + lm Nm], so |y| <= the larger of the two."""
     r = EncoderResponse((3.0, 1.0), (0.5, 2.0), (3.0, 1.0), (0.5, 2.0), 1)
-    assert r.bound(0.1, 0.01) == max(0.1 * 3.0 + 0.01 * 0.5, 0.1 * 1.0 + 0.01 * 2.0)
-    assert r.bound(0.001, 1.0) == max(0.001 * 3.0 + 0.5, 0.001 * 1.0 + 2.0)
+    assert r.bound(0.1, 0.01) == pytest.approx(0.305, rel=1e-6) and r.bound(0.1, 0.01) >= 0.1 * 3 + 0.01 * 0.5
+    assert r.bound(0.001, 1.0) == pytest.approx(2.001, rel=1e-6) and r.bound(0.001, 1.0) >= 0.001 + 2.0
+    assert r.bound(0.1, 0.01, lower=True) <= 0.305
+
+
+@pytest.mark.parametrize("x", [0.07403215914275575, 1e-300, 123456789.0, 2.0**-30, 1.0])
+def test_outward_rounding_stays_on_the_certified_side(x: float) -> None:
+    """Rounding to 7 digits moves an upper bound up and a lower bound down, by at most 1e-6 relative."""
+    from decimal import Decimal
+
+    from mrm_codegen.verify.quantisation import outward
+
+    up, down = outward(x, True), outward(x, False)
+    assert Decimal(up) >= Decimal(x) >= Decimal(down)
+    assert up - down <= 1e-6 * x * 1.0000001
 
 
 # ------------------------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ negative parts); a rounding encoder would give ±LSB/2·(P + N).
 
 from __future__ import annotations
 
+import decimal
 import math
 from dataclasses import dataclass
 
@@ -83,22 +84,49 @@ class EncoderResponse:
     steps: int
 
     def bound(self, lq: float, lm: float, lower: bool = False) -> float:
-        """max |y| over encoder errors in (−LSB, 0]: max(lq P_q + lm P_m, lq N_q + lm N_m)."""
+        """max |y| over encoder errors in (−LSB, 0]: max(lq P_q + lm P_m, lq N_q + lm N_m), rounded outward
+        (:func:`outward`: the float products' roundings are far inside it)."""
         (Pq, Nq), (Pm, Nm) = (self.link_lower, self.motor_lower) if lower else (self.link, self.motor)
-        return max(lq * Pq + lm * Pm, lq * Nq + lm * Nm)
+        return outward(max(lq * Pq + lm * Pm, lq * Nq + lm * Nm), not lower)
+
+
+#: significant digits the certified gains are kept with, rounded outward: the float basis V comes from LAPACK,
+#: whose last bits differ between machines; the certified sums move with V only far below this (the tail and
+#: rounding terms), so the rounded values, the verdicts and the report are the same on every machine
+GAIN_DIGITS = 7
+
+
+def outward(x: float, up: bool, digits: int = GAIN_DIGITS) -> float:
+    """x rounded to ``digits`` significant decimal digits away from the certified side: up for an upper bound,
+    down for a lower bound (the float nearest that decimal, moved one ulp further if it fell inside)."""
+    if x == 0.0 or not math.isfinite(x):
+        return x
+    with decimal.localcontext() as c:
+        c.prec = digits
+        c.rounding = decimal.ROUND_CEILING if up else decimal.ROUND_FLOOR
+        d = +decimal.Decimal(x)
+    f = float(d)
+    if up and decimal.Decimal(f) < d:
+        f = math.nextafter(f, math.inf)
+    if not up and decimal.Decimal(f) > d:
+        f = math.nextafter(f, -math.inf)
+    return f
 
 
 def _response(g: PeakGain, inputs: list[int]) -> EncoderResponse:
     link = [k for k, j in enumerate(inputs) if j % 2 == 0]
     motor = [k for k, j in enumerate(inputs) if j % 2 == 1]
 
-    def s(v: list[float], ks: list[int]) -> float:
-        return math.fsum(v[k] for k in ks) * (1 + 1e-15) if ks else 0.0  # up: a few roundings of the fsum
+    def s(v: list[float], ks: list[int], up: bool) -> float:
+        if not ks:
+            return 0.0
+        total = math.fsum(v[k] for k in ks)  # correctly rounded: within half an ulp, inside the outward rounding
+        return outward(total * (1 + 2e-16) if up else total * (1 - 2e-16), up)
 
-    return EncoderResponse((s(g.positive, link), s(g.negative, link)), (s(g.positive, motor), s(g.negative, motor)),
-                           (s(g.positive_lower, link) * (1 - 2e-15), s(g.negative_lower, link) * (1 - 2e-15)),
-                           (s(g.positive_lower, motor) * (1 - 2e-15), s(g.negative_lower, motor) * (1 - 2e-15)),
-                           g.steps)
+    return EncoderResponse((s(g.positive, link, True), s(g.negative, link, True)),
+                           (s(g.positive, motor, True), s(g.negative, motor, True)),
+                           (s(g.positive_lower, link, False), s(g.negative_lower, link, False)),
+                           (s(g.positive_lower, motor, False), s(g.negative_lower, motor, False)), g.steps)
 
 
 def encoder_responses(loop: LoopModel) -> list[tuple[EncoderResponse, EncoderResponse] | None]:
