@@ -1,4 +1,4 @@
-"""Shared fixtures: the shipped specs, their structures and parameter vectors."""
+"""Shared fixtures: the shipped specs, their structures and parameter vectors; the order modules run in."""
 
 from __future__ import annotations
 
@@ -50,3 +50,20 @@ def _signals_as_found():
     yield
     after = _signal_state()
     assert after == before, f"the test changed the process's signal state: {before} -> {after}"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Modules with a ``slow`` test run first, the others by their number of tests, most first (docs/testing.md).
+
+    pytest-xdist's ``--dist loadfile`` hands out whole modules in collection order (addopts has
+    ``--no-loadscope-reorder``, so it keeps this one); xdist's own order, by number of tests, put the few-test
+    modules that take minutes last, where one worker ran them alone while the other had finished. Every
+    worker sorts the same collection the same way (a stable sort: within a module the order is unchanged)."""
+    modules: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        modules.setdefault(item.nodeid.split("::", 1)[0], []).append(item)
+
+    def first(group: list[pytest.Item]) -> tuple[bool, int]:
+        return (not any(it.get_closest_marker("slow") for it in group), -len(group))
+
+    items[:] = [it for group in sorted(modules.values(), key=first) for it in group]

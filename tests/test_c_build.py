@@ -18,6 +18,8 @@ from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
 
+pytestmark = [pytest.mark.compile]
+
 ROOT = Path(__file__).resolve().parents[1]
 CDIR = ROOT / "generated" / "c"
 STRICT = "-std=c99 -O2 -Wall -Wextra -Wpedantic -Werror"

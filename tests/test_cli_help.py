@@ -9,6 +9,8 @@ import sys
 
 import pytest
 
+pytestmark = [pytest.mark.cli]
+
 COMMANDS = ("generate", "verify", "simulate", "fmu", "sweep", "tune", "spec")
 #: commands that run long enough to need --quiet
 LONG = ("verify", "simulate", "sweep", "tune")

@@ -23,6 +23,8 @@ import pytest
 from mrm_codegen import cli, interrupts
 from mrm_codegen.interrupts import Terminated
 
+pytestmark = [pytest.mark.cli]
+
 
 def _interrupted_inside_an_import(sig: int):
     def fake_run(argv):

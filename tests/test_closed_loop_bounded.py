@@ -39,6 +39,8 @@ from mrm_codegen.simulate import metrics
 from mrm_codegen.simulate.c_loop import run_c
 from mrm_codegen.simulate.scenario import make_scenario
 
+pytestmark = [pytest.mark.compile]
+
 DURATION = 9.0
 GAP = (2.5, 4.0)
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from closed_loop_cases import perturbations, with_collisions, with_friction_mismatch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -47,6 +48,8 @@ from tests_paths import ROOT
 from mrm_codegen.simulate.c_loop import run_c
 from mrm_codegen.simulate.python_loop import run_python
 from mrm_codegen.simulate.scenario import make_scenario
+
+pytestmark = [pytest.mark.slow, pytest.mark.compile]
 
 DURATION = 0.2
 F32_DQ = 2e-6  # rad: float32 library vs the reference, ideal sensors (module docstring)

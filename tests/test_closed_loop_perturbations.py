@@ -19,6 +19,8 @@ from mrm_codegen.simulate.closed_loop import run_closed_loop
 from mrm_codegen.simulate.scenario import make_scenario
 from mrm_codegen.symbolic.layout import Structure, param_layout
 
+pytestmark = [pytest.mark.compile]
+
 DURATION = 2.0  # s: long enough for the first collision of the run below (start 0.1 s) and its window
 
 

@@ -33,6 +33,8 @@ from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.evaluate import Evaluator
 from mrm_codegen.symbolic.parameters import param_values
 
+pytestmark = [pytest.mark.compile]
+
 ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]

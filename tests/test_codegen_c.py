@@ -19,6 +19,8 @@ from mrm_codegen.pipeline.inputs import n_draws, physical_inputs, sample_inputs
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
 
+pytestmark = [pytest.mark.compile]
+
 ROOT = Path(__file__).resolve().parents[1]
 CDIR = ROOT / "generated" / "c"
 WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]

@@ -17,6 +17,8 @@ from mrm_codegen.cli import main
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
 
+pytestmark = [pytest.mark.compile, pytest.mark.cli]
+
 ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 

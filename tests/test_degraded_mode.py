@@ -25,6 +25,8 @@ from mrm_codegen.generate import build_files
 from mrm_codegen.pipeline.inputs import degraded_rule
 from mrm_codegen.spec.loader import load_spec, parse_spec
 
+pytestmark = [pytest.mark.compile]
+
 OK, ERR_NULL, ERR_INPUT = 0, 1, 3
 SOURCE = degraded_rule(load_spec(None)).holding_source
 RULES = {

@@ -25,8 +25,9 @@ N_BULK = 1_000_000
 #: the long-double reference's own relative error (glibc expl: < 1 ulp of a 64-bit significand)
 REF_REL = 2.0 ** -62
 
-pytestmark = pytest.mark.skipif(np.finfo(np.longdouble).nmant < 63,
-                                reason="the bulk reference needs an x87 80-bit long double")
+pytestmark = [pytest.mark.compile,
+              pytest.mark.skipif(np.finfo(np.longdouble).nmant < 63,
+                                reason="the bulk reference needs an x87 80-bit long double")]
 
 
 @pytest.fixture(scope="module", params=["double", "single"])

@@ -41,6 +41,8 @@ from mrm_codegen.simulate.scenario import _gravity, make_scenario
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.layout import param_layout
 
+pytestmark = [pytest.mark.compile, pytest.mark.cli]
+
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 14.0  # a fault at 6 s + its recovery bound (7.44 s at alpha_e = 0.5 1/s) + the dwell
 

@@ -24,6 +24,8 @@ from mrm_codegen.spec import shipped_spec_path
 from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec
 
+pytestmark = [pytest.mark.slow, pytest.mark.compile, pytest.mark.cross]
+
 STEPS = 1000
 LIB, PREFIX = "mrm_aci_f32", "mrm_f32_"
 

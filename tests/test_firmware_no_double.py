@@ -12,6 +12,8 @@ from firmware_cases import M4F, M7, ROOT, copy_library, require
 
 from mrm_codegen.backends import cross
 
+pytestmark = [pytest.mark.cross]
+
 MANIFEST = json.loads((ROOT / "generated" / "manifest.json").read_text())
 #: the CasADi entries mrm_f32_<f>: CasADi passes double, so they round their inputs to float and widen
 #: the results (the only conversions by design; docs/embedded.md, CasADi entry points)

@@ -29,6 +29,8 @@ from mrm_codegen.simulate.record import record_controller_inputs
 from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec
 
+pytestmark = [pytest.mark.cross]
+
 STEPS = 1000
 MANIFEST = json.loads((ROOT / "generated" / "manifest.json").read_text())
 

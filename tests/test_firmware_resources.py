@@ -13,6 +13,8 @@ from mrm_codegen.backends.c.firmware import firmware_files, ideal_tracking_input
 from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.validation import load_valid_spec
 
+pytestmark = [pytest.mark.slow, pytest.mark.cross]
+
 SIZES = {"state": 62, "u": 2, "diag": 34}
 
 

@@ -17,6 +17,8 @@ from mrm_codegen import cli
 from mrm_codegen.backends import cross
 from mrm_codegen.backends.c import targets
 
+pytestmark = [pytest.mark.cross, pytest.mark.cli]
+
 WERROR = "-std=c99 -O2 -Wall -Wextra -Wpedantic -Werror -ffunction-sections -fdata-sections"
 
 

@@ -32,6 +32,8 @@ from mrm_codegen.pipeline.inputs import declared_inputs, n_draws, sample_inputs
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import joint_param_values, param_values
 
+pytestmark = [pytest.mark.compile]
+
 ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 SPEC = load_spec(None)

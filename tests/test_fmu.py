@@ -37,6 +37,8 @@ from mrm_codegen.symbolic.controller import build_init, build_step
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 
+pytestmark = [pytest.mark.slow, pytest.mark.compile, pytest.mark.cli]
+
 fmpy = pytest.importorskip("fmpy", reason="the FMU tests need fmpy (the test extra installs it)")
 from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402

@@ -14,7 +14,10 @@ import json
 import sys
 from types import ModuleType
 
+import pytest
 from tests_paths import ROOT
+
+pytestmark = [pytest.mark.cli]
 
 RECORD = ROOT / "docs" / "fuzz" / "campaign.json"
 

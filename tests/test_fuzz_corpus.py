@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.compile, pytest.mark.cli]
+
 ROOT = Path(__file__).resolve().parents[1]
 FUZZ = ROOT / "fuzz"
 GEN = Path(os.environ.get("MRM_FUZZ_GEN", ROOT / "generated" / "c"))  # another `generate --out DIR`/c

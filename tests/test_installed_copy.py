@@ -11,7 +11,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from tests_paths import ROOT
+
+pytestmark = [pytest.mark.slow, pytest.mark.cli]
 
 #: test files (and -k selections) that read repository files; none of them is this file (no recursion)
 SELECTION = (["tests/test_traceability.py", "tests/test_packaging.py", "tests/test_spec_validation.py"],

@@ -15,6 +15,8 @@ from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
 from mrm_codegen.generate import build_files
 from mrm_codegen.spec import shipped_spec_path
 
+pytestmark = [pytest.mark.compile]
+
 
 @pytest.fixture(scope="module")
 def kctx(tmp_path_factory):

@@ -21,6 +21,8 @@ from mrm_codegen.pipeline.inputs import n_draws, sample_inputs
 from mrm_codegen.spec import load_spec, shipped_spec_path
 from mrm_codegen.symbolic.parameters import param_values
 
+pytestmark = [pytest.mark.compile, pytest.mark.cross]
+
 ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]

@@ -19,6 +19,8 @@ from mrm_codegen.errors import SpecError
 from mrm_codegen.spec.loader import DEFAULT_SOURCE, read_document
 from mrm_codegen.validation import load_valid_spec
 
+pytestmark = [pytest.mark.compile]
+
 corpus = load_tool("malformed_corpus")
 CASES = corpus.spec_cases()
 

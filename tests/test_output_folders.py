@@ -22,6 +22,8 @@ from mrm_codegen.cli import main
 from mrm_codegen.simulate import cli as simulate_cli
 from mrm_codegen.verify import report, run_verify
 
+pytestmark = [pytest.mark.cli]
+
 RECORDS = {"generate": generate.RECORD, "verify": report.RECORD, "simulate": simulate_cli.RECORD}
 #: the cheapest real run of each command (the pre-flight must refuse before any of it starts)
 ARGS = {"generate": ["--precision", "double"], "verify": [],

@@ -29,6 +29,8 @@ from mrm_codegen.spec.loader import load_spec
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 
+pytestmark = [pytest.mark.compile]
+
 OK, ERR_NULL, ERR_PARAMS = 0, 1, 2
 N_DRAWS = 200
 

@@ -13,6 +13,8 @@ from mrm_codegen.simulate.baseline_tuning import tune_baseline
 from mrm_codegen.spec import load_spec, shipped_spec_path
 from mrm_codegen.verify import runner
 
+pytestmark = [pytest.mark.cli]
+
 
 @pytest.fixture
 def terminal(monkeypatch):

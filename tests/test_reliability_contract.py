@@ -27,6 +27,8 @@ from mrm_codegen.backends.toolchain import compile_shared
 from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 
+pytestmark = [pytest.mark.compile]
+
 ROOT = Path(__file__).resolve().parents[1]
 GEN = Path(os.environ.get("MRM_FUZZ_GEN", ROOT / "generated" / "c"))
 sys.path.insert(0, str(ROOT / "fuzz"))

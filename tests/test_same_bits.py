@@ -27,6 +27,8 @@ from pathlib import Path
 import pytest
 from tests_paths import ROOT
 
+pytestmark = [pytest.mark.cli]
+
 
 def _cpu_flags() -> set[str]:
     try:

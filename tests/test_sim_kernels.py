@@ -26,6 +26,8 @@ from mrm_codegen.backends.exp_bound import FORMATS
 from mrm_codegen.backends.tan_bound import domain
 from mrm_codegen.simulate.generated import SIM_FLAGS
 
+pytestmark = [pytest.mark.compile]
+
 STRICT = ("-Wall", "-Wextra", "-Wpedantic", "-Werror")
 #: kernel name -> (C type, IR function); d_ double, f_ float
 KERNELS = {"d_kernel_sin": ("double", "sin"), "d_kernel_cos": ("double", "cos"), "d_kernel_atan": ("double", "atan"),

@@ -24,6 +24,8 @@ from mrm_codegen.simulate import statistics as st
 from mrm_codegen.simulate.metrics import joint_metrics, measured_metrics
 from mrm_codegen.spec import load_spec
 
+pytestmark = [pytest.mark.cli]
+
 SPEC_AMPLITUDE = load_spec(SPECS / "reference.toml").reference.amplitude
 
 KEYS = {"mean_abs_e", "mean_abs_edot", "mean_abs_u_mNm", "steady_max_abs_e", "steady_max_abs_edot",
@@ -51,6 +53,7 @@ def sim_out(tmp_path_factory):
 SIM_RUN: dict = {}
 
 
+@pytest.mark.slow  # the sim_out fixture: simulate with every method (about a minute)
 def test_lost_tracking_is_exit_1_with_one_line_per_method(sim_out):
     """The u2 ablation loses tracking on the shipped spec (docs/simulation.md): exit 1, one stderr line for it
     naming the seeds, the joint, its max |e| and the reference's amplitude (the spec's |A_i|, not half the range
@@ -95,6 +98,7 @@ def test_a_proposed_run_that_loses_tracking_exits_1(tmp_path):
     assert "**tracking lost**" in (tmp_path / "o" / "table2.md").read_text()
 
 
+@pytest.mark.slow  # the sim_out fixture: simulate with every method (about a minute)
 def test_statistics_over_seeds_end_to_end(sim_out):
     doc = json.loads((sim_out / "metrics.json").read_text())
     stats = doc["statistics"]
@@ -126,6 +130,7 @@ def test_statistics_over_seeds_end_to_end(sim_out):
     assert set(doc["decomposition"]["methods"]) == set(doc["methods"])
 
 
+@pytest.mark.slow  # the sim_out fixture: simulate with every method (about a minute)
 def test_another_seed_is_the_run_of_that_seed(sim_out):
     """Seed 3 of the proposed method and seed 2 of the baseline (with the k_r tuned on seed 1) are the runs the
     Python API gives for those seeds: bit for bit."""
@@ -142,6 +147,7 @@ def test_another_seed_is_the_run_of_that_seed(sim_out):
             assert per_seed[m]["sensors"][j]["mean_abs_e"][seed - 1] == meas[j]["mean_abs_e"]
 
 
+@pytest.mark.slow  # the sim_out fixture: simulate with every method (about a minute)
 def test_metrics_json_keys_and_settings(sim_out):
     doc = json.loads((sim_out / "metrics.json").read_text())
     assert set(doc["methods"]) == {"proposed", "baseline", "proposed_u3_off", "proposed_u2_off",
@@ -167,6 +173,7 @@ def test_metrics_json_keys_and_settings(sim_out):
     assert "velocity estimate" in s["measured"]
 
 
+@pytest.mark.slow  # the sim_out fixture: simulate with every method (about a minute)
 def test_table2_has_paper_numbers_beside_ours(sim_out):
     text = (sim_out / "table2.md").read_text()
     for paper in ("0.00132", "0.00074", "95.65", "85.27", "-43.9 %", "-51.2 %", "-10.9 %"):
@@ -174,6 +181,7 @@ def test_table2_has_paper_numbers_beside_ours(sim_out):
     assert "Relative change, proposed vs baseline" in text and "proposed_u2_off" in text
 
 
+@pytest.mark.slow  # the sim_out fixture: simulate with every method (about a minute)
 def test_b3_and_b4_runs_and_the_b4_tuning_are_recorded(sim_out):
     """docs/baseline.md B3, B4: the component-matched runs and the strong baseline are in both files; B4's
     tuning (budget, every run, the choice) is in the settings and in table2.md, within its budget."""
@@ -190,6 +198,7 @@ def test_b3_and_b4_runs_and_the_b4_tuning_are_recorded(sim_out):
     assert "## Tuning of the baselines" in text and f"k1 = {b4['k1'][0]:.4g}" in text
 
 
+@pytest.mark.slow  # the sim_out fixture: simulate with every method (about a minute)
 def test_figures_written_and_stale_files_gone(sim_out):
     names = sorted(p.name for p in sim_out.glob("*.png"))
     assert len(names) == 11 and names[0].startswith("fig05") and names[-1].startswith("fig15")
@@ -262,6 +271,7 @@ def test_refuses_to_replace_a_foreign_folder(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["thesis.tex"] and (out / "thesis.tex").read_text() == "precious"
 
 
+@pytest.mark.slow  # the sim_out fixture: simulate with every method (about a minute)
 def test_single_precision_runs_the_float32_library(tmp_path, sim_out):
     """``--precision single``: the proposed method runs the float32 library, recorded in metrics.json and
     table2.md; the default (double) run records nothing new, so its files are as before the option."""

@@ -30,6 +30,8 @@ from mrm_codegen.simulate.generated import SIM_FLAGS
 from mrm_codegen.simulate.scenario import make_scenario
 from mrm_codegen.validation import load_valid_spec
 
+pytestmark = [pytest.mark.compile]
+
 VARIANT = {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX", "NPY_DISABLE_CPU_FEATURES": "X86_V3"}
 
 #: a seeded closed-loop run: the sha256 of every logged array (bytes) and the collision times

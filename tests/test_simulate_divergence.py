@@ -24,6 +24,8 @@ from mrm_codegen.validation import load_valid_spec
 from mrm_codegen.verify.runner import verify_spec
 from mrm_codegen.verify.verdict import Verdict
 
+pytestmark = [pytest.mark.compile, pytest.mark.cli]
+
 T = 0.25e-3
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 
+import pytest
 from plant_cases import reference
 from tests_paths import SPECS
 
@@ -17,6 +18,8 @@ from mrm_codegen.pipeline.inputs import degraded_rule
 from mrm_codegen.simulate.generated import SIM_MATH, LibraryValues, proposed_library
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
+
+pytestmark = [pytest.mark.cli]
 
 
 def _strip_banner(text: str) -> str:

@@ -26,6 +26,8 @@ from mrm_codegen.spec.arm import ArmGeometry, arm_geometry, load_urdf, misaligne
 from mrm_codegen.spec.dump import dump_spec
 from mrm_codegen.validation import load_valid_spec, parse_valid_spec
 
+pytestmark = [pytest.mark.cli]
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 REL = 1e-12

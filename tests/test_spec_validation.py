@@ -34,6 +34,8 @@ from mrm_codegen.spec.schema import field_at, iter_fields
 from mrm_codegen.spec.units import UNITS
 from mrm_codegen.validation import load_valid_spec, parse_valid_spec
 
+pytestmark = [pytest.mark.cli]
+
 corpus = load_tool("malformed_corpus")
 CASES = corpus.spec_cases(ROOT / "tests" / "malformed_specs")
 SHIPPED = {name: tomllib.loads((SPECS / name).read_text(encoding="utf-8")) for name in ("reference.toml", "paper.toml")}

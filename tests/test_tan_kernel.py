@@ -26,8 +26,9 @@ REF_REL = 2.0 ** -60
 #: (13)'s clamp of the tan argument (E9): the largest |argument| the step can pass
 CLAMP = 1.5706742564823966
 
-pytestmark = pytest.mark.skipif(np.finfo(np.longdouble).nmant < 63,
-                                reason="the bulk reference needs an x87 80-bit long double")
+pytestmark = [pytest.mark.compile,
+              pytest.mark.skipif(np.finfo(np.longdouble).nmant < 63,
+                                reason="the bulk reference needs an x87 80-bit long double")]
 
 
 @pytest.fixture(scope="module", params=["double", "single"])

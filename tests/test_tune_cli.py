@@ -18,6 +18,8 @@ from mrm_codegen.spec.loader import load_spec
 from mrm_codegen.tune import task
 from mrm_codegen.validation import load_valid_spec
 
+pytestmark = [pytest.mark.cli]
+
 ROOT = Path(__file__).resolve().parents[1]
 #: a gain box around a point verify proves (W_bar = 0.5, gamma_iv = 8000 with the shipped alpha_iv, beta_iv:
 #: T1b needs gamma_iv > beta_iv 2 W_bar S' ~ 350 * 0.6 * 2 * 13.7 = 5.7e3 at the top of the box), so a
@@ -50,6 +52,7 @@ def test_sweep_reports_distributions_and_rerunnable_worst_cases(tmp_path, capsys
     assert rep["files"] and all((out / f).is_file() for f in rep["files"])
 
 
+@pytest.mark.slow
 def test_tune_finds_certified_gains_and_writes_a_spec_that_verify_passes(tmp_path, capsys):
     """(Resuming is tested with an interrupt below.)"""
     spec = tuned_spec(tmp_path)
@@ -93,6 +96,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, argv
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_cleanly_and_the_same_command_resumes_with_nothing_lost(tmp_path):
     """SIGINT mid-run: one line, exit 130, the finished candidates stored; the same command then re-evaluates
     the candidates that were in flight (their gains queued again) and completes the budget."""

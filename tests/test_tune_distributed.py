@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 from test_tune_cli import CERTIFIABLE, DURATION, ROOT
 
+pytestmark = [pytest.mark.slow, pytest.mark.cli]
+
 DASK = Path(sys.executable).with_name("dask")
 
 

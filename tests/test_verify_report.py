@@ -12,6 +12,8 @@ from mrm_codegen.cli import main
 from mrm_codegen.verify import run_verify
 from mrm_codegen.verify.verdict import Verdict
 
+pytestmark = [pytest.mark.cli]
+
 FIELDS = {"id", "equations", "statement", "verdict", "method", "margin", "assumptions", "required"}
 
 
