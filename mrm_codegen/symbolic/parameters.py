@@ -119,15 +119,26 @@ def critic_game_weights(kind: str, n_hidden: int, scale: float, width: float, P:
     doubles given, and each weight is rounded once: the result is a function of the inputs' bits only, not of
     the machine's BLAS/LAPACK kernel, thread count or libm (a LAPACK fit differed in the last digits between
     OpenBLAS kernels). The basis is well conditioned (κ ≈ 26 for the shipped specs), so the FIT_DPS-digit
-    solution is the least-squares solution to far more digits than the one rounding keeps."""
+    solution is the least-squares solution to far more digits than the one rounding keeps.
+
+    The fit is a function of its arguments only, and about 0.3 s per joint: it is computed once per process for
+    each distinct set (every :func:`param_values` call, i.e. every scenario of a sweep or a test, asks again)."""
+    return np.array(_critic_game_fit(kind, n_hidden, scale, width, P, fit_range, FIT_DPS))
+
+
+@functools.cache
+def _critic_game_fit(kind: str, n_hidden: int, scale: float, width: float, P: float, fit_range: float,
+                     dps: int) -> tuple[float, ...]:
+    """:func:`critic_game_weights`' fit in ``dps`` digits (FIT_DPS when called, so that a change of it is another
+    fit, not the cached one), as an immutable tuple (a cached array could be modified by a caller)."""
     grad = _critic_gradient(kind, n_hidden)
-    with mpmath.workdps(FIT_DPS):
+    with mpmath.workdps(dps):
         spacing, beta, step = mpmath.mpf(scale), mpmath.mpf(width), mpmath.mpf(fit_range) / FIT_HALF
         grid = [step * k for k in range(-FIT_HALF, FIT_HALF + 1)]
         A = mpmath.matrix([grad(x, spacing, beta) for x in grid])
         b = mpmath.matrix([2 * mpmath.mpf(P) * x for x in grid])
         w, _ = mpmath.qr_solve(A, b)
-        return np.array([float(w[k]) for k in range(n_hidden)])
+        return tuple(float(w[k]) for k in range(n_hidden))
 
 
 def _phase_sin_cos(k: int, n: int) -> tuple[float, float]:
