@@ -15,6 +15,7 @@ import pathlib
 import shutil
 import subprocess
 import tempfile
+import threading
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -66,7 +67,8 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
             p.write_text(sources[fname])
             if fname.endswith(".c"):
                 c_files.append(str(p))
-        tmp_lib = out_dir / f".{target.name}.{os.getpid()}.tmp"
+        # per process and thread: concurrent callers (xdist workers, a sweep's threads) each write their own file
+        tmp_lib = out_dir / f".{target.name}.{os.getpid()}.{threading.get_ident()}.tmp"
         cmd = [exe, *flags, "-fPIC", "-shared", f"-I{tdir}", *c_files, "-o", str(tmp_lib), "-lm"]
         try:
             res = subprocess.run(cmd, capture_output=True, text=True)
