@@ -74,13 +74,13 @@ def _run(cmd: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess
     return res
 
 
-def _expected_consumer_output(fns, cache: Path) -> str:
+def _expected_consumer_output(fns) -> str:
     """What CONSUMER_C prints, computed through ctypes on libraries built by compile_shared."""
     n_meas, n_ref = fns["step"].port("meas").size, fns["step"].port("ref").size
     lines = []
     for base, prefix, t in (("mrm_aci", "mrm_", np.float64), ("mrm_aci_f32", "mrm_f32_", np.float32)):
         src = {f"{base}{e}": (CDIR / f"{base}{e}").read_text() for e in (".c", ".h")}
-        gen = GeneratedC(compile_shared(src, base, cache_dir=cache), list(fns.values()),
+        gen = GeneratedC(compile_shared(src, base), list(fns.values()),
                          "double" if t is np.float64 else "single", prefix)
         meas = (0.01 * np.arange(1, n_meas + 1)).astype(t)
         ref = (0.02 * np.arange(1, n_ref + 1)).astype(t)
@@ -101,8 +101,8 @@ def fns():
 
 
 @pytest.fixture(scope="module")
-def expected(fns, tmp_path_factory) -> str:
-    return _expected_consumer_output(fns, tmp_path_factory.mktemp("cc"))
+def expected(fns) -> str:
+    return _expected_consumer_output(fns)
 
 
 # ---------------------------------------------------------------------------------------------

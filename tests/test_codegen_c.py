@@ -34,11 +34,6 @@ def fns():
     return {f.name: f for f in (init, step, *comps)}
 
 
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("cc")
-
-
 def _sources(base: str) -> dict[str, str]:
     return {f"{base}.c": (CDIR / f"{base}.c").read_text(), f"{base}.h": (CDIR / f"{base}.h").read_text()}
 
@@ -172,9 +167,9 @@ class Flat:
 
 
 @pytest.fixture(scope="module", params=["double", "single"])
-def flat(request, fns, cache):
+def flat(request, fns):
     base, _, extra = LIBS[request.param]
-    lib = compile_shared(_sources(base), base, flags=[*WARN, *extra, "-O2"], cache_dir=cache)
+    lib = compile_shared(_sources(base), base, flags=[*WARN, *extra, "-O2"])
     return Flat(lib, request.param, fns)
 
 
@@ -288,9 +283,9 @@ def test_init_then_steps_follow_eval(flat, fns):
 # CasADi ABI
 
 
-def test_casadi_external_loads_every_function(fns, cache):
+def test_casadi_external_loads_every_function(fns):
     casadi = pytest.importorskip("casadi")
-    lib = compile_shared(_sources("mrm_aci"), "mrm_aci_casadi", flags=[*WARN, "-O2"], cache_dir=cache)
+    lib = compile_shared(_sources("mrm_aci"), "mrm_aci_casadi", flags=[*WARN, "-O2"])
     gen = GeneratedC(lib, list(fns.values()))
     spec = load_spec(None)
     rng = np.random.default_rng(11)
@@ -311,10 +306,9 @@ def test_casadi_external_loads_every_function(fns, cache):
             assert np.array_equal(np.asarray(g).reshape(-1), r)
 
 
-def test_casadi_abi_null_arguments(fns, cache):
+def test_casadi_abi_null_arguments(fns):
     """CasADi conventions: NULL arg[i] reads zeros, NULL res[i] is skipped (goes to w)."""
-    lib = ctypes.CDLL(str(compile_shared(_sources("mrm_aci"), "mrm_aci_abi", flags=[*WARN, "-O2"],
-                                         cache_dir=cache)))
+    lib = ctypes.CDLL(str(compile_shared(_sources("mrm_aci"), "mrm_aci_abi", flags=[*WARN, "-O2"])))
     fn = fns["u3"]
     D = ctypes.POINTER(ctypes.c_double)
     sz = [ctypes.c_longlong() for _ in range(4)]
@@ -343,13 +337,13 @@ def _external_outputs(f, x: list[np.ndarray]) -> list[np.ndarray]:
     return [np.asarray(o).T.reshape(x[0].shape[0], -1) for o in out]
 
 
-def test_casadi_external_f32_is_the_float_library(fns, cache):
+def test_casadi_external_f32_is_the_float_library(fns):
     """casadi.external passes double to the float library's entries: they must return the float law's
     values, bit for bit the flat API (init, step) and the _eval code (every function) on the inputs
     rounded to float (both round to nearest and run the same float code; widening is exact)."""
     casadi = pytest.importorskip("casadi")
     base, prefix, extra = LIBS["single"]
-    lib = compile_shared(_sources(base), f"{base}_casadi", flags=[*WARN, *extra, "-O2"], cache_dir=cache)
+    lib = compile_shared(_sources(base), f"{base}_casadi", flags=[*WARN, *extra, "-O2"])
     flat = Flat(lib, "single", fns)
     spec = load_spec(None)
     rng = np.random.default_rng(17)
@@ -377,7 +371,7 @@ def test_casadi_external_f32_is_the_float_library(fns, cache):
     assert np.array_equal(np.asarray(st0).reshape(-1), s0.astype(np.float64))
 
 
-def test_casadi_external_f32_within_the_single_budget(fns, cache):
+def test_casadi_external_f32_within_the_single_budget(fns):
     """Through casadi.external, float library minus double library stays within the manifest's budgets
     of each output signal (single plus double: the double library stands in for the exact value), on
     the budget's own samples (generate.error_budgets' seed and order), where a sampled budget is the
@@ -388,7 +382,7 @@ def test_casadi_external_f32_within_the_single_budget(fns, cache):
     from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
 
     libs = {prec: compile_shared(_sources(LIBS[prec][0]), f"{LIBS[prec][0]}_casadi",
-                                 flags=[*WARN, *LIBS[prec][2], "-O2"], cache_dir=cache) for prec in LIBS}
+                                 flags=[*WARN, *LIBS[prec][2], "-O2"]) for prec in LIBS}
     manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
     assert set(manifest["c"]["casadi_abi"]["casadi_real"].values()) == {"double"}
     assert manifest["c"]["casadi_abi"]["computes_in"] == {"double": "double", "single": "float"}
@@ -410,13 +404,12 @@ def test_casadi_external_f32_within_the_single_budget(fns, cache):
 
 
 @pytest.mark.parametrize("name", ["u3", "step"])
-def test_casadi_abi_f32_null_arguments_and_work_sizes(fns, cache, name):
+def test_casadi_abi_f32_null_arguments_and_work_sizes(fns, name):
     """The float library's entries take double arrays; NULL arg[i] reads zeros, NULL res[i] is not
     written, and the entry needs no work area (sz_w = 0; it is called with w = NULL): its float copies
     live in a local array, since reading floats through the caller's double w would be undefined."""
     base, prefix, extra = LIBS["single"]
-    lib = ctypes.CDLL(str(compile_shared(_sources(base), f"{base}_abi", flags=[*WARN, *extra, "-O2"],
-                                         cache_dir=cache)))
+    lib = ctypes.CDLL(str(compile_shared(_sources(base), f"{base}_abi", flags=[*WARN, *extra, "-O2"])))
     D = ctypes.POINTER(ctypes.c_double)
     fn = fns[name]
     sz = [ctypes.c_longlong() for _ in range(4)]

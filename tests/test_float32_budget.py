@@ -63,12 +63,11 @@ BOUNDED = _bounded_signals()
 
 
 @pytest.fixture(scope="module")
-def ctx(tmp_path_factory):
-    cache = tmp_path_factory.mktemp("cc")
+def ctx():
     libs = {}
     for prec, (base, prefix) in LIBS.items():
         src = {f"{base}{ext}": (GEN / "c" / f"{base}{ext}").read_text() for ext in (".c", ".h")}
-        lib = compile_shared(src, base, flags=["-std=c99", "-O2"], cache_dir=cache)
+        lib = compile_shared(src, base, flags=["-std=c99", "-O2"])
         libs[prec] = GeneratedC(lib, list(FNS.values()), prec, prefix)
     manifest = json.loads((GEN / "manifest.json").read_text())
     budgets = {(f["name"], k, j): s["error_budget"] for f in manifest["functions"]

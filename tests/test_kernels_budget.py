@@ -19,13 +19,12 @@ pytestmark = [pytest.mark.compile]
 
 
 @pytest.fixture(scope="module")
-def kctx(tmp_path_factory):
+def kctx():
     files = build_files(fb.SPEC, shipped_spec_path(), "both", shipped=True, math="kernels")
-    cache = tmp_path_factory.mktemp("cck")
     libs = {}
     for prec, (base, prefix) in fb.LIBS.items():
         src = {f"{base}{ext}": files[f"c/{base}{ext}"].decode() for ext in (".c", ".h")}
-        libs[prec] = GeneratedC(compile_shared(src, f"{base}_kernels", flags=["-std=c99", "-O2"], cache_dir=cache),
+        libs[prec] = GeneratedC(compile_shared(src, f"{base}_kernels", flags=["-std=c99", "-O2"]),
                                 list(fb.FNS.values()), prec, prefix)
     manifest = json.loads(files["manifest.json"])
     budgets = {(f["name"], k, j): s["error_budget"] for f in manifest["functions"]

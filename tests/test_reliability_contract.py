@@ -42,10 +42,10 @@ SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[Healt
 class Lib:
     """The flat API of one precision, on NumPy arrays."""
 
-    def __init__(self, precision: str, cache: Path) -> None:
+    def __init__(self, precision: str) -> None:
         base, self.p = ("mrm_aci", "mrm_") if precision == "double" else ("mrm_aci_f32", "mrm_f32_")
         sources = {f"{base}{ext}": (GEN / f"{base}{ext}").read_text() for ext in (".c", ".h")}
-        self.lib = ctypes.CDLL(str(compile_shared(sources, base, flags=["-std=c99", "-O2"], cache_dir=cache)))
+        self.lib = ctypes.CDLL(str(compile_shared(sources, base, flags=["-std=c99", "-O2"])))
         self.t = np.float64 if precision == "double" else np.float32
         self.precision = precision
         step, init, comps = build_functions(load_spec(None))
@@ -100,8 +100,8 @@ class Lib:
 
 
 @pytest.fixture(scope="module", params=["double", "single"])
-def lib(request, tmp_path_factory) -> Lib:
-    return Lib(request.param, tmp_path_factory.mktemp("cc"))
+def lib(request) -> Lib:
+    return Lib(request.param)
 
 
 class Run:
@@ -398,10 +398,10 @@ def test_torque_estimate_clamp_keeps_its_sign(lib, product):
     assert 0 < tau <= 2 * product / 20.0
 
 
-def test_torque_estimate_clamp_sign_float32_large_product(tmp_path_factory):
+def test_torque_estimate_clamp_sign_float32_large_product():
     """Fixed finding: atanf(c_F tau_clamp) used to round up to fl(pi/2) > pi/2 for products above ~4e7
     and the clamped tan flipped sign; the limit is now capped at pi/2 - 2^-13 (E9)."""
-    lib = Lib("single", tmp_path_factory.mktemp("cc32"))
+    lib = Lib("single")
     tau = _torque_estimate(lib, 1e3, 20.0, 1e8 / 20.0)
     assert tau > 0
 
