@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import signal
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import pytest
 
-from mrm_codegen.spec import load_spec
+from mrm_codegen.generate import build_files
+from mrm_codegen.spec import load_spec, shipped_spec_path
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 
@@ -34,6 +37,13 @@ def reference_structure(reference_spec):
 @pytest.fixture(scope="session")
 def reference_params(reference_spec):
     return np.array(param_values(reference_spec))
+
+
+@pytest.fixture(scope="session")
+def kernels_build() -> Mapping[str, bytes]:
+    """``generate --math kernels`` of the shipped spec, both precisions (file name → bytes, read-only): built once
+    per worker for the modules that check it (about 7 s each time)."""
+    return MappingProxyType(build_files(load_spec(None), shipped_spec_path(), "both", shipped=True, math="kernels"))
 
 
 def _signal_state() -> tuple[object, ...]:

@@ -12,15 +12,13 @@ import pytest
 import test_float32_budget as fb
 
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.generate import build_files
-from mrm_codegen.spec import shipped_spec_path
 
 pytestmark = [pytest.mark.compile]
 
 
 @pytest.fixture(scope="module")
-def kctx():
-    files = build_files(fb.SPEC, shipped_spec_path(), "both", shipped=True, math="kernels")
+def kctx(kernels_build):
+    files = kernels_build  # generate --math kernels of the shipped spec (tests/conftest.py)
     libs = {}
     for prec, (base, prefix) in fb.LIBS.items():
         src = {f"{base}{ext}": files[f"c/{base}{ext}"].decode() for ext in (".c", ".h")}

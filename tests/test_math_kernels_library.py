@@ -15,10 +15,10 @@ import pytest
 
 from mrm_codegen.backends import exp_bound, tan_bound
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED, build_files
+from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
 from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.pipeline.inputs import n_draws, sample_inputs
-from mrm_codegen.spec import load_spec, shipped_spec_path
+from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
 
 pytestmark = [pytest.mark.compile, pytest.mark.cross]
@@ -30,9 +30,9 @@ LIBS = {"double": ("mrm_aci", "mrm_"), "single": ("mrm_aci_f32", "mrm_f32_")}
 
 
 @pytest.fixture(scope="module")
-def kernels():
+def kernels(kernels_build):
     spec = load_spec(None)
-    files = build_files(spec, shipped_spec_path(), "both", shipped=True, math="kernels")
+    files = kernels_build  # generate --math kernels of the shipped spec (tests/conftest.py)
     return spec, {k: v.decode() for k, v in files.items()}
 
 
