@@ -62,6 +62,7 @@ def _signals_as_found():
     assert after == before, f"the test changed the process's signal state: {before} -> {after}"
 
 
+@pytest.hookimpl(tryfirst=True)  # before --ff/--nf (cacheprovider) and -m/-k, which then act on this order
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Modules with a ``slow`` test run first, the others by their number of tests, most first (docs/testing.md).
 
