@@ -34,6 +34,7 @@ def tuned_spec(tmp_path: Path, table: str = CERTIFIABLE) -> Path:
     return p
 
 
+@pytest.mark.slow
 def test_sweep_reports_distributions_and_rerunnable_worst_cases(tmp_path, capsys):
     out = tmp_path / "sw"
     assert main(["sweep", "--seeds", "2", "--draws", "2", "--duration", DURATION, "--out", str(out), "--quiet",
