@@ -1,14 +1,17 @@
-"""Shared fixtures: the shipped specs, their structures and parameter vectors."""
+"""Shared fixtures: the shipped specs, their structures and parameter vectors; the order modules run in."""
 
 from __future__ import annotations
 
 import signal
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import pytest
 
-from mrm_codegen.spec import load_spec
+from mrm_codegen.generate import build_files
+from mrm_codegen.spec import load_spec, shipped_spec_path
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 
@@ -36,6 +39,13 @@ def reference_params(reference_spec):
     return np.array(param_values(reference_spec))
 
 
+@pytest.fixture(scope="session")
+def kernels_build() -> Mapping[str, bytes]:
+    """``generate --math kernels`` of the shipped spec, both precisions (file name → bytes, read-only): built once
+    per worker for the modules that check it (about 7 s each time)."""
+    return MappingProxyType(build_files(load_spec(None), shipped_spec_path(), "both", shipped=True, math="kernels"))
+
+
 def _signal_state() -> tuple[object, ...]:
     return (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM),
             signal.pthread_sigmask(signal.SIG_BLOCK, ()), signal.sigpending())
@@ -50,3 +60,21 @@ def _signals_as_found():
     yield
     after = _signal_state()
     assert after == before, f"the test changed the process's signal state: {before} -> {after}"
+
+
+@pytest.hookimpl(tryfirst=True)  # before --ff/--nf (cacheprovider) and -m/-k, which then act on this order
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Modules with a ``slow`` test run first, the others by their number of tests, most first (docs/testing.md).
+
+    pytest-xdist's ``--dist loadfile`` hands out whole modules in collection order (addopts has
+    ``--no-loadscope-reorder``, so it keeps this one); xdist's own order, by number of tests, put the few-test
+    modules that take minutes last, where one worker ran them alone while the other had finished. Every
+    worker sorts the same collection the same way (a stable sort: within a module the order is unchanged)."""
+    modules: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        modules.setdefault(item.nodeid.split("::", 1)[0], []).append(item)
+
+    def first(group: list[pytest.Item]) -> tuple[bool, int]:
+        return (not any(it.get_closest_marker("slow") for it in group), -len(group))
+
+    items[:] = [it for group in sorted(modules.values(), key=first) for it in group]

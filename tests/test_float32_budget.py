@@ -32,6 +32,8 @@ from mrm_codegen.pipeline.inputs import declared_inputs, n_draws, sample_inputs
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import joint_param_values, param_values
 
+pytestmark = [pytest.mark.compile]
+
 ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 SPEC = load_spec(None)
@@ -61,12 +63,11 @@ BOUNDED = _bounded_signals()
 
 
 @pytest.fixture(scope="module")
-def ctx(tmp_path_factory):
-    cache = tmp_path_factory.mktemp("cc")
+def ctx():
     libs = {}
     for prec, (base, prefix) in LIBS.items():
         src = {f"{base}{ext}": (GEN / "c" / f"{base}{ext}").read_text() for ext in (".c", ".h")}
-        lib = compile_shared(src, base, flags=["-std=c99", "-O2"], cache_dir=cache)
+        lib = compile_shared(src, base, flags=["-std=c99", "-O2"])
         libs[prec] = GeneratedC(lib, list(FNS.values()), prec, prefix)
     manifest = json.loads((GEN / "manifest.json").read_text())
     budgets = {(f["name"], k, j): s["error_budget"] for f in manifest["functions"]

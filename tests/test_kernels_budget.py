@@ -12,18 +12,17 @@ import pytest
 import test_float32_budget as fb
 
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.generate import build_files
-from mrm_codegen.spec import shipped_spec_path
+
+pytestmark = [pytest.mark.compile]
 
 
 @pytest.fixture(scope="module")
-def kctx(tmp_path_factory):
-    files = build_files(fb.SPEC, shipped_spec_path(), "both", shipped=True, math="kernels")
-    cache = tmp_path_factory.mktemp("cck")
+def kctx(kernels_build):
+    files = kernels_build  # generate --math kernels of the shipped spec (tests/conftest.py)
     libs = {}
     for prec, (base, prefix) in fb.LIBS.items():
         src = {f"{base}{ext}": files[f"c/{base}{ext}"].decode() for ext in (".c", ".h")}
-        libs[prec] = GeneratedC(compile_shared(src, f"{base}_kernels", flags=["-std=c99", "-O2"], cache_dir=cache),
+        libs[prec] = GeneratedC(compile_shared(src, f"{base}_kernels", flags=["-std=c99", "-O2"]),
                                 list(fb.FNS.values()), prec, prefix)
     manifest = json.loads(files["manifest.json"])
     budgets = {(f["name"], k, j): s["error_budget"] for f in manifest["functions"]

@@ -34,6 +34,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return case_files(tmp_path_factory.mktemp("agreement"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", TWO_JOINT)
 def test_verify_and_simulate_agree(name: str, files: dict[str, Path]) -> None:
     check_agreement(name, files[name])
