@@ -196,6 +196,24 @@ def test_dump_of_a_urdf_spec_reads_back_next_to_the_spec(tmp_path: Path) -> None
     assert same == spec
 
 
+def test_dump_of_a_urdf_spec_saved_in_another_folder_reads_the_same_urdf(tmp_path: Path) -> None:
+    """``tune`` writes best.toml into its --out folder and ``sweep`` its worst cases into worst/: with that
+    ``folder`` the dumped ``robot.urdf`` is the URDF the spec read, relative to the folder (not the spec's own
+    text, which names a file beside the saved spec that does not exist), so the saved spec loads the same arm."""
+    spec = load_valid_spec(EXAMPLES / "panda.toml")
+    folder = tmp_path / "tune" / "worst"
+    folder.mkdir(parents=True)
+    text = dump_spec(spec, folder=folder)
+    assert 'urdf = "urdf/panda.urdf"' not in text  # the spec's own relative text would name folder/urdf/panda.urdf
+    (folder / "best.toml").write_text(text, encoding="utf-8")
+    back = load_valid_spec(folder / "best.toml")
+    assert back.urdf_chain.path == spec.urdf_chain.path and back.urdf_chain.sha256 == spec.urdf_chain.sha256
+    # the rest is the same spec: only the path's text (robot.urdf, the chain's record of it) differs
+    robot = dataclasses.replace(back.robot, urdf=spec.robot.urdf)
+    assert dataclasses.replace(back, robot=robot, urdf_chain=spec.urdf_chain) == spec
+    assert dump_spec(spec) == dump_spec(spec, folder=EXAMPLES)  # saved next to the spec: the text is unchanged
+
+
 def test_the_7_joint_example_generates(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """`mrm-codegen generate --spec examples/panda.toml` (issue 12's 7-DoF arm) succeeds, and its manifest names the
     URDF and its sha256 (the time is a benchmark, docs/benchmarks.md, not asserted: the machine is shared)."""

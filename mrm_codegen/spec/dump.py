@@ -5,15 +5,19 @@ shortest text that reads back to the same double), per-joint values always as li
 fields with defaults explicitly. ``mrm-codegen spec`` prints this text, so a user sees exactly the SI
 values the loader derived from the units they wrote. A URDF spec's ``robot.urdf`` is written as the spec wrote
 it, relative to the spec file: the text reads back to ``s`` from a file next to the spec (``load_spec``), or
-with ``base`` that folder (``spec_from_dict``), as the spec itself does.
+with ``base`` that folder (``spec_from_dict``), as the spec itself does. A text saved in another folder
+(``tune``'s ``best.toml``, ``sweep``'s worst cases) passes that ``folder``: ``robot.urdf`` is then the file the
+spec read, relative to it, so the saved spec reads the same URDF.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import typing
+from pathlib import Path
 from typing import Any
 
 from mrm_codegen.spec import schema
@@ -26,10 +30,15 @@ _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
 
 
-def dump_spec(spec: schema.Spec) -> str:
-    """The spec as TOML text that :func:`~mrm_codegen.spec.loader.parse_spec` reads back to an equal Spec."""
+def dump_spec(spec: schema.Spec, folder: Path | None = None) -> str:
+    """The spec as TOML text that :func:`~mrm_codegen.spec.loader.parse_spec` reads back to an equal Spec.
+    ``folder``: where the text will be saved, when not next to the spec; a URDF spec's ``robot.urdf`` is then the
+    resolved file relative to it (without it, the text names a URDF beside the saved file that is not there)."""
     out = [HEADER]
-    _table(spec, "", out, spec.urdf_chain)
+    urdf = spec.urdf_chain
+    if urdf is not None and folder is not None:
+        urdf = dataclasses.replace(urdf, given=Path(os.path.relpath(urdf.path, Path(folder).resolve())).as_posix())
+    _table(spec, "", out, urdf)
     return "".join(out)
 
 

@@ -115,7 +115,7 @@ def write_outputs(out: Path, shown: str, study: Any, spec: Spec, doc: dict[str, 
     }
     files: dict[str, str] = {}
     if result["best"] and result["best"]["spec"]:
-        files["best.toml"] = dump_spec(space.build(space.with_gains(doc, best["gains"]), "best candidate"))
+        files["best.toml"] = dump_spec(space.build(space.with_gains(doc, best["gains"]), "best candidate"), folder=out)
     files["report.md"] = markdown(result, shown)
     files["report.json"] = json.dumps(result, indent=1) + "\n"
     for name, text in files.items():

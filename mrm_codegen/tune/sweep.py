@@ -67,7 +67,8 @@ def run_sweep(spec_path: str | None, out_dir: str, seeds: int, draws: int, vary_
         (stage_dir / "worst").mkdir()
         for w in worst:
             d = space.plant_draw(doc, w["draw"], w["seed"], vary)
-            (stage_dir / w["spec"]).write_text(dump_spec(space.build(d, "worst case")), encoding="utf-8")
+            text = dump_spec(space.build(d, "worst case"), folder=(out / w["spec"]).parent)  # its final folder
+            (stage_dir / w["spec"]).write_text(text, encoding="utf-8")
         report.sweep_figure(rows, stage_dir / "sweep.png")
         doc_json["worst"] = worst
         (stage_dir / "report.md").write_text(report.sweep_markdown(doc_json, out_dir), encoding="utf-8")
