@@ -138,7 +138,10 @@ def test_ctrl_c_stops_cleanly_and_the_same_command_resumes_with_nothing_lost(tmp
             time.sleep(0.5)
             if (out / "study.db").exists():
                 with sqlite3.connect(out / "study.db", timeout=1) as c:
-                    done = c.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
+                    try:  # the file exists a moment before Optuna has created its tables
+                        done = c.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
+                    except sqlite3.OperationalError:
+                        continue
         run.send_signal(signal.SIGINT)  # the command only (send_signal skips a process already waited for)
         _, err = run.communicate(timeout=120)
     finally:

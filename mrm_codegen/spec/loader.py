@@ -201,13 +201,10 @@ def _peek_urdf(data: dict[str, Any], n: int, source: str, base: Path | None) -> 
                 raise SpecError(f"robot.{key}", robot[key], "no value without robot.urdf (it selects joints of a "
                                 "URDF file; the planar [plant.links] tables have none)", source=source)
         return None
-    given = _text(raw, "robot.urdf", source)
+    given, p = _text(raw, "robot.urdf", source), Path(raw)
     base_link, tip_link = (_text(robot.get(key, ""), f"robot.{key}", source) for key in ("base_link", "tip_link"))
-    locked = robot.get("locked", {})
-    if not isinstance(locked, dict):
-        raise SpecError("robot.locked", locked, "a table of joint positions, {joint_name = position}",
-                        source=source)
-    p = Path(given)
+    if not isinstance(locked := robot.get("locked", {}), dict):
+        raise SpecError("robot.locked", locked, "a table of joint positions, {joint_name = position}", source=source)
     select = Selection(base_link, tip_link, tuple(locked.items()))
     return read_urdf(p if p.is_absolute() else (base or Path.cwd()) / p, n, given, source, select)
 

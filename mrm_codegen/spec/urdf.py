@@ -34,13 +34,9 @@ turns it into an :class:`~mrm_codegen.spec.arm.ArmGeometry`.
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import io
-import json
 import logging
-import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,7 +44,16 @@ from typing import Any
 import numpy as np
 
 from mrm_codegen.errors import SpecError
-from mrm_codegen.spec import units
+from mrm_codegen.spec.urdf_select import (
+    Defect,
+    Selection,
+    finite,
+    joint_motion,
+    listing,
+    locked_positions,
+    toml_key,
+    unit_axis,
+)
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -56,9 +61,6 @@ Mat3 = tuple[Vec3, Vec3, Vec3]
 #: URDF files of real arms are 10–100 KB (without meshes); the cap keeps a wrong path from being parsed.
 MAX_URDF_BYTES = 16 << 20
 MOVING = ("revolute", "continuous")
-#: joints ``robot.locked`` may fix: one position each (a floating or planar joint has several)
-LOCKABLE = ("revolute", "continuous", "prismatic")
-_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 #: Cholesky of the body's rotational inertia must succeed, and its smallest eigenvalue must exceed this fraction of
 #: the largest: a rank-deficient inertia (a point mass, a rod) typed with 7 digits comes out at ~1e-16 relative,
 #: which makes M(q) singular in float64 (the plant divides by it); every real link is far above 1e-9.
@@ -123,26 +125,6 @@ class _Shown:
         return self.text
 
 
-class _Fail(Exception):
-    """A defect of the URDF: the element it is about and what was expected. ``field``: the spec field the line
-    names when it is not ``robot.urdf`` (a base or tip link, a locked joint), ``value`` the value it shows."""
-
-    def __init__(self, element: str, expected: str, field: str = "", value: object = None) -> None:
-        super().__init__(element, expected)
-        self.element, self.expected, self.field, self.value = element, expected, field, value
-
-
-@dataclass(frozen=True)
-class Selection:
-    """What the spec says of the chain besides the file: ``robot.base_link``, ``robot.tip_link`` (empty: the
-    file's root link, the one serial chain below the base) and ``robot.locked`` (joint name → position as the
-    spec wrote it: a number, rad or m, or a quantity string of the angle or length units)."""
-
-    base_link: str = ""
-    tip_link: str = ""
-    locked: tuple[tuple[str, object], ...] = ()
-
-
 def read_urdf(path: str | Path, n: int, given: str, source: str, select: Selection | None = None) -> UrdfChain:
     """The chain of the URDF at ``path`` (``given``: as the spec wrote it); ``n`` the spec's ``robot.n_joints``,
     ``source`` the spec file errors name, ``select`` the base, tip and locked joints. Every defect of the file is
@@ -152,7 +134,7 @@ def read_urdf(path: str | Path, n: int, given: str, source: str, select: Selecti
     try:
         raw = _read(p)
         base, bodies, up, locked = _chain(_parse(raw), n, select, given)
-    except _Fail as exc:
+    except Defect as exc:
         if exc.field:
             raise SpecError(exc.field, exc.value, exc.expected, source=source) from None
         where = given if not exc.element else f"{given}, {exc.element}"
@@ -165,16 +147,16 @@ def _read(p: Path) -> bytes:
     # the kind of file first: reading a FIFO blocks, a device may never end (as the spec file itself)
     try:
         if p.is_dir():
-            raise _Fail("", "a URDF file, not a directory")
+            raise Defect("", "a URDF file, not a directory")
         if not p.exists():
-            raise _Fail("", "an existing URDF file (no such file; a relative path is relative to the spec file)")
+            raise Defect("", "an existing URDF file (no such file; a relative path is relative to the spec file)")
         if not p.is_file():
-            raise _Fail("", "a regular URDF file (not a device, FIFO or socket)")
+            raise Defect("", "a regular URDF file (not a device, FIFO or socket)")
         if p.stat().st_size > MAX_URDF_BYTES:
-            raise _Fail("", f"a URDF file of at most {MAX_URDF_BYTES} bytes")
+            raise Defect("", f"a URDF file of at most {MAX_URDF_BYTES} bytes")
         return p.read_bytes()
     except OSError as exc:
-        raise _Fail("", f"a readable URDF file ({exc.strerror or exc})") from None
+        raise Defect("", f"a readable URDF file ({exc.strerror or exc})") from None
 
 
 class _Collect(logging.Handler):
@@ -201,28 +183,18 @@ def _parse(raw: bytes) -> Any:
                                   load_meshes=False, load_collision_meshes=False)
     except Exception as exc:  # noqa: BLE001 - any parser failure of the user's file is one line, not a traceback
         first = (handler.messages or [f"{type(exc).__name__}: {exc}"])[0]
-        raise _Fail("", f"a URDF file yourdfpy can read ({_one_line(first)})") from None
+        raise Defect("", f"a URDF file yourdfpy can read ({_one_line(first)})") from None
     finally:
         log.removeHandler(handler)
         log.propagate = propagate
     if handler.messages:
-        raise _Fail("", f"well-formed URDF XML ({_one_line(handler.messages[0])})")
+        raise Defect("", f"well-formed URDF XML ({_one_line(handler.messages[0])})")
     return urdf.robot
 
 
 def _one_line(text: str, limit: int = 160) -> str:
     text = " ".join(str(text).split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _finite(values: Any, element: str, what: str) -> np.ndarray:
-    try:
-        a = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise _Fail(element, f"numbers in {what}") from None
-    if not np.all(np.isfinite(a)):
-        raise _Fail(element, f"finite numbers in {what}")
-    return a
 
 
 class _Body:
@@ -240,15 +212,15 @@ class _Body:
         if inertial is None or inertial.mass is None:
             return
         element = f'link "{link.name}"'
-        m = float(_finite(inertial.mass, element, "<mass>"))
+        m = float(finite(inertial.mass, element, "<mass>"))
         if m < 0:
-            raise _Fail(element, "a mass >= 0 (<mass value>)")
-        I_link = _finite(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)), element, "<inertia>")
-        origin = _finite(inertial.origin if inertial.origin is not None else np.eye(4), element, "<inertial><origin>")
+            raise Defect(element, "a mass >= 0 (<mass value>)")
+        I_link = finite(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)), element, "<inertia>")
+        origin = finite(inertial.origin if inertial.origin is not None else np.eye(4), element, "<inertial><origin>")
         eig = np.linalg.eigvalsh((I_link + I_link.T) / 2)
         if eig[0] < -1e-12 * max(abs(eig[-1]), 1e-300):  # a massless link may have a zero inertia, never a negative
             shown = ", ".join(f"{e:.3g}" for e in eig)
-            raise _Fail(element, f"a positive semi-definite <inertia> (eigenvalues {shown} kg*m^2)")
+            raise Defect(element, f"a positive semi-definite <inertia> (eigenvalues {shown} kg*m^2)")
         X = T @ origin
         R, c = X[:3, :3], X[:3, 3]
         self.mass += m
@@ -259,13 +231,13 @@ class _Body:
         element = f'link "{self.links[0]}" (moved by joint "{self.joint}"' + (
             f", with {', '.join(self.links[1:])} fixed to it)" if len(self.links) > 1 else ")")
         if not self.mass > 0:
-            raise _Fail(element, "a moving body of positive mass (its <inertial><mass> and those fixed to it)")
+            raise Defect(element, "a moving body of positive mass (its <inertial><mass> and those fixed to it)")
         c = self.first / self.mass
         I_c = self.J - self.mass * (c @ c * np.eye(3) - np.outer(c, c))
         I_c = (I_c + I_c.T) / 2
         eig = np.linalg.eigvalsh(I_c)
         if not (eig[0] > MIN_EIGEN_RATIO * eig[-1] and eig[-1] > 0):
-            raise _Fail(element, f"a positive definite rotational inertia about the centre of mass (eigenvalues "
+            raise Defect(element, f"a positive definite rotational inertia about the centre of mass (eigenvalues "
                         f"{', '.join(f'{e:.3g}' for e in eig)} kg*m^2)")
         R, p = self.placement[:3, :3], self.placement[:3, 3]
         return UrdfBody(self.joint, tuple(self.links), _mat(R), _vec(p), _vec(self.axis), float(self.mass), _vec(c),
@@ -278,9 +250,9 @@ def _limits(j: Any, element: str) -> tuple[float, float] | None:
     lim = j.limit
     if j.type == "continuous" or lim is None or lim.lower is None or lim.upper is None:
         return None
-    lo, hi = (float(x) for x in _finite([lim.lower, lim.upper], element, "<limit lower upper>"))
+    lo, hi = (float(x) for x in finite([lim.lower, lim.upper], element, "<limit lower upper>"))
     if not lo <= hi:
-        raise _Fail(element, f"<limit lower upper> with lower <= upper (got {lo:g} > {hi:g})")
+        raise Defect(element, f"<limit lower upper> with lower <= upper (got {lo:g} > {hi:g})")
     return (lo, hi)
 
 
@@ -299,68 +271,6 @@ def _mat(A: np.ndarray) -> Mat3:
     return (_vec(A[0]), _vec(A[1]), _vec(A[2]))
 
 
-def _listing(name: str, names: list[str], what: str, limit: int = 6) -> str:
-    """A few valid names for a one-line error (the file's first ones), and the closest to ``name``."""
-    close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
-    more = ", ..." if len(names) > limit else ""
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return f"{len(names)} {what}: " + ", ".join(names[:limit]) + more + hint
-
-
-def _key(name: str) -> str:
-    """A TOML key as it appears in a field path (quoted unless bare, as the loader shows keys)."""
-    return name if _BARE_KEY.fullmatch(name) else json.dumps(name)
-
-
-def _unit_axis(j: Any, element: str) -> np.ndarray:
-    axis = _finite(j.axis if j.axis is not None else (1.0, 0.0, 0.0), element, "<axis xyz>")
-    norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else 0.0
-    if not norm > 0:
-        raise _Fail(element, "a nonzero 3-vector <axis xyz>")
-    return axis / norm
-
-
-def _motion(j: Any, value: float) -> np.ndarray:
-    """The joint's motion at position ``value`` in its own frame (URDF: child = origin · motion): a rotation
-    about the unit axis (Rodrigues) or a translation along it."""
-    a = _unit_axis(j, f'joint "{j.name}"')
-    T = np.eye(4)
-    if j.type == "prismatic":
-        T[:3, 3] = a * value
-    else:
-        K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-        T[:3, :3] = np.eye(3) + np.sin(value) * K + (1.0 - np.cos(value)) * (K @ K)
-    return T
-
-
-def _locked(select: Selection, joints: dict[str, Any], given: str) -> dict[str, float]:
-    """``robot.locked`` in SI: each name a lockable joint of the file, each position in its unit and limits."""
-    out: dict[str, float] = {}
-    for name, raw in select.locked:
-        field = f"robot.locked.{_key(name)}"
-        j = joints.get(name)
-        if j is None:
-            raise _Fail("", f"a joint of {given} ({_listing(name, list(joints), 'joints')})", field, raw)
-        if j.type not in LOCKABLE:
-            raise _Fail("", f"a revolute, continuous or prismatic joint to lock (joint {name!r} of {given} is "
-                        f"{j.type})", field, raw)
-        dim, unit = ("length", "m") if j.type == "prismatic" else ("angle", "rad")
-        try:
-            value = units.to_si(raw, dim)
-        except ValueError as exc:
-            raise _Fail("", f"{exc}: the position of a {j.type} joint, a number in {unit}", field, raw) from None
-        if not math.isfinite(value):
-            raise _Fail("", "a finite position", field, raw)
-        lim = j.limit
-        if j.type != "continuous" and lim is not None and lim.lower is not None and lim.upper is not None:
-            lo, hi = float(lim.lower), float(lim.upper)
-            if not lo <= value <= hi:
-                raise _Fail("", f"a position within joint \"{name}\"'s URDF limits [{lo:.6g}, {hi:.6g}] {unit}",
-                            field, raw)
-        out[name] = value
-    return out
-
-
 def _chain(robot: Any, n: int, select: Selection, given: str) -> tuple[str, list[UrdfBody], Vec3,
                                                                         tuple[tuple[str, float], ...]]:
     links = {link.name: link for link in robot.links}
@@ -371,27 +281,27 @@ def _chain(robot: Any, n: int, select: Selection, given: str) -> tuple[str, list
         element = f'joint "{j.name}"'
         for role, name in (("parent", j.parent), ("child", j.child)):
             if name not in links:
-                raise _Fail(element, f"a <{role} link> that names a <link> of the file (got {name!r})")
+                raise Defect(element, f"a <{role} link> that names a <link> of the file (got {name!r})")
         if j.child in parent_of:
-            raise _Fail(f'link "{j.child}"', f"one parent joint (joints \"{parent_of[j.child]}\" and \"{j.name}\"): "
+            raise Defect(f'link "{j.child}"', f"one parent joint (joints \"{parent_of[j.child]}\" and \"{j.name}\"): "
                         "a tree")
         parent_of[j.child] = j.name
         children.setdefault(j.parent, []).append(j)
     roots = [name for name in links if name not in parent_of]
     if len(roots) != 1:
-        raise _Fail("", "one root link, the base (found " + (", ".join(roots) if roots else "none: a cycle") + ")")
+        raise Defect("", "one root link, the base (found " + (", ".join(roots) if roots else "none: a cycle") + ")")
     root = roots[0]
     base = select.base_link or root
     for field, name in (("robot.base_link", base), ("robot.tip_link", select.tip_link)):
         if name and name not in links:
-            raise _Fail("", f"a link of {given} ({_listing(name, list(links), 'links')})", field, name)
-    locked = _locked(select, joints, given)
+            raise Defect("", f"a link of {given} ({listing(name, list(links), 'links')})", field, name)
+    locked = locked_positions(select, joints, given)
     # the base link's pose in the root frame, every joint between them at its locked position (0 if not locked)
     T_base, link = np.eye(4), base
     while link != root:
         j = joints[parent_of[link]]
-        origin = _finite(j.origin if j.origin is not None else np.eye(4), f'joint "{j.name}"', "<origin>")
-        T_base = origin @ (_motion(j, locked[j.name]) if j.name in locked else np.eye(4)) @ T_base
+        origin = finite(j.origin if j.origin is not None else np.eye(4), f'joint "{j.name}"', "<origin>")
+        T_base = origin @ (joint_motion(j, locked[j.name]) if j.name in locked else np.eye(4)) @ T_base
         link = j.parent
     up = (0.0, 0.0, 1.0) if base == root else _vec(T_base[:3, :3].T @ np.array([0.0, 0.0, 1.0]))
     path: set[str] | None = None
@@ -399,7 +309,7 @@ def _chain(robot: Any, n: int, select: Selection, given: str) -> tuple[str, list
         path, link = set(), select.tip_link
         while link != base:
             if link == root:
-                raise _Fail("", f"a link below robot.base_link {base!r} in {given} (the path up from "
+                raise Defect("", f"a link below robot.base_link {base!r} in {given} (the path up from "
                             f"{select.tip_link!r} reaches the root link {root!r} without passing it)",
                             "robot.tip_link", select.tip_link)
             path.add(parent_of[link])
@@ -414,12 +324,12 @@ def _chain(robot: Any, n: int, select: Selection, given: str) -> tuple[str, list
             body.add(links[name], T)
         for j in children.get(name, []):
             element = f'joint "{j.name}"'
-            origin = _finite(j.origin if j.origin is not None else np.eye(4), element, "<origin>")
+            origin = finite(j.origin if j.origin is not None else np.eye(4), element, "<origin>")
             if j.child in seen:
-                raise _Fail(element, "a tree (its child link is reached twice)")
+                raise Defect(element, "a tree (its child link is reached twice)")
             seen.add(j.child)
             if j.name in locked:  # a fixed joint at the locked position
-                stack.append((j.child, T @ origin @ _motion(j, locked[j.name]), body))
+                stack.append((j.child, T @ origin @ joint_motion(j, locked[j.name]), body))
                 continue
             if j.type == "fixed":
                 stack.append((j.child, T @ origin, body))
@@ -427,22 +337,22 @@ def _chain(robot: Any, n: int, select: Selection, given: str) -> tuple[str, list
             if path is not None and j.name not in path:
                 if body is None:
                     continue  # hangs from the base, which does not move: not part of the arm
-                raise _Fail(element, f"robot.locked to hold it (it is off the chain from {base!r} to "
+                raise Defect(element, f"robot.locked to hold it (it is off the chain from {base!r} to "
                             f"{select.tip_link!r} and hangs from the body of joint \"{body.joint}\", whose mass "
-                            f"the plant carries rigidly: robot.locked = {{{_key(j.name)} = <position>}})")
+                            f"the plant carries rigidly: robot.locked = {{{toml_key(j.name)} = <position>}})")
             if j.type not in MOVING:
-                raise _Fail(element, f"a revolute, continuous or fixed joint (got type {j.type!r}; the arm's joint "
+                raise Defect(element, f"a revolute, continuous or fixed joint (got type {j.type!r}; the arm's joint "
                             "modules are revolute: robot.locked fixes it at a position)")
             if j.mimic is not None:
-                raise _Fail(element, "an independent joint (a <mimic> joint is driven by another; every joint here "
+                raise Defect(element, "an independent joint (a <mimic> joint is driven by another; every joint here "
                             "has its own motor: robot.locked fixes it at a position)")
-            axis = _unit_axis(j, element)
+            axis = unit_axis(j, element)
             holder: _Body | _Base = body if body is not None else holder_of_base
             if holder.moving_child is not None:
                 where = f'link "{name}"' + ("" if body is None or name == body.links[0] else
                                             f' (fixed to the body of joint "{body.joint}")')
-                raise _Fail(where, f"a serial chain: one moving joint after each body (found \"{holder.moving_child}\" "
-                            f"and \"{j.name}\"; robot.tip_link picks one path)")
+                raise Defect(where, "a serial chain: one moving joint after each body (found "
+                             f"\"{holder.moving_child}\" and \"{j.name}\"; robot.tip_link picks one path)")
             holder.moving_child = j.name
             new = _Body(j.name, j.child, T @ origin, axis, _limits(j, element))
             bodies.append(new)
@@ -451,6 +361,6 @@ def _chain(robot: Any, n: int, select: Selection, given: str) -> tuple[str, list
         names = ", ".join(b.joint for b in bodies) or "none"
         where = "the file has" if not (select.base_link or select.tip_link) else \
             f"the chain from {base!r} to {select.tip_link or 'its end'!r} has"
-        raise _Fail("", f"robot.n_joints = {n} revolute joints ({where} {len(bodies)}: {names}; "
+        raise Defect("", f"robot.n_joints = {n} revolute joints ({where} {len(bodies)}: {names}; "
                     "robot.locked = {name = position} fixes a joint, robot.tip_link ends the chain)")
     return base, [b.freeze() for b in bodies], up, tuple(locked.items())
