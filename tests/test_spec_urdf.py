@@ -79,9 +79,16 @@ def test_loaded_arm_agrees_with_pinocchio(name: str) -> None:
     geometry = load_urdf(EXAMPLES / copy, n, 0.0, copy)
     assert geometry.n == n and geometry.gravity == (0.0, 0.0, -9.81)
     model = urdf_model(orig, keep=keep)
+    agrees_with_pinocchio(f"urdf {name}", geometry, model, seed=7)
+
+
+def agrees_with_pinocchio(name: str, geometry: ArmGeometry, model: object, seed: int) -> None:
+    """M(q), C(q, q̇) q̇ + G(q) and G(q) of the plant built from ``geometry`` equal Pinocchio's (CRBA, RNEA) at
+    five random states, to REL relative with a floor of 1."""
+    n = geometry.n
     data = model.createData()
-    ev = evaluator(f"urdf {name}", rows(geometry), geometry.gravity)
-    rng = np.random.default_rng(7)
+    ev = evaluator(name, rows(geometry), geometry.gravity)
+    rng = np.random.default_rng(seed)
     for _ in range(5):
         q, qd = rng.uniform(-np.pi, np.pi, n), rng.normal(0, 2, n)
         M, bias, G, _, _ = ev(q, qd, np.zeros(n))

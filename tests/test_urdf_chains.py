@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from spatial_cases import evaluator
-from test_spec_urdf import REL, original, rows
+from test_spec_urdf import REL, agrees_with_pinocchio, original, rows
 
 from mrm_codegen.spec.arm import ArmGeometry, urdf_geometry
 from mrm_codegen.spec.urdf import Selection, read_urdf
@@ -60,27 +60,14 @@ def reduced_model(rel: str, keep: list[str], locked: dict[str, float]) -> pin.Mo
     return pin.buildReducedModel(model, lock, q_ref)
 
 
-def _close(ours: np.ndarray, ref: np.ndarray, what: str) -> None:
-    err, scale = np.abs(ours - ref).max(), max(np.abs(ref).max(), 1.0)
-    assert err <= REL * scale, f"{what}: |ours - pinocchio| = {err:.3e} > {REL:g} * {scale:.3e}"
-
-
 @pytest.mark.parametrize("name", sorted(CHAINS))
 def test_the_selected_locked_chain_agrees_with_pinocchio(name: str) -> None:
     rel, _, _, locked, n = CHAINS[name]
     geometry, joints = chain_geometry(name)
     model = reduced_model(rel, joints, locked)
     assert list(model.names[1:]) == joints  # the same joints, in the same order
-    data = model.createData()
-    ev = evaluator(f"chain {name}", rows(geometry), geometry.gravity)
-    rng = np.random.default_rng(11)
-    for _ in range(5):
-        q, qd = rng.uniform(-np.pi, np.pi, n), rng.normal(0, 2, n)
-        M, bias, G, _, _ = ev(q, qd, np.zeros(n))
-        Mp = pin.crba(model, data, q)
-        _close(M.reshape(n, n), np.triu(Mp) + np.triu(Mp, 1).T, f"{name}: M(q)")
-        _close(bias, pin.rnea(model, data, q, qd, np.zeros(n)), f"{name}: C(q, qd) qd + G(q)")
-        _close(G, pin.computeGeneralizedGravity(model, data, q), f"{name}: G(q)")
+    assert geometry.n == n
+    agrees_with_pinocchio(f"chain {name}", geometry, model, seed=11)
 
 
 #: each chain's locks moved (the gripper 0.2 rad, the fingers 1 cm): what the comparison must be able to see
