@@ -8,9 +8,9 @@ from functools import cache
 import numpy as np
 from tests_paths import SPECS
 
+from mrm_codegen.backends.casadi import batched
 from mrm_codegen.plant import PlantStructure, build_energy, build_gravity, build_outputs, build_rk4, build_sensors
 from mrm_codegen.plant.parameters import plant_param_values
-from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.spec import load_spec
 
 N = 2
@@ -33,8 +33,9 @@ def frictionless(spec, damping: float = 0.0):
 @cache
 def functions(level: str, quantised: bool = True):
     ps = PlantStructure(N, level, quantised)
-    return (compile_python(build_rk4(ps)), compile_python(build_outputs(ps)), compile_python(build_sensors(ps)),
-            compile_python(build_energy(ps)), compile_python(build_gravity(ps)), ps)
+    # evaluated by CasADi's VM, as the Python simulation's plant (mrm_codegen.backends.casadi.batched)
+    return (batched(build_rk4(ps)), batched(build_outputs(ps)), batched(build_sensors(ps)),
+            batched(build_energy(ps)), batched(build_gravity(ps)), ps)
 
 
 def params(spec) -> np.ndarray:

@@ -28,6 +28,7 @@ from plant_cases import frictionless
 from spatial_cases import pin_model, random_rows
 from tests_paths import SPECS
 
+from mrm_codegen.backends.casadi import batched
 from mrm_codegen.plant import PlantStructure, build_energy, build_gravity, build_outputs, build_rk4
 from mrm_codegen.plant.layout import PLANT_JOINT_PARAMS, plant_param_layout
 from mrm_codegen.plant.parameters import link_rows, mass_matrix, plant_param_values
@@ -93,7 +94,7 @@ def test_random_spatial_arm_with_rotors_conserves_energy(level: str, dt: float, 
     rows, gravity, motor = random_arm(n, seed=7)
     p = arm_params(rows, gravity, motor)
     ps = PlantStructure(n, level, quantised=False)
-    rk4, energy = compile_python(build_rk4(ps)), compile_python(build_energy(ps))
+    rk4, energy = batched(build_rk4(ps)), batched(build_energy(ps))
     rng = np.random.default_rng(5)
     q, qd = rng.uniform(-np.pi, np.pi, (3, n)), rng.normal(0, 1.5, (3, n))
     x0 = _state(level, q, qd, GEAR * qd + rng.normal(0, 20, (3, n)), rng.normal(0, 2, (3, n)))

@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 
 import casadi as ca
+import numpy as np
 import sympy as sp
 
 from mrm_codegen.symbolic.interpret import Interpreter
@@ -228,3 +229,32 @@ def jacobian_function(fn: ca.Function, output: str, input_: str) -> ca.Function:
     x = ins[fn.index_in(input_)]
     return ca.Function(f"jac_{output}_{input_}", ins, [ca.jacobian(out, x)], [fn.name_in(k) for k in range(fn.n_in())],
                        [f"d_{output}_d_{input_}"])
+
+
+def batched(fn: Function) -> Callable[..., list[np.ndarray]]:
+    """``fn`` evaluated numerically by CasADi's SX virtual machine, over a batch.
+
+    The callable takes one array per input port, shape (size,) or (batch, size) (arrays with a leading 1
+    broadcast), and returns one array per output port with the same leading shape. It is the Python
+    simulation's plant: a straight-line NumPy function of the same IR pays NumPy's per-call overhead on
+    every one of its few-element operations (about 1 µs each, 10 ms per RK4 step of the 2-joint plant),
+    CasADi's VM a few ns per operation. Operations on non-finite values give IEEE results, never an
+    exception (the divergence diagnosis re-runs the plant through NaN).
+    """
+    f = to_casadi(fn)
+    maps: dict[int, ca.Function] = {}
+
+    def call(*inputs: np.ndarray) -> list[np.ndarray]:
+        arrs = [np.asarray(a, dtype=float) for a in inputs]
+        single = all(a.ndim == 1 for a in arrs)
+        rows = [a.reshape(1, -1) if a.ndim == 1 else a for a in arrs]
+        b = max(r.shape[0] for r in rows)
+        if b == 1:
+            outs = f.call([r[0] for r in rows])
+        else:
+            fm = maps.get(b) or maps.setdefault(b, f.map(b))
+            outs = fm.call([np.broadcast_to(r, (b, r.shape[1])).T for r in rows])
+        res = [np.array(o, dtype=float).T.reshape(b, -1) for o in outs]
+        return [r[0] for r in res] if single else res
+
+    return call

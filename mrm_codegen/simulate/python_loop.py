@@ -12,11 +12,11 @@ from functools import cache
 
 import numpy as np
 
+from mrm_codegen.backends.casadi import batched
 from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.plant import PlantStructure, build_outputs, build_rk4, build_sensors
 from mrm_codegen.plant.model import TRUTH_FIELDS
 from mrm_codegen.simulate.log import SimulationLog
-from mrm_codegen.simulate.pyfunc import compile_python
 from mrm_codegen.simulate.reference import build_reference
 from mrm_codegen.simulate.scenario import Scenario
 from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER, ST_BOUNDARY_LAYER
@@ -26,8 +26,9 @@ from mrm_codegen.symbolic.layout import Structure
 
 @cache
 def plant_python(ps: PlantStructure):
-    return (compile_python(build_rk4(ps)), compile_python(build_outputs(ps)), compile_python(build_sensors(ps)),
-            compile_python(build_reference(ps.n)))
+    """The plant's RK4 step, outputs and sensors and the reference, evaluated by CasADi from their IR."""
+    return (batched(build_rk4(ps)), batched(build_outputs(ps)), batched(build_sensors(ps)),
+            batched(build_reference(ps.n)))
 
 
 @cache
