@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
+from tests_paths import SPECS
 
 from mrm_codegen.backends.casadi import ExprTranslator, jacobian_function, to_casadi
 from mrm_codegen.symbolic.controller import build_init, build_step
@@ -207,3 +208,35 @@ def test_unsupported_node_is_rejected():
         t(sp.gamma(real("x")))
     with pytest.raises(KeyError, match="no value"):
         t(real("unbound"))
+
+
+def test_batched_evaluation_matches_the_numpy_printer_per_row_and_keeps_shapes():
+    """``batched`` (the Python simulation's plant) against the straight-line NumPy function of the same IR
+    (:mod:`mrm_codegen.simulate.pyfunc`, an independent printer): the 2-joint RK4 step at random states of a
+    batch, row by row, a single (size,) call and a (1, size) input broadcast against (B, size). Tolerance:
+    the same straight-line expressions in another operation order, rtol 1e-12 with an absolute floor of
+    1e-12 × the port's magnitude (the states hold q ~ 1 rad and θ_M ~ 100 rad side by side)."""
+    from mrm_codegen.backends.casadi import batched
+    from mrm_codegen.plant import PlantStructure, build_rk4
+    from mrm_codegen.plant.parameters import plant_param_values
+    from mrm_codegen.simulate.pyfunc import compile_python
+    from mrm_codegen.spec import load_spec
+
+    ps = PlantStructure(2, "P1", quantised=False)
+    fn = build_rk4(ps)
+    fast, slow = batched(fn), compile_python(fn)
+    p = np.array(plant_param_values(load_spec(SPECS / "reference.toml")))
+    rng = np.random.default_rng(4)
+    B, nx = 5, fn.port("x").size
+    X = rng.normal(size=(B, nx)) * np.where(np.arange(nx) % 2, 5.0, 1.0)
+    U = rng.normal(0, 0.1, size=(B, ps.n))
+    tm = np.array([[0.01, 5e-5]])  # (1, 2): broadcast over the batch
+    pulse = np.array([[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]])
+    got = fast(X, U, tm, pulse, p[None])[0]
+    want = slow(X, U, np.repeat(tm, B, 0), np.repeat(pulse, B, 0), np.repeat(p[None], B, 0))[0]
+    assert got.shape == (B, nx)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+    one = fast(X[2], U[2], tm[0], pulse[0], p)[0]
+    assert one.shape == (nx,)
+    np.testing.assert_array_equal(one, got[2])
+    assert not np.any(X[2] == got[2])  # the step moved every state
