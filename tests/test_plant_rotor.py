@@ -215,6 +215,10 @@ def test_rotor_terms_satisfy_lagrange_on_the_rotor_energy(level: str) -> None:
     model = pin_model(rows, gravity)
     data = model.createData()
     (q, qd, qdd, om, omd), Q, P = _rotor_lagrange(rows, motor)
+    # the Lagrange expressions evaluated in float64 (lambdify; substituting into them took a minute per level)
+    args = (*q, *qd, *qdd, *om, *omd)
+    Qf, Pf = sp.lambdify(args, Q, "math"), sp.lambdify(args, P, "math")
+    dP = sp.lambdify(args[:4 * n], sp.Matrix(P).jacobian(omd), "numpy")  # P is linear in ω̇_m: a constant
     outputs = compile_python(build_outputs(PlantStructure(n, level, quantised=False)))
     rng = np.random.default_rng(8)
     for _ in range(3):
@@ -229,17 +233,15 @@ def test_rotor_terms_satisfy_lagrange_on_the_rotor_energy(level: str) -> None:
         Mp = np.triu(Mp) + np.triu(Mp, 1).T
         b = pin.rnea(model, data, qv, qdv, np.zeros(n))
         # the motor accelerations the rotor equations give at the plant's q̈ (P0: γ q̈, the rigid gear)
-        sub = {k: v for ks, vs in ((q, qv), (qd, qdv), (om, omv), (qdd, a)) for k, v in zip(ks, vs, strict=True)}
+        known = (*qv, *qdv, *a, *omv)
         if level == "P0":
-            sub |= dict(zip(omd, GEAR * a, strict=True))
-        else:  # P_i = u_i − τ_Ji/γ is linear in ω̇_m: solve it
-            eqs = [Pi.subs(sub) - (u[i] - tJv[i] / GEAR) for i, Pi in enumerate(P)]
-            sol = sp.solve(eqs, omd)
-            sub |= {k: sol[k] for k in omd}
-        Qv = np.array([float(Qj.subs(sub)) for Qj in Q])
+            omdv = GEAR * a
+        else:  # P_i = u_i − τ_Ji/γ is linear in ω̇_m: P(ω̇_m) = P(0) + (∂P/∂ω̇_m) ω̇_m, solve it
+            omdv = np.linalg.solve(dP(*known), u - tJv / GEAR - np.asarray(Pf(*known, *np.zeros(n)), dtype=float))
+        Qv = np.asarray(Qf(*known, *omdv), dtype=float)
         _close(Mp @ a + b + Qv, tJ, f"{level}: link equations")
         if level == "P0":
-            _close(tJ, GEAR * (u - np.array([float(Pi.subs(sub)) for Pi in P])), "P0: (15) solved for tau_J")
+            _close(tJ, GEAR * (u - np.asarray(Pf(*known, *omdv), dtype=float)), "P0: (15) solved for tau_J")
             # and h_i is the paper's (17) with the world-frame axes at this q (joint_model.interconnection_torque)
             zl, zm = _world_axes(rows, motor, qv)
             h = [float(interconnection_torque(i, IM, zm, zl, list(a), list(qdv))) for i in range(n)]
