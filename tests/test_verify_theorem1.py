@@ -143,3 +143,24 @@ def test_tiny_projection_radius_proves_theorem1(reference_spec, bounds):
     spec = replace_spec(reference_spec, gains__W_bar=(1e-6, 1e-6))
     c = _conds(spec, bounds)
     assert all(x.verdict is Verdict.PROVED for x in c.values())
+
+
+def test_the_enclosure_is_cached_per_expressions_and_layout(reference_spec, model, bounds):
+    """The branch and bound is memoised on what it depends on (the σ'_iv expressions, the Gaussian layout,
+    the tolerance): the searched gains W̄, γ_iv leave it unchanged and it is not recomputed; the basis width
+    β_v changes the expressions and the bound; a cached result is a copy the caller may edit."""
+    from mrm_codegen.verify import theorem1
+
+    tuned = ControllerModel(replace_spec(reference_spec, gains__W_bar=(2e-3, 2e-3), gains__gamma_iv=(5e4, 5e4)))
+    hits = theorem1._enclose.cache_info().hits
+    again = identifier_derivative_bound(tuned, 0)
+    assert theorem1._enclose.cache_info().hits == hits + 1
+    assert (again.sq_lower.mid(), again.sq_upper.mid(), again.boxes) == (
+        bounds[0].sq_lower.mid(), bounds[0].sq_upper.mid(), bounds[0].boxes)
+    again.notes.append("edited")
+    assert "edited" not in identifier_derivative_bound(model, 0).notes
+    wider = ControllerModel(replace_spec(reference_spec, identifier__width=2 * reference_spec.identifier.width))
+    misses = theorem1._enclose.cache_info().misses
+    other = identifier_derivative_bound(wider, 0, rel_tol=1e-3, max_boxes=400)
+    assert theorem1._enclose.cache_info().misses == misses + 1
+    assert lower(other.sq_lower) < 0.8 * lower(bounds[0].sq_lower)  # a wider basis: a smaller best point found

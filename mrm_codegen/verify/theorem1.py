@@ -18,6 +18,8 @@ fails even with S'_lo (no bound of the W̃S' form can satisfy it), UNKNOWN in be
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import heapq
 import itertools
 import math
@@ -145,8 +147,19 @@ def identifier_derivative_bound(model: ControllerModel, i: int, rel_tol: float =
     """Enclose S'² for joint ``i`` (0-based) to a relative width ``rel_tol`` (or ``max_boxes`` boxes)."""
     with precision(PREC):
         exprs, z = sigma_prime_expressions(model, i)
-        obj = _Objective(exprs, z)
-        beta, s, centres = _gaussian_layout(model, i)
+    beta, s, centres = _gaussian_layout(model, i)
+    b = _enclose(tuple(exprs), z, beta, s, tuple(centres), rel_tol, max_boxes)
+    return dataclasses.replace(b, joint=i + 1, n_hidden=model.structure.n_hidden_id, notes=list(b.notes))
+
+
+@functools.lru_cache(maxsize=64)
+def _enclose(exprs: tuple[sp.Expr, ...], z: sp.Symbol, beta: float, s: float, centres: tuple[float, ...],
+             rel_tol: float, max_boxes: int) -> DerivativeBound:
+    """The branch and bound of :func:`identifier_derivative_bound`, a pure function of the σ'_iv expressions
+    (the parameters substituted) and the Gaussian layout: cached, so a joint, spec or tune candidate with the
+    same expressions (the searched gains W̄, α_iv, β_iv, γ_iv do not enter them) is enclosed once per process."""
+    with precision(PREC):
+        obj = _Objective(list(exprs), z)
         reach = TAIL_WIDTHS * math.sqrt(beta)
         z_lo, z_hi = s * (min(centres) - reach), s * (max(centres) + reach)
         tail = _tail_sq_bound(beta, s, centres, z_lo, z_hi)
@@ -197,8 +210,8 @@ def identifier_derivative_bound(model: ControllerModel, i: int, rel_tol: float =
         interior_up = heap[0][3] if heap else best
         sq_upper = arb.max(arb.max(interior_up, tail), best).upper()
         sq_lower = best.lower()
-        return DerivativeBound(i + 1, arb(sq_lower), arb(sq_upper), best_at, boxes, converged,
-                               (z_lo, z_hi), tail, model.structure.n_hidden_id)
+        return DerivativeBound(0, arb(sq_lower), arb(sq_upper), best_at, boxes, converged,
+                               (z_lo, z_hi), tail, len(exprs))
 
 
 # --------------------------------------------------------------------------------------------------
