@@ -2,6 +2,8 @@
 
 - :func:`compile_shared` — ``cc -O2 -fPIC -shared`` into a cache folder keyed by the content hash, so
   a simulation sweep or a test session compiles each distinct source once.
+- :func:`cached_text` — text an emitter builds (C source), kept in the same cache folder under a hash of
+  what it was built from and of this package's sources, so a new process skips rebuilding it.
 - :class:`GeneratedC` — loads such a library with ctypes and exposes each IR function's
   ``<prefix><name>_eval`` entry point as a NumPy-in/NumPy-out call, looping over a leading batch dimension.
 """
@@ -16,7 +18,8 @@ import shutil
 import subprocess
 import tempfile
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from functools import cache
 
 import numpy as np
 
@@ -30,6 +33,46 @@ def _cache_dir() -> pathlib.Path:
     xdg = os.environ.get("XDG_CACHE_HOME")
     base = pathlib.Path(xdg) if xdg else pathlib.Path.home() / ".cache"
     return base / "mrm-codegen"
+
+
+def sources_digest(root: pathlib.Path) -> str:
+    """sha256 of the names and contents of every ``.py`` file under ``root``."""
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+@cache
+def package_digest() -> str:
+    """:func:`sources_digest` of the installed ``mrm_codegen`` package: a cached text is only reused by the
+    code that built it."""
+    return sources_digest(pathlib.Path(__file__).resolve().parents[1])
+
+
+def cached_text(kind: str, key: str, build: Callable[[], str]) -> str:
+    """``build()``, kept in the cache folder (:func:`compile_shared`'s) under a hash of ``kind``, ``key``
+    (what the text depends on, e.g. a structure's repr) and :func:`package_digest`. An entry records the
+    sha256 of its text and is rebuilt when that does not match (a truncated or foreign file is never used);
+    writes are atomic. An unwritable cache folder only costs the rebuild."""
+    digest = hashlib.sha256(f"{kind}\0{key}\0{package_digest()}".encode()).hexdigest()[:32]
+    path = _cache_dir() / "text" / f"{kind}-{digest}.txt"
+    try:
+        head, _, text = path.read_text(encoding="utf-8").partition("\n")
+        if head == "sha256:" + hashlib.sha256(text.encode()).hexdigest():
+            return text
+    except (OSError, UnicodeDecodeError):
+        pass
+    text = build()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write("sha256:" + hashlib.sha256(text.encode()).hexdigest() + "\n" + text)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+    return text
 
 
 def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = None,

@@ -21,7 +21,7 @@ from functools import cache
 import numpy as np
 
 from mrm_codegen.backends.c import STATUS_CODES, emit_c_core, math_kernels
-from mrm_codegen.backends.toolchain import compile_shared
+from mrm_codegen.backends.toolchain import cached_text, compile_shared
 from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.pipeline.inputs import degraded_rule
 from mrm_codegen.plant import PlantStructure, build_outputs, build_rk4, build_sensors
@@ -150,9 +150,13 @@ def _plant_functions_c(ps: PlantStructure) -> str:
     """The plant, sensor and reference functions in C: they depend on the plant's structure only, so one
     emission serves every method, ablation and precision of a run (building and lowering them is the largest
     part of a simulate's set-up cost, docs/benchmarks.md)."""
-    fns = {"plant_rk4": build_rk4(ps), "plant_outputs": build_outputs(ps), "plant_sensors": build_sensors(ps),
-           "reference": build_reference(ps.n)}
-    return "\n".join(emit_c_core(fn, sym, "double", static=True, kernels=SIM_KERNELS) for sym, fn in fns.items())
+    def build() -> str:
+        fns = {"plant_rk4": build_rk4(ps), "plant_outputs": build_outputs(ps), "plant_sensors": build_sensors(ps),
+               "reference": build_reference(ps.n)}
+        return "\n".join(emit_c_core(fn, sym, "double", static=True, kernels=SIM_KERNELS) for sym, fn in fns.items())
+
+    # and kept on disk: a new process (each verify, simulate, tune worker) would spend seconds rebuilding it
+    return cached_text("sim-plant-c", repr(ps), build)
 
 
 _D = ctypes.POINTER(ctypes.c_double)
