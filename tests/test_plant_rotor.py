@@ -18,6 +18,7 @@ below anything physical. A wrong rotor term (the gyroscopic moment dropped, κ t
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import pinocchio as pin
@@ -112,6 +113,18 @@ def test_random_spatial_arm_with_rotors_conserves_energy(level: str, dt: float, 
     assert drift[dt] >= 10 * drift[dt / 2], f"drift does not shrink at RK4's order: {drift}"
 
 
+@functools.cache
+def _planar_lagrange(n: int, length: tuple, mass: tuple, com: tuple, inertia: tuple, g_perp: float) -> tuple:
+    """M(q), C(q, q̇) q̇ and G(q) of the planar arm by Lagrange (tests/planar_lagrange.py), derived once per
+    arm and evaluated in float64 (lambdify; substituting into them took seconds per state)."""
+    links = lagrange.LinkSymbols(length, mass, com, inertia, sp.Float(g_perp))
+    q, qd = sp.symbols(f"q0:{n}"), sp.symbols(f"qd0:{n}")
+    Mq = lagrange.mass_matrix(q, links)
+    Cq = sp.Matrix(lagrange.coriolis_vector(q, qd, Mq))
+    return (sp.lambdify(q, Mq, "numpy"), sp.lambdify((*q, *qd), Cq, "numpy"),
+            sp.lambdify(q, sp.Matrix(lagrange.gravity_vector(q, links)), "numpy"))
+
+
 def _planar_reference(spec, level: str, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """q̈ and τ_J of the plant before issue 12: M, C q̇, G by Lagrange (planar, angles from the horizontal,
     in-plane gravity g·|z × e_z|), rotor coupling κ_ij = z_mi·z_lj of (17) with the spec's axes, no friction."""
@@ -122,14 +135,10 @@ def _planar_reference(spec, level: str, x: np.ndarray, u: np.ndarray) -> tuple[n
     zl = [np.array(axes.unit_axis(z)) for z in spec.robot.z_link]
     zm = [np.array(tilt(axes.unit_axis(z), L.misalignment)) for z in spec.robot.z_motor]
     g_perp = L.gravity * np.linalg.norm(np.cross(zl[0], [0.0, 0.0, 1.0]))
-    links = lagrange.LinkSymbols(L.length, L.mass, L.com, L.inertia, sp.Float(g_perp))
-    q, qd = sp.symbols(f"q0:{n}"), sp.symbols(f"qd0:{n}")
-    Mq = lagrange.mass_matrix(q, links)
-    sub = dict(zip(q, x[0::2 if level == "P0" else 4], strict=True)) | dict(
-        zip(qd, x[1::2 if level == "P0" else 4], strict=True))
-    M = np.array(Mq.subs(sub), dtype=float)
-    bias = np.array([float(c.subs(sub)) for c in lagrange.coriolis_vector(q, qd, Mq)]) + np.array(
-        [float(g.subs(sub)) for g in lagrange.gravity_vector(q, links)])
+    M_f, C_f, G_f = _planar_lagrange(n, tuple(L.length), tuple(L.mass), tuple(L.com), tuple(L.inertia), g_perp)
+    qv, qdv = x[0::2 if level == "P0" else 4], x[1::2 if level == "P0" else 4]
+    M = np.array(M_f(*qv), dtype=float)
+    bias = np.array(C_f(*qv, *qdv), dtype=float).ravel() + np.array(G_f(*qv), dtype=float).ravel()
     kappa = np.array([[float(zm[i] @ zl[j]) if j < i else 0.0 for j in range(n)] for i in range(n)])
     gear, Im = np.array(spec.model.gear), np.array(spec.model.motor_inertia)
     if level == "P0":
@@ -159,12 +168,9 @@ def test_shipped_specs_give_the_planar_plant(name: str, level: str) -> None:
         _close(truth[1::4], qdd, f"{name} {level}: qdd")
         _close(truth[0::4], tJ, f"{name} {level}: tau_J")
         L = spec.plant.links
-        links = lagrange.LinkSymbols(L.length, L.mass, L.com, L.inertia, sp.Float(L.gravity))
-        qs = sp.symbols(f"q0:{n}")
-        sub = dict(zip(qs, q, strict=True))
-        _close(mass_matrix(n, list(q), list(p)), np.array(lagrange.mass_matrix(qs, links).subs(sub), dtype=float),
-               f"{name}: M")
-        _close(gravity(x, p)[0], [float(g.subs(sub)) for g in lagrange.gravity_vector(qs, links)], f"{name}: G")
+        M_f, _, G_f = _planar_lagrange(n, tuple(L.length), tuple(L.mass), tuple(L.com), tuple(L.inertia), L.gravity)
+        _close(mass_matrix(n, list(q), list(p)), np.array(M_f(*q), dtype=float), f"{name}: M")
+        _close(gravity(x, p)[0], np.array(G_f(*q), dtype=float).ravel(), f"{name}: G")
 
 
 def _rotor_lagrange(rows: list[dict], motor) -> tuple:
