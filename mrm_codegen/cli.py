@@ -20,6 +20,12 @@ from pathlib import Path
 from mrm_codegen import __version__, interrupts, output
 from mrm_codegen.errors import UserError
 from mrm_codegen.interrupts import Terminated
+from mrm_codegen.options import BOTH, MATH_CHOICES, MathLib, Options, Precision, TargetName
+
+#: argparse's choices as plain strings (its error message prints their repr, which docs/reliability.md shows)
+PRECISION_CHOICES = tuple(str(p) for p in Precision)
+MATH_CLI_CHOICES = tuple(str(m) for m in MATH_CHOICES)
+TARGET_CHOICES = tuple(str(t) for t in TargetName)
 
 
 def _one_line(text: str) -> str:
@@ -113,12 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "NumPy module and manifest.json from a spec. The output is byte-for-byte reproducible.")
     gen.add_argument("--spec", default=None, help=SPEC_HELP)
     gen.add_argument("--out", default="generated", help="output folder (default: %(default)s)")
-    gen.add_argument("--precision", choices=("double", "single", "both"), default="both",
+    gen.add_argument("--precision", choices=(*PRECISION_CHOICES, BOTH), default=BOTH,
                      help="C floating-point precision: double, single (float32) or both (default: %(default)s)")
-    gen.add_argument("--target", choices=("host", "cortex-m4f", "cortex-m7"), default="host",
+    gen.add_argument("--target", choices=TARGET_CHOICES, default=str(TargetName.HOST),
                      help="also write a CMake toolchain file and Makefile rules for arm-none-eabi-gcc "
                           "(cortex-m4f: the float32 library; cortex-m7: both) (default: %(default)s)")
-    gen.add_argument("--math", choices=("libm", "kernels"), default="libm",
+    gen.add_argument("--math", choices=MATH_CLI_CHOICES, default=str(MathLib.LIBM),
                      help="exp, tan, fmin, fmax in the C: libm (math.h) or kernels (inline functions written "
                           "with the code, error bounds proven in docs/accuracy.md) (default: %(default)s)")
 
@@ -155,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "tuned once, on the spec's seed) and add Table 2 over the seeds with 95%% intervals and "
                           "paired Wilcoxon tests to table2.md and metrics.json; figures of the first seed "
                           "(default: %(default)s)")
-    sim.add_argument("--precision", choices=("double", "single"), default="double",
+    sim.add_argument("--precision", choices=PRECISION_CHOICES, default=str(Precision.DOUBLE),
                      help="controller precision: double, or single (the float32 generated library, on the same "
                           "double plant; the baselines stay double) (default: %(default)s)")
     sim.add_argument("--faults", default=None, metavar="FILE",
@@ -172,10 +178,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "the PyPI package fmpy. docs/fmu.md describes the variables and the timing.")
     fmu.add_argument("--spec", default=None, help=SPEC_HELP)
     fmu.add_argument("--out", default="fmu", help="output folder (default: %(default)s)")
-    fmu.add_argument("--precision", choices=("double", "single"), default="double",
+    fmu.add_argument("--precision", choices=PRECISION_CHOICES, default=str(Precision.DOUBLE),
                      help="the controller library inside the FMU: double, or single (float32; the FMI "
                           "variables stay Real) (default: %(default)s)")
-    fmu.add_argument("--math", choices=("libm", "kernels"), default="libm",
+    fmu.add_argument("--math", choices=MATH_CLI_CHOICES, default=str(MathLib.LIBM),
                      help="the library's exp, tan, fmin, fmax: libm or the generated kernels, as for generate "
                           "(default: %(default)s)")
 
@@ -278,7 +284,8 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "generate":
             from mrm_codegen.generate import run_generate
 
-            return run_generate(args.spec, args.out, args.precision, args.target, args.math)
+            opts = Options.parse(args.precision, args.math, args.target, both=True)
+            return run_generate(args.spec, args.out, opts)
         if args.command == "verify":
             from mrm_codegen.verify import run_verify
 
@@ -286,7 +293,7 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "fmu":
             from mrm_codegen.fmu import run_fmu
 
-            return run_fmu(args.spec, args.out, args.precision, math=args.math)
+            return run_fmu(args.spec, args.out, Options.parse(args.precision, args.math))
         if args.command == "sweep":
             from mrm_codegen.tune.sweep import run_sweep
 
@@ -300,8 +307,8 @@ def _run(argv: Sequence[str] | None) -> int:
         if args.command == "simulate":
             from mrm_codegen.simulate import run_simulate
 
-            return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet, args.precision,
-                                args.faults, args.seeds)
+            return run_simulate(args.spec, args.out, args.method, args.duration, args.quiet,
+                                Options.parse(args.precision).precision, args.faults, args.seeds)
     except UserError as exc:
         sys.stderr.write(f"mrm-codegen: error: {_one_line(str(exc))}\n")
         return exc.exit_code

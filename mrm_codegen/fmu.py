@@ -32,6 +32,7 @@ from mrm_codegen.backends import c
 from mrm_codegen.backends.c import fmi
 from mrm_codegen.backends.toolchain import compile_shared
 from mrm_codegen.errors import UserError
+from mrm_codegen.options import MathLib, Options, Precision
 from mrm_codegen.pipeline import build
 from mrm_codegen.pipeline.inputs import degraded_rule
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
@@ -41,7 +42,6 @@ from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec
 
 RECORD = output.RECORDS["fmu"]
-PRECISIONS = ("double", "single")
 HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 #: compiler flags of the FMU binary: those of the tests' host builds (the simulation's add -ffp-contract=off,
 #: ``simulate/generated.py`` SIM_FLAGS)
@@ -71,18 +71,17 @@ def host_platform() -> str:
                     "only; expected a linux x86_64 host (the FMU's sources/ can be compiled elsewhere)")
 
 
-def model_name(precision: str) -> str:
+def model_name(precision: Precision) -> str:
     return c.LIBRARY_NAMES[precision][0]
 
 
-def fmu_members(spec: Spec, precision: str = "double", *, spec_label: str = "", math: str = "libm"
-                ) -> dict[str, bytes]:
+def fmu_members(spec: Spec, precision: Precision | str = Precision.DOUBLE, *, spec_label: str = "",
+                math: MathLib | str = MathLib.LIBM) -> dict[str, bytes]:
     """Every member of the FMU archive (path inside the zip → bytes), the compiled binary included;
-    ``math``: the library's libm calls or the generated kernels (``generate --math``, docs/accuracy.md)."""
-    if precision not in PRECISIONS:
-        raise UserError(f"--precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
-    if math not in c.MATH_MODES:
-        raise UserError(f"--math {math!r}: expected one of {', '.join(c.MATH_MODES)}")
+    ``math``: the library's libm calls or the generated kernels (``generate --math``, docs/accuracy.md).
+    The two options may be members or their spellings (parsed here once)."""
+    opts = Options.parse(precision, math)
+    precision, math = opts.precision, opts.math
     headers = fmi_headers()
     plat = host_platform()
     st = Structure.from_spec(spec)
@@ -123,12 +122,11 @@ def zip_bytes(members: dict[str, bytes]) -> bytes:
     return buf.getvalue()
 
 
-def run_fmu(spec_path: str | None, out_dir: str, precision: str = "double", quiet: bool = False,
-            math: str = "libm") -> int:
+def run_fmu(spec_path: str | None, out_dir: str, opts: Options, quiet: bool = False) -> int:
+    """``opts``: parsed once by the CLI (:meth:`Options.parse`); its precision and math mode."""
+    precision, math = opts.precision, opts.math
     out = Path(out_dir)
     output.check_out(out, out_dir, RECORD)  # before any work
-    if precision not in PRECISIONS:
-        raise UserError(f"--precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
     spec = load_valid_spec(spec_path)
     fmi_headers()  # a missing package is a user error before the build
     members = fmu_members(spec, precision, math=math)
@@ -147,7 +145,7 @@ def run_fmu(spec_path: str | None, out_dir: str, precision: str = "double", quie
                 "headers": f"fmpy {metadata.version('fmpy')} (fmpy/c-code, 2-clause BSD, Modelica Association)",
                 "members": sorted(members)},
     }
-    if math != "libm":  # recorded only when not the default, so a default build's record stays as it was
+    if not math.is_default:  # recorded only when not the default, so a default build's record stays as it was
         doc["fmi"]["math"] = math
 
     def fill(stage: Path) -> None:

@@ -30,6 +30,7 @@ from mrm_codegen.backends.c import math_kernels, prepared, targets
 from mrm_codegen.backends.c.build_system import build_system_files
 from mrm_codegen.backends.schedule import Program
 from mrm_codegen.errors import UserError
+from mrm_codegen.options import MathLib, Options, Precision
 from mrm_codegen.pipeline import build, inputs
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
@@ -38,7 +39,7 @@ from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec
 
-BASENAME = c.LIBRARY_NAMES["double"][0]
+BASENAME = c.LIBRARY_NAMES[Precision.DOUBLE][0]
 PREFIX = {prec: prefix for prec, (_, prefix) in c.LIBRARY_NAMES.items()}
 FILE_BASE = {prec: base for prec, (base, _) in c.LIBRARY_NAMES.items()}
 NUMPY_PREFIX = "mrm_"
@@ -47,20 +48,13 @@ BUDGET_SAMPLES = 256
 BUDGET_SEED = 20240613
 
 
-def _precisions(precision: str) -> list[str]:
-    table = {"double": ["double"], "single": ["single"], "both": ["double", "single"]}
-    if precision not in table:
-        raise UserError(f"--precision = {precision!r}: expected one of double, single, both")
-    return table[precision]
-
-
 def _sig2(x: float) -> float:
     """Two significant digits: the budgets are estimates, and fewer digits keep them machine-stable."""
     return float(f"{x:.2g}")
 
 
 def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Spec, module: types.ModuleType,
-                  single: bool, params: list[float] | None = None, math: str = "libm"
+                  single: bool, params: list[float] | None = None, math: MathLib = MathLib.LIBM
                   ) -> dict[str, list[list[dict]]]:
     """Per function, output port and signal: the rounding-error budget of each precision and the
     float32 error measured by running the generated NumPy code in float32 against float64.
@@ -76,7 +70,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
     """
     pv = list(params) if params is not None else param_values(spec)
     rng = np.random.default_rng(BUDGET_SEED)
-    precs = [("double", accuracy.U_DOUBLE)] + ([("single", accuracy.U_SINGLE)] if single else [])
+    precs = [(Precision.DOUBLE, accuracy.U_DOUBLE)] + ([(Precision.SINGLE, accuracy.U_SINGLE)] if single else [])
     out: dict[str, list[list[dict]]] = {}
     for fn in fns:
         draws = rng.random((BUDGET_SAMPLES, inputs.n_draws(fn)))
@@ -94,7 +88,7 @@ def error_budgets(fns: list[Function], programs: Mapping[str, Program], spec: Sp
                     for name, u in precs:
                         r = box_bound.bound_over_box(fn, expr, decl, u, math_mode=math)
                         e[f"{name}_bound"] = budget.round_up(r.bound)
-                        if name == "single" and r.best_point:
+                        if name is Precision.SINGLE and r.best_point:
                             x = [a[:1].copy() for a in ins]
                             for sym, v in r.best_point.items():
                                 x[where[sym][0]][0, where[sym][1]] = v
@@ -133,7 +127,7 @@ def _budget_summary(entries: list[dict]) -> dict[str, float]:
     """Largest budget of a port's signals per key; a "_bound" only if every signal has one (a maximum
     that includes an estimate is an estimate)."""
     summary: dict[str, float] = {}
-    for name in ("double", "single"):
+    for name in Precision:
         vals = [e.get(f"{name}_bound", e.get(f"{name}_sampled")) for e in entries]
         if None in vals:
             continue
@@ -172,24 +166,26 @@ def _port_json(port, budgets: list[dict] | None = None) -> dict:
     return {"name": port.name, "size": port.size, "description": port.description, "signals": signals}
 
 
-def _target(name: str, precs: list[str]) -> targets.Target | None:
-    if name not in targets.TARGETS:
-        raise UserError(f"--target = {name!r}: expected one of {', '.join(targets.TARGETS)}")
-    t = targets.TARGETS[name]
-    if t is not None and not set(t.precisions) & set(precs):
-        raise UserError(f"--target {name} runs the {' or '.join(t.precisions)} library only: "
-                        f"expected --precision {'single or both' if t.precisions == ('single',) else 'any'}")
+def _target(opts: Options) -> targets.Target | None:
+    t = targets.TARGETS[opts.target]
+    if t is not None and not set(t.precisions) & set(opts.precisions):
+        raise UserError(f"--target {opts.target} runs the {' or '.join(t.precisions)} library only: expected "
+                        f"--precision {'single or both' if t.precisions == (Precision.SINGLE,) else 'any'}")
     return t
 
 
-def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, target: str = "host",
-                math: str = "libm") -> dict[str, bytes]:
-    """Every generated file (relative path → bytes), manifest included; ``target`` adds its build files
-    (:mod:`mrm_codegen.backends.c.targets`) and a ``target`` entry to the manifest; ``math = "kernels"``
+def build_files(spec: Spec, spec_file: Path, precision: str | Precision, shipped: bool, target: str = "host",
+                math: str | MathLib = MathLib.LIBM) -> dict[str, bytes]:
+    """:func:`files_for` the options' spellings (or members), parsed here once."""
+    return files_for(spec, spec_file, Options.parse(precision, math, target, both=True), shipped)
+
+
+def files_for(spec: Spec, spec_file: Path, opts: Options, shipped: bool) -> dict[str, bytes]:
+    """Every generated file (relative path → bytes), manifest included; ``opts.target`` adds its build files
+    (:mod:`mrm_codegen.backends.c.targets`) and a ``target`` entry to the manifest; ``opts.math`` kernels
     has the C call the generated exp kernel (``c.MATH_MODES``) and adds a ``c.math`` entry to the manifest."""
-    precs = _precisions(precision)
-    _check_math(math)
-    tgt = _target(target, precs)
+    precs, math = list(opts.precisions), opts.math
+    tgt = _target(opts)
     st = Structure.from_spec(spec)
     init, step = build.controller_functions(st)
     fns = build.library_functions(st)
@@ -214,7 +210,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
 
     module = types.ModuleType(f"_{BASENAME}_budget")
     exec(compile(np_text, f"numpy/{BASENAME}.py", "exec"), module.__dict__)  # noqa: S102 - our own output
-    budgets = error_budgets(fns, programs, spec, module, "single" in precs, defaults, math)
+    budgets = error_budgets(fns, programs, spec, module, opts.has_single, defaults, math)
 
     data = {name: text.encode("utf-8") for name, text in files.items()}
     manifest = {
@@ -225,7 +221,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
         "c": {
             "standard": "C99, #include <math.h> and <stdint.h> only; no heap, no mutable globals, no VLAs; reentrant",
             "libraries": {p: {"header": f"c/{FILE_BASE[p]}.h", "source": f"c/{FILE_BASE[p]}.c",
-                              "prefix": PREFIX[p], "real": "double" if p == "double" else "float"}
+                              "prefix": PREFIX[p], "real": p.c_type}
                           for p in precs},
             "build": {"make": "c/Makefile", "cmake": "c/CMakeLists.txt", "example": "c/main.c",
                       "static_library": f"lib{bases[0]}.a", "shared_library": f"lib{bases[0]}.so",
@@ -245,7 +241,7 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
             "divisor_params_range": list(contract.DIVISOR_RANGE),
             "divisor_params_why": {cp.name: cp.why for cp in checked},
             "casadi_abi": {"casadi_real": {p: c.CASADI_REAL for p in precs},
-                           "computes_in": {p: ("double" if p == "double" else "float") for p in precs},
+                           "computes_in": {p: p.c_type for p in precs},
                            "conversion": "where computes_in differs from casadi_real, each entry rounds its inputs "
                                          "to computes_in in a local array and widens the results back (exactly), "
                                          "so it returns that library's values; it does not use w (sz_w = 0)",
@@ -297,10 +293,10 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
             "outputs": [_port_json(p, b[k]) for k, p in enumerate(fn.outputs)],
             "transcendental_calls": programs[fn.name].transcendental_calls(),
         })
-    if math == "kernels":
+    if math is MathLib.KERNELS:
         manifest["c"]["math"] = math_kernels.manifest_entry(precs)
         manifest["error_budget"]["method"] = manifest["error_budget"]["method"].replace(
-            math_kernels.BUDGET_FUNCTIONS["libm"], math_kernels.BUDGET_FUNCTIONS["kernels"])
+            math_kernels.BUDGET_FUNCTIONS[MathLib.LIBM], math_kernels.BUDGET_FUNCTIONS[MathLib.KERNELS])
     manifest["error_budget"]["summary"] = {
         fn.name: {port.name: _budget_summary(budgets[fn.name][k]) for k, port in enumerate(fn.outputs)}
         for fn in (step, init)}
@@ -309,8 +305,8 @@ def build_files(spec: Spec, spec_file: Path, precision: str, shipped: bool, targ
     return data
 
 
-def _target_resources(t: targets.Target, spec: Spec, step: Function, files: Mapping[str, str], precs: list[str]
-                      ) -> dict[str, object]:
+def _target_resources(t: targets.Target, spec: Spec, step: Function, files: Mapping[str, str],
+                      precs: list[Precision]) -> dict[str, object]:
     """The manifest's resource fields of ``t``. With the cross toolchain, newlib and QEMU installed:
     ``resources_status`` "measured" and ``resources``, the report of each library the target runs
     (backends/resources.py; instructions per step counted over the spec's reference with ideal tracking).
@@ -326,7 +322,7 @@ def _target_resources(t: targets.Target, spec: Spec, step: Function, files: Mapp
                                       spec.model.gear, spec.controller.sample_period, resources.COUNT_STEPS)
     sources = {name.removeprefix("c/"): text for name, text in files.items()
                if name.startswith("c/") and name.endswith((".c", ".h"))}
-    libs = [(FILE_BASE[p], PREFIX[p], "double" if p == "double" else "float") for p in precs if p in t.precisions]
+    libs = [(FILE_BASE[p], PREFIX[p], p.c_type) for p in precs if p in t.precisions]
     sizes = {name: step.port(name).size for name in ("state", "u", "diag")}
     return {"resources_status": "measured", "resources": resources.target_resources(
         t, sources, libs, sizes, meas, ref, spec.controller.sample_period)}
@@ -350,25 +346,20 @@ def write_atomic(out: Path, files: Mapping[str, bytes], shown: str) -> None:
     output.replace_folder(out, shown, RECORD, fill)
 
 
-def _check_math(math: str) -> None:
-    if math not in c.MATH_MODES:
-        raise UserError(f"--math = {math!r}: expected one of {', '.join(c.MATH_MODES)}")
-
-
-def run_generate(spec_path: str | None, out_dir: str, precision: str, target: str = "host",
-                 math: str = "libm") -> int:
-    tgt = _target(target, _precisions(precision))
-    _check_math(math)
+def run_generate(spec_path: str | None, out_dir: str, opts: Options) -> int:
+    """``opts``: parsed once by the CLI (:meth:`Options.parse` with ``both``)."""
+    tgt = _target(opts)
     out = Path(out_dir)
     output.check_out(out, str(out_dir), RECORD)  # before any work: fail in well under a second
     spec = load_valid_spec(spec_path)
     spec_file = Path(spec_path) if spec_path is not None else shipped_spec_path()
-    files = build_files(spec, spec_file, precision, shipped=spec_path is None, target=target, math=math)
+    files = files_for(spec, spec_file, opts, shipped=spec_path is None)
     write_atomic(out, files, out_dir)
     entry = json.loads(files["manifest.json"]).get("target", {}).get("resources_not_measured")
     if entry is not None:  # not an error: the sources are written, another machine can build and measure them
         sys.stderr.write(f"mrm-codegen: note: {entry['note']}\n")
-    where = ("" if tgt is None else f", target {target}") + ("" if math == "libm" else f", math {math}")
+    where = (("" if tgt is None else f", target {opts.target}")
+             + ("" if opts.math.is_default else f", math {opts.math}"))
     sys.stdout.write(f"mrm-codegen: wrote {len(files)} files to {out_dir} (spec '{spec.meta.name}', "
-                     f"precision {precision}{where})\n")
+                     f"precision {opts.precision_spelling}{where})\n")
     return 0

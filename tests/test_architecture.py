@@ -32,6 +32,7 @@ PACKAGE = ROOT / "mrm_codegen"
 #: of the built functions.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("", "errors", "interrupts", "progress", "specs"),
+    ("options",),
     ("spec",),
     ("symbolic",),
     ("backends", "plant"),
@@ -47,9 +48,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 #: Outside their own package the back ends import only these modules: ``symbolic/ir.py`` says back ends never
 #: see the spec, so a back end is given a ``Function`` and numbers, not a ``Spec``. The IR contract is the
 #: Function (``ir``), its closed operator set (``operators``) and the interpreter base every consumer derives
-#: its rules from (``interpret``).
+#: its rules from (``interpret``). ``options``: the typed precision and math mode a back end prints in (issue 23:
+#: the back ends take the enum, not a string they would re-check).
 BACKENDS_SEE = frozenset({"mrm_codegen.symbolic.ir", "mrm_codegen.symbolic.operators",
-                          "mrm_codegen.symbolic.interpret", "mrm_codegen.errors"})
+                          "mrm_codegen.symbolic.interpret", "mrm_codegen.errors", "mrm_codegen.options"})
 
 #: (importer, imported) → why it is still allowed. Remove an entry when its import is gone.
 EXCEPTIONS: dict[tuple[str, str], str] = {}

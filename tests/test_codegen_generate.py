@@ -15,6 +15,7 @@ import pytest
 from mrm_codegen import generate, validation
 from mrm_codegen.cli import main
 from mrm_codegen.errors import UserError
+from mrm_codegen.options import Options
 from mrm_codegen.spec import shipped_spec_path, spec_sha256
 
 pytestmark = [pytest.mark.compile, pytest.mark.cli]
@@ -172,7 +173,7 @@ def test_failure_while_writing_keeps_previous_output(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Path, "write_bytes", flaky)
     with pytest.raises(UserError, match="No space left"):
-        generate.run_generate(None, str(out), "double")
+        generate.run_generate(None, str(out), Options.parse("double", both=True))
     monkeypatch.undo()
     assert _tree(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["gen"]  # no temporary folders left
@@ -194,7 +195,7 @@ def test_interrupt_while_writing_keeps_previous_output(tmp_path, monkeypatch):
 
     monkeypatch.setattr(os, "replace", boom)
     with pytest.raises(KeyboardInterrupt):
-        generate.run_generate(None, str(out), "double")
+        generate.run_generate(None, str(out), Options.parse("double", both=True))
     monkeypatch.undo()
     assert _tree(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["gen"]

@@ -22,6 +22,7 @@ import numpy as np
 import sympy as sp
 
 from mrm_codegen.backends import exp_bound, tan_bound
+from mrm_codegen.options import MathLib, Precision
 from mrm_codegen.symbolic.interpret import Interpreter, unary
 from mrm_codegen.symbolic.ir import Function
 
@@ -32,23 +33,26 @@ U_SINGLE = 2.0**-24
 LIB_U = 8.0
 
 
-def library_u(name: str, u: float, math: str = "libm") -> float:
+def precision_of(u: float) -> Precision:
+    """The format whose unit roundoff is ``u`` (the budgets are parameterised by u)."""
+    return Precision.DOUBLE if u == U_DOUBLE else Precision.SINGLE
+
+
+def library_u(name: str, u: float, math: MathLib | str = MathLib.LIBM) -> float:
     """Relative error allowance of one library call ``name`` in unit roundoff ``u`` (times |f(a)|):
     ``LIB_U``·u, or with ``math = "kernels"`` the generated kernels' proven bounds: ``exp``
     (:func:`mrm_codegen.backends.exp_bound.bound_u`; its subnormal half-ulp is the ``eta`` every call adds) and
     ``tan`` for arguments within :func:`mrm_codegen.backends.tan_bound.domain` (beyond it the kernel calls
     libm: a caller with such an argument uses ``LIB_U``, see :func:`tan_u`)."""
-    if math == "kernels" and name in ("exp", "tan"):
-        return (exp_bound if name == "exp" else tan_bound).bound_u("double" if u == U_DOUBLE else "single") * u
-    if math not in ("libm", "kernels"):
-        raise ValueError(f"math = {math!r}: expected libm or kernels")
+    if MathLib.parse(math, "math") is MathLib.KERNELS and name in ("exp", "tan"):
+        return (exp_bound if name == "exp" else tan_bound).bound_u(precision_of(u)) * u
     return LIB_U * u
 
 
 def tan_u(a: np.ndarray, u: float, math: str = "libm") -> np.ndarray:
     """The allowance of a tan call at argument(s) ``a``: the kernel's bound inside its proven domain,
     ``LIB_U``·u outside (the kernel's libm path)."""
-    inside = np.abs(a) <= tan_bound.domain("double" if u == U_DOUBLE else "single")
+    inside = np.abs(a) <= tan_bound.domain(precision_of(u))
     return np.where(inside, library_u("tan", u, math), LIB_U * u)
 #: absolute error of one rounding at the bottom of the range (gradual underflow), per precision
 _ETA = {U_DOUBLE: 2.0**-1074, U_SINGLE: 2.0**-149}

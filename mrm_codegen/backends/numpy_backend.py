@@ -17,6 +17,7 @@ from sympy.printing.numpy import NumPyPrinter
 
 from mrm_codegen.backends.printing import ArithmeticMixin, ascii_text, format_literal
 from mrm_codegen.backends.schedule import Program, lower
+from mrm_codegen.options import Precision
 from mrm_codegen.symbolic.ir import Function
 
 _NP = {"exp": "np.exp", "tan": "np.tan", "atan": "np.arctan", "tanh": "np.tanh", "sqrt": "np.sqrt",
@@ -31,7 +32,7 @@ class NumpyPrinter(ArithmeticMixin, NumPyPrinter):
         super().__init__({"fully_qualified_modules": False, "order": "none"})
 
     def literal(self, value: sp.Expr | float) -> str:
-        return format_literal(value, "double")
+        return format_literal(value, Precision.DOUBLE)
 
     def call(self, name: str, args: list[sp.Expr]) -> str:
         return f"{_NP[name]}({', '.join(self._print(a) for a in args)})"
@@ -89,7 +90,7 @@ def emit_module(functions: Sequence[Function], prefix: str, banner: Sequence[str
           '"""', "", "import numpy as np", "",
           "#: the spec's parameter values (the params port of init/step), as in the C initializer",
           "DEFAULT_PARAMS = np.array(["]
-    lits = [format_literal(v, "double") for v in default_params]
+    lits = [format_literal(v, Precision.DOUBLE) for v in default_params]
     for k in range(0, len(lits), 6):
         L.append("    " + ", ".join(lits[k:k + 6]) + ",")
     L += ["])", "",

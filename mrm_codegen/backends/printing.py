@@ -16,15 +16,16 @@ from collections.abc import Sequence
 import numpy as np
 import sympy as sp
 
+from mrm_codegen.options import Precision
 from mrm_codegen.symbolic.operators import ELEMENTARY
 
 
-def format_literal(value: sp.Expr | float, precision: str) -> str:
-    """Round-trip literal of ``value`` rounded once to ``precision`` ("double" or "single"), no suffix."""
+def format_literal(value: sp.Expr | float, precision: Precision) -> str:
+    """Round-trip literal of ``value`` rounded once to ``precision``, no suffix."""
     x = float(sp.N(value, 40)) if isinstance(value, sp.Basic) else float(value)
     if not math.isfinite(x):
         raise ValueError(f"non-finite constant {value}")
-    v = np.float32(x) if precision == "single" else np.float64(x)
+    v = np.float64(x) if precision is Precision.DOUBLE else np.float32(x)
     a = abs(float(v))
     if a == 0.0:
         return "0.0"

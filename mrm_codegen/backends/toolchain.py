@@ -20,6 +20,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from mrm_codegen.options import Precision
 from mrm_codegen.symbolic.ir import Function
 
 
@@ -81,11 +82,13 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
 
 
 class GeneratedC:
-    def __init__(self, path: pathlib.Path | str, functions: Sequence[Function], precision: str = "double",
+    def __init__(self, path: pathlib.Path | str, functions: Sequence[Function],
+                 precision: Precision | str = Precision.DOUBLE,
                  prefix: str = "mrm_", suffix: str = "_eval") -> None:
         self.lib = ctypes.CDLL(str(path))
-        self.dtype = np.float64 if precision == "double" else np.float32
-        ctype = ctypes.c_double if precision == "double" else ctypes.c_float
+        double = Precision.parse(precision, "precision") is Precision.DOUBLE
+        self.dtype = np.float64 if double else np.float32
+        ctype = ctypes.c_double if double else ctypes.c_float
         self._ptr = ctypes.POINTER(ctype)
         self.functions = {fn.name: fn for fn in functions}
         self._symbols = {}

@@ -29,6 +29,7 @@ from mrm_codegen.backends import c, contract, numpy_backend, prepare
 from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.backends.schedule import Program, lower
 from mrm_codegen.errors import UserError
+from mrm_codegen.options import MathLib, Precision
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic import baseline
 from mrm_codegen.symbolic.components import build_components
@@ -84,21 +85,23 @@ def programs(st: Structure) -> Mapping[str, Program]:
 
 
 @cache
-def _library(st: Structure, default_params: tuple[float, ...], precision: str, banner: tuple[str, ...],
-             degraded: DegradedRule, declared: _Declared, math: str) -> dict[str, str]:
+def _library(st: Structure, default_params: tuple[float, ...], precision: Precision, banner: tuple[str, ...],
+             degraded: DegradedRule, declared: _Declared, math: MathLib) -> dict[str, str]:
     init, step = controller_functions(st)
     return c.emit_controller_library(step, init, component_functions(st), list(default_params), precision,
                                      degraded=degraded, banner=banner, programs=programs(st), math=math)
 
 
-def controller_library(st: Structure, default_params: Sequence[float], precision: str,
-                       banner: Sequence[str] = (), *, degraded: DegradedRule, math: str = "libm") -> dict[str, str]:
+def controller_library(st: Structure, default_params: Sequence[float], precision: Precision | str,
+                       banner: Sequence[str] = (), *, degraded: DegradedRule,
+                       math: MathLib | str = MathLib.LIBM) -> dict[str, str]:
     """The C library of one precision (``c.LIBRARY_NAMES``): header and source text by file name, with
     ``default_params`` in its initializer and ``degraded`` the flat API's degraded mode (the spec's
     ``[degraded]`` table, :func:`mrm_codegen.pipeline.inputs.degraded_rule`). ``generate`` writes it,
     ``simulate`` and ``fmu`` compile it. ``math``: ``libm`` or ``kernels`` (``c.MATH_MODES``), or the simulation's
     ``deterministic`` (``backends/c/math_kernels.py``)."""
-    return _library(st, tuple(default_params), precision, tuple(banner), degraded, joint_param_fields(), math)
+    return _library(st, tuple(default_params), Precision.parse(precision, "precision"), tuple(banner), degraded,
+                    joint_param_fields(), MathLib.parse(math, "math", internal=True))
 
 
 def prepared_split(st: Structure) -> prepare.Split:

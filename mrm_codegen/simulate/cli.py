@@ -29,6 +29,7 @@ from pathlib import Path
 
 from mrm_codegen import __version__, output
 from mrm_codegen.errors import UserError
+from mrm_codegen.options import Precision
 from mrm_codegen.progress import stage
 from mrm_codegen.simulate import metrics as mx
 from mrm_codegen.simulate import seeds as sd
@@ -71,18 +72,17 @@ def _write_atomic(out: Path, shown: str, doc: dict, table2: str, writer) -> None
     output.replace_folder(out, shown, RECORD, fill)
 
 
-#: the controller precisions of ``--precision`` (the generated libraries' names: ``backends.c.LIBRARY_NAMES``)
-PRECISIONS = ("double", "single")
 
 
 def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", duration: float | None = None,
-                 quiet: bool = False, precision: str = "double", faults: str | None = None, seeds: int = 1) -> int:
+                 quiet: bool = False, precision: Precision | str = Precision.DOUBLE, faults: str | None = None,
+                 seeds: int = 1) -> int:
+    """``precision``: the CLI's parsed member (or its spelling, for a Python caller: parsed here once)."""
+    precision = Precision.parse(precision)
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise UserError(f"--seeds {seeds!r}: expected a positive whole number of collision seeds")
     if method not in SELECT:
         raise UserError(f"--method {method!r}: expected one of {', '.join(SELECT)}")
-    if precision not in PRECISIONS:
-        raise UserError(f"--precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise UserError(f"--duration {duration!r}: expected a positive, finite number of seconds")
     out = Path(out_dir)
@@ -103,7 +103,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
     from mrm_codegen.symbolic.baseline import BOUNDARY_LAYER
 
     scen = {}
-    prec: dict[str, str] = {}  # controller precision of each run
+    prec: dict[str, Precision] = {}  # controller precision of each run
     tuning = st_tuning = None
     diverged: dict[str, Divergence] = {}
     for name, m, abl in runs:
@@ -123,7 +123,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                                                      f"{d.reason}")
                 continue
         # the collision-free twin of the proposed run gives the Fig. 5 analogue
-        prec[name] = precision if m == "proposed" else "double"
+        prec[name] = precision if m == "proposed" else Precision.DOUBLE
         scen[name] = (make_scenario(spec, m, duration, abl, None, gains),
                       make_scenario(collision_free(spec), m, duration, abl, None, gains) if name == "proposed"
                       else None)
@@ -181,7 +181,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         "collisions": [[p.t0, p.duration, p.joint, p.amplitude] for p in first.pulses],
     }
     note = None
-    if precision != "double":  # recorded only when not the default, so a double run's files stay as they were
+    if not precision.is_default:  # recorded only when not the default, so a double run's files stay as they were
         settings["controller_precision"] = {"proposed": "single (float32 library mrm_f32_*, double plant)",
                                             "baseline": "double", "super_twisting": "double"}
         note = ("Controller precision: the proposed method and its ablations run the **float32** generated "
@@ -243,7 +243,7 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
                   writer)
     problems = sd.problem_lines(names, seed_ids, records)
     if not quiet:
-        what = "" if precision == "double" else f" ({precision} precision)"
+        what = "" if precision.is_default else f" ({precision} precision)"
         on = "" if seeds == 1 else f" on {seeds} collision seeds ({seed_ids[0]}-{seed_ids[-1]})"
         print(f"simulate: {', '.join(names)} over {first.duration:g} s{on}{what} -> {out}")
         lost = [n for n in names if any(sd.LOST in r["status"].values() for r in records[n])]

@@ -22,6 +22,7 @@ from mrm_codegen.backends import c, numpy_backend
 from mrm_codegen.backends.c import math_kernels
 from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.errors import UserError
+from mrm_codegen.options import MathLib, Precision
 from mrm_codegen.pipeline import build
 from mrm_codegen.symbolic.layout import Structure
 
@@ -115,7 +116,7 @@ static int ctrl_step(const double* state, const double* meas, const double* ref,
 """
 
 #: the glue of each precision of the generated library (the keys of ``c.LIBRARY_NAMES``)
-GLUE = {"double": FLAT_GLUE, "single": FLAT_GLUE_F32}
+GLUE = {Precision.DOUBLE: FLAT_GLUE, Precision.SINGLE: FLAT_GLUE_F32}
 PRECISIONS = tuple(GLUE)
 
 #: glue for functions printed one by one (the baseline): they cannot fail
@@ -143,8 +144,8 @@ class LibraryValues:
     degraded: DegradedRule | None
 
 
-def proposed_library(st: Structure, values: LibraryValues, precision: str = "double", math: str = "libm"
-                     ) -> dict[str, str]:
+def proposed_library(st: Structure, values: LibraryValues, precision: Precision | str = Precision.DOUBLE,
+                     math: MathLib | str = MathLib.LIBM) -> dict[str, str]:
     """``mrm_aci.h`` / ``mrm_aci.c`` (double) or ``mrm_aci_f32.h`` / ``.c`` (single), as ``generate`` writes
     them (``math="libm"``); the loop compiles them with :data:`SIM_MATH`."""
     if values.degraded is None:
@@ -152,16 +153,15 @@ def proposed_library(st: Structure, values: LibraryValues, precision: str = "dou
     return build.controller_library(st, values.params, precision, BANNER, degraded=values.degraded, math=math)
 
 
-def controller_c(st: Structure, method: str, values: LibraryValues, precision: str = "double"
+def controller_c(st: Structure, method: str, values: LibraryValues, precision: Precision | str = Precision.DOUBLE
                  ) -> tuple[dict[str, str], str]:
     """(extra source files, C text defining ``ctrl_init`` and ``ctrl_step``) for the loop, with the deterministic
     math (:data:`SIM_MATH`: the library's own kernels; the baseline calls the loop file's, :data:`SIM_KERNELS`).
     ``precision`` selects the generated library (the baseline, not a generated product, is double only)."""
-    if precision not in GLUE:
-        raise UserError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
+    precision = Precision.parse(precision, "precision")
     if method == "proposed":
         return proposed_library(st, values, precision, SIM_MATH), GLUE[precision]
-    if precision != "double":
+    if not precision.is_default:
         raise UserError(f"precision = {precision!r}: the {method} controller is simulated in double only "
                         "(only the proposed controller is generated in float32)")
     return {}, build.controller_cores(st, method, ("ctrl_init_core", "ctrl_step_core"), SIM_KERNELS) + CORE_GLUE

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 from mrm_codegen.errors import UserError
+from mrm_codegen.options import Precision
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.scenario import Scenario
 
@@ -17,13 +18,14 @@ IMPLS = ("c", "numpy", "symbolic")
 
 
 def _check_precision(controller_impl: str, precision: str) -> None:
-    if precision != "double":
+    if not Precision.parse(precision, "precision").is_default:
         raise UserError(f"precision = {precision!r} with controller_impl = {controller_impl!r}: the float32 "
                         "controller is the compiled one; expected controller_impl = 'c'")
 
 
 def run_scenario(s: Scenario, controller_impl: str = "c", log_every: int = 1,
-                 progress: Callable[[int], None] | None = None, precision: str = "double") -> SimulationLog:
+                 progress: Callable[[int], None] | None = None, precision: Precision | str = Precision.DOUBLE
+          ) -> SimulationLog:
     """``precision`` ("double" or "single": the float32 library) applies to the compiled controller only."""
     # the loops are imported here: loading either costs the C or NumPy back end, needed only when run
     if controller_impl == "c":
@@ -40,8 +42,8 @@ def run_scenario(s: Scenario, controller_impl: str = "c", log_every: int = 1,
 
 
 def run_many(scenarios: Sequence[Scenario], controller_impl: str = "c", log_every: int = 1,
-             workers: int = 2, progress: Callable[[int], None] | None = None, precision: str = "double"
-             ) -> list[SimulationLog]:
+             workers: int = 2, progress: Callable[[int], None] | None = None,
+             precision: Precision | str = Precision.DOUBLE) -> list[SimulationLog]:
     """Independent scenarios in parallel. The compiled loop releases the GIL (ctypes), so threads use
     both cores; the Python paths run each batch of same-structure scenarios vectorised instead.
     ``progress(k)`` is called with the samples done, from whichever thread did them."""

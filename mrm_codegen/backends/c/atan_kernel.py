@@ -25,6 +25,7 @@ from mrm_codegen.backends.c.exp_kernel import hex_literal
 from mrm_codegen.backends.c.tan_kernel import _horner
 from mrm_codegen.backends.c.text import render
 from mrm_codegen.backends.exp_bound import FORMATS, _round
+from mrm_codegen.options import Precision
 
 #: largest |t| of the reduced argument
 T_MAX = 7 / 16
@@ -73,7 +74,8 @@ def kernel_source(precision: str, prefix: str) -> list[str]:
     n = degree_terms(precision)
     lit = lambda v: hex_literal(v, fmt)  # noqa: E731
     return render("atan_kernel.c.in", {
-        "F": kernel_name(prefix), "CT": fmt.ctype, "FS": "" if precision == "double" else "f",
+        "F": kernel_name(prefix), "CT": fmt.ctype,
+        "FS": Precision.parse(precision, "precision").function_suffix,
         "TINY_LOG2": str(tiny), "HUGE_LOG2": str(huge), "TINY": lit(2.0 ** tiny), "HUGE": lit(2.0 ** huge),
         "DEGREE": str(2 * n + 1), "ZERO": lit(0.0), "ONE": lit(1.0), "TWO": lit(2.0), "THREE_HALVES": lit(1.5),
         "B0": lit(7 / 16), "B1": lit(11 / 16), "B2": lit(19 / 16), "B3": lit(39 / 16),

@@ -8,16 +8,19 @@ output. docs/embedded.md's table of names is checked against these files (tests/
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from mrm_codegen.backends.c import targets
 from mrm_codegen.backends.c.build import emit_cmake, emit_makefile
 from mrm_codegen.backends.c.library import LIBRARY_NAMES
+from mrm_codegen.options import Precision
 
 
-def build_system_files(precs: list[str], tgt: targets.Target | None) -> dict[str, str]:
+def build_system_files(precs: Sequence[Precision], tgt: targets.Target | None) -> dict[str, str]:
     """Relative path → text of the build files for the generated precisions (in generate's order) and
     target (None: host only)."""
     bases = [LIBRARY_NAMES[p][0] for p in precs]
-    single = LIBRARY_NAMES["single"][0] if "single" in precs else None
+    single = LIBRARY_NAMES[Precision.SINGLE][0] if Precision.SINGLE in precs else None
     files = {"c/Makefile": emit_makefile(bases, single), "c/CMakeLists.txt": emit_cmake(bases, single)}
     if tgt is not None:
         libraries = [(p, LIBRARY_NAMES[p][0]) for p in precs]

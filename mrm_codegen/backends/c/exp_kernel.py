@@ -13,6 +13,7 @@ import mpmath as mp
 
 from mrm_codegen.backends.c.text import chunks, render
 from mrm_codegen.backends.exp_bound import FORMATS, KERNEL, Format, bound_u, constants, table
+from mrm_codegen.options import Precision
 
 
 def hex_literal(v: float, fmt: Format) -> str:
@@ -27,7 +28,7 @@ def table_bits(precision: str) -> list[int]:
     """The fast path's table: the bits of 2^(j/32) less j << (mant - 5), modulo the word size, so that adding
     the shifter's low bits k << (mant - 5) = (32 e + j) << (mant - 5) adds e to the exponent field."""
     fmt = FORMATS[precision]
-    width = 64 if precision == "double" else 32
+    width = Precision.parse(precision, "precision").bits
     pack = "<Q" if width == 64 else "<I"
     unpack = "<d" if width == 64 else "<f"
     return [(struct.unpack(pack, struct.pack(unpack, t))[0] - (j << (fmt.mant - 5))) % (1 << width)
@@ -49,7 +50,7 @@ def kernel_source(precision: str, prefix: str) -> list[str]:
     poly = f"r * ({hex_literal(1.0, fmt)} + r * {poly})"
     kmax = int(abs(kp.xmin) / float(mp.log(2) / 32)) + 2
     ebias = (kmax + 64) // 32 + 1
-    width = 64 if precision == "double" else 32
+    width = Precision.parse(precision, "precision").bits
     shift = 1.5 * 2.0 ** fmt.mant
     return render("exp_kernel.c.in", {
         "F": kernel_name(prefix), "P": prefix, "CT": fmt.ctype, "UT": fmt.uint, "MANT": str(fmt.mant),
@@ -63,7 +64,8 @@ def kernel_source(precision: str, prefix: str) -> list[str]:
         "TABLE": chunks([hex_literal(v, fmt) for v in table(precision)], 4, "    "),
         "TBITS": chunks([f"0x{b:0{width // 4}x}{'u' if width == 32 else 'ull'}" for b in table_bits(precision)],
                         4, "    "),
-        "TSHIFT": str(fmt.mant - 5), "UBITSW": str(width), "FS": "" if precision == "double" else "f",
+        "TSHIFT": str(fmt.mant - 5), "UBITSW": str(width),
+        "FS": Precision.parse(precision, "precision").function_suffix,
         "FAST": hex_literal(kp.fast, fmt), "FAST_DEC": repr(kp.fast), "SHIFT": hex_literal(shift, fmt),
         "SHIFT_DEC": f"1.5 2^{fmt.mant}",
     }).removesuffix("\n").split("\n")

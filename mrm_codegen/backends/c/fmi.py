@@ -24,6 +24,7 @@ from xml.sax.saxutils import quoteattr
 from mrm_codegen.backends.c.library import LIBRARY_NAMES, STATUS_CODES
 from mrm_codegen.backends.c.printer import CPrinter
 from mrm_codegen.backends.c.text import render, wrap_comment
+from mrm_codegen.options import Precision
 from mrm_codegen.symbolic.ir import Function
 
 #: (port, FMI variable name prefix, causality, variability) in value-reference order
@@ -58,9 +59,9 @@ def emit_fmi2_wrapper(step: Function, *, precision: str, model: str, guid_text: 
     basename, prefix = LIBRARY_NAMES[precision]
     return render("fmi2_cs.c.in", {
         "MODEL": model, "BASENAME": basename, "P": prefix, "PU": prefix.upper(), "GUID": guid_text,
-        "BANNER": wrap_comment(list(banner)), "PERIOD": CPrinter("double").literal(period),
+        "BANNER": wrap_comment(list(banner)), "PERIOD": CPrinter(Precision.DOUBLE).literal(period),
         "N_PARAMS_LAST": str(step.port("params").size - 1),
-        "CT": "double" if precision == "double" else "float",
+        "CT": Precision.parse(precision, "precision").c_type,
     })
 
 

@@ -20,11 +20,12 @@ from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.backends.prepare import split
 from mrm_codegen.backends.printing import ascii_text
 from mrm_codegen.backends.schedule import Program, lower
+from mrm_codegen.options import MATH_CHOICES, MathLib, Precision
 from mrm_codegen.symbolic.ir import Function
 
 #: status codes of the flat API (value, suffix, meaning); documented in the header
 #: how the generated C evaluates exp: math.h, or the generated inline kernel with its proven bound
-MATH_MODES = ("libm", "kernels")
+MATH_MODES = MATH_CHOICES
 
 STATUS_CODES: tuple[tuple[int, str, str], ...] = (
     (0, "OK", "success: outputs written, state advanced"),
@@ -43,23 +44,20 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
     """Text of one precision's header and source."""
 
     def __init__(self, step: Function, init: Function, components: Sequence[Function],
-                 programs: Mapping[str, Program], default_params: Sequence[float], precision: str, prefix: str,
-                 basename: str, banner: Sequence[str], degraded: DegradedRule, math: str = "libm") -> None:
+                 programs: Mapping[str, Program], default_params: Sequence[float], precision: Precision,
+                 prefix: str, basename: str, banner: Sequence[str], degraded: DegradedRule, math: MathLib) -> None:
         self.step, self.init, self.components = step, init, list(components)
         self.functions = [init, step, *components]
         self.programs = programs
         self.default_params = list(default_params)
         self.precision = precision
-        self.ct = "double" if precision == "double" else "float"
+        self.ct = precision.c_type
         self.p = prefix
         self.P = prefix.upper()
         self.basename = basename
         self.banner = list(banner)
-        if math not in (*MATH_MODES, math_kernels.DETERMINISTIC):
-            raise ValueError(f"math = {math!r}: expected one of {', '.join(MATH_MODES)} (or the simulation's "
-                             f"{math_kernels.DETERMINISTIC})")
         self.math = math
-        self.kernels = {} if math == "libm" else math_kernels.symbols(prefix, math, precision)
+        self.kernels = math_kernels.symbols(prefix, math, precision) if math.uses_kernels else {}
         self.pr = CPrinter(precision, self.kernels)
         self.ports = {p.name: p for p in step.inputs}
         if [p.name for p in step.inputs] != ["state", "meas", "ref", "params"]:
@@ -193,9 +191,9 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
             functions += self._abi(fn, sp_names)
         prepared = self.prepared_source()
         kernels = []
-        if self.math == "kernels":
+        if self.math is MathLib.KERNELS:
             kernels = math_kernels.source(self.precision, p)
-        elif self.math == math_kernels.DETERMINISTIC:  # only the kernels the functions call (no unused tables)
+        elif self.math is MathLib.DETERMINISTIC:  # only the kernels the functions call (no unused tables)
             kernels = math_kernels.deterministic_source(self.precision, p, "\n".join([*functions, *prepared]))
         divisors = [str(k) for k in self.positive] or ["0"]  # C has no empty array
         lo, hi = (self.pr.literal(sp.Float(v, 17)) for v in contract.DIVISOR_RANGE)
@@ -217,12 +215,14 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
 
 #: (file base name, symbol prefix) of each precision's controller library: one record for the names that
 #: generate writes and the simulation compiles and calls, so that the two cannot drift apart
-LIBRARY_NAMES: dict[str, tuple[str, str]] = {"double": ("mrm_aci", "mrm_"), "single": ("mrm_aci_f32", "mrm_f32_")}
+LIBRARY_NAMES: dict[Precision, tuple[str, str]] = {Precision.DOUBLE: ("mrm_aci", "mrm_"),
+                                                   Precision.SINGLE: ("mrm_aci_f32", "mrm_f32_")}
 
 
 def emit_library(step: Function, init: Function, components: Sequence[Function], default_params: Sequence[float],
-                 *, precision: str, prefix: str, basename: str, degraded: DegradedRule, banner: Sequence[str] = (),
-                 programs: Mapping[str, Program] | None = None, math: str = "libm") -> dict[str, str]:
+                 *, precision: Precision | str, prefix: str, basename: str, degraded: DegradedRule,
+                 banner: Sequence[str] = (), programs: Mapping[str, Program] | None = None,
+                 math: MathLib | str = MathLib.LIBM) -> dict[str, str]:
     """Header and source of the controller library in one precision: ``{basename}.h``, ``{basename}.c``;
     ``math``: ``libm`` calls math.h's functions, ``kernels`` the generated inline kernels
     (backends/c/math_kernels.py), ``deterministic`` every elementary function as a kernel (the simulation's
@@ -232,14 +232,16 @@ def emit_library(step: Function, init: Function, components: Sequence[Function],
     for fn in fns:
         if fn.name not in progs:
             progs[fn.name] = lower(fn)
-    lib = _Lib(step, init, components, progs, default_params, precision, prefix, basename, banner, degraded, math)
+    lib = _Lib(step, init, components, progs, default_params, Precision.parse(precision, "precision"), prefix,
+               basename, banner, degraded, MathLib.parse(math, "math", internal=True))
     return {f"{basename}.h": lib.header(), f"{basename}.c": lib.source()}
 
 
 def emit_controller_library(step: Function, init: Function, components: Sequence[Function],
-                            default_params: Sequence[float], precision: str, *, degraded: DegradedRule,
-                            banner: Sequence[str] = (), programs: Mapping[str, Program] | None = None,
-                            math: str = "libm") -> dict[str, str]:
+                            default_params: Sequence[float], precision: Precision | str, *,
+                            degraded: DegradedRule, banner: Sequence[str] = (),
+                            programs: Mapping[str, Program] | None = None,
+                            math: MathLib | str = MathLib.LIBM) -> dict[str, str]:
     """:func:`emit_library` under the precision's :data:`LIBRARY_NAMES`: the library ``generate`` writes and
     ``simulate`` compiles in memory (only the banner differs)."""
     basename, prefix = LIBRARY_NAMES[precision]

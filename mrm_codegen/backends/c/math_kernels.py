@@ -15,28 +15,30 @@ import re
 from mrm_codegen.backends import exp_bound, tan_bound
 from mrm_codegen.backends.c import atan_kernel, exp_kernel, sincos_kernel, tan_kernel, tanh_kernel
 from mrm_codegen.backends.c.text import render
+from mrm_codegen.options import MathLib, Precision
 
 #: the manifest's error_budget.method: what the budgets assume of the elementary functions, libm and kernels
-BUDGET_FUNCTIONS = {"libm": "libm exp/tan/atan/tanh",
-                    "kernels": "exp and tan within the generated kernels' proven bounds (c.math), libm atan/tanh"}
+BUDGET_FUNCTIONS = {MathLib.LIBM: "libm exp/tan/atan/tanh",
+                    MathLib.KERNELS: "exp and tan within the generated kernels' proven bounds (c.math), libm atan/tanh"}
 
 #: the simulation's math mode (not a ``generate`` option): exp, tan, sin, cos, atan, tanh, fmin, fmax all kernels
 #: of IEEE basic operations in a fixed order (tan's wide path gives NaN instead of calling libm), so the compiled
 #: loop computes the same bits on every machine whatever libm variant the CPU selects
-DETERMINISTIC = "deterministic"
+DETERMINISTIC = MathLib.DETERMINISTIC
 
 #: functions with a kernel in double / in float under :data:`DETERMINISTIC`
-_DETERMINISTIC_FUNCTIONS = {"double": ("exp", "tan", "sin", "cos", "atan", "tanh", "fmin", "fmax"),
-                            "single": ("exp", "tan", "atan", "fmin", "fmax")}
+_DETERMINISTIC_FUNCTIONS = {Precision.DOUBLE: ("exp", "tan", "sin", "cos", "atan", "tanh", "fmin", "fmax"),
+                            Precision.SINGLE: ("exp", "tan", "atan", "fmin", "fmax")}
 
 
-def symbols(prefix: str, mode: str = "kernels", precision: str = "double") -> dict[str, str]:
+def symbols(prefix: str, mode: MathLib = MathLib.KERNELS, precision: Precision = Precision.DOUBLE
+            ) -> dict[str, str]:
     """IR function name → the kernel the C calls for it (``mode``: ``kernels`` or :data:`DETERMINISTIC`)."""
     names = {"exp": exp_kernel.kernel_name(prefix), "tan": tan_kernel.kernel_name(prefix),
              "fmin": f"{prefix}kernel_fmin", "fmax": f"{prefix}kernel_fmax"}
-    if mode == "kernels":
+    if mode is MathLib.KERNELS:
         return names
-    if mode != DETERMINISTIC:
+    if mode is not MathLib.DETERMINISTIC:
         raise ValueError(f"mode = {mode!r}: expected kernels or {DETERMINISTIC}")
     names.update({"sin": sincos_kernel.sin_name(prefix), "cos": sincos_kernel.cos_name(prefix),
                   "atan": atan_kernel.kernel_name(prefix), "tanh": tanh_kernel.kernel_name(prefix)})
@@ -48,20 +50,22 @@ def manifest_entry(precisions: list[str]) -> dict[str, dict]:
     return {"exp": exp_bound.manifest_entry(precisions), "tan": tan_bound.manifest_entry(precisions)}
 
 
-def _minmax(precision: str, prefix: str) -> list[str]:
-    return render("minmax_kernel.c.in", {"P": prefix, "CT": "double" if precision == "double" else "float",
-                                         "FS": "" if precision == "double" else "f"}).removesuffix("\n").split("\n")
+def _minmax(precision: Precision, prefix: str) -> list[str]:
+    return render("minmax_kernel.c.in", {"P": prefix, "CT": precision.c_type, "FS": precision.function_suffix}
+                  ).removesuffix("\n").split("\n")
 
 
-def source(precision: str, prefix: str) -> list[str]:
+def source(precision: Precision | str, prefix: str) -> list[str]:
     """Lines of every kernel for a library of ``precision`` with symbol ``prefix`` (after math.h)."""
+    precision = Precision.parse(precision, "precision")
     return ["#include <stdint.h>", "", *exp_kernel.kernel_source(precision, prefix), "",
             *tan_kernel.kernel_source(precision, prefix), "", *_minmax(precision, prefix), ""]
 
 
-def deterministic_source(precision: str, prefix: str, text: str) -> list[str]:
+def deterministic_source(precision: Precision | str, prefix: str, text: str) -> list[str]:
     """Lines of the :data:`DETERMINISTIC` kernels that ``text`` (C printed with :func:`symbols`) calls, with the
     headers they need, in a fixed order (tanh calls exp, so exp comes with it); goes after math.h."""
+    precision = Precision.parse(precision, "precision")
     sym = symbols(prefix, DETERMINISTIC, precision)
     used = {f for f, name in sym.items() if re.search(rf"\b{name}\(", text)}
     if "tanh" in used:

@@ -14,6 +14,7 @@ from sympy.printing.c import C99CodePrinter
 
 from mrm_codegen.backends.printing import ArithmeticMixin, ascii_text, format_literal
 from mrm_codegen.backends.schedule import Program, lower
+from mrm_codegen.options import Precision
 from mrm_codegen.symbolic.ir import Function
 
 _UNARY = {"exp": "exp", "tan": "tan", "atan": "atan", "tanh": "tanh", "sqrt": "sqrt", "sin": "sin",
@@ -24,26 +25,25 @@ _UNARY = {"exp": "exp", "tan": "tan", "atan": "atan", "tanh": "tanh", "sqrt": "s
 class CPrinter(ArithmeticMixin, C99CodePrinter):
     """C99 expression printer: ``const``-free expressions over named locals, in one precision."""
 
-    def __init__(self, precision: str = "double", kernels: Mapping[str, str] | None = None) -> None:
+    def __init__(self, precision: Precision | str = Precision.DOUBLE, kernels: Mapping[str, str] | None = None
+                 ) -> None:
         """``kernels``: the generated kernel to call for a function (``exp``, ``tan``: ``generate --math
         kernels``); every other function is libm's."""
-        if precision not in ("double", "single"):
-            raise ValueError(precision)
+        self.precision = Precision.parse(precision, "precision")
         super().__init__({"strict": False, "order": "none"})  # args in SymPy's canonical order: no re-sorting
-        self.precision = precision
-        self.ctype = "double" if precision == "double" else "float"
+        self.ctype = self.precision.c_type
         self.kernels = dict(kernels or {})
 
     def literal(self, value: sp.Expr | float) -> str:
         s = format_literal(value, self.precision)
-        return s + ("F" if self.precision == "single" else "")
+        return s + self.precision.literal_suffix
 
     BACKEND = "C"
 
     def fname(self, name: str) -> str:
         if name in self.kernels:
             return self.kernels[name]
-        return _UNARY[name] + ("f" if self.precision == "single" else "")
+        return _UNARY[name] + self.precision.function_suffix
 
     def call(self, name: str, args: list[sp.Expr]) -> str:
         return f"{self.fname(name)}({', '.join(self._print(a) for a in args)})"
@@ -139,7 +139,7 @@ def function_doc(fn: Function, prefix: str = " * ") -> list[str]:
     return lines
 
 
-def emit_c_core(fn: Function, symbol: str, precision: str = "double", *, static: bool = False,
+def emit_c_core(fn: Function, symbol: str, precision: Precision | str = Precision.DOUBLE, *, static: bool = False,
                 program: Program | None = None, alias_safe: bool = True,
                 kernels: Mapping[str, str] | None = None) -> str:
     """A self-contained C99 function for ``fn`` needing only ``math.h``.
@@ -156,7 +156,7 @@ def emit_c_core(fn: Function, symbol: str, precision: str = "double", *, static:
     the caller defines before this text, ``backends/c/math_kernels.py``).
     """
     prog = program or lower(fn)
-    ct = "double" if precision == "double" else "float"
+    ct = Precision.parse(precision, "precision").c_type
     ins, outs = port_arg_names(fn)
     params = [f"const {ct}* {n}" for n in ins] + [f"{ct}* {n}" for n in outs]
     head = ["/*", *function_doc(fn), " */",

@@ -11,6 +11,7 @@ from mrm_codegen.backends.c.exp_kernel import hex_literal
 from mrm_codegen.backends.c.text import render
 from mrm_codegen.backends.exp_bound import FORMATS
 from mrm_codegen.backends.tan_bound import KERNEL, bound_u, constants, terms
+from mrm_codegen.options import Precision
 
 
 def kernel_name(prefix: str) -> str:
@@ -31,20 +32,22 @@ def _minus(literal: str) -> str:
 
 #: what the kernel does outside its proven domain (NaN, +-inf, |x| > fl(pi/2)): call libm's tan (``--math kernels``),
 #: or give NaN without any libm call (the simulation's deterministic math, docs/simulation.md)
-WIDE = ("libm", "nan")
+#: (a spelling of its own, not the ``--math`` option: both are builds with kernels) → whether it calls libm
+WIDE = {"libm": True, "nan": False}
 
 
 def kernel_source(precision: str, prefix: str, wide: str = "libm") -> list[str]:
     """Lines of the kernel for a library of ``precision`` with symbol ``prefix``; ``wide``: see :data:`WIDE`."""
     if wide not in WIDE:
         raise ValueError(f"wide = {wide!r}: expected one of {', '.join(WIDE)}")
+    to_libm = WIDE[wide]
     fmt, kp = FORMATS[precision], KERNEL[precision]
-    fs = "" if precision == "double" else "f"
+    fs = Precision.parse(precision, "precision").function_suffix
     h = {k: hex_literal(v, fmt) for k, v in constants(precision).items()}
     return render("tan_kernel.c.in", {
         "F": kernel_name(prefix), "CT": fmt.ctype, "FS": fs,
-        "WIDE_DOC": f"go to libm's tan{fs}" if wide == "libm" else "give NaN (no libm call)",
-        "WIDE": f"tan{fs}(x)" if wide == "libm" else f"({fmt.ctype})NAN",
+        "WIDE_DOC": f"go to libm's tan{fs}" if to_libm else "give NaN (no libm call)",
+        "WIDE": f"tan{fs}(x)" if to_libm else f"({fmt.ctype})NAN",
         "UBITS": str(fmt.mant + 1), "BOUND_U": f"{bound_u(precision):.3g}",
         "P1_DEC": repr(constants(precision)["P1"]), "TINY_LOG2": str(kp.tiny_log2),
         "TINY_U": f"{terms(precision)['tiny_u']:.2g}", "SIN_DEGREE": str(2 * kp.n_sin + 1),

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from mrm_codegen.backends.c.text import render
+from mrm_codegen.options import Precision, TargetName
 
 
 @dataclass(frozen=True)
@@ -21,7 +22,7 @@ class Target:
     #: the core and its floating-point unit: passed to every compile and link
     arch_flags: tuple[str, ...]
     #: the library precisions this core runs in hardware ("single" = float32, "double")
-    precisions: tuple[str, ...]
+    precisions: tuple[Precision, ...]
     #: QEMU board with this core (mps2-an386: Cortex-M4, mps2-an500: Cortex-M7)
     qemu_machine: str
     #: core clock of the period estimate (a typical part of the class: STM32F4 168 MHz, STM32H7 400 MHz)
@@ -31,14 +32,14 @@ class Target:
 #: ``host`` builds with the host compiler only (today's output); the others with arm-none-eabi-gcc.
 #: The M4F's FPv4-SP has no double-precision instructions, so only the float32 library belongs on it;
 #: the M7's FPv5-D16 has both.
-TARGETS: dict[str, Target | None] = {
-    "host": None,
-    "cortex-m4f": Target("cortex-m4f", "Arm Cortex-M4F (FPv4-SP, single precision only)",
+TARGETS: dict[TargetName, Target | None] = {
+    TargetName.HOST: None,
+    TargetName.CORTEX_M4F: Target("cortex-m4f", "Arm Cortex-M4F (FPv4-SP, single precision only)",
                          ("-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"),
-                         ("single",), "mps2-an386", 168e6),
-    "cortex-m7": Target("cortex-m7", "Arm Cortex-M7 (FPv5-D16, single and double precision)",
+                         (Precision.SINGLE,), "mps2-an386", 168e6),
+    TargetName.CORTEX_M7: Target("cortex-m7", "Arm Cortex-M7 (FPv5-D16, single and double precision)",
                         ("-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"),
-                        ("single", "double"), "mps2-an500", 400e6),
+                        (Precision.SINGLE, Precision.DOUBLE), "mps2-an500", 400e6),
 }
 
 #: C flags of the target builds besides the core's (the Makefile's CFLAGS default); sections per
@@ -98,7 +99,7 @@ def target_files(t: Target, libraries: Sequence[tuple[str, str]]) -> dict[str, s
     bases = target_bases(t, libraries)
     if not bases:
         raise ValueError(f"{t.name}: none of the generated precisions runs on it")
-    single = next((b for prec, b in libraries if prec == "single"), None)
+    single = next((b for prec, b in libraries if prec is Precision.SINGLE), None)
     name = libraries[0][1]
     return {toolchain_file_name(t): emit_toolchain_cmake(t),
             makefile_name(t): emit_target_makefile(t, name, bases, single)}
