@@ -11,7 +11,7 @@ from tests_paths import ROOT
 
 from mrm_codegen.backends.c import targets
 from mrm_codegen.backends.c.build_system import build_system_files
-from mrm_codegen.generate import _precisions
+from mrm_codegen.options import Options
 
 DOC = ROOT / "docs" / "embedded.md"
 HEADER = "| `--precision` | `make` (static, `c/Makefile`) |"
@@ -53,7 +53,7 @@ def test_the_table_has_every_precision():
 @pytest.mark.parametrize("precision", ["both", "double", "single"])
 def test_documented_names_are_the_build_files_targets(precision):
     static, shared, cmake, *per_target = _doc_rows()[precision]
-    precs = _precisions(precision)
+    precs = list(Options.parse(precision, both=True).precisions)
     host = build_system_files(precs, None)
     make = _make_targets(host["c/Makefile"])
     assert _names(static) == [n for n in sorted(make) if n.endswith(".a")]  # the one static library

@@ -99,7 +99,7 @@ def target_files(t: Target, libraries: Sequence[tuple[str, str]]) -> dict[str, s
     bases = target_bases(t, libraries)
     if not bases:
         raise ValueError(f"{t.name}: none of the generated precisions runs on it")
-    single = next((b for prec, b in libraries if prec is Precision.SINGLE), None)
+    single = next((b for prec, b in libraries if Precision.parse(prec, "precision") is Precision.SINGLE), None)
     name = libraries[0][1]
     return {toolchain_file_name(t): emit_toolchain_cmake(t),
             makefile_name(t): emit_target_makefile(t, name, bases, single)}
