@@ -152,15 +152,34 @@ def test_the_enclosure_is_cached_per_expressions_and_layout(reference_spec, mode
     from mrm_codegen.verify import theorem1
 
     tuned = ControllerModel(replace_spec(reference_spec, gains__W_bar=(2e-3, 2e-3), gains__gamma_iv=(5e4, 5e4)))
-    hits = theorem1._enclose.cache_info().hits
+    hits = theorem1._stored_enclosure.cache_info().hits
     again = identifier_derivative_bound(tuned, 0)
-    assert theorem1._enclose.cache_info().hits == hits + 1
+    assert theorem1._stored_enclosure.cache_info().hits == hits + 1
     assert (again.sq_lower.mid(), again.sq_upper.mid(), again.boxes) == (
         bounds[0].sq_lower.mid(), bounds[0].sq_upper.mid(), bounds[0].boxes)
     again.notes.append("edited")
     assert "edited" not in identifier_derivative_bound(model, 0).notes
     wider = ControllerModel(replace_spec(reference_spec, identifier__width=2 * reference_spec.identifier.width))
-    misses = theorem1._enclose.cache_info().misses
+    misses = theorem1._stored_enclosure.cache_info().misses
     other = identifier_derivative_bound(wider, 0, rel_tol=1e-3, max_boxes=400)
-    assert theorem1._enclose.cache_info().misses == misses + 1
+    assert theorem1._stored_enclosure.cache_info().misses == misses + 1
     assert lower(other.sq_lower) < 0.8 * lower(bounds[0].sq_lower)  # a wider basis: a smaller best point found
+
+
+def test_the_stored_enclosure_is_exact(model):
+    """The cached form of a fresh enclosure (docs/testing.md) gives back the same endpoints bit for bit, and the
+    tail bound's upper end: what the conditions and the report read, so a read and a fresh enclosure agree."""
+    from mrm_codegen.verify import theorem1
+
+    with theorem1.precision(theorem1.PREC):
+        exprs, z = sigma_prime_expressions(model, 1)
+    beta, s, centres = theorem1._gaussian_layout(model, 1)
+    fresh = theorem1._enclose(tuple(exprs), z, beta, s, tuple(centres), 1e-3, 400)
+    again = theorem1._bound_from_json(theorem1._bound_json(fresh))
+    for x, y in ((fresh.sq_lower, again.sq_lower), (fresh.sq_upper, again.sq_upper)):
+        assert x.rad() == 0 and y.rad() == 0 and x.mid() == y.mid()
+    assert fresh.tail_sq_upper.rad() != 0 and upper(again.tail_sq_upper) == upper(fresh.tail_sq_upper)
+    assert (again.argmax, again.boxes, again.converged, again.z_box) == (
+        fresh.argmax, fresh.boxes, fresh.converged, fresh.z_box)
+    with pytest.raises(ValueError, match="not an exact value"):
+        theorem1._exact(fresh.tail_sq_upper)

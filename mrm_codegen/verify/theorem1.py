@@ -22,12 +22,14 @@ import dataclasses
 import functools
 import heapq
 import itertools
+import json
 import math
 from dataclasses import dataclass, field
 
 import sympy as sp
 from flint import arb
 
+from mrm_codegen.backends.toolchain import cached_text
 from mrm_codegen.verify.ball import compile_program, precision, to_arb
 from mrm_codegen.verify.model import ControllerModel
 from mrm_codegen.verify.verdict import (
@@ -148,16 +150,56 @@ def identifier_derivative_bound(model: ControllerModel, i: int, rel_tol: float =
     with precision(PREC):
         exprs, z = sigma_prime_expressions(model, i)
     beta, s, centres = _gaussian_layout(model, i)
-    b = _enclose(tuple(exprs), z, beta, s, tuple(centres), rel_tol, max_boxes)
+    b = _stored_enclosure(tuple(exprs), z, beta, s, tuple(centres), rel_tol, max_boxes)
     return dataclasses.replace(b, joint=i + 1, n_hidden=model.structure.n_hidden_id, notes=list(b.notes))
 
 
 @functools.lru_cache(maxsize=64)
+def _stored_enclosure(exprs: tuple[sp.Expr, ...], z: sp.Symbol, beta: float, s: float, centres: tuple[float, ...],
+                      rel_tol: float, max_boxes: int) -> DerivativeBound:
+    """:func:`_enclose`, kept in the tool's cache folder (``backends.toolchain.cached_text``) under its arguments
+    and the package's sources, so a new process (a tune worker, the verify after a tune, another test) reads
+    the enclosure instead of repeating the branch and bound. The stored form is exact (the endpoints' binary
+    mantissa and exponent), and a fresh result goes through the same form, so a report does not depend on
+    whether the enclosure was computed or read."""
+    key = json.dumps([[sp.srepr(e) for e in exprs], sp.srepr(z), repr(beta), repr(s), [repr(c) for c in centres],
+                      repr(rel_tol), max_boxes, PREC, TAIL_WIDTHS])
+    text = cached_text("theorem1-bnb", key, lambda: _bound_json(_enclose(exprs, z, beta, s, centres, rel_tol,
+                                                                         max_boxes)))
+    return _bound_from_json(text)
+
+
+def _exact(x: arb) -> list[int]:
+    """(mantissa, exponent) of an exact ball (radius 0): x = m·2^e."""
+    if x.rad() != 0:
+        raise ValueError(f"not an exact value: {x}")
+    m, e = x.mid().man_exp()
+    return [int(m), int(e)]
+
+
+def _from_exact(me: list[int]) -> arb:
+    with precision(PREC):
+        return arb(me[0]) * arb(2) ** me[1]
+
+
+def _bound_json(b: DerivativeBound) -> str:
+    return json.dumps({"sq_lower": _exact(b.sq_lower), "sq_upper": _exact(b.sq_upper), "argmax": list(b.argmax),
+                       "boxes": b.boxes, "converged": b.converged, "z_box": list(b.z_box),
+                       "tail_sq_upper": _exact(b.tail_sq_upper.upper()), "n_hidden": b.n_hidden, "notes": b.notes})
+
+
+def _bound_from_json(text: str) -> DerivativeBound:
+    d = json.loads(text)
+    return DerivativeBound(0, _from_exact(d["sq_lower"]), _from_exact(d["sq_upper"]), tuple(d["argmax"]),
+                           d["boxes"], d["converged"], tuple(d["z_box"]), _from_exact(d["tail_sq_upper"]),
+                           d["n_hidden"], list(d["notes"]))
+
+
 def _enclose(exprs: tuple[sp.Expr, ...], z: sp.Symbol, beta: float, s: float, centres: tuple[float, ...],
              rel_tol: float, max_boxes: int) -> DerivativeBound:
     """The branch and bound of :func:`identifier_derivative_bound`, a pure function of the σ'_iv expressions
-    (the parameters substituted) and the Gaussian layout: cached, so a joint, spec or tune candidate with the
-    same expressions (the searched gains W̄, α_iv, β_iv, γ_iv do not enter them) is enclosed once per process."""
+    (the parameters substituted) and the Gaussian layout: a joint, spec or tune candidate with the same
+    expressions (the searched gains W̄, α_iv, β_iv, γ_iv do not enter them) has the same enclosure."""
     with precision(PREC):
         obj = _Objective(list(exprs), z)
         reach = TAIL_WIDTHS * math.sqrt(beta)
