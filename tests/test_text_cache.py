@@ -4,6 +4,7 @@ only for the same kind, key and package sources, and never trusted when its reco
 from __future__ import annotations
 
 import shutil
+from importlib import resources
 from pathlib import Path
 
 import pytest
@@ -67,7 +68,7 @@ def test_an_unwritable_cache_only_costs_the_rebuild(tmp_path: Path, monkeypatch:
 
 def test_the_digest_changes_with_any_source_file(tmp_path: Path) -> None:
     """A copy of the package has the package's digest; one changed byte, or a renamed file, changes it."""
-    root = Path(toolchain.__file__).resolve().parents[1]
+    root = Path(str(resources.files("mrm_codegen")))
     copy = tmp_path / "mrm_codegen"
     shutil.copytree(root, copy, ignore=shutil.ignore_patterns("__pycache__"))
     assert toolchain.sources_digest(copy) == toolchain.package_digest()

@@ -20,6 +20,7 @@ import tempfile
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from functools import cache
+from importlib import resources
 
 import numpy as np
 
@@ -48,7 +49,7 @@ def sources_digest(root: pathlib.Path) -> str:
 def package_digest() -> str:
     """:func:`sources_digest` of the installed ``mrm_codegen`` package: a cached text is only reused by the
     code that built it."""
-    return sources_digest(pathlib.Path(__file__).resolve().parents[1])
+    return sources_digest(pathlib.Path(str(resources.files("mrm_codegen"))))
 
 
 def cached_text(kind: str, key: str, build: Callable[[], str]) -> str:
