@@ -16,12 +16,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import TypeVar
 
 from mrm_codegen.errors import UserError
+
+E = TypeVar("E", bound=StrEnum)
 
 
 def _expected(field: str, value: object, choices: tuple[str, ...]) -> UserError:
     return UserError(f"{field} = {value!r}: expected one of {', '.join(choices)}")
+
+
+def _member(cls: type[E], value: object, field: str) -> E:
+    """``value`` (a member of ``cls`` or its spelling) as a member, else the one-line error naming ``field``."""
+    try:
+        return cls(value)
+    except ValueError:
+        raise _expected(field, value, tuple(cls)) from None
 
 
 class Precision(StrEnum):
@@ -33,10 +44,7 @@ class Precision(StrEnum):
     @classmethod
     def parse(cls, value: object, field: str = "--precision") -> Precision:
         """``value`` (a member or its spelling) as a member; a one-line :class:`UserError` naming ``field``."""
-        try:
-            return cls(value)
-        except ValueError:
-            raise _expected(field, value, tuple(cls)) from None
+        return _member(cls, value, field)
 
     @property
     def c_type(self) -> str:
@@ -104,10 +112,7 @@ class TargetName(StrEnum):
 
     @classmethod
     def parse(cls, value: object, field: str = "--target") -> TargetName:
-        try:
-            return cls(value)
-        except ValueError:
-            raise _expected(field, value, tuple(cls)) from None
+        return _member(cls, value, field)
 
 
 #: ``generate --precision``'s spellings: one library, or both
