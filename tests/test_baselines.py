@@ -29,6 +29,9 @@ from mrm_codegen.symbolic.evaluate import Evaluator
 from mrm_codegen.symbolic.layout import Structure, param_layout
 from mrm_codegen.symbolic.parameters import param_values
 
+# its closed loops run through the compiled loop (run_closed_loop's default): not in the quick tier
+pytestmark = pytest.mark.compile
+
 MEAS = np.array([0.01, 100 * 0.0102, 0.05, -0.02, 100 * -0.0199, 0.01])
 REF = np.array([0.0, -0.08, 0.001, 0.0, 0.12, -0.002])
 BATCH = 16

@@ -17,6 +17,9 @@ from mrm_codegen.simulate.closed_loop import run_closed_loop
 from mrm_codegen.symbolic import baseline, basis
 from mrm_codegen.symbolic.layout import Structure
 
+# its closed loops run through the compiled loop (run_closed_loop's default): not in the quick tier
+pytestmark = pytest.mark.compile
+
 
 @settings(max_examples=50, deadline=None)
 @given(st.floats(-1.0, 1.0), st.floats(1e-3, 1.0), st.floats(1e-4, 1.0))

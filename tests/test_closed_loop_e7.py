@@ -17,6 +17,9 @@ from plant_cases import reference
 
 from mrm_codegen.simulate.closed_loop import run_closed_loop
 
+# its closed loops run through the compiled loop (run_closed_loop's default): not in the quick tier
+pytestmark = pytest.mark.compile
+
 
 def _holding_torque(spec, q1: float, q2: float) -> tuple[float, float]:
     L = spec.plant.links

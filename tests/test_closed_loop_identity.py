@@ -28,6 +28,9 @@ from plant_cases import reference
 from mrm_codegen.simulate.closed_loop import run_closed_loop
 from mrm_codegen.simulate.metrics import identity_drift
 
+# its closed loops run through the compiled loop (run_closed_loop's default): not in the quick tier
+pytestmark = pytest.mark.compile
+
 PERTURBATIONS = perturbations(3)
 
 

@@ -16,6 +16,9 @@ from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.verify import trajectory
 from mrm_codegen.verify.model import ControllerModel
 
+# its closed loops run through the compiled loop (run_closed_loop's default): not in the quick tier
+pytestmark = pytest.mark.compile
+
 DURATION = 6.0  # the shipped spec's first pulses fall at 2-6 s; three 2-s PE windows and more
 
 

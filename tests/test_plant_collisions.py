@@ -16,6 +16,9 @@ from plant_cases import reference
 from mrm_codegen.plant import collisions as col
 from mrm_codegen.simulate.closed_loop import run_closed_loop
 
+# its closed loops run through the compiled loop (run_closed_loop's default): not in the quick tier
+pytestmark = pytest.mark.compile
+
 
 def _c(**kw):
     return dataclasses.replace(reference().plant.collisions, **kw)

@@ -15,6 +15,9 @@ from mrm_codegen.simulate import metrics as mx
 from mrm_codegen.simulate import run_closed_loop
 from mrm_codegen.simulate.report import table2_markdown
 
+# its closed loops run through the compiled loop (run_closed_loop's default): not in the quick tier
+pytestmark = pytest.mark.compile
+
 
 def _joint(e: float, edot: float = 1e-3, u: float = 80.0, se: float = 1e-4, sed: float = 5e-4) -> dict:
     return {"mean_abs_e": e, "mean_abs_edot": edot, "mean_abs_u_mNm": u, "steady_max_abs_e": se,

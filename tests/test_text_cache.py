@@ -71,10 +71,21 @@ def test_the_digest_changes_with_any_source_file(tmp_path: Path) -> None:
     root = Path(str(resources.files("mrm_codegen")))
     copy = tmp_path / "mrm_codegen"
     shutil.copytree(root, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    assert toolchain.sources_digest(copy) == toolchain.package_digest()
+    ours = toolchain.sources_digest(root)
+    assert toolchain.sources_digest(copy) == ours
     f = copy / "simulate" / "c_loop.py"
     f.write_text(f.read_text() + " ")
     changed = toolchain.sources_digest(copy)
-    assert changed != toolchain.package_digest()
+    assert changed != ours
     f.rename(copy / "simulate" / "c_loop2.py")
-    assert toolchain.sources_digest(copy) not in (changed, toolchain.package_digest())
+    assert toolchain.sources_digest(copy) not in (changed, ours)
+
+
+def test_the_digest_changes_with_the_libraries_that_compute_the_texts(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Another SymPy (it prints the plant's C and differentiates σ'_iv) or python-flint (the enclosure's ball
+    arithmetic) must not read this one's entries; the digest is taken once, when the module is imported."""
+    assert toolchain.package_digest() == toolchain._digest_now()
+    real = toolchain.metadata.version
+    for dist in ("sympy", "python-flint"):
+        monkeypatch.setattr(toolchain.metadata, "version", lambda d, dist=dist: "0.0" if d == dist else real(d))
+        assert toolchain._digest_now() != toolchain.package_digest()

@@ -15,6 +15,8 @@ from tests_paths import SPECS
 from mrm_codegen import cli
 from mrm_codegen.verify import run_verify
 
+pytestmark = pytest.mark.cli  # it runs `generate` and `verify` through their entry points
+
 #: the exact conditions only: the coverage header does not depend on which conditions ran
 FAST = ("constants",)
 

@@ -238,8 +238,9 @@ def batched(fn: Function) -> Callable[..., list[np.ndarray]]:
     broadcast), and returns one array per output port with the same leading shape. It is the Python
     simulation's plant: a straight-line NumPy function of the same IR pays NumPy's per-call overhead on
     every one of its few-element operations (about 1 µs each, 10 ms per RK4 step of the 2-joint plant),
-    CasADi's VM a few ns per operation. Operations on non-finite values give IEEE results, never an
-    exception (the divergence diagnosis re-runs the plant through NaN).
+    CasADi's VM a few ns per operation. Non-finite values never raise (the divergence diagnosis re-runs the
+    plant through NaN); they follow IEEE arithmetic except where CasADi's SX simplified the expression
+    while building it (x − x → 0, 0·x → 0, whatever x holds).
     """
     f = to_casadi(fn)
     maps: dict[int, ca.Function] = {}

@@ -22,6 +22,7 @@ from mrm_codegen.symbolic.operators import ELEMENTARY
 
 def format_literal(value: sp.Expr | float, precision: Precision) -> str:
     """Round-trip literal of ``value`` rounded once to ``precision``, no suffix."""
+    precision = Precision.parse(precision, "precision")
     x = float(sp.N(value, 40)) if isinstance(value, sp.Basic) else float(value)
     if not math.isfinite(x):
         raise ValueError(f"non-finite constant {value}")

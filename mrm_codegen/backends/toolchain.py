@@ -16,11 +16,11 @@ import os
 import pathlib
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
 from collections.abc import Callable, Mapping, Sequence
-from functools import cache
-from importlib import resources
+from importlib import metadata, resources
 
 import numpy as np
 
@@ -45,11 +45,23 @@ def sources_digest(root: pathlib.Path) -> str:
     return h.hexdigest()
 
 
-@cache
+def _digest_now() -> str:
+    h = hashlib.sha256(sources_digest(pathlib.Path(str(resources.files("mrm_codegen")))).encode())
+    for dist in ("sympy", "python-flint", "casadi", "numpy", "mpmath"):  # what the cached texts are computed with
+        h.update(f"\0{dist}={metadata.version(dist)}".encode())
+    h.update(f"\0python={sys.version}".encode())
+    return h.hexdigest()
+
+
+#: the package's sources (:func:`sources_digest`) and the versions of the libraries and the interpreter that
+#: compute what is cached: a cached text is only reused by the code that built it. Taken when this module is
+#: imported, so a long-lived process whose sources are edited under it keeps its own digest.
+_DIGEST = _digest_now()
+
+
 def package_digest() -> str:
-    """:func:`sources_digest` of the installed ``mrm_codegen`` package: a cached text is only reused by the
-    code that built it."""
-    return sources_digest(pathlib.Path(str(resources.files("mrm_codegen"))))
+    """The digest a cached text's key includes (:data:`_DIGEST`)."""
+    return _DIGEST
 
 
 def cached_text(kind: str, key: str, build: Callable[[], str]) -> str:
@@ -66,14 +78,19 @@ def cached_text(kind: str, key: str, build: Callable[[], str]) -> str:
     except (OSError, UnicodeDecodeError):
         pass
     text = build()
+    tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write("sha256:" + hashlib.sha256(text.encode()).hexdigest() + "\n" + text)
         os.replace(tmp, path)
+        tmp = None
     except OSError:
         pass
+    finally:
+        if tmp is not None:  # the write or the move failed or was interrupted: no stray temporary file
+            pathlib.Path(tmp).unlink(missing_ok=True)
     return text
 
 

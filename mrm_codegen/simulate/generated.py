@@ -162,7 +162,7 @@ def controller_c(st: Structure, method: str, values: LibraryValues, precision: P
     if method == "proposed":
         return proposed_library(st, values, precision, SIM_MATH), GLUE[precision]
     if not precision.is_default:
-        raise UserError(f"precision = {precision!r}: the {method} controller is simulated in double only "
+        raise UserError(f"precision = '{precision}': the {method} controller is simulated in double only "
                         "(only the proposed controller is generated in float32)")
     return {}, build.controller_cores(st, method, ("ctrl_init_core", "ctrl_step_core"), SIM_KERNELS) + CORE_GLUE
 

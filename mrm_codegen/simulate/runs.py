@@ -19,7 +19,7 @@ IMPLS = ("c", "numpy", "symbolic")
 
 def _check_precision(controller_impl: str, precision: str) -> None:
     if not Precision.parse(precision, "precision").is_default:
-        raise UserError(f"precision = {precision!r} with controller_impl = {controller_impl!r}: the float32 "
+        raise UserError(f"precision = '{precision}' with controller_impl = {controller_impl!r}: the float32 "
                         "controller is the compiled one; expected controller_impl = 'c'")
 
 

@@ -164,9 +164,23 @@ def _stored_enclosure(exprs: tuple[sp.Expr, ...], z: sp.Symbol, beta: float, s: 
     whether the enclosure was computed or read."""
     key = json.dumps([[sp.srepr(e) for e in exprs], sp.srepr(z), repr(beta), repr(s), [repr(c) for c in centres],
                       repr(rel_tol), max_boxes, PREC, TAIL_WIDTHS])
-    text = cached_text("theorem1-bnb", key, lambda: _bound_json(_enclose(exprs, z, beta, s, centres, rel_tol,
-                                                                         max_boxes)))
-    return _bound_from_json(text)
+
+    def build() -> str:
+        b = _enclose(exprs, z, beta, s, centres, rel_tol, max_boxes)
+        if not all(x.is_finite() for x in (b.sq_lower, b.sq_upper, b.tail_sq_upper)):
+            raise _NotStored(b)  # an infinite bound has no exact stored form; it is recomputed when asked for
+        return _bound_json(b)
+
+    try:
+        return _bound_from_json(cached_text("theorem1-bnb", key, build))
+    except _NotStored as exc:
+        return exc.bound
+
+
+class _NotStored(Exception):
+    def __init__(self, bound: DerivativeBound) -> None:
+        super().__init__("a non-finite enclosure")
+        self.bound = bound
 
 
 def _exact(x: arb) -> list[int]:

@@ -34,6 +34,7 @@ _DETERMINISTIC_FUNCTIONS = {Precision.DOUBLE: ("exp", "tan", "sin", "cos", "atan
 def symbols(prefix: str, mode: MathLib = MathLib.KERNELS, precision: Precision = Precision.DOUBLE
             ) -> dict[str, str]:
     """IR function name → the kernel the C calls for it (``mode``: ``kernels`` or :data:`DETERMINISTIC`)."""
+    mode, precision = MathLib.parse(mode, "mode", internal=True), Precision.parse(precision, "precision")
     names = {"exp": exp_kernel.kernel_name(prefix), "tan": tan_kernel.kernel_name(prefix),
              "fmin": f"{prefix}kernel_fmin", "fmax": f"{prefix}kernel_fmax"}
     if mode is MathLib.KERNELS:
