@@ -121,3 +121,15 @@ def held() -> Iterator[None]:
         _set_mask(mask)  # one blocked in this thread is delivered (raised) here
         if record is not None and len(record) > seen and not _State.holds:
             raise _exception(record[-1])
+
+
+def forget_caught_interrupts() -> None:
+    """Undo CPython's record of a ``KeyboardInterrupt`` that was caught (``python -m mrm_codegen`` only).
+
+    CPython (3.8 and later) notes a ``KeyboardInterrupt`` that ends any ``exec``/``eval`` of a *string* (dataclasses
+    and SymPy run such code while their modules import) and, under ``python -m``, ends the process with SIGINT
+    (exit −2) after a clean exit, even though the command caught the interrupt and returned 130. Each such
+    evaluation first clears that note, so an empty one that ends normally clears it. The console script is a
+    script run, which CPython does not check; this makes ``-m`` exit as the command said.
+    """
+    exec("", {})  # noqa: S102 - an empty string: resets the interpreter's note, runs nothing

@@ -185,3 +185,26 @@ def test_a_hold_without_our_handlers_blocks_and_restores_the_mask():
     with interrupts.held():
         assert {signal.SIGINT, signal.SIGTERM} <= signal.pthread_sigmask(signal.SIG_BLOCK, ())
     assert _state() == before
+
+
+@pytest.mark.parametrize("forget", [False, True])
+def test_python_m_exits_with_the_code_after_an_interrupt_caught_inside_exec(tmp_path, forget):
+    """CPython's premise and the fix (``interrupts.forget_caught_interrupts``, called by ``mrm_codegen/__main__``):
+    under ``python -m``, a KeyboardInterrupt that ended an ``exec`` of a string — caught, as the CLI catches a
+    Ctrl-C that landed in an import running dataclasses' or SymPy's exec'd code — turns exit 7 into death by
+    SIGINT (−2); after the fix the process exits 7. (Found as a 1-in-12 failure of test_output_folders'
+    Ctrl-C-during-generate case: "mrm-codegen: interrupted" printed, exit −2.)"""
+    import subprocess
+    import sys
+
+    pkg = tmp_path / "caught"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "__main__.py").write_text(
+        "from mrm_codegen.interrupts import forget_caught_interrupts\n"
+        "try:\n    exec('raise KeyboardInterrupt')\nexcept KeyboardInterrupt:\n    pass\n"
+        + ("forget_caught_interrupts()\n" if forget else "") + "raise SystemExit(7)\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    r = subprocess.run([sys.executable, "-m", "caught"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == (7 if forget else -signal.SIGINT), r.stderr
