@@ -67,7 +67,7 @@ def main() -> int:
     t_c4 = min(_timed(lambda: run_c(s80, log_every=4)) for _ in range(reps))
     t_c1 = min(_timed(lambda: run_c(s80, log_every=1)) for _ in range(reps))
 
-    # per-step Python loop over the same models (generated NumPy controller + the plant printed to Python)
+    # per-step Python loop over the same models (generated NumPy controller + the plant evaluated by CasADi's VM)
     controller_python(s80.st, "proposed", "numpy")
     plant_python(s80.ps)
     controller_python(s80.st, "proposed", "symbolic")

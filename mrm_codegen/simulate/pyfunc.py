@@ -1,10 +1,9 @@
 """Straight-line Python from an IR :class:`~mrm_codegen.symbolic.ir.Function` (one statement per
-assignment, printed by SymPy's NumPy printer), for the Python simulation paths.
-
-This is only the plant's and the loop's Python twin of the C path: the controller's Python paths are
-the symbolic :class:`~mrm_codegen.symbolic.evaluate.Evaluator` and the generated NumPy module. The
-callable takes one array per input port, shape (size,) or (batch, size), and returns one array per
-output port of the same leading shape.
+assignment, printed by SymPy's NumPy printer): the plant's gravity for the scenario and verify's
+quantisation condition, and the tests' independent printer of the IR. The Python closed loop evaluates its
+plant with CasADi instead (:func:`mrm_codegen.backends.casadi.batched`: NumPy's per-call cost on few-element
+arrays made this function 15× slower per RK4 step). The callable takes one array per input port, shape
+(size,) or (batch, size), and returns one array per output port of the same leading shape.
 """
 
 from __future__ import annotations
