@@ -40,6 +40,19 @@ STATUS_CODES: tuple[tuple[int, str, str], ...] = (
 )
 
 
+#: the ports of the step's output union (``@P@output``), in its order: u, then the diagnostics
+OUTPUT_PORTS = ("u", "diag")
+
+#: the flat API's arguments by name, in the order of ``templates/library.h.in``'s prototypes (``out``: the
+#: output union, ``dg``: the degraded mode's state): callers bind by these names (``harness.py``), and
+#: ``tests/test_sim_harness.py`` checks the header's prototypes against them
+FLAT_API: dict[str, tuple[str, ...]] = {
+    "aci_init": ("params", "meas", "ref", "state"),
+    "aci_step": ("params", "state", "meas", "ref", "out"),
+    "aci_step_degraded": ("params", "state", "meas", "ref", "dg", "out"),
+}
+
+
 class _Lib(CasadiAbiMixin, PreparedMixin):
     """Text of one precision's header and source."""
 
@@ -121,7 +134,7 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
     def header(self) -> str:
         """``templates/library.h.in`` with the spec's sizes, structs, parameters and functions."""
         step, P, p = self.step, self.P, self.p
-        n_out = step.port("u").size + step.port("diag").size
+        n_out = sum(step.port(name).size for name in OUTPUT_PORTS)
         sizes = [("joints", step.port("u").size), ("params", self.ports["params"].size),
                  ("state", self.ports["state"].size), ("meas", self.ports["meas"].size),
                  ("ref", self.ports["ref"].size), ("u", step.port("u").size), ("diag", step.port("diag").size),
@@ -134,7 +147,8 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
             port = self.ports[name]
             unions += self._union(name, self.n(name), port.signals,
                                   port.description + ("; SI units" if name == "params" else ""))
-        unions += self._union("output", self.n("output"), [*step.port("u").signals, *step.port("diag").signals],
+        out_signals = [s for name in OUTPUT_PORTS for s in step.port(name).signals]
+        unions += self._union("output", self.n("output"), out_signals,
                               "step output: u (motor torque command, (71)) then the diagnostics")
         functions = []
         for fn in self.functions:
