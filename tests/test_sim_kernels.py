@@ -22,9 +22,9 @@ import pytest
 
 from mrm_codegen.backends import toolchain
 from mrm_codegen.backends.c import atan_kernel, math_kernels, sincos_kernel, tan_kernel, tanh_kernel
+from mrm_codegen.backends.c.harness import SIM_FLAGS
 from mrm_codegen.backends.exp_bound import FORMATS
 from mrm_codegen.backends.tan_bound import domain
-from mrm_codegen.backends.c.harness import SIM_FLAGS
 
 pytestmark = [pytest.mark.compile]
 

@@ -24,9 +24,9 @@ import pytest
 from test_sim_kernels import TRANSCENDENTAL
 from tests_paths import SPECS
 
+from mrm_codegen.backends.c.harness import SIM_FLAGS
 from mrm_codegen.simulate.c_loop import compiled_loop, library_defaults
 from mrm_codegen.simulate.fault_loop import compiled_fault_loop
-from mrm_codegen.backends.c.harness import SIM_FLAGS
 from mrm_codegen.simulate.scenario import make_scenario
 from mrm_codegen.validation import load_valid_spec
 

@@ -12,10 +12,10 @@ from tests_paths import SPECS
 
 from mrm_codegen.backends import numpy_backend
 from mrm_codegen.backends.c import LIBRARY_NAMES, math_kernels
+from mrm_codegen.backends.c.harness import SIM_MATH
 from mrm_codegen.generate import build_files
 from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.pipeline.inputs import degraded_rule
-from mrm_codegen.backends.c.harness import SIM_MATH
 from mrm_codegen.simulate.generated import LibraryValues, proposed_library
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values

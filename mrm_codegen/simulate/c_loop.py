@@ -43,7 +43,6 @@ from mrm_codegen.simulate.reference import build_reference
 from mrm_codegen.simulate.scenario import Scenario
 from mrm_codegen.symbolic.layout import Structure
 
-
 #: the parameter a corrupting fault (``step_errors``) sets to NaN in the step's copy of params (ERR_PARAMS)
 CORRUPTED_PARAM = "T"
 
