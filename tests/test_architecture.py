@@ -6,7 +6,9 @@
   generate/simulate/verify → CLI), never up and never sideways to a peer of the same layer; the back ends
   see the IR only (:data:`BACKENDS_SEE`); the few known exceptions are listed in :data:`EXCEPTIONS` with their
   reason;
-* no module is longer than :data:`MAX_LINES` lines, except those in :data:`OVERSIZE`.
+* no module is longer than :data:`MAX_LINES` lines, except those in :data:`OVERSIZE`;
+* no string constant outside ``backends/`` is C text (:func:`c_text_constants`): C is written in the back ends'
+  templates and printers, never in a Python string of the layers that use them.
 
 Both lists of exceptions can only shrink: an entry that no longer applies fails the test, so it is removed
 when the module is fixed.
@@ -15,6 +17,7 @@ when the module is fixed.
 from __future__ import annotations
 
 import ast
+import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -60,6 +63,18 @@ MAX_LINES = 400
 
 #: module (relative to the repository) → why it is still longer than MAX_LINES
 OVERSIZE: dict[str, str] = {}
+
+
+#: what marks a string as C text: a preprocessor line, a typed static/const declaration, a C function's
+#: signature, a C for loop; or (:data:`_C_STATEMENT`) two statement lines ending in ``;``. Prose with a
+#: semicolon, or a docstring saying "#include <math.h> only", matches none of them.
+C_MARKERS: tuple[re.Pattern[str], ...] = (
+    re.compile(r"(?m)^\s*#\s*(?:include|define|if|ifdef|ifndef|endif)\b"),
+    re.compile(r"\b(?:static|const)\s+(?:unsigned\s+)?(?:double|float|int|long|char|void)\b[\s*]+\w+"),
+    re.compile(r"\b(?:double|float|int|long|void)\s*\*?\s*\w+\s*\(\s*(?:const\s+)?(?:double|float|int|long|void|char)\b"),
+    re.compile(r"\bfor\s*\(\s*(?:int|long)\s+\w+\s*="),
+)
+_C_STATEMENT = re.compile(r"(?m)^\s*(?:[A-Za-z_][\w\[\].>*-]*\s*[-+*/]?=\s*\S.*|return\b.*|\w+\(.*\))\s*;\s*$")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -224,6 +239,47 @@ def test_every_oversize_exception_is_still_needed():
     """A module back under the limit leaves OVERSIZE (the list only shrinks)."""
     stale = [p for p in OVERSIZE if not (ROOT / p).is_file() or _lines(ROOT / p) <= MAX_LINES]
     assert stale == []
+
+
+def c_text_constants(source: str) -> list[tuple[int, str]]:
+    """(line, first characters) of every string constant of ``source`` (f-string parts included) that is C."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            s = node.value
+            if any(m.search(s) for m in C_MARKERS) or len(_C_STATEMENT.findall(s)) >= 2:
+                out.append((node.lineno, s.strip()[:60]))
+    return out
+
+
+def test_no_c_text_in_string_constants_outside_the_back_ends():
+    """The C a command compiles (the simulation's loop and glue included) is a back end's: templates under
+    ``backends/c/templates/`` and the printers; simulate/, verify/, generate, … only ask for it."""
+    found = {m: hits for m, f in module_files().items()
+             if unit_of(m) != "backends" and (hits := c_text_constants(f.read_text(encoding="utf-8")))}
+    assert found == {}
+
+
+def test_the_c_text_check_catches_planted_c_and_spares_prose():
+    """Strings like those the simulation held before its C moved to the back end are caught; prose is not."""
+    planted = [
+        'GLUE = r"""\n#include "mrm_aci.h"\nstatic int f(void) { return 0; }\n"""',
+        'BOUNDARY = """static void to_f32(float* dst, const double* src, int n)\n{\n}\n"""',
+        'LOOP = """\n    for (long k = k0; k < k1; ++k) {\n    }\n"""',
+        'BODY = """\n    x[i] = y[i];\n    return k;\n"""',
+        'HEAD = [f"#define {k} {v}" for k, v in sizes.items()]',
+        'PROTO = "long mrm_sim_run(long k0, long k1);"',
+    ]
+    for src in planted:
+        assert c_text_constants(src), src
+    prose = [
+        '"""C99, #include <math.h> and <stdint.h> only; no heap, no mutable globals."""',
+        '"""One run per fault; its measures against the bounds;\nthe figures; the report.\n"""',
+        '"""The step (double precision) returns u; for (a) the law and (b) its ablation."""',
+        'X = "static friction in double the time"',
+    ]
+    for src in prose:
+        assert c_text_constants(src) == [], src
 
 
 def test_docs_architecture_lists_the_layers():
