@@ -15,10 +15,10 @@ from test_one_validation import run
 from tests_paths import SPECS
 from verify_cases import replace_spec
 
+from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.errors import SpecError
 from mrm_codegen.plant import PlantStructure, build_gravity
 from mrm_codegen.plant.parameters import plant_param_values
-from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.arm import arm_geometry, planar_geometry
 

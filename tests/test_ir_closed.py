@@ -16,11 +16,11 @@ from mrm_codegen.backends.c.printer import CPrinter
 from mrm_codegen.backends.casadi import ExprTranslator, to_casadi
 from mrm_codegen.backends.interval import _Interval
 from mrm_codegen.backends.numpy_backend import NumpyPrinter
+from mrm_codegen.backends.pyfunc import compile_python, python_source
 from mrm_codegen.plant import PlantStructure
 from mrm_codegen.plant.model import build_energy, build_gravity, build_outputs, build_rk4
 from mrm_codegen.plant.parameters import plant_param_values
 from mrm_codegen.plant.sensors import build_sensors
-from mrm_codegen.backends.pyfunc import compile_python, python_source
 from mrm_codegen.simulate.reference import build_reference
 from mrm_codegen.symbolic.baseline import build_baseline_init, build_baseline_step
 from mrm_codegen.symbolic.components import build_components

@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from plant_cases import N, frictionless, functions, integrate, params, reference, state
 
+from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.plant.dynamics import arm_at, gravity_torque, param_port
 from mrm_codegen.plant.layout import PlantStructure
-from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.symbolic.ir import Builder, PortBuilder
 
 G0 = 9.81

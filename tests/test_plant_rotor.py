@@ -30,10 +30,10 @@ from spatial_cases import pin_model, random_rows
 from tests_paths import SPECS
 
 from mrm_codegen.backends.casadi import batched
+from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.plant import PlantStructure, build_energy, build_gravity, build_outputs, build_rk4
 from mrm_codegen.plant.layout import PLANT_JOINT_PARAMS, plant_param_layout
 from mrm_codegen.plant.parameters import link_rows, mass_matrix, plant_param_values
-from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.spec import load_spec
 from mrm_codegen.spec.arm import ArmGeometry, LinkFrame, misaligned
 from mrm_codegen.symbolic.joint_model import interconnection_torque

@@ -217,9 +217,9 @@ def test_batched_evaluation_matches_the_numpy_printer_per_row_and_keeps_shapes()
     the same straight-line expressions in another operation order, rtol 1e-12 with an absolute floor of
     1e-12 × the port's magnitude (the states hold q ~ 1 rad and θ_M ~ 100 rad side by side)."""
     from mrm_codegen.backends.casadi import batched
+    from mrm_codegen.backends.pyfunc import compile_python
     from mrm_codegen.plant import PlantStructure, build_rk4
     from mrm_codegen.plant.parameters import plant_param_values
-    from mrm_codegen.backends.pyfunc import compile_python
     from mrm_codegen.spec import load_spec
 
     ps = PlantStructure(2, "P1", quantised=False)

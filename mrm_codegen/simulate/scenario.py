@@ -19,12 +19,12 @@ from functools import cache
 
 import numpy as np
 
+from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.errors import UserError
 from mrm_codegen.pipeline.build import METHODS, controller_functions
 from mrm_codegen.plant import PlantStructure, build_gravity, plant_param_values
 from mrm_codegen.plant import collisions as col
 from mrm_codegen.plant.layout import plant_param_layout
-from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.simulate.reference import reference_param_values
 from mrm_codegen.spec.relations import plant_substeps
 from mrm_codegen.spec.schema import Spec

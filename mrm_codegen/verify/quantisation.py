@@ -17,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.plant import PlantStructure, build_gravity
 from mrm_codegen.plant.parameters import mass_matrix, plant_param_values
 from mrm_codegen.simulate.log import SimulationLog
 from mrm_codegen.simulate.metrics import steady_mask
-from mrm_codegen.backends.pyfunc import compile_python
 from mrm_codegen.simulate.report import PAPER_STEADY
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.verify.ball import Undecided
