@@ -22,12 +22,14 @@ from mrm_codegen.progress import stage
 from mrm_codegen.spec.loader import read_document, shipped_spec_path, spec_sha256
 from mrm_codegen.tune import engine, front, space, task
 from mrm_codegen.validation import load_valid_spec
+from mrm_codegen.verify.dependence import family
 
 STUDY = "study.db"
 #: the files a tune folder may hold (the study and the outputs it writes): anything else is a user's
 OWN_FILES = frozenset({STUDY, f"{STUDY}-journal", "report.json", "report.md", "pareto.png", "best.toml"})
-#: one constraint per family of required conditions (a fixed vector, as Optuna needs)
-FAMILIES: tuple[str, ...] = (*task.GAIN_CONDITIONS, "plant")
+#: one constraint per family of required conditions a gain acts on, and one for the plant's properties (a fixed
+#: vector, as Optuna needs)
+FAMILIES: tuple[str, ...] = (*task.gain_conditions(), "plant")
 #: objective values of a candidate with no usable run (refused by validation, diverged, no steady window)
 PENALTY = (1.0, 1.0e4, -1.0e3)
 
@@ -58,8 +60,8 @@ def constraints(rows: list[dict[str, Any]], refused: bool) -> list[float]:
             continue
         vals = []
         for r in rows:
-            f = r["id"].split("[")[0]
-            if f != fam and not (fam == "plant" and f not in task.GAIN_CONDITIONS):
+            f = family(r["id"])
+            if f != fam and not (fam == "plant" and f not in FAMILIES):
                 continue
             m = r["margin"]
             if r["verdict"] == "PROVED":  # the plant properties hold with margin 0 by construction: 0 = feasible

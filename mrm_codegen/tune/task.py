@@ -20,6 +20,7 @@ import numpy as np
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec.dump import dump_spec
 from mrm_codegen.tune import space
+from mrm_codegen.verify import dependence
 
 #: the verify groups a candidate needs: every required condition is in these (the trajectory group holds
 #: only sampled, non-required conditions, and costs a simulation of its own)
@@ -56,29 +57,21 @@ def _small(details: dict[str, Any]) -> dict[str, Any]:
                                                     and all(isinstance(x, (int, float)) for x in v))}
 
 
-#: the required conditions the gains act on (Theorem 1, the sampled-data loop, the game and (C4)); the others
-#: (Properties 1-3) are facts of the plant and its bounds, PROVED or not whatever the gains, and P2/P3 hold
-#: with margin 0 by construction, so they would pin every candidate's margin at 0
-GAIN_CONDITIONS: tuple[str, ...] = ("T1a", "T1b", "rho", "game", "C4-corrected")
-
-
-#: the gains each gain-dependent condition reads (verify's statements: T1a α_iv > 2 W̄ S', T1b γ_iv > β_iv 2 W̄ S',
-#: rho the sampled-data loop of (24), (36)-(38) with the identifier's projection, game and (C4) γ_ip): the
-#: certified margin of a search counts only the conditions its searched gains can move — (C4) at the shipped
-#: cost holds by 2e-7 whatever the RISE gains, and would pin every candidate's margin there
-FAMILY_GAINS: dict[str, frozenset[str]] = {
-    "T1a": frozenset({"alpha_iv", "W_bar"}),
-    "T1b": frozenset({"beta_iv", "gamma_iv", "W_bar"}),
-    "rho": frozenset({"alpha_e", "alpha_iv", "beta_iv", "gamma_iv", "eta_iv1", "P_v", "W_bar"}),
-    "game": frozenset({"gamma_p"}),
-    "C4-corrected": frozenset({"gamma_p"}),
-}
+def gain_conditions() -> tuple[str, ...]:
+    """The families of required conditions some gain or cost weight acts on, as verify declares them
+    (:func:`mrm_codegen.verify.dependence.gain_families`: Theorem 1, the sampled-data loop, quantisation, the game
+    and (C4)); the others (Properties 1-3) are facts of the plant and its bounds, PROVED or not whatever the
+    gains, and P2/P3 hold with margin 0 by construction, so they would pin every candidate's margin at 0."""
+    return dependence.gain_families()
 
 
 def search_margin(rows: list[dict[str, Any]], searched: frozenset[str]) -> tuple[float | None, str | None]:
     """(the smallest margin of the required conditions the ``searched`` gains act on, that condition); None when
     one of them has no margin or none is acted on."""
-    mine = [r for r in rows if FAMILY_GAINS.get(r["id"].split("[")[0], frozenset()) & searched]
+    # only the conditions a searched gain can move: (C4) at the shipped cost holds by 2e-7 whatever the RISE
+    # gains, rho's eigenvalue 1 - alpha_e T whatever W_bar; counted, they would pin every candidate's margin
+    reads = dependence.reads()
+    mine = [r for r in rows if reads.get(dependence.family(r["id"]), frozenset()) & searched]
     if not mine or any(r["margin"] is None for r in mine):
         return None, None
     r = min(mine, key=lambda r: r["margin"])
@@ -87,13 +80,14 @@ def search_margin(rows: list[dict[str, Any]], searched: frozenset[str]) -> tuple
 
 def verdict_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Certified (every required condition PROVED), the certified margin (the smallest margin of the required
-    conditions the gains act on, :data:`GAIN_CONDITIONS`; None if one has none) and the binding condition (a
+    conditions the gains act on, :func:`gain_conditions`; None if one has none) and the binding condition (a
     required one not PROVED without a margin, else the one with the smallest margin)."""
     if not rows:
         return {"certified": False, "margin": None, "binding": None, "not_proved": []}
     not_proved = [r["id"] for r in rows if r["verdict"] != "PROVED"]
     without = [r for r in rows if r["margin"] is None and r["verdict"] != "PROVED"]
-    tunable = [r for r in rows if r["id"].split("[")[0] in GAIN_CONDITIONS] or rows
+    acted_on = gain_conditions()
+    tunable = [r for r in rows if dependence.family(r["id"]) in acted_on] or rows
     with_margin = [r for r in tunable if r["margin"] is not None]
     if not without and not_proved and not any(r["id"] in not_proved for r in with_margin):
         without = [r for r in rows if r["id"] == not_proved[0]]  # a plant property fails: that binds

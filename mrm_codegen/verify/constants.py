@@ -21,6 +21,14 @@ from mrm_codegen.verify.verdict import Condition, Verdict, decide_exact, exact, 
 EXACT = "exact rational arithmetic (python-flint fmpq)"
 FLOATS_EXACT = "spec floats taken exactly as the binary rationals they are (no decimal rounding)"
 
+#: the tunable parameters each required condition here reads (mrm_codegen/verify/dependence.py): the game
+#: γ_ip > √R_i/B_i, (C4) with its ω's chosen from Q_i, R_i, γ_ip; Properties 1-3 are facts of the plant and its
+#: bounds, whatever the gains
+READS: dict[str, frozenset[str]] = {
+    "game": frozenset({"gamma_p", "R"}),
+    "C4-corrected": frozenset({"gamma_p", "Q", "R"}),
+    "P1": frozenset(), "P2-axes": frozenset(), "P3-dic": frozenset(),
+}
 
 def input_gain_exact(spec: Spec, i: int) -> fmpq:
     """B_i = 1/(I_im γ_i) (21), exactly."""

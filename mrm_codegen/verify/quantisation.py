@@ -31,6 +31,12 @@ from mrm_codegen.verify.sampled_loop import FROZEN_NOTE
 from mrm_codegen.verify.verdict import Condition, Verdict
 
 EQUATIONS = ["I3", "(24)", "(13)", "(32)", "(36)-(38)", "(50)", "(64)", "(71)", "docs/plant.md §5"]
+#: the tunable parameters the condition here reads (mrm_codegen/verify/dependence.py): those of rho's loop
+#: (:data:`.sampled_loop.READS`), whose responses to the encoder errors it bounds
+READS: dict[str, frozenset[str]] = {
+    "Q": frozenset({"alpha_e", "alpha_iv", "beta_iv", "gamma_iv", "gamma_p", "Q", "R"}),
+}
+
 #: phases per reference period at which the torque the reference and gravity need is evaluated
 NEED_PHASES = 256
 #: the largest link_bits / motor_lines the spec validation accepts (mrm_codegen/spec/schema.py Sensors)

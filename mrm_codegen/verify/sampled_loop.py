@@ -50,6 +50,15 @@ class LoopAnalysis:
     error: str | None = None
 
 
+#: the tunable parameters the condition here reads (mrm_codegen/verify/dependence.py): the linearised loop of
+#: (24) (α_e), (36)-(38) (α_iv, β_iv, γ_iv) and u3's slope in l at rest through the initial critic weights w_c0 of
+#: the A13 "game" fit (Q, R, γ_ip). Not η_iv1 (the sgn term is not smooth, so not in it), P_v, α_c, α_a, α_p (the
+#: weights are frozen, FROZEN_NOTE) nor W̄ (the projection (42) is inactive at rest).
+READS: dict[str, frozenset[str]] = {
+    "rho": frozenset({"alpha_e", "alpha_iv", "beta_iv", "gamma_iv", "gamma_p", "Q", "R"}),
+}
+
+
 def loop_conditions(model: ControllerModel) -> tuple[list[Condition], LoopAnalysis | None]:
     """ρ(A) < 1 per joint at the spec's T (required), with T*, the spectrum and the simulation check."""
     spec = model.spec

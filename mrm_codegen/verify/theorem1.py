@@ -70,6 +70,14 @@ class DerivativeBound:
         return self.sq_upper.sqrt()
 
 
+#: the tunable parameters each condition here reads (mrm_codegen/verify/dependence.py): T1a α_iv > 2 W̄ S',
+#: T1b γ_iv > β_iv 2 W̄ S'; S' is a function of the basis and the reference (its enclosure is gain-independent)
+READS: dict[str, frozenset[str]] = {
+    "T1a": frozenset({"alpha_iv", "W_bar"}),
+    "T1b": frozenset({"beta_iv", "gamma_iv", "W_bar"}),
+}
+
+
 def _nn_input_symbol(model: ControllerModel, i: int) -> tuple[sp.Symbol, frozenset[sp.Symbol]]:
     """The value σ_iv is evaluated at (A3) and the intermediates to stop inlining at."""
     st = model.structure
