@@ -26,7 +26,7 @@ from hypothesis import strategies as hst
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
+from mrm_codegen.pipeline.budgets import BUDGET_SAMPLES, BUDGET_SEED
 from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.pipeline.inputs import n_draws, physical_inputs, sample_inputs
 from mrm_codegen.spec import load_spec
@@ -140,14 +140,14 @@ def test_single_c_against_oracle(ctx, name):
 
 def test_float32_budget_in_manifest_holds_for_the_c_code(ctx):
     """The manifest's budgets cover the float32 C on the manifest's own samples (the same stream as
-    generate.error_budgets): a bound over the contract covers them, and so does a sampled budget (the
+    pipeline.budgets.error_budgets): a bound over the contract covers them, and so does a sampled budget (the
     largest bound at exactly these points). The double C stands in for the exact value, within its
     own budget; no other allowance, since a budget claims to bound the error."""
     rng = np.random.default_rng(BUDGET_SEED)
     params = param_values(ctx.spec)
     for entry in ctx.manifest["functions"]:
         fn = ctx.fns[entry["name"]]
-        draws = rng.random((BUDGET_SAMPLES, n_draws(fn)))  # same stream as generate.error_budgets
+        draws = rng.random((BUDGET_SAMPLES, n_draws(fn)))  # same stream as pipeline.budgets.error_budgets
         x = sample_inputs(fn, ctx.spec, draws, params)
         got = ctx.c["single"](fn.name, *x)
         ref64 = ctx.c["double"](fn.name, *x)

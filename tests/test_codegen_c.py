@@ -379,7 +379,7 @@ def test_casadi_external_f32_within_the_single_budget(fns):
     casadi = pytest.importorskip("casadi")
     import json
 
-    from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
+    from mrm_codegen.pipeline.budgets import BUDGET_SAMPLES, BUDGET_SEED
 
     libs = {prec: compile_shared(_sources(LIBS[prec][0]), f"{LIBS[prec][0]}_casadi",
                                  flags=[*WARN, *LIBS[prec][2], "-O2"]) for prec in LIBS}

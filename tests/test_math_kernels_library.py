@@ -15,7 +15,7 @@ import pytest
 
 from mrm_codegen.backends import exp_bound, tan_bound
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.generate import BUDGET_SAMPLES, BUDGET_SEED
+from mrm_codegen.pipeline.budgets import BUDGET_SAMPLES, BUDGET_SEED
 from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.pipeline.inputs import n_draws, sample_inputs
 from mrm_codegen.spec import load_spec

@@ -41,6 +41,38 @@ DEFAULT_PARAMS = np.array([
     -7.622539165400728e-07, -5.516333953917487e-07, -4.6013291792484295e-07,
 ])
 
+#: the name of each element of DEFAULT_PARAMS and of every params argument (the C params struct's
+#: members), in order
+PARAM_NAMES = (
+    'T', 'j1_gear', 'j1_motor_inertia', 'j1_fb', 'j1_fc', 'j1_fs', 'j1_ftau', 'j1_c_F', 'j1_e_F10',
+    'j1_c_W', 'j1_e_W10', 'j1_tau_clamp', 'j1_u_max', 'j1_alpha_e', 'j1_alpha_iv', 'j1_beta_iv',
+    'j1_gamma_iv', 'j1_eta_iv1', 'j1_P_v', 'j1_W_bar', 'j1_alpha_c', 'j1_alpha_a', 'j1_alpha_p',
+    'j1_gamma_p', 'j1_Q', 'j1_R', 'j1_critic_scale', 'j1_critic_width', 'j1_id_width',
+    'j1_velocity_filter_hz', 'j1_ldot_filter_hz', 'j1_friction_eps', 'j1_id_scale_0',
+    'j1_id_scale_1', 'j1_id_scale_2', 'j1_id_c0_0', 'j1_id_c0_1', 'j1_id_c0_2', 'j1_id_c1_0',
+    'j1_id_c1_1', 'j1_id_c1_2', 'j1_id_c2_0', 'j1_id_c2_1', 'j1_id_c2_2', 'j1_id_c3_0',
+    'j1_id_c3_1', 'j1_id_c3_2', 'j1_id_c4_0', 'j1_id_c4_1', 'j1_id_c4_2', 'j1_id_c5_0',
+    'j1_id_c5_1', 'j1_id_c5_2', 'j1_id_c6_0', 'j1_id_c6_1', 'j1_id_c6_2', 'j1_id_c7_0',
+    'j1_id_c7_1', 'j1_id_c7_2', 'j1_id_c8_0', 'j1_id_c8_1', 'j1_id_c8_2', 'j1_w_c0_0', 'j1_w_c0_1',
+    'j1_w_c0_2', 'j1_w_c0_3', 'j1_w_c0_4', 'j2_gear', 'j2_motor_inertia', 'j2_fb', 'j2_fc', 'j2_fs',
+    'j2_ftau', 'j2_c_F', 'j2_e_F10', 'j2_c_W', 'j2_e_W10', 'j2_tau_clamp', 'j2_u_max', 'j2_alpha_e',
+    'j2_alpha_iv', 'j2_beta_iv', 'j2_gamma_iv', 'j2_eta_iv1', 'j2_P_v', 'j2_W_bar', 'j2_alpha_c',
+    'j2_alpha_a', 'j2_alpha_p', 'j2_gamma_p', 'j2_Q', 'j2_R', 'j2_critic_scale', 'j2_critic_width',
+    'j2_id_width', 'j2_velocity_filter_hz', 'j2_ldot_filter_hz', 'j2_friction_eps', 'j2_id_scale_0',
+    'j2_id_scale_1', 'j2_id_scale_2', 'j2_id_scale_3', 'j2_id_scale_4', 'j2_id_c0_0', 'j2_id_c0_1',
+    'j2_id_c0_2', 'j2_id_c0_3', 'j2_id_c0_4', 'j2_id_c1_0', 'j2_id_c1_1', 'j2_id_c1_2',
+    'j2_id_c1_3', 'j2_id_c1_4', 'j2_id_c2_0', 'j2_id_c2_1', 'j2_id_c2_2', 'j2_id_c2_3',
+    'j2_id_c2_4', 'j2_id_c3_0', 'j2_id_c3_1', 'j2_id_c3_2', 'j2_id_c3_3', 'j2_id_c3_4',
+    'j2_id_c4_0', 'j2_id_c4_1', 'j2_id_c4_2', 'j2_id_c4_3', 'j2_id_c4_4', 'j2_id_c5_0',
+    'j2_id_c5_1', 'j2_id_c5_2', 'j2_id_c5_3', 'j2_id_c5_4', 'j2_id_c6_0', 'j2_id_c6_1',
+    'j2_id_c6_2', 'j2_id_c6_3', 'j2_id_c6_4', 'j2_id_c7_0', 'j2_id_c7_1', 'j2_id_c7_2',
+    'j2_id_c7_3', 'j2_id_c7_4', 'j2_id_c8_0', 'j2_id_c8_1', 'j2_id_c8_2', 'j2_id_c8_3',
+    'j2_id_c8_4', 'j2_w_c0_0', 'j2_w_c0_1', 'j2_w_c0_2', 'j2_w_c0_3', 'j2_w_c0_4',
+)
+
+#: element name -> position in DEFAULT_PARAMS and every params argument
+PARAM_INDEX = {name: k for k, name in enumerate(PARAM_NAMES)}
+
 #: per function: input and output port names and sizes (the C ABI's name_in/sparsity_in)
 SIGNATURES = {
     'mrm_init': {'in': [('meas', 6), ('ref', 6), ('params', 153)], 'out': [('state0', 62)]},

@@ -110,13 +110,15 @@ def prepared_split(st: Structure) -> prepare.Split:
     return prepare.split(programs(st)["step"])
 
 
-def numpy_module(st: Structure, prefix: str, banner: Sequence[str], default_params: Sequence[float]) -> str:
+def numpy_module(st: Structure, prefix: str, banner: Sequence[str], default_params: Sequence[float],
+                 param_names: Sequence[str] = ()) -> str:
     """The NumPy module of the library functions (same names and input order as the C ABI), and the
-    prepared pair ``prepare``/``step_prepared`` (unchecked, like every NumPy function)."""
+    prepared pair ``prepare``/``step_prepared`` (unchecked, like every NumPy function); ``param_names``: the
+    ``params`` port's element names, printed as ``PARAM_NAMES``/``PARAM_INDEX`` beside ``DEFAULT_PARAMS``."""
     cut = prepared_split(st)
     progs = {**programs(st), cut.prepare.fn.name: cut.prepare, cut.step_prepared.fn.name: cut.step_prepared}
     return numpy_backend.emit_module([*library_functions(st), cut.prepare.fn, cut.step_prepared.fn], prefix,
-                                     list(banner), list(default_params), progs)
+                                     list(banner), list(default_params), progs, param_names=list(param_names))
 
 
 def controller_cores(st: Structure, method: str, names: tuple[str, str],

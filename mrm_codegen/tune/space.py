@@ -9,7 +9,6 @@ any command, and the TOML written for a result round-trips ``mrm-codegen spec``.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
@@ -20,11 +19,16 @@ import numpy as np
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec import loader, schema
 from mrm_codegen.spec.dump import dump_spec
+from mrm_codegen.symbolic.layout import joint_param_fields
 from mrm_codegen.symbolic.parameters import p_player_relative_change
 from mrm_codegen.validation import check_parameters
 
-#: the gains ``tune`` may search: every field of ``[gains]`` (schema.Gains), each per joint
-GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(schema.Gains))
+
+def gain_names() -> tuple[str, ...]:
+    """The gains ``tune`` may search, each per joint: the parameters of the ``params`` port whose declaration
+    (:data:`~mrm_codegen.symbolic.layout.JOINT_PARAM_FIELDS`) reads them from ``[gains]`` — read when called, so a
+    gain declared once reaches the search too."""
+    return tuple(f.name for f in joint_param_fields() if f.source.split(".")[0] == "gains")
 
 #: the default search space when the spec has no ``[tune]`` table: the gains Theorem 1 and the sampled-data
 #: loop depend on (T1a: α_iv > 2 W̄ S', T1b: γ_iv > β_iv 2 W̄ S', rho: the loop of (24), (36)-(38)); bounds
@@ -80,9 +84,9 @@ def gain_space(table: dict[str, Any] | None, n: int, source: str) -> list[Param]
         ranges = dict(DEFAULT_SPACE)
     else:
         for name, raw in table.items():
-            if name not in GAIN_NAMES:
+            if name not in gain_names():
                 raise UserError(f"{source}: [tune] {name} = {raw!r}: expected a gain of [gains] "
-                                f"({', '.join(GAIN_NAMES)})")
+                                f"({', '.join(gain_names())})")
             ranges[name] = _range(f"{source}: [tune] {name}", raw)
         if not ranges:
             raise UserError(f"{source}: [tune] is empty: expected at least one gain = [low, high]")

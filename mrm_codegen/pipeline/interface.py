@@ -1,0 +1,110 @@
+"""The controller's interface, described once per spec and options: what every renderer of ``generate`` and
+``fmu`` reads.
+
+A gain travels one path: its declaration (:data:`~mrm_codegen.symbolic.layout.JOINT_PARAM_FIELDS`: name, unit,
+meaning, the spec field it is read from) gives the ``params`` port its named element
+(:func:`~mrm_codegen.symbolic.layout.param_layout`, the IR functions' port); its value comes from that spec field
+(:func:`~mrm_codegen.symbolic.parameters.param_values`, which computes the derived ones: identifier scales and
+centres, the critic's initial weights) and is paired here with the same port's names, once, as
+:class:`ParamValues`. The C header's struct members and ``MRM_PARAMS_DEFAULT_INIT``, the NumPy module's
+``PARAM_NAMES``/``PARAM_INDEX``/``DEFAULT_PARAMS``, the manifest's ``params`` signals, the FMU's parameter
+variables and their start values are rendered from an :class:`Interface`; none of them pairs a name with a value
+by a position of its own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from functools import cached_property
+
+from mrm_codegen.backends.contract import CheckedParam
+from mrm_codegen.backends.degraded import DegradedRule
+from mrm_codegen.options import MathLib, Options, Precision
+from mrm_codegen.pipeline import build, inputs
+from mrm_codegen.spec.schema import Spec
+from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.layout import Structure, param_layout
+from mrm_codegen.symbolic.parameters import param_values
+
+
+@dataclass(frozen=True)
+class ParamValues:
+    """The ``params`` port's values by name, in the port's order (the C struct's, the NumPy vector's, the
+    FMU's value references)."""
+
+    names: tuple[str, ...]
+    values: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.names) != len(self.values):
+            raise ValueError(f"{len(self.values)} parameter values for {len(self.names)} names")
+        if len(set(self.names)) != len(self.names):
+            raise ValueError("parameter names repeat")
+
+    @classmethod
+    def of(cls, spec: Spec, ablations: tuple[str, ...] = ()) -> ParamValues:
+        """The spec's values (derived ones included) under the names of its structure's ``params`` layout."""
+        st = Structure.from_spec(spec, ablations)
+        return cls(tuple(param_layout(st).names()), tuple(param_values(spec, ablations)))
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def __iter__(self) -> Iterator[float]:
+        return iter(self.values)
+
+    @cached_property
+    def index(self) -> Mapping[str, int]:
+        """name → position in the port."""
+        return {name: k for k, name in enumerate(self.names)}
+
+    def __getitem__(self, name: str) -> float:
+        """The value of the element ``name`` (``j1_alpha_iv``, ``T``)."""
+        try:
+            return self.values[self.index[name]]
+        except KeyError:
+            raise KeyError(f"no parameter {name!r} in the params port") from None
+
+
+@dataclass(frozen=True)
+class Interface:
+    """Everything ``generate`` and ``fmu`` render, built once: the options, the structure, the IR functions (their
+    ports carry every signal's name, unit and meaning), the parameter values by name, the checked parameters and
+    the flat API's degraded mode."""
+
+    spec: Spec
+    options: Options
+    structure: Structure
+    init: Function
+    step: Function
+    components: tuple[Function, ...]
+    params: ParamValues
+    checked: tuple[CheckedParam, ...]
+    degraded: DegradedRule
+
+    @property
+    def functions(self) -> list[Function]:
+        """``[init, step, *components]``: the library's functions in its order."""
+        return [self.init, self.step, *self.components]
+
+    def c_library(self, precision: Precision, banner: tuple[str, ...], math: MathLib | None = None) -> dict[str, str]:
+        """The C library of one precision (header and source text by file name)."""
+        return build.controller_library(self.structure, self.params.values, precision, banner,
+                                        degraded=self.degraded, math=self.options.math if math is None else math)
+
+    def numpy_module(self, prefix: str, banner: tuple[str, ...]) -> str:
+        """The NumPy module of the library functions, with the parameters' names and values."""
+        return build.numpy_module(self.structure, prefix, banner, self.params.values, self.params.names)
+
+
+def describe(spec: Spec, options: Options) -> Interface:
+    """The interface of the proposed controller for ``spec`` (a validated spec) and ``options``."""
+    st = Structure.from_spec(spec)
+    init, step = build.controller_functions(st)
+    params = ParamValues.of(spec)
+    if params.names != tuple(s.name for s in step.port("params").signals):
+        raise AssertionError("the params layout and the step's params port disagree")  # one declaration: never
+    return Interface(spec=spec, options=options, structure=st, init=init, step=step,
+                     components=tuple(build.component_functions(st)), params=params,
+                     checked=build.checked_params(st), degraded=inputs.degraded_rule(spec))
