@@ -11,7 +11,7 @@ from mrm_codegen import progress
 from mrm_codegen.cli import main
 from mrm_codegen.simulate.baseline_tuning import tune_baseline
 from mrm_codegen.spec import load_spec, shipped_spec_path
-from mrm_codegen.verify import runner
+from mrm_codegen.verify import groups, runner
 
 pytestmark = [pytest.mark.cli]
 
@@ -75,7 +75,7 @@ def test_verify_stages_show_on_a_terminal(capsys, terminal):
     spec = load_spec(None)
     runner.verify_spec(spec, shipped_spec_path(), checks=("theorem1",), rel_tol=1e-3, quiet=False)
     assert _bar_shown(capsys.readouterr().err, "verify: branch and bound")
-    runner._simulate(spec, 0.05, quiet=False)
+    groups.simulated_run(spec, 0.05, quiet=False)
     assert _bar_shown(capsys.readouterr().err, "verify: simulation")
-    runner._simulate(spec, 0.05, quiet=True)
+    groups.simulated_run(spec, 0.05, quiet=True)
     assert capsys.readouterr().err == ""

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -13,20 +11,16 @@ from typing import Any
 
 from mrm_codegen import output
 from mrm_codegen.errors import UserError
-from mrm_codegen.progress import stage
-from mrm_codegen.simulate.divergence import SimulationDiverged
 from mrm_codegen.spec.loader import shipped_spec_path, spec_sha256
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.validation import load_valid_spec
-from mrm_codegen.verify import constants, quantisation, report, sampled_loop, theorem1, trajectory
+from mrm_codegen.verify import groups, report, sampled_loop, trajectory
+from mrm_codegen.verify.coverage import DEFAULT_GENERATED, check_generated, generated_files
 from mrm_codegen.verify.model import ControllerModel
-from mrm_codegen.verify.verdict import Condition, Verdict, summarize
+from mrm_codegen.verify.verdict import Condition, summarize
 
-#: the simulated run the sampled conditions use: the spec's experiment, cut to this length [s]
-VERIFY_DURATION = 20.0
+#: the groups of conditions (:mod:`.groups`), all evaluated by default
 CHECKS = ("theorem1", "constants", "loop", "trajectory")
-#: the generate output a report speaks for unless ``--generated`` names another (``generate``'s default --out)
-DEFAULT_GENERATED = Path("generated")
 
 
 @dataclass
@@ -54,175 +48,46 @@ def exit_code(summary: dict[str, Any]) -> int:
     return 0 if summary["pass"] else 1
 
 
-def _read_manifest(manifest: Path) -> tuple[bytes, dict[str, Any]]:
-    """The bytes and the document of a ``generate`` manifest; ValueError saying why it is not one."""
-    try:
-        raw = manifest.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"{manifest}: {exc.strerror or 'cannot be read'}") from None
-    try:
-        doc = json.loads(raw)
-    except ValueError:
-        raise ValueError(f"{manifest}: not JSON") from None
-    if not (isinstance(doc, dict) and isinstance(doc.get("files"), dict) and isinstance(doc.get("spec"), dict)):
-        raise ValueError(f"{manifest}: not a manifest of `mrm-codegen generate` (no spec and files entries)")
-    return raw, doc
-
-
-def _changed_file(folder: Path, shown: Path, files: dict[str, Any]) -> str | None:
-    """The first file the manifest lists that is missing from ``folder`` or differs from its sha256
-    (named under ``shown``, the folder as the report records it)."""
-    for name in sorted(files):
-        try:
-            data = (folder / name).read_bytes()
-        except OSError:
-            return f"{shown / name} is missing"
-        if hashlib.sha256(data).hexdigest() != files[name]:
-            return f"{shown / name} differs from its manifest"
-    return None
-
-
-def check_generated(folder: str) -> Path:
-    """``--generated DIR`` before any work: DIR must hold a ``generate`` manifest (UserError naming the
-    option otherwise); whether it was made from this spec is a result of the report, not an error."""
-    path = Path(folder)
-    if not path.is_dir():
-        raise UserError(f"--generated = {folder!r}: expected a folder written by `mrm-codegen generate` "
-                        f"({'not a folder' if path.exists() else 'no such folder'})")
-    try:
-        _read_manifest(path / "manifest.json")
-    except ValueError as exc:
-        raise UserError(f"--generated = {folder!r}: expected a folder written by `mrm-codegen generate` ({exc})"
-                        ) from None
-    return path
-
-
-def generated_files(spec_sha: str, folder: Path = DEFAULT_GENERATED) -> dict[str, Any]:
-    """The generated files this report speaks for: those of ``folder/manifest.json`` if it was made from
-    the same spec (same sha256) and every file it lists is in ``folder`` with its sha256, else none (the
-    note says why). Paths are recorded as :func:`output.shown_path` gives them (relative to the working
-    folder when inside it), so that the report is the same on every machine."""
-    manifest = folder / "manifest.json"
-    shown = Path(output.shown_path(folder))
-    try:
-        raw, doc = _read_manifest(manifest)
-    except ValueError as exc:
-        note = str(exc).replace(str(manifest), str(shown / "manifest.json")) if manifest.is_file() else \
-            f"no {shown / 'manifest.json'}"
-        return {"manifest": None, "manifest_sha256": None, "files": None, "note": note}
-    sha = hashlib.sha256(raw).hexdigest()
-    made_for = doc["spec"].get("sha256")
-    entry = str(shown / "manifest.json")
-    if made_for != spec_sha:
-        return {"manifest": entry, "manifest_sha256": sha, "files": None,
-                "note": f"{entry} was generated from another spec (sha256 {made_for})"}
-    changed = _changed_file(folder, shown, doc["files"])
-    if changed is not None:
-        return {"manifest": entry, "manifest_sha256": sha, "files": None, "note": changed}
-    return {"manifest": entry, "manifest_sha256": sha, "files": doc["files"],
-            "note": "generated from this spec"}
-
-
-def _simulate(spec: Spec, duration: float, quiet: bool = True) -> Any:
-    from mrm_codegen.simulate import run_closed_loop
-    from mrm_codegen.simulate.scenario import timing
-
-    with stage("verify: simulation", timing(spec, duration)[3], quiet, unit="sample") as bar:
-        return run_closed_loop(spec, method="proposed", duration=duration, controller_impl="c",
-                               progress=bar.update)
-
-
 def verify_spec(spec: Spec, spec_file: Path, *, checks: Sequence[str] = CHECKS, log: Any | None = None,
                 duration: float | None = None, rel_tol: float = 1e-10, spec_shown: str | None = None,
                 quiet: bool = True, generated: Path = DEFAULT_GENERATED) -> VerifyResult:
-    """Evaluate the selected groups of conditions (all by default). ``log`` replaces the simulation;
-    ``spec_shown`` is how the report names the spec file (default: ``spec_file`` as given);
-    ``generated`` the generate output the report speaks for (:func:`generated_files`);
+    """Evaluate the selected groups of conditions (all by default), in the report's order. ``log`` replaces the
+    simulation; ``spec_shown`` is how the report names the spec file (default: ``spec_file`` as given);
+    ``generated`` the generate output the report speaks for (:func:`.coverage.generated_files`);
     ``quiet=False`` shows progress of the long stages (branch and bound, simulation) on a terminal."""
     unknown = set(checks) - set(CHECKS)
     if unknown:
         raise ValueError(f"unknown checks {sorted(unknown)}")
     model = ControllerModel(spec)
-    try:
-        model.params  # noqa: B018 - the parameter vector (game fit, centres) may be impossible for this spec
-    except ValueError as exc:  # a spec built in code, not validated (load_valid_spec refuses these)
-        # only the exact parameter conditions can be evaluated; they say why (e.g. game infeasible)
-        checks = [c for c in checks if c == "constants"]
-        blocked = f"the controller's parameters cannot be built: {exc}"
-    else:
-        blocked = None
-    conds: list[Condition] = []
-    timings: dict[str, float] = {}
-    traj_data = loop = None
-    sim_header = None
-    t0 = time.perf_counter()
+    checks, blocked = groups.usable_checks(model, checks)
+    ev = groups.Evaluation()
     if "theorem1" in checks:
-        with stage("verify: branch and bound", spec.n, quiet, unit="joint") as bar:
-            bounds = []
-            for i in range(spec.n):
-                bounds.append(theorem1.identifier_derivative_bound(model, i, rel_tol=rel_tol))
-                bar.update(1)
-        conds += theorem1.theorem1_conditions(model, bounds)
-        timings["theorem1"] = time.perf_counter() - t0
+        groups.theorem1_group(ev, model, rel_tol, quiet)
     if "loop" in checks:
-        t = time.perf_counter()
-        c, loop = sampled_loop.loop_conditions(model)
-        conds += c
-        timings["loop"] = time.perf_counter() - t
-        t = time.perf_counter()
-        conds += quantisation.quantisation_conditions(spec, loop.loop if loop is not None else None)
-        timings["quantisation"] = time.perf_counter() - t
+        groups.loop_group(ev, model)
     if "constants" in checks:
-        t = time.perf_counter()
-        conds += constants.game_feasibility(spec) + constants.c4_conditions(spec)
-        conds += constants.property_conditions(spec)
-        timings["constants"] = time.perf_counter() - t
+        groups.constants_group(ev, spec)
     if "trajectory" in checks:
-        t = time.perf_counter()
-        if log is None:
-            dur = min(spec.reference.duration, VERIFY_DURATION) if duration is None else duration
-            try:
-                log = _simulate(spec, dur, quiet)
-            except SimulationDiverged as exc:  # a result: no run to sample, and the report says why
-                log = None
-                why = f"the simulated run diverged: {exc.divergence.line()}; no trajectory to sample"
-                conds += trajectory.unavailable(model, why)
-                sim_header = {"description": f"none: the {dur:g}-s run {exc.divergence.line()}",
-                              "diverged": exc.divergence.as_json()}
-            except Exception as exc:  # noqa: BLE001 - any failure of the run leaves these conditions UNKNOWN
-                log = None
-                conds += trajectory.unavailable(model, f"simulation failed: {type(exc).__name__}: {exc}")
-        timings["simulation"] = time.perf_counter() - t
-        t = time.perf_counter()
-        if log is not None:
-            c, traj_data = trajectory.trajectory_conditions(model, log)
-            conds += c
-            quantisation.compare_with_run([c for c in conds if c.id.startswith("Q[")], log)
-            sim_header = {"description": trajectory.run_description(log), "settings": log.settings}
-        timings["trajectory"] = time.perf_counter() - t
+        groups.trajectory_group(ev, model, log, duration, quiet)
     if blocked is not None:
-        conds += _blocked(spec, blocked)
+        ev.conditions += groups.blocked_conditions(spec, blocked)
+    header = report_header(spec, spec_file, spec_shown, generated, ev.simulation, checks)
+    return VerifyResult(ev.conditions, summarize(ev.conditions), header, ev.trajectory, ev.loop, ev.timings)
+
+
+def report_header(spec: Spec, spec_file: Path, spec_shown: str | None, generated: Path,
+                  simulation: dict[str, Any] | None, checks: Sequence[str]) -> dict[str, Any]:
+    """report.json's header: the tool, the spec (its sha256 decides whether ``generated`` is covered), the
+    generated code the report speaks for, the simulated run and the groups evaluated."""
     sha = spec_sha256(spec_file)
-    header = {
+    return {
         "tool": report.tool_header(),
         "spec": {"name": spec.meta.name, "file": spec_shown if spec_shown is not None else output.shown_path(spec_file),
                  "sha256": sha, **({"urdf": spec.urdf_chain.record()} if spec.urdf_chain is not None else {})},
         "generated": generated_files(sha, generated),
-        "simulation": sim_header,
+        "simulation": simulation,
         "checks": list(checks),
     }
-    return VerifyResult(conds, summarize(conds), header, traj_data, loop, timings)
-
-
-def _blocked(spec: Spec, why: str) -> list[Condition]:
-    """UNKNOWN rows for the model-dependent required conditions when the model cannot be built."""
-    out = []
-    for i in range(spec.n):
-        for cid, eqs in (("T1a", ["Theorem 1"]), ("T1b", ["Theorem 1"]), ("rho", ["I3"]), ("Q", ["I3"])):
-            out.append(Condition(id=f"{cid}[j{i + 1}]", equations=eqs, statement="needs the controller model",
-                                 verdict=Verdict.UNKNOWN, method="not evaluated", margin=None, assumptions=[why],
-                                 required=True, joint=i + 1))
-    return out
 
 
 def run_verify(spec_path: str | None, out_dir: str, *, checks: Sequence[str] = CHECKS,
