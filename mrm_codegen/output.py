@@ -1,9 +1,10 @@
-"""Output folders of ``generate``, ``verify`` and ``simulate``: whose they are, checked before the work,
-and replaced atomically.
+"""Output folders of every command (``generate``, ``verify``, ``simulate``, ``fmu``, ``sweep``, ``tune``):
+whose they are, checked before the work, and replaced atomically.
 
 **Ownership.** Every output folder carries a *record* of exactly the files the tool wrote there, with
-their sha256 (``generate``: ``manifest.json`` ``files``; ``verify``: ``report.json`` ``files``;
-``simulate``: ``metrics.json`` ``files``; the record file itself is implied). An existing folder is
+their sha256 (``generate``: ``manifest.json`` ``files``; ``verify``, ``sweep``, ``tune``: ``report.json``
+``files``; ``simulate``: ``metrics.json`` ``files``; ``fmu``: ``fmu.json`` ``files``; the record file itself is
+implied). An existing folder is
 replaced only when it is empty, or when every entry in it, walked without following symbolic links, is
 the record, a listed file with the listed content, or a folder on the way to one. Anything else is
 refused with one line naming the first foreign path (sorted walk), exit 2, nothing touched:
@@ -16,6 +17,13 @@ refused with one line naming the first foreign path (sorted walk), exit 2, nothi
   to the user;
 - a mount point, a FIFO, a socket or a device node; a folder the tool could not empty again;
 - a record without ``files`` (an output of an older mrm-codegen): which of its files are ours cannot be told.
+
+**Working files.** ``tune`` keeps its study (``study.db``, Optuna's SQLite storage, and its rollback journal)
+in ``--out`` and writes it in place as each candidate arrives, so that an interrupted run resumes from it;
+its content changes by design, so the record does not list it. A command's working files
+(:attr:`Record.working`) are its by name at the top of the folder, whatever their content, and a folder that
+holds only those (a first run interrupted before its report) is the command's too. On replacement they are
+carried over into the new folder, like nested reports.
 
 **Nesting.** A ``verify`` report may hold other verify reports (``verify/paper/`` in this repository).
 A direct subfolder that is not in the record but is itself a clean verify report (the same rule,
@@ -70,9 +78,12 @@ class Record:
     name: str | None  #: that name; None: any text (simulate records only the version)
     what: str  #: for messages: "mrm-codegen output"
     nested: bool = False  #: may hold other outputs of the same command (verify/paper/)
+    #: files the command writes in place at the top of the folder and keeps across runs (tune's study):
+    #: the command's by name, not listed in the record, carried over on replacement
+    working: tuple[str, ...] = ()
 
 
-#: the three commands' records. Here rather than in the commands' modules so that the CLI can check --out
+#: the commands' records. Here rather than in the commands' modules so that the CLI can check --out
 #: before importing those (numpy and SymPy take most of a second).
 VERIFY_NAME = "mrm-codegen verify"
 RECORDS = {
@@ -81,6 +92,8 @@ RECORDS = {
     "simulate": Record("metrics.json", ("settings", "mrm_codegen_version"), None, "mrm-codegen simulation output"),
     "fmu": Record("fmu.json", ("generator", "name"), "mrm-codegen", "an mrm-codegen FMU output"),
     "sweep": Record("report.json", ("tool", "name"), "mrm-codegen sweep", "an mrm-codegen sweep report"),
+    "tune": Record("report.json", ("tool", "name"), "mrm-codegen tune", "an mrm-codegen tune report",
+                   working=("study.db", "study.db-journal")),
 }
 
 
@@ -148,9 +161,24 @@ def is_tool_output(folder: Path, record: Record) -> bool:
     return _record_doc(folder, record) is not None
 
 
+def _working(entry: os.DirEntry[str], record: Record) -> bool:
+    """A working file of the command at the top of its folder (a regular file, not a link)."""
+    return entry.name in record.working and entry.is_file(follow_symlinks=False)
+
+
+def _only_working(folder: Path, record: Record) -> bool:
+    """The folder holds nothing but the command's working files (a first run interrupted before its record)."""
+    if not record.working:
+        return False
+    with os.scandir(folder) as it:
+        return all(_working(e, record) for e in it)
+
+
 def _audit(folder: Path, record: Record) -> tuple[_Foreign | None, list[str]]:
     """(the first entry that makes ``folder`` not replaceable, or None; nested outputs to carry over)."""
     doc = _record_doc(folder, record)
+    if doc is None and _only_working(folder, record):
+        return None, []
     if doc is None:
         return _Foreign("", f"folder exists and is not {record.what} (no {record.file} of it)"), []
     files = doc.get("files") if isinstance(doc, dict) else None
@@ -183,7 +211,7 @@ def _audit(folder: Path, record: Record) -> tuple[_Foreign | None, list[str]]:
                 else:
                     return _Foreign(p + "/", "was not written by mrm-codegen")
             elif e.is_file(follow_symlinks=False):
-                if not rel and e.name == record.file:
+                if not rel and (e.name == record.file or _working(e, record)):
                     continue
                 if p not in files:
                     return _Foreign(p, "was not written by mrm-codegen")
@@ -293,10 +321,13 @@ def replace_folder(out: Path, shown: str, record: Record, fill: Callable[[Path],
             if clash:
                 raise UserError(f"--out {shown}: {shown.rstrip('/')}/{clash[0]}/ is another report but the new "
                                 f"report writes {clash[0]} too; {_REFUSE}")
+            if any(os.path.lexists(stage / n) for n in record.working):  # a bug of the command
+                raise RuntimeError(f"the new output writes a working file of {record.what} ({record.working})")
             if os.path.lexists(out):
                 old = parent / f".{out.name}.old-{os.getpid()}"
                 os.replace(out, old)
-                for n in nested:
+                carried = nested + [n for n in record.working if os.path.isfile(old / n)]
+                for n in carried:
                     os.replace(old / n, stage / n)
                     moved.append(n)
             os.replace(stage, out)
@@ -313,14 +344,14 @@ def replace_folder(out: Path, shown: str, record: Record, fill: Callable[[Path],
 
 
 def _roll_back(out: Path, stage: Path | None, old: Path | None, moved: list[str], created: list[Path]) -> None:
-    """Put the old output back (nested reports included) and remove what this run made."""
+    """Put the old output back (nested reports and working files included) and remove what this run made."""
     for n in reversed(moved):
         with contextlib.suppress(OSError):
             os.replace(stage / n, old / n)  # type: ignore[operator]
     if old is not None and not os.path.lexists(out):
         with contextlib.suppress(OSError):
             os.replace(old, out)
-    # a nested report that could not be moved back stays in the stage rather than being deleted
+    # a nested report or working file that could not be moved back stays in the stage rather than being deleted
     if stage is not None and not any(os.path.lexists(stage / n) for n in moved):
         shutil.rmtree(stage, ignore_errors=True)
     for p in created:

@@ -5,16 +5,19 @@ performance, the binding condition of the uncertified ones, the best certified g
 from __future__ import annotations
 
 import json
-import os
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mrm_codegen import __version__
+from mrm_codegen import __version__, output
 from mrm_codegen.spec.dump import dump_spec
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.tune import space, task
 from mrm_codegen.tune.report import _pyplot, fmt, md
+
+#: the record of a tune folder: report.json ``files``, the study its working file (mrm_codegen/output.py)
+RECORD = output.RECORDS["tune"]
 
 #: what the T1 closed forms prove (verify's statement of Theorem 1, docs/conditions.md §1): S' depends on the
 #: identifier basis and the reference only, so over the searched gains T1a/T1b hold exactly when these do
@@ -83,20 +86,34 @@ def _brief(c: dict[str, Any] | None) -> dict[str, Any] | None:
     return None if c is None else {k: v for k, v in c.items() if k != "conditions"}
 
 
-def write_outputs(out: Path, shown: str, study: Any, spec: Spec, doc: dict[str, Any], params: list[space.Param],
-                  settings: dict[str, Any], spec_shown: str, client: Any, kw: dict[str, Any]) -> dict[str, Any]:
+@dataclass(frozen=True)
+class TuneOutcome:
+    """What the study found: report.json's document (without its file record), and the candidates, the
+    Pareto front and the shipped gains' candidate the figure draws."""
+
+    result: dict[str, Any]
+    cands: list[dict[str, Any]]
+    front: list[dict[str, Any]]
+    shipped: dict[str, Any] | None
+    best_gains: dict[str, float] | None  #: the best certified candidate's gains when best.toml is written
+
+
+def tune_outcome(study: Any, spec: Spec, doc: dict[str, Any], params: list[space.Param], settings: dict[str, Any],
+                 spec_shown: str, client: Any, kw: dict[str, Any]) -> TuneOutcome:
+    """The candidates read back from the study, the Pareto front, the best certified candidate confirmed once
+    more at verify's own tolerance on the cluster (best.toml must pass verify), the closest uncertified one."""
     cands = candidates(study, frozenset(p.name for p in params))
     front = pareto(cands)
     shipped = next((c for c in cands if c["number"] == 0), None)
     best, ranked_by = choose_best(cands, front)
     confirmed = None
-    if best is not None:  # once more at verify's own tolerance, on the cluster: best.toml must pass verify
+    if best is not None:
         res = client.submit(task.evaluate, doc, best["gains"], (), duration=kw["duration"], pure=False).result()
         confirmed = res["verdicts"]
     uncertified = [c for c in cands if not c["certified"]]
     closest = max(uncertified, key=lambda c: -1e300 if c["margin"] is None else c["margin"], default=None)
     result = {
-        "tool": {"name": "mrm-codegen tune", "version": __version__},
+        "tool": {"name": RECORD.name, "version": __version__},
         "spec": {"name": spec.meta.name, "file": spec_shown},
         "settings": settings,
         "candidates_evaluated": len(cands),
@@ -113,21 +130,28 @@ def write_outputs(out: Path, shown: str, study: Any, spec: Spec, doc: dict[str, 
         "closed_form": CLOSED_FORM,
         "candidates": [_brief(c) for c in cands],
     }
-    files: dict[str, str] = {}
-    if result["best"] and result["best"]["spec"]:
-        files["best.toml"] = dump_spec(space.build(space.with_gains(doc, best["gains"]), "best candidate"), folder=out)
-    files["report.md"] = markdown(result, shown)
-    files["report.json"] = json.dumps(result, indent=1) + "\n"
-    for name, text in files.items():
-        _atomic_write(out / name, text)
-    _figure(cands, front, shipped, out / "pareto.png")
-    return result
+    written = best["gains"] if result["best"] and result["best"]["spec"] else None
+    return TuneOutcome(result, cands, front, shipped, written)
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+def write_outputs(out: Path, shown: str, study: Any, spec: Spec, doc: dict[str, Any], params: list[space.Param],
+                  settings: dict[str, Any], spec_shown: str, client: Any, kw: dict[str, Any]) -> dict[str, Any]:
+    """Write the tune folder through :func:`mrm_codegen.output.replace_folder`: ``best.toml`` (when the best
+    candidate is confirmed), report.md, pareto.png, then report.json with the record of the others; the
+    study (the record's working file) is carried over into the new folder. Returns report.json's document."""
+    got = tune_outcome(study, spec, doc, params, settings, spec_shown, client, kw)
+
+    def fill(stage: Path) -> None:
+        if got.best_gains is not None:  # relative paths in it are written for its final folder, out
+            best = dump_spec(space.build(space.with_gains(doc, got.best_gains), "best candidate"), folder=out)
+            (stage / "best.toml").write_text(best, encoding="utf-8")
+        (stage / "report.md").write_text(markdown(got.result, shown), encoding="utf-8")
+        _figure(got.cands, got.front, got.shipped, stage / "pareto.png")
+        record = {**got.result, "files": output.file_record(stage, RECORD)}  # written last: it lists the others
+        (stage / "report.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+
+    output.replace_folder(out, shown, RECORD, fill)
+    return got.result
 
 
 def summary_line(name: str, result: dict[str, Any], out: Path) -> str:

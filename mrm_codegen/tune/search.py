@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -23,29 +22,14 @@ from mrm_codegen.spec.loader import read_document, shipped_spec_path, spec_sha25
 from mrm_codegen.tune import engine, front, space, task
 from mrm_codegen.validation import load_valid_spec
 
-STUDY = "study.db"
-#: the files a tune folder may hold (the study and the outputs it writes): anything else is a user's
-OWN_FILES = frozenset({STUDY, f"{STUDY}-journal", "report.json", "report.md", "pareto.png", "best.toml"})
+#: the record of a tune folder (report.json ``files``); the study is its working file, written in place as
+#: each candidate arrives (mrm_codegen/output.py, "Working files")
+RECORD = output.RECORDS["tune"]
+STUDY = RECORD.working[0]
 #: one constraint per family of required conditions (a fixed vector, as Optuna needs)
 FAMILIES: tuple[str, ...] = (*task.GAIN_CONDITIONS, "plant")
 #: objective values of a candidate with no usable run (refused by validation, diverged, no steady window)
 PENALTY = (1.0, 1.0e4, -1.0e3)
-
-
-def check_tune_out(out: Path, shown: str) -> None:
-    """``--out`` is absent, empty, or a tune folder (its study and outputs only): refuse anything else."""
-    if not shown:
-        raise UserError("--out: expected a folder path (got an empty string)")
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise UserError(f"--out {shown}: exists and is not a folder")
-    if out.is_dir():
-        names = sorted(os.listdir(out))
-        foreign = [n for n in names if n not in OWN_FILES]
-        if foreign:
-            raise UserError(f"--out {shown}: {foreign[0]} is not a file of mrm-codegen tune; refusing to write "
-                            "into the folder (move or delete it first)")
-        if names and STUDY not in names:
-            raise UserError(f"--out {shown}: has no {STUDY}; refusing to write into the folder")
 
 
 def constraints(rows: list[dict[str, Any]], refused: bool) -> list[float]:
@@ -117,7 +101,7 @@ def run_tune(spec_path: str | None, out_dir: str, budget: int, seeds: int, sched
     import optuna
 
     out = Path(out_dir)
-    check_tune_out(out, out_dir)
+    output.check_out(out, out_dir, RECORD)  # before any work: a folder holding what tune did not write is refused
     task.check_duration(duration)
     engine.check_address(scheduler)
     data, source = read_document(spec_path)
@@ -132,7 +116,7 @@ def run_tune(spec_path: str | None, out_dir: str, budget: int, seeds: int, sched
         settings["urdf_sha256"] = spec.urdf_chain.sha256
     kw = {"duration": duration, "rel_tol": rel_tol}
     with engine.dask_client(scheduler) as client:  # a scheduler that does not answer: refused, nothing written
-        out.mkdir(parents=True, exist_ok=True)
+        out.mkdir(parents=True, exist_ok=True)  # the study lives in --out from the first candidate on
         study = open_study(out, settings, out_dir)
         results: dict[int, dict[str, Any]] = {}
         _search(client, study, doc, params, dists, runs, kw, budget, results, quiet)
