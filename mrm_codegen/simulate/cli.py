@@ -82,10 +82,9 @@ def run_simulate(spec_path: str | None, out_dir: str, method: str = "all", durat
         settings["faults"] = faulted.settings()
     doc = metrics_document(settings, got, learning)
     table2 = table2_text(doc, got, precision, exp.first.duration)
+    from mrm_codegen.simulate.figures import write_figures  # matplotlib: loaded before the stage exists
 
     def fill(stage: Path) -> None:
-        from mrm_codegen.simulate.figures import write_figures
-
         (stage / "table2.md").write_text(table2)
         write_figures(stage, first.logs, first.clean, quiet, learning)
         if faulted is not None:
