@@ -15,6 +15,7 @@ from mrm_codegen.spec.dump import dump_spec
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.tune import space, task
 from mrm_codegen.tune.report import _pyplot, fmt, md
+from mrm_codegen.verify import dependence
 
 #: the record of a tune folder: report.json ``files``, the study its working file (mrm_codegen/output.py)
 RECORD = output.RECORDS["tune"]
@@ -182,6 +183,13 @@ def _shipped_label(r: dict[str, Any]) -> str:
     return "shipped gains (clipped into the box)" if r["shipped_clipped"] else "shipped gains"
 
 
+def _acted_on(space_rows: list[Any]) -> str:
+    """The families of required conditions the searched gains (keys ``name[jK]``) act on, as verify declares."""
+    searched = {key.partition("[")[0] for key, _, _ in space_rows}
+    fams = [fam for fam, names in dependence.reads().items() if names & searched]
+    return ", ".join(fams) if fams else "none"
+
+
 def markdown(r: dict[str, Any], shown: str) -> str:
     st = r["settings"]
     head = ("| candidate | certified | margin | binding | steady max \\|e\\| [rad] | mean \\|e\\| [rad] | "
@@ -192,8 +200,9 @@ def markdown(r: dict[str, Any], shown: str) -> str:
              "plant draw k-1: draw 0 the spec's plant, others true friction within Table 1's rho)",
              "- searched: " + ", ".join(f"`{k}` in [{lo:g}, {hi:g}]" for k, lo, hi in st["space"]),
              "- margin: for a certified candidate the smallest margin of the required conditions the searched "
-             "gains act on (T1a, T1b, rho for the RISE/identifier gains; game, C4-corrected for gamma_p), and "
-             "binding the condition that has it; for an uncertified one verify's failing condition", ""]
+             f"gains act on (here {_acted_on(st['space'])}: the conditions verify declares they read, "
+             "docs/tuning.md), and binding the condition that has it; for an uncertified one verify's failing "
+             "condition", ""]
     b = r["best"]
     if b and b["spec"]:
         lines += ["## Best certified gain set (`best.toml`, passes `mrm-codegen verify`)", "",
