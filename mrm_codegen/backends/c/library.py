@@ -53,6 +53,15 @@ FLAT_API: dict[str, tuple[str, ...]] = {
 }
 
 
+#: the C expression each port of an eval function is bound to in the flat API's bodies (``library.c.in``,
+#: ``prepared.c.in``): the caller's structs, the output union (u, then the diagnostics) and the next state
+EVAL_BINDINGS: dict[str, str] = {
+    "state": "state->v", "meas": "meas->v", "ref": "ref->v", "params": "params->v",
+    "prepared": "prepared->values.v", "u": "out->v", "diag": "out->v + @PU@N_U", "state_next": "next.v",
+    "state0": "next.v",
+}
+
+
 class _Lib(CasadiAbiMixin, PreparedMixin):
     """Text of one precision's header and source."""
 
@@ -73,11 +82,12 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
         self.kernels = math_kernels.symbols(prefix, math, precision) if math.uses_kernels else {}
         self.pr = CPrinter(precision, self.kernels)
         self.ports = {p.name: p for p in step.inputs}
-        if [p.name for p in step.inputs] != ["state", "meas", "ref", "params"]:
-            raise ValueError("step inputs must be (state, meas, ref, params)")
-        if [p.name for p in step.outputs] != ["u", "state_next", "diag"]:
-            raise ValueError("step outputs must be (u, state_next, diag)")
-        if ([p.name for p in init.inputs] != ["meas", "ref", "params"]
+        # the flat API binds every port by name (eval_args), in whatever order the function declares them
+        if {p.name for p in step.inputs} != {"state", "meas", "ref", "params"}:
+            raise ValueError("step inputs must be state, meas, ref, params")
+        if {p.name for p in step.outputs} != {"u", "state_next", "diag"}:
+            raise ValueError("step outputs must be u, state_next, diag")
+        if ({p.name for p in init.inputs} != {"meas", "ref", "params"} or [p.name for p in init.outputs] != ["state0"]
                 or init.port("state0").size != step.port("state").size):
             raise ValueError("init must be (meas, ref, params) -> state0")
         if len(degraded.safe_torque) != step.port("u").size:
@@ -106,6 +116,14 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
             want = [f"j{i + 1}_tau_F_hat", f"j{i + 1}_gear", f"j{i + 1}_u_max"]
             if names != want:
                 raise ValueError(f"degraded rule: holding torque source of joint {i + 1} is {names}, expected {want}")
+
+    def eval_args(self, fn: Function, break_before_last: bool = False) -> str:
+        """The argument list of a call of ``fn``'s eval function in the flat API's bodies: each port bound by its
+        name to the caller's struct it lives in (:data:`EVAL_BINDINGS`), in the order ``fn`` declares them."""
+        args = [EVAL_BINDINGS[p.name].replace("@PU@", self.P) for p in (*fn.inputs, *fn.outputs)]
+        if break_before_last:  # the line would pass the width: the last argument continues it
+            return ", ".join(args[:-1]) + ",\n            " + args[-1]
+        return ", ".join(args)
 
     # -- names
     def n(self, what: str) -> str:
@@ -213,6 +231,7 @@ class _Lib(CasadiAbiMixin, PreparedMixin):
         lo, hi = (self.pr.literal(sp.Float(v, 17)) for v in contract.DIVISOR_RANGE)
         return render("library.c.in", {
             "BASENAME": self.basename, "BANNER": wrap_comment(self.banner), "P": p, "PU": self.P, "CT": ct,
+            "INIT_ARGS": self.eval_args(self.init), "STEP_ARGS": self.eval_args(self.step),
             "ZERO": self.pr.literal(0), "CASADI_ZEROS": zeros, "SPARSITY": sp_lines,
             "CASADI_BOUNDARY": self._boundary_helpers(), "FUNCTIONS": functions,
             "MATH_KERNELS": kernels,

@@ -50,7 +50,7 @@ class PreparedMixin:
     precision: str
     kernels: dict[str, str]
     split: Split
-    # also from the library builder: t(), _union(), _eval_proto()
+    # also from the library builder: t(), _union(), _eval_proto(), eval_args()
 
     def _prepared_values(self) -> dict[str, str]:
         ut, bits, basis, prime = _FNV[self.precision]
@@ -93,5 +93,8 @@ class PreparedMixin:
                                               kernels=self.kernels),
                           "}", ""]
         v = self._prepared_values()
-        return render("prepared.c.in", {**v, "UT_ZERO": f"({v['UT']})0", "FUNCTIONS": functions}
-                      ).removesuffix("\n").split("\n")
+        return render("prepared.c.in", {
+            **v, "UT_ZERO": f"({v['UT']})0", "FUNCTIONS": functions,
+            "PREPARE_ARGS": self.eval_args(self.split.prepare.fn),
+            "STEP_PREPARED_ARGS": self.eval_args(self.split.step_prepared.fn, break_before_last=True),
+        }).removesuffix("\n").split("\n")
