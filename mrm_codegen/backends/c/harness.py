@@ -184,6 +184,7 @@ def loop_source(what: str, plant: Emitted, init: Function, step: Function, *,
         "WHAT": what, "SIZES": [f"#define {k} {v}" for k, v in sizes.items()], "KERNELS": kernels,
         "PLANT": plant.text.rstrip("\n"), "CONTROLLER": ctrl,
         "TAU_J_AT": ", ".join(str(k) for k in _tau_j_at(outputs, n)),
+        "FAULT_ENUM": "enum { " + ", ".join(f"FAULT_{op.upper()} = {code}" for op, code in FAULT_OPS.items()) + " };",
         "RUN_PARAMS": ",\n                 ".join(f"{t}{'' if t.endswith('*') else ' '}{name}"
                                                   for name, t in RUN_PARAMS),
         "SENSORS_CALL": call_fn(sensors, {"x": "x", "tau_J_prev": "tau_J", "u_held": "u_held", "noise": "noise_k",
@@ -221,7 +222,25 @@ class Loop:
         if set(args) != set(names):
             raise TypeError(f"mrm_sim_run: unbound {[k for k in names if k not in args]}, "
                             f"unknown {sorted(set(args) - set(names))}")
+        self._check(args)
         return int(self._run(*(_arg(name, ctype, args[name]) for name, ctype in RUN_PARAMS)))
+
+    def _check(self, args: dict[str, object]) -> None:
+        """What the loop reads without a size of its own: log_every divides k, the failure record is always
+        written on a failure, mask is read at every sample below k1, dg is the degraded mode's buffer (only a
+        controller with a degraded mode has one)."""
+        if not isinstance(args["log_every"], int) or args["log_every"] < 1:
+            raise ValueError(f"mrm_sim_run: log_every = {args['log_every']!r}, expected an integer >= 1")
+        for name in ("fail", "fail_io"):
+            if args[name] is None:
+                raise ValueError(f"mrm_sim_run: {name} must be given (the loop records a failure in it)")
+        mask, k1 = args["mask"], args["k1"]
+        if mask is not None and len(mask) < k1:  # type: ignore[arg-type]
+            raise ValueError(f"mrm_sim_run: mask has {len(mask)} samples, the run reads {k1}")  # type: ignore[arg-type]
+        dg = args["dg"]
+        if dg is not None and (self.dg_size == 0 or ctypes.sizeof(dg) < self.dg_size):  # type: ignore[arg-type]
+            raise ValueError(f"mrm_sim_run: dg must be a buffer of {self.dg_size} bytes for this controller"
+                             if self.dg_size else "mrm_sim_run: this controller has no degraded mode (dg must be None)")
 
 
 def _arg(name: str, ctype: str, value: object) -> object:
