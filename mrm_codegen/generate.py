@@ -67,7 +67,7 @@ def files_for(spec: Spec, spec_file: Path, opts: Options, shipped: bool) -> dict
     module = types.ModuleType(f"_{BASENAME}_budget")
     exec(compile(files[NUMPY_FILE], NUMPY_FILE, "exec"), module.__dict__)  # noqa: S102 - our own output
     budgets = error_budgets(iface.functions, build.programs(iface.structure), spec, module, opts.has_single,
-                            iface.params.values, opts.math)
+                            iface.params.vector, opts.math)
     target = None if tgt is None else {
         **targets.target_manifest(tgt, [(p, FILE_BASE[p]) for p in opts.precisions]),
         **_target_resources(tgt, spec, iface.step, files, list(opts.precisions))}

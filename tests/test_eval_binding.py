@@ -33,7 +33,7 @@ def libraries(reference_spec):
                                    outputs=tuple(step.port(n) for n in OUT_ORDER))
     texts = {}
     for label, fn in (("declared", step), ("permuted", permuted)):
-        texts[label] = c.emit_controller_library(fn, iface.init, iface.components, iface.params.values,
+        texts[label] = c.emit_controller_library(fn, iface.init, iface.components, iface.params.vector,
                                                  Precision.DOUBLE, degraded=iface.degraded)
     return iface, texts
 

@@ -5,11 +5,12 @@ A gain travels one path: its declaration (:data:`~mrm_codegen.symbolic.layout.JO
 meaning, the spec field it is read from) gives the ``params`` port its named element
 (:func:`~mrm_codegen.symbolic.layout.param_layout`, the IR functions' port); its value comes from that spec field
 (:func:`~mrm_codegen.symbolic.parameters.param_values`, which computes the derived ones: identifier scales and
-centres, the critic's initial weights) and is paired here with the same port's names, once, as
-:class:`ParamValues`. The C header's struct members and ``MRM_PARAMS_DEFAULT_INIT``, the NumPy module's
-``PARAM_NAMES``/``PARAM_INDEX``/``DEFAULT_PARAMS``, the manifest's ``params`` signals, the FMU's parameter
-variables and their start values are rendered from an :class:`Interface`; none of them pairs a name with a value
-by a position of its own.
+centres, the critic's initial weights) in the layout's order, and is paired here with the step's ``params``
+port signals, once, as :class:`ParamValues`. The C header's struct members and ``MRM_PARAMS_DEFAULT_INIT``,
+the NumPy module's ``PARAM_NAMES``/``PARAM_INDEX``/``DEFAULT_PARAMS``, the manifest's ``params`` signals, the
+FMU's parameter variables and their start values are rendered from an :class:`Interface`: each printer takes
+the vector in the order of the port whose signal names it prints (the names and the vector are that one
+pairing), so none computes an order of its own.
 """
 
 from __future__ import annotations
@@ -29,16 +30,17 @@ from mrm_codegen.symbolic.parameters import param_values
 
 
 @dataclass(frozen=True)
-class ParamValues:
-    """The ``params`` port's values by name, in the port's order (the C struct's, the NumPy vector's, the
-    FMU's value references)."""
+class ParamValues(Mapping[str, float]):
+    """The ``params`` port's values by name (a mapping: ``pv["j1_alpha_iv"]``, ``"T" in pv``, iteration over the
+    names), and as the port's vector (``pv.vector``, in the order of ``pv.names``: the C struct's, the NumPy
+    vector's, the FMU's value references)."""
 
     names: tuple[str, ...]
-    values: tuple[float, ...]
+    vector: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        if len(self.names) != len(self.values):
-            raise ValueError(f"{len(self.values)} parameter values for {len(self.names)} names")
+        if len(self.names) != len(self.vector):
+            raise ValueError(f"{len(self.vector)} parameter values for {len(self.names)} names")
         if len(set(self.names)) != len(self.names):
             raise ValueError("parameter names repeat")
 
@@ -49,10 +51,10 @@ class ParamValues:
         return cls(tuple(param_layout(st).names()), tuple(param_values(spec, ablations)))
 
     def __len__(self) -> int:
-        return len(self.values)
+        return len(self.names)
 
-    def __iter__(self) -> Iterator[float]:
-        return iter(self.values)
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names)
 
     @cached_property
     def index(self) -> Mapping[str, int]:
@@ -62,7 +64,7 @@ class ParamValues:
     def __getitem__(self, name: str) -> float:
         """The value of the element ``name`` (``j1_alpha_iv``, ``T``)."""
         try:
-            return self.values[self.index[name]]
+            return self.vector[self.index[name]]
         except KeyError:
             raise KeyError(f"no parameter {name!r} in the params port") from None
 
@@ -90,21 +92,21 @@ class Interface:
 
     def c_library(self, precision: Precision, banner: tuple[str, ...], math: MathLib | None = None) -> dict[str, str]:
         """The C library of one precision (header and source text by file name)."""
-        return build.controller_library(self.structure, self.params.values, precision, banner,
+        return build.controller_library(self.structure, self.params.vector, precision, banner,
                                         degraded=self.degraded, math=self.options.math if math is None else math)
 
     def numpy_module(self, prefix: str, banner: tuple[str, ...]) -> str:
         """The NumPy module of the library functions, with the parameters' names and values."""
-        return build.numpy_module(self.structure, prefix, banner, self.params.values, self.params.names)
+        return build.numpy_module(self.structure, prefix, banner, self.params.vector, self.params.names)
 
 
 def describe(spec: Spec, options: Options) -> Interface:
     """The interface of the proposed controller for ``spec`` (a validated spec) and ``options``."""
     st = Structure.from_spec(spec)
     init, step = build.controller_functions(st)
-    params = ParamValues.of(spec)
-    if params.names != tuple(s.name for s in step.port("params").signals):
-        raise AssertionError("the params layout and the step's params port disagree")  # one declaration: never
+    # the step's own port names (what every renderer prints) with the values in the layout's order; the
+    # length check of ParamValues is the only one needed: the port is built from that layout (symbolic/layout.py)
+    params = ParamValues(tuple(s.name for s in step.port("params").signals), tuple(param_values(spec)))
     return Interface(spec=spec, options=options, structure=st, init=init, step=step,
                      components=tuple(build.component_functions(st)), params=params,
                      checked=build.checked_params(st), degraded=inputs.degraded_rule(spec))

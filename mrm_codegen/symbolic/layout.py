@@ -64,6 +64,12 @@ def joint_param_fields() -> tuple[Field, ...]:
     return JOINT_PARAM_FIELDS
 
 
+def joint_params_from(*tables: str) -> tuple[str, ...]:
+    """The declared per-joint parameters whose spec field is in one of ``tables`` (``"gains"``, ``"cost"``), in the
+    port's order (read when called, like :func:`joint_param_fields`)."""
+    return tuple(f.name for f in joint_param_fields() if f.source.split(".")[0] in tables)
+
+
 #: (name, unit, meaning) of :data:`JOINT_PARAM_FIELDS`, for readers that print the table
 JOINT_PARAMS: tuple[tuple[str, str, str], ...] = tuple((f.name, f.unit, f.meaning) for f in JOINT_PARAM_FIELDS)
 

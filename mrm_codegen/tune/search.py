@@ -21,6 +21,7 @@ from mrm_codegen.progress import stage
 from mrm_codegen.spec.loader import read_document, shipped_spec_path, spec_sha256
 from mrm_codegen.tune import engine, front, space, task
 from mrm_codegen.validation import load_valid_spec
+from mrm_codegen.verify import dependence
 from mrm_codegen.verify.dependence import family
 
 #: the record of a tune folder (report.json ``files``); the study is its working file, written in place as
@@ -66,8 +67,12 @@ def objectives(res: dict[str, Any], searched: frozenset[str]) -> tuple[float, fl
 
 
 def _settings(spec_file: Path, params: list[space.Param], seeds: int, duration: float, rel_tol: float) -> dict:
+    """What a study's values mean: a study resumed under other settings is refused (:func:`open_study`). The
+    constraint families and the conditions each gain reads (verify's declarations) are part of it, so that a
+    study begun by a version that counted other conditions is not continued with mixed constraints and margins."""
     return {"spec_sha256": spec_sha256(spec_file), "space": [[p.key, p.low, p.high] for p in params],
-            "seeds": seeds, "duration_s": duration, "rel_tol": rel_tol}
+            "seeds": seeds, "duration_s": duration, "rel_tol": rel_tol, "constraint_families": list(FAMILIES),
+            "condition_reads": {fam: sorted(names) for fam, names in dependence.reads().items()}}
 
 
 def open_study(out: Path, settings: dict[str, Any], shown: str) -> Any:

@@ -19,7 +19,7 @@ import numpy as np
 from mrm_codegen.errors import UserError
 from mrm_codegen.spec import loader, schema
 from mrm_codegen.spec.dump import dump_spec
-from mrm_codegen.symbolic.layout import joint_param_fields
+from mrm_codegen.symbolic.layout import joint_params_from
 from mrm_codegen.symbolic.parameters import p_player_relative_change
 from mrm_codegen.validation import check_parameters
 
@@ -28,7 +28,7 @@ def gain_names() -> tuple[str, ...]:
     """The gains ``tune`` may search, each per joint: the parameters of the ``params`` port whose declaration
     (:data:`~mrm_codegen.symbolic.layout.JOINT_PARAM_FIELDS`) reads them from ``[gains]`` — read when called, so a
     gain declared once reaches the search too."""
-    return tuple(f.name for f in joint_param_fields() if f.source.split(".")[0] == "gains")
+    return joint_params_from("gains")
 
 #: the default search space when the spec has no ``[tune]`` table: the gains Theorem 1 and the sampled-data
 #: loop depend on (T1a: α_iv > 2 W̄ S', T1b: γ_iv > β_iv 2 W̄ S', rho: the loop of (24), (36)-(38)); bounds

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from mrm_codegen.symbolic.layout import joint_param_fields
+from mrm_codegen.symbolic.layout import joint_params_from
 from mrm_codegen.verify import constants, quantisation, sampled_loop, theorem1
 
 #: the spec tables whose per-joint parameters :func:`tunable` lists
@@ -26,7 +26,7 @@ TUNABLE_TABLES: tuple[str, ...] = ("gains", "cost")
 def tunable() -> tuple[str, ...]:
     """The per-joint parameters of ``[gains]`` and ``[cost]``, in the ``params`` port's order (read when called,
     so that a declaration extended at run time is seen)."""
-    return tuple(f.name for f in joint_param_fields() if f.source.split(".")[0] in TUNABLE_TABLES)
+    return joint_params_from(*TUNABLE_TABLES)
 
 
 def reads() -> Mapping[str, frozenset[str]]:
