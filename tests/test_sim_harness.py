@@ -22,16 +22,20 @@ from tests_paths import ROOT
 
 from mrm_codegen.backends.c import harness
 from mrm_codegen.backends.c.library import FLAT_API
+from mrm_codegen.options import Options
+from mrm_codegen.pipeline import interface
 from mrm_codegen.pipeline.build import controller_functions
 from mrm_codegen.simulate.c_loop import plant_functions
 from mrm_codegen.simulate.scenario import make_scenario
 from mrm_codegen.spec import load_spec
 
 
-@pytest.mark.parametrize("header", ["mrm_aci.h", "mrm_aci_f32.h"])
-def test_the_flat_api_record_is_the_headers_prototypes(header):
-    text = (ROOT / "generated" / "c" / header).read_text(encoding="utf-8")
-    prefix = "mrm_f32_" if "f32" in header else "mrm_"
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_the_flat_api_record_is_the_headers_prototypes(precision, reference_spec):
+    """FLAT_API against the header the library renders now (not a committed copy)."""
+    iface = interface.describe(reference_spec, Options.parse(precision, "libm", "host", both=True))
+    header, prefix = ("mrm_aci.h", "mrm_") if precision == "double" else ("mrm_aci_f32.h", "mrm_f32_")
+    text = iface.c_library(iface.options.precision, ())[header]
     for fn, names in FLAT_API.items():
         m = re.search(rf"^int {prefix}{fn}\(([^)]*)\);", text, re.M)
         assert m, fn

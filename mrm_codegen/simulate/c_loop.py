@@ -78,6 +78,15 @@ def plant_functions(ps: PlantStructure) -> harness.Emitted:
 
 
 @cache
+def truth_slots(ps: PlantStructure) -> dict[str, list[int]]:
+    """Where each joint's value of each field of :data:`~mrm_codegen.plant.model.TRUTH_FIELDS` sits in the plant's
+    truth output, found by its signal name ``j<i>_<field>`` (the C loop finds tau_J the same way)."""
+    sig = plant_functions(ps).signatures["plant_outputs"]
+    names = sig.signals(sig.outputs[0][0])
+    return {f: [names.index(f"j{i + 1}_{f}") for i in range(ps.n)] for f in TRUTH_FIELDS}
+
+
+@cache
 def compiled_loop(st: Structure, ps: PlantStructure, method: str, values: LibraryValues,
                   precision: Precision | str = Precision.DOUBLE) -> harness.Loop:
     """The compiled loop of ``method`` (the plain runs and, for the proposed method, the fault runs)."""
@@ -111,10 +120,10 @@ def run_inputs(s: Scenario, cparams: np.ndarray | None = None) -> dict[str, obje
 def initial_state(s: Scenario) -> dict[str, np.ndarray]:
     """The loop's in/out state at t = 0 by name: plant state, tau_J, held command, controller state (written
     by init), truth (tau_J in its slots)."""
-    n = s.st.n
     tau_J = s.tau_J0.astype(float).copy()
-    truth = np.zeros(len(TRUTH_FIELDS) * n)
-    truth[0::len(TRUTH_FIELDS)] = tau_J
+    slots = truth_slots(s.ps)
+    truth = np.zeros(sum(len(v) for v in slots.values()))
+    truth[slots["tau_J"]] = tau_J
     return {"x": s.x0.astype(float).copy(), "tau_J": tau_J, "u_held": s.u_hold0.astype(float).copy(),
             "c": np.zeros(controller_functions(s.st, s.method)[1].port("state").size), "truth": truth}
 
@@ -149,8 +158,8 @@ def run_c(s: Scenario, log_every: int = 1, chunk: int | None = None,
         if progress is not None:
             progress(k1 - k0)
     tr = logs.pop("truth")
-    for m, name in enumerate(TRUTH_FIELDS):
-        logs[name] = tr[:, m::len(TRUTH_FIELDS)]
+    for name, at in truth_slots(s.ps).items():
+        logs[name] = tr[:, at]
     log = assemble_log(s, np.arange(n_log) * log_every * s.T, logs, "c", log_every)
     log.settings["math"] = SIM_MATH_RECORD  # verify's report records the run's settings
     return log

@@ -27,7 +27,7 @@ from mrm_codegen.options import MathLib, Precision
 from mrm_codegen.pipeline import build
 from mrm_codegen.symbolic.layout import Structure
 
-BASENAME, PREFIX = c.LIBRARY_NAMES["double"]
+_, PREFIX = c.LIBRARY_NAMES["double"]
 BANNER = ("Built in memory by mrm-codegen simulate with the generate pipeline.",)
 
 #: how ``settings.math`` names the loop's math (:data:`SIM_MATH`) in metrics.json and verify's report

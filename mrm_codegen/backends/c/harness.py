@@ -7,8 +7,10 @@ API across one precision boundary (``templates/sim_library.c.in``, double or flo
 one by one (``templates/sim_cores.c.in``, the baseline). Every call the harness writes — the plant's,
 sensors', reference's and controller's functions and the library's flat API — binds its arguments by port
 name (:func:`call`): the argument order is read from the function's ports or the library's
-:data:`~mrm_codegen.backends.c.library.FLAT_API`, never typed in. The Python side of ``mrm_sim_run`` is
-bound by name as well (:class:`Loop`).
+:data:`~mrm_codegen.backends.c.library.FLAT_API`, never typed in. One signature is the harness's own and written
+by hand: the controller adapter ``ctrl_init``/``ctrl_step`` that both adapter templates define and the loop
+calls (state, meas, ref, params in that order, the same in the three files). The Python side of
+``mrm_sim_run`` is bound by name as well (:class:`Loop`).
 
 This module sees the IR only; what to simulate (the plant's structure, the scenario) is the caller's.
 """
@@ -185,7 +187,7 @@ def loop_source(what: str, plant: Emitted, init: Function, step: Function, *,
         "PLANT": plant.text.rstrip("\n"), "CONTROLLER": ctrl,
         "TAU_J_AT": ", ".join(str(k) for k in _tau_j_at(outputs, n)),
         "FAULT_ENUM": "enum { " + ", ".join(f"FAULT_{op.upper()} = {code}" for op, code in FAULT_OPS.items()) + " };",
-        "RUN_PARAMS": ",\n                 ".join(f"{t}{'' if t.endswith('*') else ' '}{name}"
+        "RUN_PARAMS": ",\n                 ".join(f"{t} {name}"
                                                   for name, t in RUN_PARAMS),
         "SENSORS_CALL": call_fn(sensors, {"x": "x", "tau_J_prev": "tau_J", "u_held": "u_held", "noise": "noise_k",
                                           "plant_params": "pparams", "meas": "meas"}),
