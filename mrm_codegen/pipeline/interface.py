@@ -15,7 +15,7 @@ pairing), so none computes an order of its own.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -24,7 +24,7 @@ from mrm_codegen.backends.degraded import DegradedRule
 from mrm_codegen.options import MathLib, Options, Precision
 from mrm_codegen.pipeline import build, inputs
 from mrm_codegen.spec.schema import Spec
-from mrm_codegen.symbolic.ir import Function
+from mrm_codegen.symbolic.ir import Function, Port
 from mrm_codegen.symbolic.layout import Structure, param_layout
 from mrm_codegen.symbolic.parameters import param_values
 
@@ -49,6 +49,11 @@ class ParamValues(Mapping[str, float]):
         """The spec's values (derived ones included) under the names of its structure's ``params`` layout."""
         st = Structure.from_spec(spec, ablations)
         return cls(tuple(param_layout(st).names()), tuple(param_values(spec, ablations)))
+
+    @classmethod
+    def on_port(cls, port: Port, vector: Sequence[float]) -> ParamValues:
+        """``vector`` (in the port's order) under the names of the IR ``port``'s signals: what the renderers print."""
+        return cls(tuple(s.name for s in port.signals), tuple(vector))
 
     def __len__(self) -> int:
         return len(self.names)
@@ -106,7 +111,7 @@ def describe(spec: Spec, options: Options) -> Interface:
     init, step = build.controller_functions(st)
     # the step's own port names (what every renderer prints) with the values in the layout's order; the
     # length check of ParamValues is the only one needed: the port is built from that layout (symbolic/layout.py)
-    params = ParamValues(tuple(s.name for s in step.port("params").signals), tuple(param_values(spec)))
+    params = ParamValues.on_port(step.port("params"), param_values(spec))
     return Interface(spec=spec, options=options, structure=st, init=init, step=step,
                      components=tuple(build.component_functions(st)), params=params,
                      checked=build.checked_params(st), degraded=inputs.degraded_rule(spec))

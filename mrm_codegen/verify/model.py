@@ -16,6 +16,7 @@ from functools import cached_property
 import sympy as sp
 
 from mrm_codegen.pipeline.build import controller_functions
+from mrm_codegen.pipeline.interface import ParamValues
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.ir import Function, Port
 from mrm_codegen.symbolic.layout import Structure
@@ -62,9 +63,8 @@ class ControllerModel:
         return param_values(self.spec)
 
     @cached_property
-    def param_by_name(self) -> dict[str, float]:
-        port = self.port("params")
-        return {sig.name: v for sig, v in zip(port.signals, self.params, strict=True)}
+    def param_by_name(self) -> ParamValues:
+        return ParamValues.on_port(self.port("params"), self.params)
 
     def param(self, joint: int, name: str) -> float:
         """Per-joint parameter ``name`` of joint ``joint`` (0-based)."""
