@@ -216,6 +216,14 @@ def build_parser() -> argparse.ArgumentParser:
     chk = _command(sub, "spec", "validate a spec and print it in SI units",
                    "Validate a spec and print it as TOML in SI units (it reads back to the same spec).")
     chk.add_argument("--spec", default=None, help=SPEC_HELP)
+
+    cch = _command(sub, "cache", "show or clear the tool's cache folder",
+                   "The cache folder ($MRM_CODEGEN_CACHE, else $XDG_CACHE_HOME/mrm-codegen, else "
+                   "~/.cache/mrm-codegen) keeps compiled libraries and computed texts by content hash, so a second "
+                   "command on the same structure skips the compiler and the slow symbolic steps. 'info' lists "
+                   "what it holds; 'clear' removes the tool's entries only (any other file stays). docs/testing.md.")
+    cch.add_argument("action", choices=("info", "clear"), help="info: what the folder holds; clear: remove the "
+                                                                 "tool's entries")
     return parser
 
 
@@ -280,6 +288,17 @@ def _run(argv: Sequence[str] | None) -> int:
 
             spec = load_valid_spec(args.spec)  # the validation every command runs
             sys.stdout.write(dump_spec(spec))  # TOML in SI units; reads back to the same Spec
+            return 0
+        if args.command == "cache":
+            from mrm_codegen.backends import cache_folder
+
+            found = cache_folder.contents()
+            if args.action == "clear":
+                removed, freed = cache_folder.clear(found)
+                sys.stdout.write(f"mrm-codegen: removed {removed} cache entries ({freed / 1e6:.1f} MB) from "
+                                 f"{found.folder}; kept {len(found.other)} other files\n")
+            else:
+                sys.stdout.write("\n".join(cache_folder.info_lines(found)) + "\n")
             return 0
         if args.command == "generate":
             from mrm_codegen.generate import run_generate

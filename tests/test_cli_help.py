@@ -68,5 +68,5 @@ def test_bare_command_prints_usage_and_a_hint():
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("mrm-codegen: error: no command given")
-    assert "usage: mrm-codegen [-h] [--version] {generate,verify,simulate,fmu,sweep,tune,spec}" in lines[0]
+    assert "usage: mrm-codegen [-h] [--version] {generate,verify,simulate,fmu,sweep,tune,spec,cache}" in lines[0]
     assert "try 'mrm-codegen --help'" in lines[0] and "Traceback" not in r.stderr

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import os
@@ -19,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 import threading
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from importlib import metadata, resources
 
 import numpy as np
@@ -28,7 +29,9 @@ from mrm_codegen.options import Precision
 from mrm_codegen.symbolic.ir import Function
 
 
-def _cache_dir() -> pathlib.Path:
+def cache_root() -> pathlib.Path:
+    """The cache folder: ``$MRM_CODEGEN_CACHE``, else ``$XDG_CACHE_HOME/mrm-codegen``, else ``~/.cache/mrm-codegen``
+    (what is in it: :mod:`mrm_codegen.backends.cache_folder`)."""
     root = os.environ.get("MRM_CODEGEN_CACHE")
     if root:
         return pathlib.Path(root)
@@ -64,20 +67,56 @@ def package_digest() -> str:
     return _DIGEST
 
 
+@contextlib.contextmanager
+def entry_lock(folder: pathlib.Path, entry: str) -> Iterator[None]:
+    """Hold the lock ``folder/locks/<entry>.lock`` (an exclusive ``flock``, released when the process ends, so a
+    killed builder never leaves it held): a second process building the same entry waits for the first and then
+    finds its result instead of repeating the build. Without a lockable folder (read-only, no ``fcntl``) the build
+    just runs: the atomic writes keep every entry whole either way."""
+    try:
+        import fcntl
+
+        (folder / "locks").mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder / "locks" / f"{entry}.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock
+
+
+def _read_text_entry(path: pathlib.Path) -> str | None:
+    """The text of a cache entry whose first line is the sha256 of the rest, None if absent or not whole."""
+    try:
+        head, _, text = path.read_text(encoding="utf-8").partition("\n")
+    except (OSError, UnicodeDecodeError):
+        return None
+    return text if head == "sha256:" + hashlib.sha256(text.encode()).hexdigest() else None
+
+
 def cached_text(kind: str, key: str, build: Callable[[], str]) -> str:
     """``build()``, kept in the cache folder (:func:`compile_shared`'s) under a hash of ``kind``, ``key``
     (what the text depends on, e.g. a structure's repr) and :func:`package_digest`. An entry records the
     sha256 of its text and is rebuilt when that does not match (a truncated or foreign file is never used);
     writes are atomic. An unwritable cache folder only costs the rebuild."""
     digest = hashlib.sha256(f"{kind}\0{key}\0{package_digest()}".encode()).hexdigest()[:32]
-    path = _cache_dir() / "text" / f"{kind}-{digest}.txt"
-    try:
-        head, _, text = path.read_text(encoding="utf-8").partition("\n")
-        if head == "sha256:" + hashlib.sha256(text.encode()).hexdigest():
-            return text
-    except (OSError, UnicodeDecodeError):
-        pass
-    text = build()
+    path = cache_root() / "text" / f"{kind}-{digest}.txt"
+    found = _read_text_entry(path)
+    if found is not None:
+        return found
+    with entry_lock(path.parent.parent, path.name):
+        found = _read_text_entry(path)  # another process may have built it while this one waited
+        if found is not None:
+            return found
+        text = build()
+        _write_text_entry(path, text)
+    return text
+
+
+def _write_text_entry(path: pathlib.Path, text: str) -> None:
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -91,7 +130,6 @@ def cached_text(kind: str, key: str, build: Callable[[], str]) -> str:
     finally:
         if tmp is not None:  # the write or the move failed or was interrupted: no stray temporary file
             pathlib.Path(tmp).unlink(missing_ok=True)
-    return text
 
 
 def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = None,
@@ -116,11 +154,19 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
         h.update(part.encode() + b"\1")
     for fname in sorted(sources):
         h.update(fname.encode() + b"\0" + sources[fname].encode() + b"\1")
-    out_dir = cache_dir or _cache_dir()
+    out_dir = cache_dir or cache_root()
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}-{h.hexdigest()[:20]}.so"
     if target.exists():
         return target
+    with entry_lock(out_dir, target.name):
+        if not target.exists():  # another process may have built it while this one waited
+            _compile(exe, flags, sources, out_dir, target)
+    return target
+
+
+def _compile(exe: str, flags: Sequence[str], sources: Mapping[str, str], out_dir: pathlib.Path,
+             target: pathlib.Path) -> None:
     with tempfile.TemporaryDirectory(prefix="mrm-cc-") as tmp:
         tdir = pathlib.Path(tmp)
         c_files = []
@@ -139,7 +185,6 @@ def compile_shared(sources: Mapping[str, str], name: str, *, cc: str | None = No
             os.replace(tmp_lib, target)
         finally:  # also on Ctrl-C: no half-written library is left in the cache
             tmp_lib.unlink(missing_ok=True)
-    return target
 
 
 class GeneratedC:
