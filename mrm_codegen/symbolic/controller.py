@@ -52,11 +52,10 @@ class JointParams:
     id_centres: list[list[Expr]]  # N_h × dim
     w_c0: list[Expr]
 
-    def __getattr__(self, name: str) -> Expr:
-        try:
-            return self.s[name]
-        except KeyError:
-            raise AttributeError(name) from None
+    def __getitem__(self, name: str) -> Expr:
+        """The declared scalar ``name`` (``P["alpha_iv"]``: the spelling of every law, components and baseline
+        included)."""
+        return self.s[name]
 
 
 def _param_port(st: Structure) -> tuple[Port, Expr, list[JointParams]]:
@@ -94,7 +93,7 @@ def _identifier_basis(b: Builder, st: Structure, i: int, P: JointParams, refs: l
     for k, c in enumerate(P.id_centres):
         r_ref = b.let(f"j{i + 1}_r2_ref{tag}_{k}", basis.squared_distance(xv[:-1], c[:-1]), "(34)",
                       "reference part of the squared distance")
-        sig_exprs.append(basis.gaussian_of_distance(r_ref + basis.squared_distance(xv[-1:], c[-1:]), P.id_width))
+        sig_exprs.append(basis.gaussian_of_distance(r_ref + basis.squared_distance(xv[-1:], c[-1:]), P["id_width"]))
     dsig_exprs = basis.gradient(sig_exprs, xs)
     sigma = b.let_vector(f"j{i + 1}_sigma_iv{tag}", [e.xreplace({xs: x_id}) for e in sig_exprs], "(34)",
                          "identifier Gaussian activation")
@@ -110,21 +109,21 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     r = refs[i]
     fe = front_end(b, st, i, T, P.s, m, r, x)
     B, pos, x2, e, edot, l, tau_F, F_hat, u1 = fe.B, fe.pos, fe.x2, fe.e, fe.edot, fe.l, fe.tau_F, fe.F_hat, fe.u1
-    phi = b.let(J + "phi", joint_model.known_dynamics(F_hat, tau_F, P.gear, B), "(22)", "known dynamics phi_i")
+    phi = b.let(J + "phi", joint_model.known_dynamics(F_hat, tau_F, P["gear"], B), "(22)", "known dynamics phi_i")
     # 5. identifier output (34), (36), (37)
     x_iv = x2 if st.identifier_state == "velocity" else l
     xhat = x["xhat_iv"][0]
     x_nn = xhat if st.id_nn_input == "estimated" else x_iv
     sigma, dsigma = _identifier_basis(b, st, i, P, refs, x_nn, "")
     e_iv = b.let(J + "e_iv", identifier.identifier_error(x_iv, xhat), "(37)", "identifier error")
-    delta_iv = b.let(J + "delta_iv", identifier.rise_feedback(e_iv, x["xi_lin"][0], x["xi_sgn"][0], P.alpha_iv),
+    delta_iv = b.let(J + "delta_iv", identifier.rise_feedback(e_iv, x["xi_lin"][0], x["xi_sgn"][0], P["alpha_iv"]),
                      "(37)", "RISE feedback")
     nn = b.let(J + "nn_iv", identifier.nn_output(x["w_iv"], sigma), "(36)", "identifier NN output")
     if "nn" in st.ablations:  # docs/baseline.md B3: ŵ_ivᵀσ_iv ≡ 0 in (36), (39), (50); RISE (37) stays
         nn = sp.Integer(0)
     nu_hat = b.let(J + "nu_hat", identifier.lumped_uncertainty_estimate(nn, delta_iv), "(39)", "nu_i + p_i estimate")
     # 6. learning compensation (50)
-    u2 = b.let(J + "u2", control_law.learning_compensation(nn, e_iv, x["xi_lin"][0], x["xi_sgn"][0], P.alpha_iv,
+    u2 = b.let(J + "u2", control_law.learning_compensation(nn, e_iv, x["xi_lin"][0], x["xi_sgn"][0], P["alpha_iv"],
                                                            B, st.u2_sgn),
                "(50)", f"learning compensation u_i2 (E4 u2_sgn={st.u2_sgn})")
     if "u2" in st.ablations:  # docs/baseline.md B2: no identifier compensation
@@ -133,8 +132,8 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     sig_c, grad_c = critic_features(b, st, J, P.s, l)
     w_c, w_a, w_p = x["w_c"], x["w_a"], x["w_p"]
     gJ = value_gradient(b, J, w_c, grad_c)
-    u3_c = b.let(J + "u3_critic", control_law.zero_sum_control(gJ, P.R, B), "(64)", "zero-sum control")
-    p_c = b.let(J + "p_critic", control_law.worst_case_disturbance(gJ, P.gamma_p), "(65)", "worst-case p")
+    u3_c = b.let(J + "u3_critic", control_law.zero_sum_control(gJ, P["R"], B), "(64)", "zero-sum control")
+    p_c = b.let(J + "p_critic", control_law.worst_case_disturbance(gJ, P["gamma_p"]), "(65)", "worst-case p")
     u3_a = b.let(J + "u3_actor", identifier.nn_output(w_a, sig_c), "(61)", "u-actor output (A12)")
     p_a = b.let(J + "p_actor", identifier.nn_output(w_p, sig_c), "(62)", "p-actor output (A12)")
     if "p_player" in st.ablations:  # docs/baseline.md B3: γ_ip → ∞, so (65) p̂_i ≡ 0 and the p-actor (62) ≡ 0;
@@ -145,16 +144,16 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     p_hat = p_c if st.utility_p == "critic" else p_a
     # 8. applied torque (71)
     u_unsat = b.let(J + "u_unsat", u1 + u2 + u3, "(71)", "u_i1 + u_i2 + u_i3")
-    u = b.let(J + "u", control_law.applied_torque(u1, u2, u3, P.u_max), "(71)", "applied torque (saturated)")
+    u = b.let(J + "u", control_law.applied_torque(u1, u2, u3, P["u_max"]), "(71)", "applied torque (saturated)")
     # 9. state updates
-    u_iv_expr = identifier.identifier_input(phi, B, u, st.identifier_state, edot, P.alpha_e, r["qdd_d"])
+    u_iv_expr = identifier.identifier_input(phi, B, u, st.identifier_state, edot, P["alpha_e"], r["qdd_d"])
     u_iv = b.let(J + "u_iv", u_iv_expr, "(35)", f"identifier input (A1 {st.identifier_state})")
     xhat_dot = b.let(J + "xhat_dot", identifier.identifier_rate(nn, u_iv, delta_iv), "(36)", "identifier rate")
-    dxi_lin, dxi_sgn = identifier.rise_integral_rates(e_iv, P.alpha_iv, P.beta_iv, P.gamma_iv, P.eta_iv1)
-    w_iv_dot = identifier.identifier_weight_rate(P.P_v, dsigma, xhat_dot, e_iv)
+    dxi_lin, dxi_sgn = identifier.rise_integral_rates(e_iv, P["alpha_iv"], P["beta_iv"], P["gamma_iv"], P["eta_iv1"])
+    w_iv_dot = identifier.identifier_weight_rate(P["P_v"], dsigma, xhat_dot, e_iv)
     w_iv_step = b.let_vector(J + "w_iv_euler", euler_step(x["w_iv"], w_iv_dot, T), "(42)",
                              "identifier weight Euler step")
-    w_iv_next = identifier.ball_projection(w_iv_step, P.W_bar)
+    w_iv_next = identifier.ball_projection(w_iv_step, P["W_bar"])
     if "nn" in st.ablations:  # docs/baseline.md B3: no identifier NN, its weights (42) not updated
         w_iv_next = list(x["w_iv"])
     # critic regressor: l-dot source (A9)
@@ -162,17 +161,18 @@ def _joint_law(b: Builder, st: Structure, i: int, T: Expr, P: JointParams, m: di
     if st.ldot_source == "measured":
         ldot = ldot_filt
     elif st.ldot_source == "model":  # A9b: l̇ ≈ x̂̇_iv − ẍ_id + α_ie ė_i (velocity state), x̂̇_iv (l state)
-        ldot = xhat_dot - r["qdd_d"] + P.alpha_e * edot if st.identifier_state == "velocity" else xhat_dot
+        ldot = xhat_dot - r["qdd_d"] + P["alpha_e"] * edot if st.identifier_state == "velocity" else xhat_dot
     else:  # A9c: the game model l̇ = B û3 + p̂
         ldot = B * u3 + p_hat
     ldot = b.let(J + "ldot", ldot, "(57)", f"l-dot in the critic regressor (A9 {st.ldot_source})")
     u_pen = u3 if st.utility_u == "u3" else u
-    U, w_c_next = critic_weight_step(b, J, grad_c, ldot, w_c, critic.utility(l, u_pen, p_hat, P.Q, P.R, P.gamma_p),
-                                     f"utility (A10 {st.utility_u}, A11 {st.utility_p})", P.alpha_c, T)
+    U, w_c_next = critic_weight_step(b, J, grad_c, ldot, w_c,
+                                     critic.utility(l, u_pen, p_hat, P["Q"], P["R"], P["gamma_p"]),
+                                     f"utility (A10 {st.utility_u}, A11 {st.utility_p})", P["alpha_c"], T)
     e_a = b.let(J + "e_a", critic.actor_u_error(w_a, sig_c, u3_c), "(66)", "u-actor error")
     e_p = b.let(J + "e_p", critic.actor_p_error(w_p, sig_c, p_c), "(66)", "p-actor error")
-    w_a_dot = critic.actor_weight_rate(sig_c, e_a, P.alpha_a)
-    w_p_dot = critic.actor_weight_rate(sig_c, e_p, P.alpha_p)
+    w_a_dot = critic.actor_weight_rate(sig_c, e_a, P["alpha_a"])
+    w_p_dot = critic.actor_weight_rate(sig_c, e_p, P["alpha_p"])
     J_hat = b.let(J + "J_hat", critic.value_estimate(w_c, sig_c), "(55)", "critic value")
 
     euler = control_law.forward_euler
@@ -233,7 +233,7 @@ def build_init(st: Structure) -> Function:
         J = f"j{i + 1}_"
         e0, l0, pos = initial_front_end(b, st, J, P[i].s, m[i], r[i])
         init.append({
-            "xhat_iv": [r[i]["qd_d"] - P[i].alpha_e * e0 if st.identifier_state == "velocity" else sp.Integer(0)],
+            "xhat_iv": [r[i]["qd_d"] - P[i]["alpha_e"] * e0 if st.identifier_state == "velocity" else sp.Integer(0)],
             "xi_lin": [sp.Integer(0)], "xi_sgn": [sp.Integer(0)],
             "w_iv": [sp.Integer(0)] * st.n_hidden_id, "w_c": list(P[i].w_c0),
             "w_a": [sp.Integer(0)] * st.n_hidden_c, "w_p": [sp.Integer(0)] * st.n_hidden_c,
