@@ -2,21 +2,32 @@
 
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Mapping
-from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
 import pytest
+from hypothesis import settings
+from hypothesis_budget import CI_EXAMPLES
+from tests_paths import SPECS
 
 from mrm_codegen.generate import build_files
 from mrm_codegen.spec import load_spec, shipped_spec_path
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
 
-ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "specs"
+# Hypothesis profiles (docs/testing.md), chosen by MRM_HYPOTHESIS_PROFILE (or Hypothesis's own
+# --hypothesis-profile). A test with a count of its own states it under ci (hypothesis_budget.ci_examples) and runs the
+# same share of the others. No deadline in any: every test that set anything had turned it off, since a
+# wall-clock limit per example fails at random on a loaded machine, which says nothing about the code.
+settings.register_profile("ci", max_examples=CI_EXAMPLES, deadline=None, print_blob=True)
+# The quick tier: a tenth of the examples, so a change of the math is seen in minutes, not proved thorough.
+settings.register_profile("quick", max_examples=CI_EXAMPLES // 10, deadline=None)
+# A deeper search of the module being changed (ten times ci's; run it one module at a time).
+settings.register_profile("dev", max_examples=CI_EXAMPLES * 10, deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("MRM_HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture(scope="session")

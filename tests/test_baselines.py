@@ -14,8 +14,9 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from plant_cases import reference
 
 from mrm_codegen.errors import UserError
@@ -162,7 +163,7 @@ def test_unknown_ablation_and_ablated_baseline_are_refused():
         make_scenario(reference(), "super_twisting", 0.01, baseline_gains=(0.3, 0.3))
 
 
-@settings(max_examples=60, deadline=None)
+@ci_examples(60)
 @given(st.floats(-2.0, 2.0), st.floats(-1.0, 1.0), st.floats(1e-3, 2.0), st.floats(1e-3, 1.0))
 def test_super_twisting_term_piecewise(l, v, k1, phi):
     """Outside the boundary layer the classical −k1 |l|^½ sgn(l) + v, inside the line −k1 l/√φ + v."""

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import sympy as sp
 from closed_loop_cases import perturbations
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from plant_cases import reference
 
 from mrm_codegen.simulate.baseline_tuning import target_ratio, tune_baseline
@@ -21,7 +22,7 @@ from mrm_codegen.symbolic.layout import Structure
 pytestmark = pytest.mark.compile
 
 
-@settings(max_examples=50, deadline=None)
+@ci_examples(50)
 @given(st.floats(-1.0, 1.0), st.floats(1e-3, 1.0), st.floats(1e-4, 1.0))
 def test_robust_term_is_saturated_linear(l, k_r, phi):
     v = float(baseline.robust_switching_term(sp.Float(l), sp.Float(k_r), sp.Float(phi)))

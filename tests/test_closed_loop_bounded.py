@@ -32,8 +32,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from closed_loop_cases import perturbations, with_collisions, with_friction_mismatch
-from hypothesis import example, given, settings
+from hypothesis import example, given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 
 from mrm_codegen.simulate import metrics
 from mrm_codegen.simulate.c_loop import run_c
@@ -50,7 +51,7 @@ FIXED = dict(seed=0, amp_max=0.5, fr=(0.0, -1.0, -1.0, 0.0))  # its last pulse e
 
 
 @pytest.mark.parametrize("precision", ["double", "single"])
-@settings(max_examples=8, deadline=None)
+@ci_examples(8)  # each example is a 9-s closed loop per implementation
 @example(**FIXED, edit=None)
 @given(st.integers(0, 2**31 - 1), st.floats(0.2, 0.5), st.tuples(*[st.floats(-1.0, 1.0)] * 4),
        st.sampled_from(PERTURBATIONS))

@@ -40,8 +40,9 @@ import json
 import numpy as np
 import pytest
 from closed_loop_cases import perturbations, with_collisions, with_friction_mismatch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from plant_cases import reference
 from tests_paths import ROOT
 
@@ -75,7 +76,9 @@ draw = st.tuples(st.integers(0, 10_000), st.floats(0.0, 0.1), st.floats(0.02, 0.
                  st.tuples(*[st.floats(-1.0, 1.0)] * 4))
 
 
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# each example is three closed-loop runs of every implementation (minutes): three examples under ci; a draw
+# of three scenarios can trip too_slow on a loaded machine
+@ci_examples(3, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(draw, min_size=3, max_size=3))
 def test_generated_controllers_match_symbolic_ideal_sensors(draws):
     scens = _scenarios(draws, quantised=False)

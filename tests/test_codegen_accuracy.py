@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as hst
+from hypothesis_budget import ci_examples
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
@@ -105,8 +106,10 @@ def test_every_function_is_tested(ctx):
 def test_double_c_numpy_sympy_against_oracle(ctx, name):
     fn = ctx.fns[name]
 
-    @settings(max_examples=25 if name == "step" else 15, deadline=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    # each example runs the function in C, NumPy, SymPy and 50-digit mpmath; the closure reads the module's ctx
+    # (function_scoped_fixture) and a draw of the whole step's inputs is slow to generate (too_slow)
+    @ci_examples(25 if name == "step" else 15,
+                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
     @given(draws=_draws(name), joint=hst.integers(0, _SPEC.n - 1))
     def check(draws, joint):
         x = _sample(ctx, name, draws, joint)
@@ -126,8 +129,8 @@ def test_single_c_against_oracle(ctx, name):
     input rounding (u32·|x| per input) and float32 rounding of every operation and literal."""
     fn = ctx.fns[name]
 
-    @settings(max_examples=15, deadline=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    # as above: C float and mpmath per example, a closure over ctx, slow draws
+    @ci_examples(15, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
     @given(draws=_draws(name), joint=hst.integers(0, _SPEC.n - 1))
     def check(draws, joint):
         x = _sample(ctx, name, draws, joint)

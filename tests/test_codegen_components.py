@@ -6,8 +6,9 @@ from __future__ import annotations
 import mpmath
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as hst
+from hypothesis_budget import ci_examples
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.pipeline.build import build_functions
@@ -29,7 +30,7 @@ def _next(env_out, j, field, size):
     return [env_out[f"state_next.{j}{field}" + (f"_{k}" if size > 1 else "")] for k in range(size)]
 
 
-@settings(max_examples=12, deadline=None)
+@ci_examples(12)
 @given(draws=hst.lists(hst.floats(0.0, 1.0), min_size=n_draws(STEP), max_size=n_draws(STEP)))
 def test_components_reproduce_the_step(draws):
     assert SPEC.interpretation.utility_u == "u3" and SPEC.interpretation.utility_p == "critic"

@@ -7,8 +7,9 @@ import math
 import mpmath as mp
 import numpy as np
 import sympy as sp
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 
 from mrm_codegen.symbolic import compliance as C
 
@@ -27,7 +28,7 @@ def _estimate_mp(d, tW, gear, c_F, e_F10, c_W, e_W10, clamp):
     return f(*(mp.mpf(v) for v in (d, tW, gear, c_F, e_F10, c_W, e_W10, clamp)))
 
 
-@settings(max_examples=60, deadline=None)
+@ci_examples(60)
 @given(COMPLIANCE, C_W, st.floats(-0.999, 0.999), st.floats(-1.0, 1.0))
 def test_13_inverts_8_and_4_over_valid_range(comp, c_W, frac, tau_W):
     """(13) applied to the series torsion (4) of (8) and (11) returns τ_F for |τ_F| < τ_clamp (E5)."""
@@ -43,7 +44,7 @@ def test_13_inverts_8_and_4_over_valid_range(comp, c_W, frac, tau_W):
         assert abs(back - tau_F) <= mp.mpf("1e-25") * (1 + abs(tau_F))
 
 
-@settings(max_examples=40, deadline=None)
+@ci_examples(40)
 @given(COMPLIANCE, st.floats(1.0, 1e6))
 def test_13_saturates_beyond_clamp(comp, k):
     """E9: far beyond the valid torsion range the estimate stays at ±τ_clamp, never flips sign."""
@@ -61,7 +62,7 @@ def test_6_is_the_derivative_of_the_inverse_of_8():
     assert sp.simplify(1 / dqdtau - C.flexspline_stiffness(tau, cF, eF)) == 0
 
 
-@settings(max_examples=40, deadline=None)
+@ci_examples(40)
 @given(COMPLIANCE, st.floats(-0.95, 0.95))
 def test_13_slope_equals_stiffness_6(comp, frac):
     """d(13)/dΔq at Δq = (8)(τ), τ_W = 0, equals the stiffness (6) at τ: (13) is the inverse of (8)."""
@@ -90,7 +91,6 @@ def test_11_is_the_integral_of_1_over_9():
     assert C.wave_generator_torsion(sp.Integer(0), cW, eW) == 0
 
 
-@settings(max_examples=100, deadline=None)
 @given(st.floats(-1e6, 1e6), C_W, st.floats(1.0, 1e5))
 def test_11_is_bounded(tau_W, c_W, e_W10):
     """|(11)| < 1/(c_W e_W10) (the wave-generator torsion saturates, E8).

@@ -13,8 +13,9 @@ import dataclasses
 from functools import cache
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from tests_paths import SPECS
 
 from mrm_codegen.spec import load_spec
@@ -82,14 +83,14 @@ def _run(identifier_state: str, u2_sgn: bool, samples, ldot_source="measured"):
     return out
 
 
-@settings(max_examples=25, deadline=None)
+@ci_examples(25)
 @given(meas_seq)
 def test_I1_discrete_velocity_state(samples):
     for lhs, rhs, scale in _run("velocity", True, samples):
         assert abs(lhs - rhs) <= 64 * EPS * scale
 
 
-@settings(max_examples=15, deadline=None)
+@ci_examples(15)
 @given(meas_seq)
 def test_I1_discrete_filtered_error_state(samples):
     """A1 alternative x_iv := l_i: then x̂̇_iv = B_i û_i3 exactly."""

@@ -21,8 +21,9 @@ from pathlib import Path
 import mpmath
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, example, given, seed, settings, target
+from hypothesis import HealthCheck, example, given, seed, target
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends import budget
@@ -142,9 +143,11 @@ def test_issue_example_is_in_the_contract():
 def test_torque_estimate_worst_case_within_budget(ctx, prec):
     key = ("torque_estimate", 0, 0)
 
+    # seeded, no example database: the targeted worst-case search is the same every run (a replayed example
+    # would change what target() climbs from); the closure reads ctx (function_scoped_fixture)
     @seed(20240613)
-    @settings(max_examples=400, deadline=None, database=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    @ci_examples(400, database=None,
+                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
     @given(m=_meas())
     @example(m=ISSUE_MEAS)
     def hunt(m):
@@ -184,9 +187,10 @@ def test_bounded_signal_worst_case_within_budget(ctx, prec, key):
     t = [n for n in names if n.endswith("_theta_motor")]
     pair = (names.index(q[0]), names.index(t[0])) if q and t and q[0][:3] == t[0][:3] else None
 
+    # seeded, no database, a closure over ctx: as in test_torque_estimate_worst_case_within_budget
     @seed(20240613)
-    @settings(max_examples=40, deadline=None, database=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    @ci_examples(40, database=None,
+                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
     @given(f=st.lists(st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 0.5, 1.0])),
                       min_size=len(pos), max_size=len(pos)),
            clamp=st.one_of(st.none(), st.floats(-1.2, 1.2)))
@@ -232,7 +236,7 @@ def test_a_bound_only_where_the_contract_declares_every_input(ctx):
 
 
 @given(x=st.floats(min_value=1e-300, max_value=1e300))
-@settings(max_examples=300, deadline=None, database=None)
+@ci_examples(300, database=None)  # cheap examples; no database, as the searches above
 def test_budgets_are_rounded_up_to_two_digits(x):
     """A bound rounded to two digits must not drop below the bound it rounds (``_sig2`` rounds to
     nearest, which can), and must be the smallest two-digit number that does not."""

@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from oracles import mp_evaluate
 
 from mrm_codegen.symbolic import basis
@@ -18,7 +19,7 @@ l = sp.Symbol("l", real=True)
 H = 1e-30  # complex-step size: no subtractive cancellation, error O(h²)
 
 
-@settings(max_examples=50, deadline=None)
+@ci_examples(50)
 @given(st.sampled_from(["even", "gauss"]), st.floats(-0.5, 0.5), st.floats(0.01, 0.2), st.integers(1, 7))
 def test_52_critic_gradient_matches_complex_step(kind, lv, s, n):
     """(52) ∇σ_ic(l) = ∂σ_ic/∂l (A8): differentiated expression vs complex step of the basis itself."""
@@ -34,7 +35,7 @@ def test_52_critic_gradient_matches_complex_step(kind, lv, s, n):
     assert np.all(np.abs(cs - ref) <= 1e-13 * scale + 1e-270)
 
 
-@settings(max_examples=30, deadline=None)
+@ci_examples(30)
 @given(st.lists(st.floats(-2, 2), min_size=3, max_size=5), st.floats(0.3, 3.0))
 def test_42_identifier_basis_derivative_matches_complex_step(x, width):
     """σ'_iv = ∂σ_iv/∂x̂_iv (A4) of the Gaussian (34), by differentiation vs complex step."""

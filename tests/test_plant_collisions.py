@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 from closed_loop_cases import perturbations
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from plant_cases import reference
 
 from mrm_codegen.plant import collisions as col
@@ -24,7 +25,7 @@ def _c(**kw):
     return dataclasses.replace(reference().plant.collisions, **kw)
 
 
-@settings(max_examples=50, deadline=None)
+@ci_examples(50)
 @given(st.integers(0, 2**31 - 1))
 def test_schedule_is_seeded_bounded_and_non_overlapping(seed):
     spec = reference()

@@ -8,8 +8,9 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from plant_cases import N, frictionless, functions, integrate, params, reference, state
 
 from mrm_codegen.backends.pyfunc import compile_python
@@ -53,7 +54,7 @@ def arm_fn():
     return compile_python(b.function("arm", "", (), (xport, pport), (out.freeze(),)))
 
 
-@settings(max_examples=25, deadline=None)
+@ci_examples(25)
 @given(st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi))
 def test_mass_matrix_and_gravity_match_the_closed_form(arm_fn, q1, q2):
     spec = reference()

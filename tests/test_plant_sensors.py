@@ -6,8 +6,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from plant_cases import functions, params, reference, state
 
 from mrm_codegen.symbolic import compliance
@@ -25,7 +26,7 @@ def _torsion(spec, tau, i):
     return dF + dW / g
 
 
-@settings(max_examples=60, deadline=None)
+@ci_examples(60)
 @given(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-8.0, 8.0), st.floats(-8.0, 8.0))
 def test_quantisation_steps_and_floor(q1, q2, t1, t2):
     spec = reference()
@@ -43,7 +44,7 @@ def test_quantisation_steps_and_floor(q1, q2, t1, t2):
         assert 0.0 <= m0[3 * i + 1] - th < MOTOR_LSB * (1 + 1e-9)
 
 
-@settings(max_examples=40, deadline=None)
+@ci_examples(40)
 @given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-10.0, 10.0), st.floats(-3.0, 3.0))
 def test_motor_encoder_synthesised_from_compliance(q1, q2, t1, t2):
     """P0: the ideal motor reading is γ(q + δ(τ_J)), so the controller's δ = θ_M/γ − q_L (E7 default)

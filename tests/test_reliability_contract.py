@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 
 from mrm_codegen.backends import contract
 from mrm_codegen.backends.toolchain import compile_shared
@@ -36,7 +37,8 @@ from gen_tables import KIND, param_kind  # noqa: E402
 
 OK, ERR_NULL, ERR_PARAMS, ERR_INPUT, ERR_STATE, ERR_RESULT = range(6)
 FLT_MIN, FLT_MAX = 1.17549435e-38, 3.40282347e38
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# each example runs many calls of the compiled flat API; the long float lists are slow to draw (too_slow)
+SETTINGS = ci_examples(60, suppress_health_check=[HealthCheck.too_slow])
 
 
 class Lib:

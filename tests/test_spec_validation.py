@@ -20,8 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
+from hypothesis_budget import ci_examples
 from tests_paths import ROOT, SPECS, load_tool
 
 from mrm_codegen.cli import main
@@ -362,7 +363,9 @@ def wrong_type_for(loc: Loc, value: Any) -> st.SearchStrategy[Any]:
     return st.sampled_from([True, False, "not a number", "3 furlongs", *common])
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# cheap examples over a wide space (every leaf of every shipped spec): three times the profile's; drawing a
+# location walks a whole spec (too_slow)
+@ci_examples(300, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_mutation_wrong_type_names_the_leaf(data: st.DataObject) -> None:
     name, loc = data.draw(spec_and_location())
@@ -374,7 +377,7 @@ def test_mutation_wrong_type_names_the_leaf(data: st.DataObject) -> None:
     assert "\n" not in str(info.value)
 
 
-@settings(max_examples=300, deadline=None)
+@ci_examples(300)
 @given(st.data(), st.sampled_from([math.nan, math.inf, -math.inf]))
 def test_mutation_nan_or_inf_names_the_leaf(data: st.DataObject, bad: float) -> None:
     name, loc = data.draw(spec_and_location())
@@ -398,7 +401,7 @@ def _signed_leaves(name: str) -> list[Loc]:
 SIGNED = {name: _signed_leaves(name) for name in SHIPPED}
 
 
-@settings(max_examples=300, deadline=None)
+@ci_examples(300)
 @given(st.data(), st.floats(min_value=1e-300, max_value=1e300))
 def test_mutation_negative_names_the_leaf(data: st.DataObject, magnitude: float) -> None:
     name = data.draw(st.sampled_from(sorted(SHIPPED)))
@@ -426,7 +429,7 @@ def _keys(name: str) -> list[Loc]:
     return [loc for loc, _ in ALL_LOCS[name] if isinstance(loc[-1], str)]
 
 
-@settings(max_examples=300, deadline=None)
+@ci_examples(300)
 @given(st.data())
 def test_mutation_dropped_key_names_it_or_takes_its_default(data: st.DataObject) -> None:
     name = data.draw(st.sampled_from(sorted(SHIPPED)))
@@ -449,7 +452,7 @@ def _tables(name: str) -> list[Loc]:
     return [(), *[loc for loc, v in ALL_LOCS[name] if isinstance(v, dict)]]
 
 
-@settings(max_examples=150, deadline=None)
+@ci_examples(150)
 @given(st.data(), st.from_regex(r"[a-z][a-z0-9_]{0,15}", fullmatch=True),
        st.one_of(st.integers(), st.text(max_size=5), st.booleans(), st.floats(allow_nan=False)))
 def test_mutation_unknown_key_names_it(data: st.DataObject, key: str, value: Any) -> None:
@@ -467,7 +470,7 @@ def test_mutation_unknown_key_names_it(data: st.DataObject, key: str, value: Any
     assert "a known key of" in info.value.expected
 
 
-@settings(max_examples=200, deadline=None)
+@ci_examples(200)
 @given(st.data(), st.sampled_from([0, 1, 3, 4, 1000]))
 def test_mutation_wrong_length_names_the_list(data: st.DataObject, new_len: int) -> None:
     name = data.draw(st.sampled_from(sorted(SHIPPED)))
@@ -597,7 +600,8 @@ def valid_documents(draw: st.DrawFn) -> dict[str, Any]:
     return doc
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# a valid document is a whole spec drawn leaf by leaf (too_slow), and each example loads and dumps it
+@ci_examples(60, suppress_health_check=[HealthCheck.too_slow])
 @given(valid_documents())
 def test_dump_round_trips_valid_specs(doc: dict[str, Any]) -> None:
     spec = spec_from_dict(doc)
