@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen.backends.c import targets
 
-ROOT = Path(__file__).resolve().parents[1]
 CDIR = ROOT / "generated" / "c"
 LIBRARIES = [("double", "mrm_aci"), ("single", "mrm_aci_f32")]
 M4F = targets.TARGETS["cortex-m4f"]

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
 from mrm_codegen.pipeline.build import build_functions
@@ -20,7 +21,6 @@ from mrm_codegen.symbolic.parameters import param_values
 
 pytestmark = [pytest.mark.compile]
 
-ROOT = Path(__file__).resolve().parents[1]
 CDIR = ROOT / "generated" / "c"
 STRICT = "-std=c99 -O2 -Wall -Wextra -Wpedantic -Werror"
 needs_cmake = pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not installed")

@@ -17,13 +17,13 @@ from __future__ import annotations
 import json
 import re
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given
 from hypothesis import strategies as hst
 from hypothesis_budget import ci_examples
+from tests_paths import ROOT
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
@@ -36,7 +36,6 @@ from mrm_codegen.symbolic.parameters import param_values
 
 pytestmark = [pytest.mark.compile]
 
-ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 

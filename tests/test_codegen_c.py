@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen.backends.c import emit_c_core
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
@@ -21,7 +22,6 @@ from mrm_codegen.symbolic.parameters import param_values
 
 pytestmark = [pytest.mark.compile]
 
-ROOT = Path(__file__).resolve().parents[1]
 CDIR = ROOT / "generated" / "c"
 WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 LIBS = {"double": ("mrm_aci", "mrm_", []), "single": ("mrm_aci_f32", "mrm_f32_", ["-Wdouble-promotion"])}

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen import generate, validation
 from mrm_codegen.cli import main
@@ -20,7 +21,6 @@ from mrm_codegen.spec import shipped_spec_path, spec_sha256
 
 pytestmark = [pytest.mark.compile, pytest.mark.cli]
 
-ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 
 

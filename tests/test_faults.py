@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen.cli import main
 from mrm_codegen.plant.layout import plant_param_layout
@@ -43,7 +43,6 @@ from mrm_codegen.symbolic.layout import param_layout
 
 pytestmark = [pytest.mark.compile, pytest.mark.cli]
 
-ROOT = Path(__file__).resolve().parents[1]
 DURATION = 14.0  # a fault at 6 s + its recovery bound (7.44 s at alpha_e = 0.5 1/s) + the dwell
 
 #: one fault of every kind (the shipped example has these and more)

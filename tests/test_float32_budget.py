@@ -16,7 +16,6 @@ import itertools
 import json
 import math
 from decimal import Decimal
-from pathlib import Path
 
 import mpmath
 import numpy as np
@@ -24,6 +23,7 @@ import pytest
 from hypothesis import HealthCheck, example, given, seed, target
 from hypothesis import strategies as st
 from hypothesis_budget import ci_examples
+from tests_paths import ROOT
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends import budget
@@ -35,7 +35,6 @@ from mrm_codegen.symbolic.parameters import joint_param_values, param_values
 
 pytestmark = [pytest.mark.compile]
 
-ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 SPEC = load_spec(None)
 PARAMS = param_values(SPEC)

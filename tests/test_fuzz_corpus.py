@@ -19,10 +19,10 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from tests_paths import ROOT
 
 pytestmark = [pytest.mark.compile, pytest.mark.cli]
 
-ROOT = Path(__file__).resolve().parents[1]
 FUZZ = ROOT / "fuzz"
 GEN = Path(os.environ.get("MRM_FUZZ_GEN", ROOT / "generated" / "c"))  # another `generate --out DIR`/c
 CC = os.environ.get("MRM_FUZZ_CC", "gcc")

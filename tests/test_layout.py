@@ -8,10 +8,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen.generate import build_files
 from mrm_codegen.pipeline.build import build_functions
@@ -25,7 +25,6 @@ from mrm_codegen.symbolic.port_layout import Field, Layout
 from mrm_codegen.tune import space
 from mrm_codegen.validation import load_valid_spec, spec_with_joints
 
-ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "fuzz"))
 import gen_tables  # noqa: E402
 

@@ -8,10 +8,10 @@ from __future__ import annotations
 import json
 import re
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen.backends import exp_bound, tan_bound
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
@@ -23,7 +23,6 @@ from mrm_codegen.symbolic.parameters import param_values
 
 pytestmark = [pytest.mark.compile, pytest.mark.cross]
 
-ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 LIBS = {"double": ("mrm_aci", "mrm_"), "single": ("mrm_aci_f32", "mrm_f32_")}

@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import re
 import subprocess
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests_paths import ROOT
 
 #: "notes §3.2", "notes 5.1", "notes E10", "notes I3", "(notes)", "the notes' map (§1)", "as the notes",
 #: and the file itself

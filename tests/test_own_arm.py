@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 
 import pytest
+from tests_paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "own-arm.md"
 FENCE = re.compile(r"^```(sh|toml)\n(.*?)^```$", re.S | re.M)
 EXITS = re.compile(r"#\s*exits\s+(\d+)\s*$", re.M)

@@ -22,6 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
 from hypothesis_budget import ci_examples
+from tests_paths import ROOT
 
 from mrm_codegen.backends import contract
 from mrm_codegen.backends.toolchain import compile_shared
@@ -30,7 +31,6 @@ from mrm_codegen.spec import load_spec
 
 pytestmark = [pytest.mark.compile]
 
-ROOT = Path(__file__).resolve().parents[1]
 GEN = Path(os.environ.get("MRM_FUZZ_GEN", ROOT / "generated" / "c"))
 sys.path.insert(0, str(ROOT / "fuzz"))
 from gen_tables import KIND, param_kind  # noqa: E402

@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from spatial_cases import evaluator, urdf_model
+from tests_paths import ROOT
 
 from mrm_codegen.spec.arm import ArmGeometry, arm_geometry, load_urdf, misaligned
 from mrm_codegen.spec.dump import dump_spec
@@ -28,7 +29,6 @@ from mrm_codegen.validation import load_valid_spec
 
 pytestmark = [pytest.mark.cli]
 
-ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 REL = 1e-12
 

@@ -10,6 +10,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen.cli import main
 from mrm_codegen.simulate import run_closed_loop
@@ -21,7 +22,6 @@ from mrm_codegen.validation import load_valid_spec
 
 pytestmark = [pytest.mark.cli]
 
-ROOT = Path(__file__).resolve().parents[1]
 #: a gain box around a point verify proves (W_bar = 0.5, gamma_iv = 8000 with the shipped alpha_iv, beta_iv:
 #: T1b needs gamma_iv > beta_iv 2 W_bar S' ~ 350 * 0.6 * 2 * 13.7 = 5.7e3 at the top of the box), so a
 #: budget of two finds a certified gain set

@@ -21,11 +21,10 @@ import pinocchio as pin
 import pytest
 from spatial_cases import evaluator
 from test_spec_urdf import REL, agrees_with_pinocchio, original, rows
+from tests_paths import ROOT
 
 from mrm_codegen.spec.arm import ArmGeometry, urdf_geometry
 from mrm_codegen.spec.urdf import Selection, read_urdf
-
-ROOT = Path(__file__).resolve().parents[1]
 
 #: name → (example-robot-data file, base_link, tip_link, locked {joint: SI position}, n)
 CHAINS: dict[str, tuple[str, str, str, dict[str, float], int]] = {

@@ -11,10 +11,9 @@ from pathlib import Path
 
 import pytest
 from test_spec_validation import assert_one_line_error, run
+from tests_paths import ROOT
 
 from mrm_codegen.spec.loader import load_spec
-
-ROOT = Path(__file__).resolve().parents[1]
 
 LINK = ('<link name="{name}"><inertial><origin xyz="{cx} 0 0" rpy="0 0 0"/><mass value="{m}"/>'
         '<inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial></link>')
