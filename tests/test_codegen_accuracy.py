@@ -49,11 +49,13 @@ def ctx(tmp_path_factory) -> Ctx:
     spec = load_spec(None)
     step, init, comps = build_functions(spec)
     fns = {f.name: f for f in (init, step, *comps)}
+    # test_mutation_smoke's mutants (one throwaway library per literal of the step) get a cache of their own,
+    # kept out of the shared one; the committed libraries below go to the shared cache like every other test's
     cache = tmp_path_factory.mktemp("cc")
     c = {}
     for prec, base, extra in (("double", "mrm_aci", []), ("single", "mrm_aci_f32", ["-Wdouble-promotion"])):
         src = {f"{base}.c": (GEN / "c" / f"{base}.c").read_text(), f"{base}.h": (GEN / "c" / f"{base}.h").read_text()}
-        lib = compile_shared(src, base, flags=STRICT + extra, cache_dir=cache)
+        lib = compile_shared(src, base, flags=STRICT + extra)
         c[prec] = GeneratedC(lib, list(fns.values()), prec, "mrm_" if prec == "double" else "mrm_f32_")
     mod = types.ModuleType("mrm_aci_generated")
     np_path = GEN / "numpy" / "mrm_aci.py"

@@ -15,7 +15,6 @@ from tests_paths import ROOT
 
 from mrm_codegen.backends.c import emit_c_core
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.pipeline.inputs import n_draws, physical_inputs, sample_inputs
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
@@ -29,9 +28,8 @@ COMPILERS = ["gcc"] + (["clang"] if shutil.which("clang") else [])
 
 
 @pytest.fixture(scope="module")
-def fns():
-    step, init, comps = build_functions(load_spec(None))
-    return {f.name: f for f in (init, step, *comps)}
+def fns(reference_functions):
+    return reference_functions  # tests/conftest.py
 
 
 def _sources(base: str) -> dict[str, str]:
@@ -196,12 +194,11 @@ def test_step_ok_equals_eval_and_advances_state(flat, fns):
     assert np.array_equal(state, nxt)
 
 
-def test_emit_c_core_outputs_may_alias_inputs(fns, tmp_path):
+def test_emit_c_core_outputs_may_alias_inputs(fns):
     """emit_c_core's default (alias_safe): all values before the first store, so out may be in (the
     plant's rk4(x, u, ..., x)); the library's _eval stores early and must not be called in place."""
     fn = fns["step"]
-    lib = compile_shared({"s.c": emit_c_core(fn, "core_step")}, "core_step", flags=[*WARN, "-O2"],
-                         cache_dir=tmp_path)
+    lib = compile_shared({"s.c": emit_c_core(fn, "core_step")}, "core_step", flags=[*WARN, "-O2"])
     gen = GeneratedC(lib, [fn], prefix="core_", suffix="")
     x = [np.ascontiguousarray(a[0]) for a in physical_inputs(fn, load_spec(None),
                                                                  np.random.default_rng(5).random((1, 227)))]

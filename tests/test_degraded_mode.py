@@ -62,11 +62,10 @@ def generated(request) -> tuple[str, dict[str, str]]:
 class Flat:
     """The flat API of one precision, with the degraded struct as a ctypes Structure."""
 
-    def __init__(self, sources: dict[str, str], precision: str, tmp) -> None:
+    def __init__(self, sources: dict[str, str], precision: str) -> None:
         base, self.p = ("mrm_aci", "mrm_") if precision == "double" else ("mrm_aci_f32", "mrm_f32_")
         src = {k: v for k, v in sources.items() if k.startswith(base + ".")}
-        self.lib = ctypes.CDLL(str(compile_shared(src, base + "_degraded", flags=["-std=c99", "-O2"],
-                                                  cache_dir=tmp)))
+        self.lib = ctypes.CDLL(str(compile_shared(src, base + "_degraded", flags=["-std=c99", "-O2"])))
         self.t = np.float64 if precision == "double" else np.float32
         ct = ctypes.c_double if precision == "double" else ctypes.c_float
         size = {k: int(next(ln.split()[2] for ln in src[base + ".h"].splitlines()
@@ -117,10 +116,10 @@ def _u_hold(flat: Flat, u_hold: list, out: np.ndarray, params: np.ndarray, rule:
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)
-def test_nan_burst_follows_the_rule_holds_the_state_and_resumes_exactly(generated, precision, tmp_path):
+def test_nan_burst_follows_the_rule_holds_the_state_and_resumes_exactly(generated, precision):
     name, sources = generated
     rule = RULES[name]
-    flat = Flat(sources, precision, tmp_path)
+    flat = Flat(sources, precision)
     n = flat.size["U"]
     assert (flat.dg.hold_periods, flat.dg.holding_ramp_periods, flat.dg.holding_periods, flat.dg.ramp_periods,
             flat.dg.holding_filter_periods) == (rule.hold_periods, rule.holding_ramp_periods, rule.holding_periods,
@@ -186,9 +185,9 @@ def test_nan_burst_follows_the_rule_holds_the_state_and_resumes_exactly(generate
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)
-def test_corrupted_or_missing_degraded_struct_gives_zero_torque(generated, precision, tmp_path):
+def test_corrupted_or_missing_degraded_struct_gives_zero_torque(generated, precision):
     name, sources = generated
-    flat = Flat(sources, precision, tmp_path)
+    flat = Flat(sources, precision)
     params, state, out = flat.arr("PARAMS"), flat.arr("STATE"), flat.arr("OUTPUT")
     flat.call("default_params", flat.ptr(params))
     meas, ref = _meas(flat, 0)
@@ -215,10 +214,10 @@ def test_corrupted_or_missing_degraded_struct_gives_zero_torque(generated, preci
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)
-def test_a_non_finite_holding_torque_restarts_from_the_sample(generated, precision, tmp_path):
+def test_a_non_finite_holding_torque_restarts_from_the_sample(generated, precision):
     name, sources = generated
     rule = RULES[name]
-    flat = Flat(sources, precision, tmp_path)
+    flat = Flat(sources, precision)
     params, state, out = flat.arr("PARAMS"), flat.arr("STATE"), flat.arr("OUTPUT")
     flat.call("default_params", flat.ptr(params))
     meas, ref = _meas(flat, 0)

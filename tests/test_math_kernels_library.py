@@ -67,10 +67,12 @@ def test_kernel_library_builds_strict(kernels, cc, tmp_path):
     for prec, (base, _) in LIBS.items():
         extra = ["-Wdouble-promotion", "-Wconversion"] if prec == "single" else []
         src = {f"{base}.c": files[f"c/{base}.c"], f"{base}.h": files[f"c/{base}.h"]}
+        # a cache of its own: this test checks the build (-Werror under this cc); the shared cache is keyed by the
+        # compiler's name, not its version, so a library built by an earlier gcc would pass without a build
         compile_shared(src, f"{base}_k_{cc}", cc=cc, flags=STRICT + extra, cache_dir=tmp_path)
 
 
-def test_kernels_agree_with_libm_within_the_budgets(kernels, tmp_path):
+def test_kernels_agree_with_libm_within_the_budgets(kernels):
     spec, files = kernels
     step, init, comps = build_functions(spec)
     fns = {f.name: f for f in (init, step, *comps)}
@@ -82,7 +84,7 @@ def test_kernels_agree_with_libm_within_the_budgets(kernels, tmp_path):
         libs = {}
         for name, text in (("libm", (GEN / "c" / f"{base}.c").read_text()), ("kernels", files[f"c/{base}.c"])):
             so = compile_shared({f"{base}.c": text, f"{base}.h": files[f"c/{base}.h"]}, f"{base}_{name}",
-                                flags=STRICT, cache_dir=tmp_path)
+                                flags=STRICT)
             libs[name] = GeneratedC(so, list(fns.values()), prec, prefix)
         rng = np.random.default_rng(BUDGET_SEED)
         worst = 0.0
@@ -122,7 +124,7 @@ def test_float_kernel_library_for_the_m4f_has_no_hidden_double(kernels, tmp_path
 
 
 @pytest.mark.parametrize("prec", ["double", "single"])
-def test_fmin_fmax_kernels_follow_c99(prec, tmp_path):
+def test_fmin_fmax_kernels_follow_c99(prec):
     """The inline fmin/fmax: C99's NaN rule (a NaN loses to a number), bit-identical to libm's elsewhere
     (signed zeros aside, where C99 allows either)."""
     import ctypes
@@ -136,7 +138,7 @@ def test_fmin_fmax_kernels_follow_c99(prec, tmp_path):
                      f"        y[4 * i] = t_kernel_fmin(a[i], b[i]); y[4 * i + 1] = fmin{fs}(a[i], b[i]);",
                      f"        y[4 * i + 2] = t_kernel_fmax(a[i], b[i]); y[4 * i + 3] = fmax{fs}(a[i], b[i]);",
                      "    }", "}", ""])
-    lib = ctypes.CDLL(str(compile_shared({"mm.c": src}, f"mm_{prec}", flags=STRICT, cache_dir=tmp_path)))
+    lib = ctypes.CDLL(str(compile_shared({"mm.c": src}, f"mm_{prec}", flags=STRICT)))
     vals = np.array([np.nan, -np.inf, -1.5, -0.0, 0.0, 1e-40, 2.0, np.inf], dt)
     a, b = (np.ascontiguousarray(v) for v in np.meshgrid(vals, vals))
     a, b = a.ravel(), b.ravel()

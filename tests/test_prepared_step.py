@@ -46,8 +46,9 @@ def the_split(spec):
 
 
 @pytest.fixture(scope="module", params=["libm", "kernels"])
-def sources(request, spec) -> dict[str, str]:
-    files = build_files(spec, SPECS / "reference.toml", "both", True, math=request.param)
+def sources(request, spec, kernels_build) -> dict[str, str]:
+    # kernels: the session's build (tests/conftest.py; the same C as a build from specs/reference.toml)
+    files = kernels_build if request.param == "kernels" else build_files(spec, SPECS / "reference.toml", "both", True)
     return {name.removeprefix("c/"): data.decode() for name, data in files.items() if name.startswith("c/mrm_aci")}
 
 
@@ -102,11 +103,10 @@ def test_numpy_prepared_pair_composes_to_the_step_bit_for_bit(spec):
 class Flat:
     """The flat API of one precision through ctypes, with the prepared struct's size from the header."""
 
-    def __init__(self, sources: dict[str, str], precision: str, tmp) -> None:
+    def __init__(self, sources: dict[str, str], precision: str) -> None:
         base, self.p = ("mrm_aci", "mrm_") if precision == "double" else ("mrm_aci_f32", "mrm_f32_")
         src = {k: v for k, v in sources.items() if k.startswith(base + ".")}
-        self.lib = ctypes.CDLL(str(compile_shared(src, base + "_prepared", flags=["-std=c99", "-O2"],
-                                                  cache_dir=tmp)))
+        self.lib = ctypes.CDLL(str(compile_shared(src, base + "_prepared", flags=["-std=c99", "-O2"])))
         self.t = np.float64 if precision == "double" else np.float32
         self.size = {k: int(next(ln.split()[2] for ln in src[base + ".h"].splitlines()
                                  if ln.startswith(f"#define {self.p.upper()}N_{k} ")))
@@ -138,8 +138,8 @@ def _draws(spec, flat: Flat, n: int, seed: int):
 
 
 @pytest.mark.parametrize("precision", ["double", "single"])
-def test_c_prepared_step_equals_the_step_bit_for_bit(sources, spec, precision, tmp_path):
-    flat = Flat(sources, precision, tmp_path)
+def test_c_prepared_step_equals_the_step_bit_for_bit(sources, spec, precision):
+    flat = Flat(sources, precision)
     assert flat.status["ERR_STALE_PREPARED"] == 6
     state, meas, ref, params = _draws(spec, flat, N_DRAWS, 15)
     prep = flat.Prepared()
@@ -156,8 +156,8 @@ def test_c_prepared_step_equals_the_step_bit_for_bit(sources, spec, precision, t
 
 
 @pytest.mark.parametrize("precision", ["double", "single"])
-def test_every_changed_parameter_is_refused_until_prepared_again(sources, spec, precision, tmp_path):
-    flat = Flat(sources, precision, tmp_path)
+def test_every_changed_parameter_is_refused_until_prepared_again(sources, spec, precision):
+    flat = Flat(sources, precision)
     state, meas, ref, params = _draws(spec, flat, 1, 16)
     state, meas, ref, params = state[0], meas[0], ref[0], params[0]
     prep = flat.Prepared()
@@ -181,11 +181,11 @@ def test_every_changed_parameter_is_refused_until_prepared_again(sources, spec, 
 
 
 @pytest.mark.parametrize("precision", ["double", "single"])
-def test_two_parameters_scaled_by_a_power_of_two_are_refused(sources, spec, precision, tmp_path):
+def test_two_parameters_scaled_by_a_power_of_two_are_refused(sources, spec, precision):
     """Every pair of parameters scaled by the same power of two without re-preparing (the fuzz finding: a
     plain FNV-1a multiply never carries a change of the exponent bits downwards, so two such changes
     cancelled with probability about 2^-9 in float). The rotation of each round folds them into the low half."""
-    flat = Flat(sources, precision, tmp_path)
+    flat = Flat(sources, precision)
     state, meas, ref, params = (a[0] for a in _draws(spec, flat, 1, 18))
     prep = flat.Prepared()
     assert flat.call("aci_prepare", params, ctypes.pointer(prep)) == OK
@@ -207,8 +207,8 @@ def test_two_parameters_scaled_by_a_power_of_two_are_refused(sources, spec, prec
 
 
 @pytest.mark.parametrize("precision", ["double", "single"])
-def test_a_refused_prepare_leaves_a_prepared_that_the_step_refuses(sources, spec, precision, tmp_path):
-    flat = Flat(sources, precision, tmp_path)
+def test_a_refused_prepare_leaves_a_prepared_that_the_step_refuses(sources, spec, precision):
+    flat = Flat(sources, precision)
     state, meas, ref, params = (a[0] for a in _draws(spec, flat, 1, 17))
     bad = params.copy()
     bad[0] = np.nan
