@@ -13,10 +13,16 @@ from hypothesis import settings
 from hypothesis_budget import CI_EXAMPLES
 from tests_paths import SPECS
 
+from mrm_codegen.backends.casadi import to_casadi
 from mrm_codegen.generate import build_files
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec, shipped_spec_path
+from mrm_codegen.symbolic.controller import build_step
+from mrm_codegen.symbolic.ir import Function
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
+from mrm_codegen.verify.linearisation import LoopModel, build_loop
+from mrm_codegen.verify.model import ControllerModel
 
 # Hypothesis profiles (docs/testing.md), chosen by MRM_HYPOTHESIS_PROFILE (or Hypothesis's own
 # --hypothesis-profile). A test with a count of its own states it under ci (hypothesis_budget.ci_examples) and runs the
@@ -48,6 +54,40 @@ def reference_structure(reference_spec):
 @pytest.fixture(scope="session")
 def reference_params(reference_spec):
     return np.array(param_values(reference_spec))
+
+
+@pytest.fixture(scope="session")
+def reference_step(reference_structure) -> Function:
+    """The shipped spec's step IR from the symbolic builder itself (``build_step``, not the pipeline's cache),
+    for the modules that check the builder's output against CasADi, mpmath and ball arithmetic."""
+    return build_step(reference_structure)
+
+
+@pytest.fixture(scope="session")
+def reference_step_casadi(reference_step):
+    """``to_casadi`` of ``reference_step`` (a CasADi Function: called, never changed)."""
+    return to_casadi(reference_step)
+
+
+@pytest.fixture(scope="session")
+def reference_model(reference_spec) -> ControllerModel:
+    """verify's view of the shipped spec (its CasADi step and init are converted on first use, then kept): one per
+    worker for the verify modules that each built their own."""
+    return ControllerModel(reference_spec)
+
+
+@pytest.fixture(scope="session")
+def reference_loop(reference_model) -> LoopModel:
+    """The shipped spec's sampled-data loop (verify/linearisation.py), read by the loop and the quantisation
+    modules; no test changes it (a LoopModel is read through its methods)."""
+    return build_loop(reference_model)
+
+
+@pytest.fixture(scope="session")
+def reference_functions() -> Mapping[str, Function]:
+    """The shipped spec's controller functions by name (init, step, the components), read-only."""
+    step, init, comps = build_functions(load_spec(None))
+    return MappingProxyType({f.name: f for f in (init, step, *comps)})
 
 
 @pytest.fixture(scope="session")

@@ -15,7 +15,6 @@ import pytest
 from tests_paths import ROOT
 
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
 
@@ -95,9 +94,8 @@ def _expected_consumer_output(fns) -> str:
 
 
 @pytest.fixture(scope="module")
-def fns():
-    step, init, comps = build_functions(load_spec(None))
-    return {f.name: f for f in (init, step, *comps)}
+def fns(reference_functions):
+    return reference_functions  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")

@@ -17,10 +17,8 @@ from firmware_cases import CDIR, M4F, ROOT, manifest_budget, require, violations
 
 from mrm_codegen.backends import cross, resources, toolchain
 from mrm_codegen.backends.c.firmware import ideal_tracking_inputs
-from mrm_codegen.generate import build_files
 from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.simulate.record import record_controller_inputs
-from mrm_codegen.spec import shipped_spec_path
 from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec
 
@@ -31,11 +29,13 @@ LIB, PREFIX = "mrm_aci_f32", "mrm_f32_"
 
 
 @pytest.fixture(scope="module")
-def case(tmp_path_factory):
+def case(tmp_path_factory, kernels_build):
     require("arm-none-eabi-gcc", "qemu-system-arm")
     spec = load_valid_spec(None)
     step, init, _ = build_functions(spec)
-    files = build_files(spec, shipped_spec_path(), "single", shipped=True, math="kernels")
+    # the session's --math kernels build of both precisions (tests/conftest.py): its float32 C and its single
+    # budgets are those of a single-precision build (the same bytes, the same 194 budgets)
+    files = kernels_build
     kdir = tmp_path_factory.mktemp("kernels-c")
     for suffix in (".c", ".h"):
         (kdir / f"{LIB}{suffix}").write_bytes(files[f"c/{LIB}{suffix}"])

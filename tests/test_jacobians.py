@@ -12,7 +12,7 @@ from hypothesis_budget import ci_examples
 from oracles import mp_evaluate
 
 from mrm_codegen.symbolic import basis
-from mrm_codegen.symbolic.controller import build_init, build_step
+from mrm_codegen.symbolic.controller import build_init
 from mrm_codegen.symbolic.evaluate import Evaluator
 
 l = sp.Symbol("l", real=True)
@@ -61,7 +61,7 @@ def _random_inputs(rng, st_, p):
     return x, meas2, ref
 
 
-def test_step_float64_matches_mpmath(reference_structure, reference_params):
+def test_step_float64_matches_mpmath(reference_structure, reference_params, reference_step):
     """SymPy-lambdified float64 evaluation of the whole step vs 50-digit mpmath of the same IR.
 
     Tolerance: relative 1e-10 on every output (absolute floor only at the subnormal range). Each
@@ -69,7 +69,7 @@ def test_step_float64_matches_mpmath(reference_structure, reference_params):
     (q − q_prev)/T and the Euler increments w + TΔ (relative amplification ≲ 1e3–1e4), the tan of
     (13) adds ≲ c_F τ_clamp π/2 ≈ 4 (hypothesis-B values): ≲ 1e5 ulps ≈ 2e-11. Observed: ≤ 1.1e-12.
     """
-    fn = build_step(reference_structure)
+    fn = reference_step  # build_step(reference_structure), tests/conftest.py
     ev = Evaluator(fn)
     rng = np.random.default_rng(7)
     for _ in range(3):
@@ -82,13 +82,11 @@ def test_step_float64_matches_mpmath(reference_structure, reference_params):
             assert not bad.any(), [port.signals[k].name for k in np.flatnonzero(bad)]
 
 
-def test_step_casadi_matches_mpmath(reference_structure, reference_params):
+def test_step_casadi_matches_mpmath(reference_structure, reference_params, reference_step,
+                                    reference_step_casadi):
     """The derived CasADi representation (automatic translation) agrees with the 50-digit evaluation
     of the SymPy source to the same relative 1e-10 (same operations, same conditioning argument)."""
-    from mrm_codegen.backends.casadi import to_casadi
-
-    fn = build_step(reference_structure)
-    cf = to_casadi(fn)
+    fn, cf = reference_step, reference_step_casadi  # build_step(reference_structure) and its to_casadi
     rng = np.random.default_rng(11)
     for _ in range(3):
         x, meas, ref = _random_inputs(rng, reference_structure, reference_params)

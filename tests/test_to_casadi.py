@@ -40,13 +40,13 @@ def _casadi_eval(cf: ca.Function, ins: list[np.ndarray]) -> list[np.ndarray]:
 
 
 @pytest.fixture(scope="module")
-def ref_step(reference_structure):
-    return build_step(reference_structure)
+def ref_step(reference_step):
+    return reference_step  # tests/conftest.py, shared with test_jacobians and test_verify_ball
 
 
 @pytest.fixture(scope="module")
-def ref_step_casadi(ref_step):
-    return to_casadi(ref_step)
+def ref_step_casadi(reference_step_casadi):
+    return reference_step_casadi  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")

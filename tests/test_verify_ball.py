@@ -75,14 +75,10 @@ def test_piecewise_with_an_undecided_condition_raises():
         F(to_arb(-1.0).union(to_arb(1.0)))
 
 
-def test_casadi_tape_in_balls_encloses_casadi_numeric(reference_structure, reference_params):
+def test_casadi_tape_in_balls_encloses_casadi_numeric(reference_params, reference_step, reference_step_casadi):
     """The AD Jacobian d state_next / d state of the step, run in ball arithmetic, contains CasADi's float
     evaluation up to float rounding (|float - ball| <= 1e-12 relative to the largest entry)."""
-    from mrm_codegen.backends.casadi import to_casadi
-    from mrm_codegen.symbolic.controller import build_step
-
-    step = build_step(reference_structure)
-    cf = to_casadi(step)
+    step, cf = reference_step, reference_step_casadi  # build_step of the shipped structure, its to_casadi
     rng = np.random.default_rng(5)
     ins = [rng.normal(size=p.size) * 0.1 for p in step.inputs[:3]] + [reference_params]
     J = jacobian_function(cf, "state_next", "state").expand()

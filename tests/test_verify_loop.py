@@ -24,16 +24,6 @@ from mrm_codegen.verify.spectral import certify_radius_above, certify_radius_bel
 from mrm_codegen.verify.verdict import Verdict, summarize
 
 
-@pytest.fixture(scope="module")
-def ref_model(reference_spec):
-    return ControllerModel(reference_spec)
-
-
-@pytest.fixture(scope="module")
-def ref_loop(ref_model):
-    return build_loop(ref_model)
-
-
 def test_link_inertias_match_the_plant_mass_matrix(reference_spec):
     """verify's M_ii(q) is the simulated plant's CRBA evaluated with the plant's own params vector, and equals
     the independent planar Lagrange derivation (tests/planar_lagrange.py) and the closed form of docs/plant.md
@@ -55,11 +45,11 @@ def test_link_inertias_match_the_plant_mass_matrix(reference_spec):
     assert link_inertias(reference_spec, [0.0, 0.0]) == pytest.approx([0.171, 0.0185], rel=1e-12)  # docs/plant.md §2
 
 
-def test_reference_loop_is_proved_stable_and_matches_independent_simulation(ref_model, ref_loop):
-    conds, analysis = loop_conditions(ref_model)
+def test_reference_loop_is_proved_stable_and_matches_independent_simulation(reference_model, reference_loop):
+    conds, analysis = loop_conditions(reference_model)
     assert [c.verdict for c in conds] == [Verdict.PROVED, Verdict.PROVED]
     assert analysis.decoupled
-    assert ref_loop.equilibrium_residual == 0.0
+    assert reference_loop.equilibrium_residual == 0.0
     for c, b in zip(conds, analysis.blocks, strict=True):
         d = c.details
         # the enclosure is narrower than a double's spacing here, so the outward-rounded ends may meet the midpoint
@@ -76,8 +66,8 @@ def test_reference_loop_is_proved_stable_and_matches_independent_simulation(ref_
         assert np.max(np.abs(ev)) == pytest.approx(d["rho_numeric"], abs=1e-12)
         assert max(abs(z) for z in ev) == pytest.approx(max(abs(v[0] + 1j * v[1]) for v in d["eigenvalues"]),
                                                         abs=1e-12)
-    A_ind = independent_linear_loop(ref_model, ref_loop)
-    np.testing.assert_allclose(A_ind, ref_loop.jacobian_float(), rtol=0, atol=1e-12 * np.max(np.abs(A_ind)))
+    A_ind = independent_linear_loop(reference_model, reference_loop)
+    np.testing.assert_allclose(A_ind, reference_loop.jacobian_float(), rtol=0, atol=1e-12 * np.max(np.abs(A_ind)))
 
 
 def test_nonlinear_closed_loop_map_decays_at_the_linearised_rate(reference_spec):
@@ -106,10 +96,10 @@ def test_nonlinear_closed_loop_map_decays_at_the_linearised_rate(reference_spec)
     assert rate == pytest.approx(conds[0].details["rho_numeric"], rel=1e-4)
 
 
-def test_sampling_period_boundary(reference_spec, ref_loop):
+def test_sampling_period_boundary(reference_spec, reference_loop):
     """A period 0.1 % beyond the crossing is DISPROVED (command exit 1), 0.1 % below it PROVED."""
     nyq = 0.5 / 200
-    T_star, _ = largest_stable_period(ref_loop, 0, nyq)
+    T_star, _ = largest_stable_period(reference_loop, 0, nyq)
     assert 2.5e-4 < T_star < 1e-3
     for T, verdict in ((T_star * (1 + 1e-3), Verdict.DISPROVED), (T_star * (1 - 1e-3), Verdict.PROVED)):
         spec = replace_spec(reference_spec, controller__sample_period=T)

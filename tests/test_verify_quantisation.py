@@ -16,8 +16,7 @@ from flint import arb
 from mrm_codegen.backends.casadi import jacobian_function
 from mrm_codegen.simulate import run_closed_loop
 from mrm_codegen.simulate.metrics import steady_mask
-from mrm_codegen.verify.linearisation import _meas0, _ref0, build_loop, joint_blocks
-from mrm_codegen.verify.model import ControllerModel
+from mrm_codegen.verify.linearisation import _meas0, _ref0, joint_blocks
 from mrm_codegen.verify.peak_gain import TAIL_FRACTION, float_impulse_sums, peak_gains
 from mrm_codegen.verify.quantisation import (
     EncoderResponse,
@@ -40,9 +39,6 @@ def with_link_bits(spec, bits: int):
         s, link_bits=bits)))
 
 
-@pytest.fixture(scope="module")
-def ref_loop(reference_spec):
-    return build_loop(ControllerModel(reference_spec))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -88,53 +84,53 @@ def test_no_certificate_without_a_stable_loop(a: float) -> None:
 # the loop's B and the gains of the reference spec
 
 
-def test_measurement_jacobian_matches_an_independent_assembly(reference_spec, ref_loop) -> None:
+def test_measurement_jacobian_matches_an_independent_assembly(reference_spec, reference_model, reference_loop) -> None:
     """B = dz+/dw by AD through the loop equals the pieces assembled separately: the controller step's Jacobians
     w.r.t. its meas port (CasADi AD on the step alone) for the controller rows and u, and the ZOH's input column
     (the matrix exponential, SciPy) times du/dw for the plant rows. rel 1e-9: float evaluations of the same
     derivatives by different operation orders (entries up to ~1e4, roundings of 1e-16 relative)."""
     import scipy.linalg
 
-    model = ControllerModel(reference_spec)
+    model = reference_model
     n = reference_spec.n
     state_names = [s.name for s in model.port("state").signals]
     x_c = np.asarray(model.init_casadi.call([ca.DM(_meas0(reference_spec)), ca.DM(_ref0(reference_spec)),
-                                             ca.DM(ref_loop.params)])[0]).ravel()
-    ins = [x_c, _meas0(reference_spec), _ref0(reference_spec), ref_loop.params]
+                                             ca.DM(reference_loop.params)])[0]).ravel()
+    ins = [x_c, _meas0(reference_spec), _ref0(reference_spec), reference_loop.params]
 
     def jac(out: str) -> np.ndarray:
         return np.asarray(jacobian_function(model.step_casadi, out, "meas").call([ca.DM(a) for a in ins])[0])
 
     Sxm, Sum = jac("state_next"), jac("u")
     enc_cols = [c for i in range(n) for c in (3 * i, 3 * i + 1)]   # q_link, theta_motor per joint
-    B = ref_loop.measurement_jacobian_float()
-    nl = len([nm for nm in ref_loop.names if nm in state_names])
-    for k, nm in enumerate(ref_loop.names[:nl]):
+    B = reference_loop.measurement_jacobian_float()
+    nl = len([nm for nm in reference_loop.names if nm in state_names])
+    for k, nm in enumerate(reference_loop.names[:nl]):
         np.testing.assert_allclose(B[k], Sxm[state_names.index(nm), enc_cols], rtol=1e-9, atol=1e-12)
     for i in range(n):
         gear, Im, fb = (reference_spec.model.gear[i], reference_spec.model.motor_inertia[i],
                         reference_spec.plant.friction.fb[i])
-        m_eff = ref_loop.inertias[i] + Im * gear**2
+        m_eff = reference_loop.inertias[i] + Im * gear**2
         Ac = np.array([[0.0, 1.0, 0.0], [0.0, -gear * fb / m_eff, gear / m_eff], [0.0, 0.0, 0.0]])
-        Bd = scipy.linalg.expm(Ac * ref_loop.T)[:2, 2]
+        Bd = scipy.linalg.expm(Ac * reference_loop.T)[:2, 2]
         du = Sum[i, enc_cols]
         rows = [nl + 3 * i, nl + 3 * i + 1, nl + 3 * i + 2]
         np.testing.assert_allclose(B[rows[2]], du, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(B[rows[:2]], np.outer(Bd, du), rtol=1e-9, atol=1e-15)
 
 
-def test_reference_gain_is_reached_by_worst_case_sign_sequences(reference_spec, ref_loop) -> None:
+def test_reference_gain_is_reached_by_worst_case_sign_sequences(reference_spec, reference_loop) -> None:
     """The certified bound of u_1 from the link encoder against an independent computation: the float linear loop
     of the independent pieces driven by the worst-case floor-quantiser sequence w_(K-1-k) = -LSB where h_k < 0
     (else 0) reaches y_K = LSB * N_K, which must lie below the certified LSB * N (an upper bound of the whole
     sum) and within 2 TAIL_FRACTION of it (the certified tail is at most TAIL_FRACTION of the sum; K = 60000
     terms leave e^(-7.5) of the slowest mode 1 - alpha_e T)."""
-    A = ref_loop.jacobian_float()
-    B = ref_loop.measurement_jacobian_float()
-    b = joint_blocks(ref_loop)[0]
+    A = reference_loop.jacobian_float()
+    B = reference_loop.measurement_jacobian_float()
+    b = joint_blocks(reference_loop)[0]
     Ab, Bb = A[np.ix_(b, b)], B[np.ix_(b, [0, 1])]
-    row = b.index(ref_loop.names.index("j1_u_held"))
-    resp = encoder_responses(ref_loop)[0][0]
+    row = b.index(reference_loop.names.index("j1_u_held"))
+    resp = encoder_responses(reference_loop)[0][0]
     lq, _ = encoder_lsbs(reference_spec)
     K = 60000
     c = np.zeros(len(b))
@@ -185,12 +181,12 @@ def _steady_max_e(log) -> np.ndarray:
     return np.abs(log.e[m]).max(axis=0)
 
 
-def test_coarse_link_encoder_is_disproved_and_the_simulation_chatters(reference_spec, ref_loop) -> None:
+def test_coarse_link_encoder_is_disproved_and_the_simulation_chatters(reference_spec, reference_loop) -> None:
     """12 bits (LSB 1.5e-3 rad): the certified |u| bound exceeds u_max on both joints (DISPROVED, the remedy
     names the bits), and the simulated loop indeed spends a large share of its samples at +-u_max and loses the
     steady band, on the spec's seed and two 1-4 ulp perturbations (the loop is chaotic at the count level)."""
     spec = with_link_bits(reference_spec, 12)
-    conds = quantisation_conditions(spec, ref_loop)
+    conds = quantisation_conditions(spec, reference_loop)
     assert [c.verdict for c in conds] == [Verdict.DISPROVED, Verdict.DISPROVED]
     assert all(c.details["u_quantisation_lower_Nm"] > c.details["u_margin_Nm"] for c in conds)
     assert "link_bits >= " in conds[0].remedy
@@ -201,10 +197,10 @@ def test_coarse_link_encoder_is_disproved_and_the_simulation_chatters(reference_
         assert np.all(_steady_max_e(log) > 2e-3), (edit, _steady_max_e(log))
 
 
-def test_fine_link_encoder_is_proved_and_the_simulation_tracks(reference_spec, ref_loop) -> None:
+def test_fine_link_encoder_is_proved_and_the_simulation_tracks(reference_spec, reference_loop) -> None:
     """The shipped 19 bits: PROVED on both joints, and the run never touches u_max and stays inside the paper's
     steady |e| band 2e-3 rad after 1 s (no collision pulse before 2 s), on two seeds x two perturbations."""
-    conds = quantisation_conditions(reference_spec, ref_loop)
+    conds = quantisation_conditions(reference_spec, reference_loop)
     assert [c.verdict for c in conds] == [Verdict.PROVED, Verdict.PROVED]
     for seed, edit in perturbed_cases(1, seeds=(None, 7)):
         log = run_closed_loop(reference_spec, duration=2.0, seed=seed, edit_params=edit)

@@ -28,8 +28,8 @@ from mrm_codegen.verify.verdict import Verdict, lower, summarize, upper
 
 
 @pytest.fixture(scope="module")
-def model(reference_spec):
-    return ControllerModel(reference_spec)
+def model(reference_model):
+    return reference_model  # the session's (tests/conftest.py), shared with the other verify modules
 
 
 @pytest.fixture(scope="module")

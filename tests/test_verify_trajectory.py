@@ -22,8 +22,8 @@ T = 2.5e-4
 
 
 @pytest.fixture(scope="module")
-def model(reference_spec):
-    return ControllerModel(reference_spec)
+def model(reference_model):
+    return reference_model  # the session's (tests/conftest.py), shared with the other verify modules
 
 
 def _t(duration: float) -> np.ndarray:
