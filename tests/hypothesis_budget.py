@@ -17,9 +17,14 @@ from hypothesis import settings
 CI_EXAMPLES = 100  # the ci profile's max_examples (Hypothesis's default, what an unsettled test ran before)
 
 
+def scaled(count: int, profile: settings) -> int:
+    """The examples a test with ``count`` under ``ci`` runs under ``profile``: the same share of its
+    ``max_examples``, rounded up (every test runs at least one generated example)."""
+    return max(1, math.ceil(count * profile.max_examples / CI_EXAMPLES))
+
+
 def ci_examples(count: int, **kwargs: Any) -> settings:
-    """Settings that run ``count`` examples under ``ci`` and the same share of the active profile's
-    ``max_examples`` under another (rounded up: every test runs at least one generated example). ``kwargs`` are
-    the other settings a test needs for a reason of its own (a health check, no example database)."""
-    share = settings.default.max_examples / CI_EXAMPLES
-    return settings(max_examples=max(1, math.ceil(count * share)), **kwargs)
+    """Settings that run ``count`` examples under ``ci`` and ``scaled(count, ·)`` under the active profile.
+    ``kwargs`` are the other settings a test needs for a reason of its own (a health check, no example
+    database)."""
+    return settings(max_examples=scaled(count, settings.default), **kwargs)
