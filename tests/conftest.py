@@ -21,6 +21,7 @@ from mrm_codegen.symbolic.controller import build_step
 from mrm_codegen.symbolic.ir import Function
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
+from mrm_codegen.validation import load_valid_spec
 from mrm_codegen.verify.linearisation import LoopModel, build_loop
 from mrm_codegen.verify.model import ControllerModel
 
@@ -88,6 +89,15 @@ def reference_functions() -> Mapping[str, Function]:
     """The shipped spec's controller functions by name (init, step, the components), read-only."""
     step, init, comps = build_functions(load_spec(None))
     return MappingProxyType({f.name: f for f in (init, step, *comps)})
+
+
+@pytest.fixture(scope="session")
+def shipped_recording():
+    """The first 1000 controller samples of the shipped spec's closed loop (``record_controller_inputs``: meas,
+    ref, state and u per sample, read-only), the inputs both firmware modules replay under QEMU."""
+    from mrm_codegen.simulate.record import record_controller_inputs  # the closed loop: only when asked for
+
+    return record_controller_inputs(load_valid_spec(None), 1000)
 
 
 @pytest.fixture(scope="session")

@@ -18,7 +18,6 @@ from firmware_cases import CDIR, M4F, ROOT, manifest_budget, require, violations
 from mrm_codegen.backends import cross, resources, toolchain
 from mrm_codegen.backends.c.firmware import ideal_tracking_inputs
 from mrm_codegen.pipeline.build import build_functions
-from mrm_codegen.simulate.record import record_controller_inputs
 from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec
 
@@ -29,7 +28,7 @@ LIB, PREFIX = "mrm_aci_f32", "mrm_f32_"
 
 
 @pytest.fixture(scope="module")
-def case(tmp_path_factory, kernels_build):
+def case(tmp_path_factory, kernels_build, shipped_recording):
     require("arm-none-eabi-gcc", "qemu-system-arm")
     spec = load_valid_spec(None)
     step, init, _ = build_functions(spec)
@@ -42,7 +41,8 @@ def case(tmp_path_factory, kernels_build):
     sizes = {name: step.port(name).size for name in ("state", "u", "diag")}
     elfs = {math: cross.build_firmware(M4F, cdir, LIB, PREFIX, tmp_path_factory.mktemp(f"fw-{math}"))
             for math, cdir in (("kernels", kdir), ("libm", CDIR))}
-    rec = record_controller_inputs(spec, STEPS)
+    rec = shipped_recording  # record_controller_inputs(spec, STEPS), tests/conftest.py
+    assert rec.meas.shape[0] == STEPS
     run = cross.run_firmware(M4F, elfs["kernels"], sizes, rec.meas, rec.ref, rec.state)
     ksrc = {f"{LIB}{s}": (kdir / f"{LIB}{s}").read_text() for s in (".c", ".h")}
     dsrc = {f"mrm_aci{s}": (CDIR / f"mrm_aci{s}").read_text() for s in (".c", ".h")}

@@ -25,7 +25,6 @@ from firmware_cases import CDIR, M4F, ROOT, manifest_budget, require, violations
 
 from mrm_codegen.backends import cross, toolchain
 from mrm_codegen.pipeline.build import build_functions
-from mrm_codegen.simulate.record import record_controller_inputs
 from mrm_codegen.symbolic.parameters import param_values
 from mrm_codegen.validation import load_valid_spec
 
@@ -40,11 +39,11 @@ def budget(fn: str, port: str, precision: str) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def case(tmp_path_factory):
+def case(tmp_path_factory, shipped_recording):
     require("arm-none-eabi-gcc", "qemu-system-arm")
     spec = load_valid_spec(None)
     step, init, _ = build_functions(spec)
-    rec = record_controller_inputs(spec, STEPS)
+    rec = shipped_recording  # record_controller_inputs(spec, STEPS), tests/conftest.py
     elf = cross.build_firmware(M4F, CDIR, "mrm_aci_f32", "mrm_f32_", tmp_path_factory.mktemp("fw"))
     sizes = {name: step.port(name).size for name in ("state", "u", "diag")}
     run = cross.run_firmware(M4F, elf, sizes, rec.meas, rec.ref, rec.state)
