@@ -2,21 +2,39 @@
 
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Mapping
-from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
 import pytest
+from hypothesis import settings
+from hypothesis_budget import CI_EXAMPLES
+from tests_paths import SPECS
 
+from mrm_codegen.backends.casadi import to_casadi
 from mrm_codegen.generate import build_files
+from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec, shipped_spec_path
+from mrm_codegen.symbolic.controller import build_step
+from mrm_codegen.symbolic.ir import Function
 from mrm_codegen.symbolic.layout import Structure
 from mrm_codegen.symbolic.parameters import param_values
+from mrm_codegen.validation import load_valid_spec
+from mrm_codegen.verify.linearisation import LoopModel, build_loop
+from mrm_codegen.verify.model import ControllerModel
 
-ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "specs"
+# Hypothesis profiles (docs/testing.md), chosen by MRM_HYPOTHESIS_PROFILE (or Hypothesis's own
+# --hypothesis-profile). A test with a count of its own states it under ci (hypothesis_budget.ci_examples) and runs the
+# same share of the others. No deadline in any: every test that set anything had turned it off, since a
+# wall-clock limit per example fails at random on a loaded machine, which says nothing about the code.
+settings.register_profile("ci", max_examples=CI_EXAMPLES, deadline=None, print_blob=True)
+# The quick tier: a tenth of the examples, so a change of the math is seen in minutes, not proved thorough.
+settings.register_profile("quick", max_examples=CI_EXAMPLES // 10, deadline=None)
+# A deeper search of the module being changed (ten times ci's; run it one module at a time).
+settings.register_profile("dev", max_examples=CI_EXAMPLES * 10, deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("MRM_HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture(scope="session")
@@ -37,6 +55,49 @@ def reference_structure(reference_spec):
 @pytest.fixture(scope="session")
 def reference_params(reference_spec):
     return np.array(param_values(reference_spec))
+
+
+@pytest.fixture(scope="session")
+def reference_step(reference_structure) -> Function:
+    """The shipped spec's step IR from the symbolic builder itself (``build_step``, not the pipeline's cache),
+    for the modules that check the builder's output against CasADi, mpmath and ball arithmetic."""
+    return build_step(reference_structure)
+
+
+@pytest.fixture(scope="session")
+def reference_step_casadi(reference_step):
+    """``to_casadi`` of ``reference_step`` (a CasADi Function: called, never changed)."""
+    return to_casadi(reference_step)
+
+
+@pytest.fixture(scope="session")
+def reference_model(reference_spec) -> ControllerModel:
+    """verify's view of the shipped spec (its CasADi step and init are converted on first use, then kept): one per
+    worker for the verify modules that each built their own."""
+    return ControllerModel(reference_spec)
+
+
+@pytest.fixture(scope="session")
+def reference_loop(reference_model) -> LoopModel:
+    """The shipped spec's sampled-data loop (verify/linearisation.py), read by the loop and the quantisation
+    modules; no test changes it (a LoopModel is read through its methods)."""
+    return build_loop(reference_model)
+
+
+@pytest.fixture(scope="session")
+def reference_functions() -> Mapping[str, Function]:
+    """The shipped spec's controller functions by name (init, step, the components), read-only."""
+    step, init, comps = build_functions(load_spec(None))
+    return MappingProxyType({f.name: f for f in (init, step, *comps)})
+
+
+@pytest.fixture(scope="session")
+def shipped_recording():
+    """The first 1000 controller samples of the shipped spec's closed loop (``record_controller_inputs``: meas,
+    ref, state and u per sample, read-only), the inputs both firmware modules replay under QEMU."""
+    from mrm_codegen.simulate.record import record_controller_inputs  # the closed loop: only when asked for
+
+    return record_controller_inputs(load_valid_spec(None), 1000)
 
 
 @pytest.fixture(scope="session")

@@ -12,15 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_paths import ROOT
 
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
-from mrm_codegen.pipeline.build import build_functions
 from mrm_codegen.spec import load_spec
 from mrm_codegen.symbolic.parameters import param_values
 
 pytestmark = [pytest.mark.compile]
 
-ROOT = Path(__file__).resolve().parents[1]
 CDIR = ROOT / "generated" / "c"
 STRICT = "-std=c99 -O2 -Wall -Wextra -Wpedantic -Werror"
 needs_cmake = pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not installed")
@@ -95,9 +94,8 @@ def _expected_consumer_output(fns) -> str:
 
 
 @pytest.fixture(scope="module")
-def fns():
-    step, init, comps = build_functions(load_spec(None))
-    return {f.name: f for f in (init, step, *comps)}
+def fns(reference_functions):
+    return reference_functions  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")

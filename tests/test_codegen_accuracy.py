@@ -17,12 +17,13 @@ from __future__ import annotations
 import json
 import re
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as hst
+from hypothesis_budget import ci_examples
+from tests_paths import ROOT
 
 from mrm_codegen.backends import accuracy as acc
 from mrm_codegen.backends.toolchain import GeneratedC, compile_shared
@@ -35,7 +36,6 @@ from mrm_codegen.symbolic.parameters import param_values
 
 pytestmark = [pytest.mark.compile]
 
-ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 
@@ -49,11 +49,13 @@ def ctx(tmp_path_factory) -> Ctx:
     spec = load_spec(None)
     step, init, comps = build_functions(spec)
     fns = {f.name: f for f in (init, step, *comps)}
+    # test_mutation_smoke's mutants (one throwaway library per literal of the step) get a cache of their own,
+    # kept out of the shared one; the committed libraries below go to the shared cache like every other test's
     cache = tmp_path_factory.mktemp("cc")
     c = {}
     for prec, base, extra in (("double", "mrm_aci", []), ("single", "mrm_aci_f32", ["-Wdouble-promotion"])):
         src = {f"{base}.c": (GEN / "c" / f"{base}.c").read_text(), f"{base}.h": (GEN / "c" / f"{base}.h").read_text()}
-        lib = compile_shared(src, base, flags=STRICT + extra, cache_dir=cache)
+        lib = compile_shared(src, base, flags=STRICT + extra)
         c[prec] = GeneratedC(lib, list(fns.values()), prec, "mrm_" if prec == "double" else "mrm_f32_")
     mod = types.ModuleType("mrm_aci_generated")
     np_path = GEN / "numpy" / "mrm_aci.py"
@@ -105,8 +107,10 @@ def test_every_function_is_tested(ctx):
 def test_double_c_numpy_sympy_against_oracle(ctx, name):
     fn = ctx.fns[name]
 
-    @settings(max_examples=25 if name == "step" else 15, deadline=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    # each example runs the function in C, NumPy, SymPy and 50-digit mpmath; the closure reads the module's ctx
+    # (function_scoped_fixture) and a draw of the whole step's inputs is slow to generate (too_slow)
+    @ci_examples(25 if name == "step" else 15,
+                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
     @given(draws=_draws(name), joint=hst.integers(0, _SPEC.n - 1))
     def check(draws, joint):
         x = _sample(ctx, name, draws, joint)
@@ -126,8 +130,8 @@ def test_single_c_against_oracle(ctx, name):
     input rounding (u32·|x| per input) and float32 rounding of every operation and literal."""
     fn = ctx.fns[name]
 
-    @settings(max_examples=15, deadline=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    # as above: C float and mpmath per example, a closure over ctx, slow draws
+    @ci_examples(15, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
     @given(draws=_draws(name), joint=hst.integers(0, _SPEC.n - 1))
     def check(draws, joint):
         x = _sample(ctx, name, draws, joint)
