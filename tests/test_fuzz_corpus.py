@@ -21,6 +21,8 @@ from pathlib import Path
 import pytest
 from tests_paths import ROOT
 
+from mrm_codegen.backends.toolchain import cache_root
+
 pytestmark = [pytest.mark.compile, pytest.mark.cli]
 
 FUZZ = ROOT / "fuzz"
@@ -44,20 +46,12 @@ def _sanitizers_work(tmp: Path) -> bool:
         return False
 
 
-def _cache_root() -> Path:
-    root = os.environ.get("MRM_CODEGEN_CACHE")
-    if root:
-        return Path(root)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "mrm-codegen"
-
-
 def build_driver(gen: Path) -> Path:
     """The sanitizer driver for the generated C in ``gen``, cached by a hash of every source."""
     h = hashlib.sha256(CC.encode())
     for p in sorted(FUZZ.glob("*.[ch]")) + [FUZZ / "Makefile"] + sorted(gen.glob("mrm_aci*.[ch]")):
         h.update(p.name.encode() + b"\0" + p.read_bytes())
-    target = _cache_root() / f"fuzz-driver-{h.hexdigest()[:20]}"
+    target = cache_root() / f"fuzz-driver-{h.hexdigest()[:20]}"  # in the tool's cache folder, as another file
     if target.exists():
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
