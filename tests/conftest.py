@@ -139,3 +139,21 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         return (not any(it.get_closest_marker("slow") for it in group), -len(group))
 
     items[:] = [it for group in sorted(modules.values(), key=first) for it in group]
+
+
+@pytest.fixture
+def fail_on_call(monkeypatch):
+    """``fail_on_call(owner, "name", n, exc)``: the n-th call of ``owner.name`` from now on raises ``exc`` (a
+    KeyboardInterrupt for a Ctrl-C at that moment, an OSError for a full disk); the others run it."""
+    def arm(owner: object, name: str, n: int, exc: BaseException) -> None:
+        real = getattr(owner, name)
+        calls = {"n": 0}
+
+        def failing(*a, **k):
+            calls["n"] += 1
+            if calls["n"] == n:
+                raise exc
+            return real(*a, **k)
+
+        monkeypatch.setattr(owner, name, failing)
+    return arm

@@ -158,20 +158,11 @@ def test_unwritable_or_unsafe_out_exits_2_and_leaves_nothing(tmp_path, case):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "mine"]
 
 
-def test_failure_while_writing_keeps_previous_output(tmp_path, monkeypatch):
+def test_failure_while_writing_keeps_previous_output(tmp_path, monkeypatch, fail_on_call):
     out = tmp_path / "gen"
     assert main(["generate", "--out", str(out), "--precision", "double"]) == 0
     before = _tree(out)
-    real = Path.write_bytes
-    calls = {"n": 0}
-
-    def flaky(self, data):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise OSError(28, "No space left on device")
-        return real(self, data)
-
-    monkeypatch.setattr(Path, "write_bytes", flaky)
+    fail_on_call(Path, "write_bytes", 3, OSError(28, "No space left on device"))
     with pytest.raises(UserError, match="No space left"):
         generate.run_generate(None, str(out), Options.parse("double", both=True))
     monkeypatch.undo()
@@ -179,21 +170,11 @@ def test_failure_while_writing_keeps_previous_output(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["gen"]  # no temporary folders left
 
 
-def test_interrupt_while_writing_keeps_previous_output(tmp_path, monkeypatch):
+def test_interrupt_while_writing_keeps_previous_output(tmp_path, monkeypatch, fail_on_call):
     out = tmp_path / "gen"
     assert main(["generate", "--out", str(out), "--precision", "double"]) == 0
     before = _tree(out)
-
-    real = os.replace
-    calls = {"n": 0}
-
-    def boom(*a, **k):  # the second rename (new output into place) is interrupted
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(os, "replace", boom)
+    fail_on_call(os, "replace", 2, KeyboardInterrupt())  # the second rename (new output into place)
     with pytest.raises(KeyboardInterrupt):
         generate.run_generate(None, str(out), Options.parse("double", both=True))
     monkeypatch.undo()

@@ -198,20 +198,11 @@ def test_foreign_file_in_a_nested_report_is_refused(nested, capsys):
 
 
 @pytest.mark.parametrize("step", [1, 2, 3])
-def test_interrupt_at_any_rename_keeps_the_previous_output(nested, tmp_path, monkeypatch, step):
+def test_interrupt_at_any_rename_keeps_the_previous_output(nested, tmp_path, monkeypatch, step, fail_on_call):
     """Ctrl-C at each rename of the swap (old away, nested report across, new in): the previous output,
     nested report included, is back and no temporary folder is left."""
     before = _tree(nested)
-    real = os.replace
-    calls = {"n": 0}
-
-    def interrupted(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == step:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(os, "replace", interrupted)
+    fail_on_call(os, "replace", step, KeyboardInterrupt())
     with pytest.raises(KeyboardInterrupt):
         run_verify(None, str(nested), checks=("constants",), quiet=True)
     monkeypatch.undo()

@@ -124,20 +124,11 @@ def test_a_study_beside_a_foreign_file_is_not_tunes(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("step", [1, 2, 3])
-def test_interrupt_at_any_rename_keeps_the_previous_folder_and_its_study(tune_out, monkeypatch, step):
+def test_interrupt_at_any_rename_keeps_the_previous_folder_and_its_study(tune_out, monkeypatch, step, fail_on_call):
     """Ctrl-C at each rename of the swap (old away, study across, new in): the previous folder, study
     included, is back and no temporary folder is left."""
     before = _tree(tune_out)
-    real = os.replace
-    calls = {"n": 0}
-
-    def interrupted(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == step:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(os, "replace", interrupted)
+    fail_on_call(os, "replace", step, KeyboardInterrupt())
     with pytest.raises(KeyboardInterrupt):
         _write(tune_out)
     monkeypatch.undo()
