@@ -371,7 +371,7 @@ def test_casadi_external_f32_is_the_float_library(fns):
 def test_casadi_external_f32_within_the_single_budget(fns):
     """Through casadi.external, float library minus double library stays within the manifest's budgets
     of each output signal (single plus double: the double library stands in for the exact value), on
-    the budget's own samples (generate.error_budgets' seed and order), where a sampled budget is the
+    the budget's own samples (pipeline.budgets.error_budgets' seed and order), where a sampled budget is the
     largest bound at exactly these points."""
     casadi = pytest.importorskip("casadi")
     import json
