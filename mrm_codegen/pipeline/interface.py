@@ -21,7 +21,7 @@ from functools import cached_property
 
 from mrm_codegen.backends.contract import CheckedParam
 from mrm_codegen.backends.degraded import DegradedRule
-from mrm_codegen.options import MathLib, Options, Precision
+from mrm_codegen.options import Options, Precision
 from mrm_codegen.pipeline import build, inputs
 from mrm_codegen.spec.schema import Spec
 from mrm_codegen.symbolic.ir import Function, Port
@@ -95,10 +95,10 @@ class Interface:
         """``[init, step, *components]``: the library's functions in its order."""
         return [self.init, self.step, *self.components]
 
-    def c_library(self, precision: Precision, banner: tuple[str, ...], math: MathLib | None = None) -> dict[str, str]:
-        """The C library of one precision (header and source text by file name)."""
+    def c_library(self, precision: Precision, banner: tuple[str, ...]) -> dict[str, str]:
+        """The C library of one precision (header and source text by file name), with the options' math."""
         return build.controller_library(self.structure, self.params.vector, precision, banner,
-                                        degraded=self.degraded, math=self.options.math if math is None else math)
+                                        degraded=self.degraded, math=self.options.math)
 
     def numpy_module(self, prefix: str, banner: tuple[str, ...]) -> str:
         """The NumPy module of the library functions, with the parameters' names and values."""
