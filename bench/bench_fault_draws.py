@@ -1,4 +1,4 @@
-"""The fault plan of tests/test_faults.py over many draws of the chaotic loop (docs/faults.md, "Robustness over
+"""The fault plan of tests/simulate/test_faults.py over many draws of the chaotic loop (docs/faults.md, "Robustness over
 rounding"): the shipped values and N seeded random draws, each 1-3 controller or plant parameters (w_c0, the
 RISE and critic gains, the friction model; the plant's friction, a link mass or inertia) moved by 1-4 ulp
 with np.nextafter and the fault seed 3 or 11, for the shipped degraded mode and for the rule before the holding
@@ -106,7 +106,8 @@ def main() -> int:
         return ", ".join("—" if not math.isfinite(x) else f"{x:.3g}" for x in v)
 
     n = len(draws)
-    lines = [START, f"The fault plan of `tests/test_faults.py` over {n} draws (the shipped values and {n - 1} seeded "
+    lines = [START, f"The fault plan of `tests/simulate/test_faults.py` over {n} draws (the shipped values and "
+             f"{n - 1} seeded "
              f"random draws of 1-3 parameters moved by 1-4 ulp, fault seeds 3 and 11; `python "
              f"bench/bench_fault_draws.py`), worst case per fault over the draws (joint 1, joint 2; — : not back "
              "in the band within T_rec):", "",

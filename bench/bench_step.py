@@ -357,7 +357,7 @@ def write_report(path: Path, res: dict, calls: dict, np_single: float, np_batch:
           f"generated / floor = {ours['ir'] / floor['ir']:.2f}. Time: generated / CasADi default = "
           f"{ours['ns_O2'] / cas['ns_O2']:.2f}, generated / floor = {ours['ns_O2'] / floor['ns_O2']:.2f}.", "",
           f"The floor is a loop doing only the step's elementary-function calls ({calls_txt}; the "
-          "schedule's count, which `tests/test_codegen_c.py` pins to the number of distinct calls in the "
+          "schedule's count, which `tests/backends/test_codegen_c.py` pins to the number of distinct calls in the "
           "IR) on representative arguments.", ""]
     L += kernels
     L += _prepared_section(res, cas)

@@ -166,7 +166,7 @@ def kernels_section(res: dict, f32: dict[str, dict], m4f: dict[str, dict], calls
           "the filters), the loads of 227 inputs and 98 stores, about 30 reciprocals of parameters and the "
           "2 atan (the last two a `prepare` step's).",
           "- **Proposal (not done): make `--math kernels` the default.** Every budget of its manifest is at most "
-          "the libm one (tests/test_math_kernels_library.py), every kernel's error bound is proven, and it is "
+          "the libm one (tests/backends/test_math_kernels_library.py), every kernel's error bound is proven, and it is "
           "faster on every target measured here (host double and float32, the M4F). What the switch would "
           "change: `generated/` and its manifest (regenerated); the Frama-C Eva analysis and the fuzz campaign "
           "to re-run on the kernels' C (type punning through unions, the libm path beyond fl(pi/2)); the "

@@ -9,7 +9,7 @@ Each session is ``fuzz/build/mrm_fuzz_libfuzzer -runs=RUNS -seed=K`` over a scra
 session to session (``fuzz/build/campaign-corpus``) and the seed corpus ``fuzz/corpus/`` (read only);
 the harness prints its step counters when libFuzzer exits (``fuzz_target.c``). ``--write`` records the
 result in ``docs/fuzz/campaign.json`` (with the sha256 of the fuzzed C and of the harness, so
-``tests/test_fuzz_campaign.py`` fails when either changed after the last campaign) and its section of
+``tests/backends/test_fuzz_campaign.py`` fails when either changed after the last campaign) and its section of
 ``docs/reliability.md``. A finding stops the campaign; its input is in ``fuzz/build/artifacts/`` and the
 record says so (exit status 1).
 """
@@ -151,7 +151,7 @@ Degraded-mode torques checked against the header's rule on a non-OK status: hold
 {_n(d['ramp'])}, holding torque {_n(d['holding'])}, safe state {_n(d['safe'])}, corrupted struct (u = 0)
 {_n(d['corrupted_struct'])}; holding-torque filter steps checked after OK steps
 {_n(d['holding_updates'])}.{prep} The record
-(`docs/fuzz/campaign.json`) holds the sha256 of the fuzzed C and of the harness; `tests/test_fuzz_campaign.py`
+(`docs/fuzz/campaign.json`) holds the sha256 of the fuzzed C and of the harness; `tests/backends/test_fuzz_campaign.py`
 fails when either changed after it. Reproduce: `{rec['command']}` (stops at
 {_n(rec['target_steps_per_precision'])} steps per precision; `--render` rewrites this section from the record).
 {END}"""

@@ -142,7 +142,7 @@ def markdown(res: Result) -> str:
         f"`cppcheck {' '.join(GENERAL)} mrm_aci.c mrm_aci_f32.c main.c`: "
         f"**{sev.get('error', 0)} errors**, {sev.get('warning', 0)} warnings, {sev.get('style', 0)} style, "
         f"{sev.get('performance', 0)} performance, {sev.get('portability', 0)} portability findings "
-        f"({res.seconds_general:.1f} s). `tests/test_cppcheck.py` fails on any error or warning.",
+        f"({res.seconds_general:.1f} s). `tests/backends/test_cppcheck.py` fails on any error or warning.",
         "",
     ]
     if res.general:
@@ -166,7 +166,8 @@ def markdown(res: Result) -> str:
         topic, why = RULES.get(r, ("(not classified)", "to be reviewed"))
         counts = " | ".join(str(by_rule[r].get(f, 0)) for f in files)
         L.append(f"| {r} | {topic} | {counts} | {sum(by_rule[r].values())} | {', '.join(where[r])} | {why} |")
-    L += ["", "Reproduce: `python fuzz/cppcheck_report.py --write` (this page), `pytest tests/test_cppcheck.py`.", ""]
+    L += ["", "Reproduce: `python fuzz/cppcheck_report.py --write` (this page), "
+          "`pytest tests/backends/test_cppcheck.py`.", ""]
     return "\n".join(L)
 
 

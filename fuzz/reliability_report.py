@@ -98,7 +98,7 @@ def section() -> str:
          "Source: `mrm_codegen/backends/contract.py`; the same table (with this spec's numbers) is in the "
          "header comment of `generated/c/mrm_aci.h` and `mrm_aci_f32.h`. Per joint i, SI units.", "",
          *table, "",
-         "Rules (all checked by `tests/test_reliability_contract.py` and by the fuzz harness):", "",
+         "Rules (all checked by `tests/backends/test_reliability_contract.py` and by the fuzz harness):", "",
          "- **In range**, with the spec's parameters, from `mrm_aci_init`: `MRM_OK` at every step, every output and "
          "the next state finite, `|u_i| <= u_max_i`, and `u_i` is exactly the saturation (71) of `u_unsat` "
          "(tested on 10^5-step random in-range sequences under sanitizers, 10^4 in the ctypes tests, and "
@@ -127,7 +127,7 @@ def section() -> str:
         for prec, cells in per.items():
             L.append(f"| `{name}` | {prec} | " + " | ".join(cells) + " |")
     L += ["", "Reproduce: `python fuzz/reliability_report.py --write` (this section), "
-          "`pytest tests/test_reliability_contract.py`.", END]
+          "`pytest tests/backends/test_reliability_contract.py`.", END]
     return "\n".join(L)
 
 

@@ -1,4 +1,4 @@
-"""The arms of the verify/simulate agreement test (tests/test_verify_simulate_agreement.py): the shipped specs,
+"""The arms of the verify/simulate agreement test (tests/verify/test_verify_simulate_agreement.py): the shipped specs,
 seeded coarse-encoder, slow-sample and high-gain variants of the reference, the 6-joint UR5 example and a 5-joint
 arm (the UR5 with its last joint fixed: the first five joints of the example spec)."""
 
@@ -79,7 +79,7 @@ def _tracks(spec, edit) -> tuple[bool, str]:
 
 
 def check_agreement(name: str, path: Path, n_perturbations: int = 2) -> None:
-    """The claim of tests/test_verify_simulate_agreement.py on one arm (its docstring)."""
+    """The claim of tests/verify/test_verify_simulate_agreement.py on one arm (its docstring)."""
     spec = load_valid_spec(str(path))
     result = verify_spec(spec, path, checks=("loop", "constants"))
     required = [c for c in result.conditions if c.required and not c.id.startswith(("T1a", "T1b"))]

@@ -4,7 +4,7 @@ a serial arm of n revolute joints in a vertical plane (docs/plant.md §2).
 All joint axes are parallel and horizontal; q_i is the angle of link i relative to link i−1, q_1 from
 the horizontal. The model is derived here by Lagrange's equations from the link kinematics, so M, C q̇
 and G are never typed in: M = ∂²T/∂q̇², C q̇ from the Christoffel symbols of M, G = ∂V/∂q. For n = 2 it
-reduces to the closed form of docs/plant.md §2 (checked by ``tests/test_plant_dynamics.py``).
+reduces to the closed form of docs/plant.md §2 (checked by ``tests/plant/test_plant_dynamics.py``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Arms for tests/test_plant_spatial.py, built once as a :class:`SpatialArm` and once as a Pinocchio Model.
+"""Arms for tests/plant/test_plant_spatial.py, built once as a :class:`SpatialArm` and once as a Pinocchio Model.
 
 Pinocchio (PyPI ``pin``, a test dependency) is the independent check: its Model is built here directly from the
 same numbers (joint placement, axis, mass, centre of mass, inertia about it), or read by its own URDF parser

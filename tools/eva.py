@@ -17,7 +17,7 @@ none of these can occur for any input in it (modulo the libm models of ``LIBM_MO
 The runs with ``S`` = the largest finite number (``--beyond``, on by default) show what the contract's
 "any finite state" admits beyond the box: their alarms are the overflows the flat API turns into
 ``ERR_RESULT`` (docs/reliability.md explains each). The record holds the sha256 of each analysed file,
-so ``tests/test_eva.py`` fails when generated/ changed after the last recorded run.
+so ``tests/backends/test_eva.py`` fails when generated/ changed after the last recorded run.
 
 A maintenance tool of the repository, not part of the installed package (it needs ``frama-c``:
 Debian ``frama-c-base``).

@@ -7,7 +7,7 @@ and the float32 library generated with `--math kernels` on the M4F against it (i
 
 Needs arm-none-eabi-gcc, newlib and qemu-system-arm (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi
 qemu-system-arm); about two minutes. The section records the sha256 prefixes of the sources it measured,
-and tests/test_firmware_resources.py fails when they differ from the committed generated/c.
+and tests/backends/test_firmware_resources.py fails when they differ from the committed generated/c.
 """
 
 from __future__ import annotations
@@ -129,7 +129,7 @@ def section() -> str:
               f"`mrm_codegen/backends/resources.py` `m4_cycles`, the Cortex-M4 TRM timings with zero wait "
               f"states; flash wait states without a cache hit would add more).",
               f"- libm functions the float32 library calls: {', '.join(f'`{f}`' for f in r0['libm'])} (the "
-              f"float forms only; tests/test_firmware_no_double.py).", ""]
+              f"float forms only; tests/backends/test_firmware_no_double.py).", ""]
     kmean, nmean = rk["step"]["instructions_mean"], r0["step"]["instructions_mean"]
     ratio, goal = kmean / nmean, GOALS["kernels"] * nmean
     top = ", ".join(f"`{k}` {v:,.0f}" for k, v in list(rk["by_function"].items())[:8])

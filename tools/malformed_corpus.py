@@ -6,7 +6,7 @@
 
 A case passes when ``mrm-codegen`` exits with 2, writes nothing to stdout, writes exactly one line to
 stderr, that line names the expected field path (``: <path> = ``) or CLI option and shows the
-expected text, and it holds no traceback. ``tests/test_spec_validation.py`` checks the same contract
+expected text, and it holds no traceback. ``tests/spec/test_spec_validation.py`` checks the same contract
 (also through ``generate --out``, and a few cases in a subprocess).
 
 A maintenance tool of the repository, not part of the installed package: the corpus
@@ -214,12 +214,12 @@ def report() -> str:
         "",
         "Contract: exit code 2, nothing on stdout, exactly one line on stderr that names the field path",
         "(`: <path> = <value>: expected <what>`) or the CLI option, no traceback. The spec is validated before",
-        "anything runs, so `generate --out DIR` leaves DIR untouched (checked by `tests/test_spec_validation.py`,",
+        "anything runs, so `generate --out DIR` leaves DIR untouched (checked by `tests/spec/test_spec_validation.py`,",
         "which also runs every case through `generate` once `mrm_codegen.generate` exists, a few in a",
         "subprocess, and Hypothesis mutations of both shipped specs).",
         "",
         "Reproduce: `python tools/malformed_corpus.py` (this table), "
-        "`pytest tests/test_spec_validation.py` (the full contract).",
+        "`pytest tests/spec/test_spec_validation.py` (the full contract).",
         "",
         f"**Spec corpus** (`tests/malformed_specs/`, {len(specs)} files, one defect each): "
         f"{ok_specs}/{len(specs)} pass.",

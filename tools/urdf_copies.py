@@ -9,7 +9,7 @@ order. What it drops: <visual>, <collision> (meshes are not redistributed here a
 fixed at their zero position: the arm has 7 joint modules, and the loader refuses prismatic and mimic joints
 (docs/spec.md). Both changes are stated in the copy's header, as Apache-2.0 (the Panda's licence) asks.
 The provenance (package version, original path and sha256) is in examples/urdf/PROVENANCE.md; a test
-(tests/test_spec_urdf.py) checks the copies against the originals through Pinocchio.
+(tests/spec/test_spec_urdf.py) checks the copies against the originals through Pinocchio.
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@
  * Elsewhere the math is guarded in the generated code: the tan argument of (13) is clamped (E9),
  * |u| <= u_max (71), the identifier weights are projected onto ||w|| <= W_bar (42, A6).
  *
- * Input contract (per joint i, SI; tests/test_reliability_contract.py and fuzz/ check it;
+ * Input contract (per joint i, SI; tests/backends/test_reliability_contract.py and fuzz/ check it;
  * docs/reliability.md has the details and the measured results):
  *   input              physical range                    this spec
  *   meas.q_link        |q_link| <= 2 pi                  |x| <= 6.283 rad

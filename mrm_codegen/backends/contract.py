@@ -2,7 +2,7 @@
 
 One source for the contract table in the generated header (:func:`header_lines`, called by the C
 backend), in ``docs/reliability.md`` (:func:`markdown_table`), for the ctypes tests
-(``tests/test_reliability_contract.py``) and for the fuzz harness tables (``fuzz/gen_tables.py``).
+(``tests/backends/test_reliability_contract.py``) and for the fuzz harness tables (``fuzz/gen_tables.py``).
 
 Each measurement and reference element has a *physical range*, a symmetric interval ``|x| <= bound``
 where ``bound = scale`` or ``scale * <one joint parameter>`` (the motor-side encoder angle scales with
@@ -99,7 +99,7 @@ def bounds(names: Sequence[str], values: Sequence[float], port: str, n_joints: i
 #: Run-time range of every divisor and guard parameter, [2^-40, 2^40] (about 9.1e-13 .. 1.1e12).
 #: Every parameter-only denominator of the step is a product of at most three such parameters (or
 #: 1 + such a product), so it stays a normal float32 number and its reciprocal is finite
-#: (tests/test_parameter_guards.py checks this on the IR). Each parameter being merely > 0 is not
+#: (tests/spec/test_parameter_guards.py checks this on the IR). Each parameter being merely > 0 is not
 #: enough: gear = I_m = 1e200 underflows B_i = 1/(I_m gear) to 0 and 1/B_i divides by zero.
 DIVISOR_RANGE = (2.0**-40, 2.0**40)
 
@@ -146,7 +146,7 @@ def header_lines(names: Sequence[str], values: Sequence[float], n_joints: int, p
     """The contract as C comment lines (`` * ...``), with this spec's bounds."""
     P = prefix.upper()
     L = [
-        " * Input contract (per joint i, SI; tests/test_reliability_contract.py and fuzz/ check it;",
+        " * Input contract (per joint i, SI; tests/backends/test_reliability_contract.py and fuzz/ check it;",
         " * docs/reliability.md has the details and the measured results):",
         " *   input              physical range                    this spec",
     ]

@@ -27,7 +27,7 @@ class KernelParams:
     fast: float     # |x| <= fast: k in the shifter's range and every result normal with e inside the table trick
 
 
-#: the two kernels; the thresholds are checked against mpmath in tests/test_exp_kernel.py
+#: the two kernels; the thresholds are checked against mpmath in tests/backends/test_exp_kernel.py
 KERNEL = {"double": KernelParams(53, 6, 32, float.fromhex("0x1.62e42fefa39efp+9"),
                                  float.fromhex("-0x1.74910d52d3051p+9"), 707.0),
           "single": KernelParams(24, 3, 9, float.fromhex("0x1.62e42ep+6"), float.fromhex("-0x1.9fe368p+6"), 86.0)}

@@ -28,7 +28,8 @@ def _ident(sym: sp.Symbol) -> str:
 
 def python_source(fn: Function) -> str:
     """The function's Python text: the walk of :func:`~mrm_codegen.symbolic.interpret.walk`, each
-    expression printed by SymPy's NumPy printer (checked against the IR operator set by tests/test_ir_closed.py)."""
+    expression printed by SymPy's NumPy printer (checked against the IR operator set by
+    tests/symbolic/test_ir_closed.py)."""
     printer = NumPyPrinter({"fully_qualified_modules": True, "allow_unknown_functions": False})
     names = {s: sp.Symbol(_ident(s)) for s in fn.input_symbols()}
     names.update({a.target: sp.Symbol(_ident(a.target)) for a in fn.body})

@@ -37,7 +37,7 @@ class TanParams:
     tiny_log2: int  # a < 2^tiny_log2: tan(x) = x
 
 
-#: the two kernels: the smallest degrees whose truncation is below 0.05 u (checked by tests/test_tan_kernel.py)
+#: the two kernels: the smallest degrees whose truncation is below 0.05 u (checked by tests/backends/test_tan_kernel.py)
 KERNEL = {"double": TanParams(53, 8, 8, -27), "single": TanParams(24, 4, 5, -13)}
 
 

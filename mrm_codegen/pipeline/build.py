@@ -5,7 +5,7 @@ step and init it evaluates), ``validation`` (the parameters the generated ``chec
 fuzz tables all take the controller from here, so they build the same functions the same way, and a
 command builds them once: every builder is cached per controller structure, method and parameter
 declaration (:func:`mrm_codegen.symbolic.layout.joint_param_fields`, part of the key so that a declaration
-extended at run time, as ``tests/test_layout.py`` does, never meets functions built before it).
+extended at run time, as ``tests/symbolic/test_layout.py`` does, never meets functions built before it).
 
 | what | function | methods |
 |---|---|---|

@@ -76,7 +76,7 @@ def run_fault(s: Scenario, fault: Fault | None, mask: np.ndarray | None, log_eve
     """One run of the proposed controller with ``fault`` on the samples of ``mask`` (None: no fault).
     ``params``: the controller parameters the step is given at run time (default the scenario's, which are
     also the library's compiled defaults); other values run on the same compiled library, e.g. the
-    scenario's parameters moved by a few ulp (``tests/test_faults.py``)."""
+    scenario's parameters moved by a few ulp (``tests/simulate/test_faults.py``)."""
     if s.method != "proposed":
         raise ValueError("fault runs use the proposed controller (the generated library)")
     f = compiled_fault_loop(s.st, s.ps, library_defaults(s), precision)

@@ -6,7 +6,7 @@ The proposed controller is built exactly as ``mrm-codegen generate`` builds it, 
 library through ``mrm_f32_aci_init`` / ``mrm_f32_aci_step``) and the NumPy module of
 :func:`~mrm_codegen.pipeline.build.numpy_module` — but in memory, for the structure at hand (ablations,
 other specs). For the shipped reference spec the text equals ``generated/`` apart from the banner
-(``tests/test_simulate_generated.py`` checks it); the loop compiles it with the deterministic math
+(``tests/simulate/test_simulate_generated.py`` checks it); the loop compiles it with the deterministic math
 (:data:`~mrm_codegen.backends.c.harness.SIM_MATH`: the same text but for the elementary functions, which are kernels,
 checked by the same test). The baseline (not a generated product) goes through the same printers, function by
 function (:func:`~mrm_codegen.pipeline.build.controller_cores`). The loop around them is the C back end's

@@ -1,5 +1,5 @@
 """The controller's inputs per sample, recorded from the reference closed loop: the sequence the
-emulated target replays (tests/test_firmware_qemu.py, the resource report of docs/embedded.md)."""
+emulated target replays (tests/backends/test_firmware_qemu.py, the resource report of docs/embedded.md)."""
 
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ that, next to its statements, as ``READS`` (family → the parameters, by their 
 port's declaration :data:`~mrm_codegen.symbolic.layout.JOINT_PARAM_FIELDS`); this module collects them.
 
 The declarations are over :func:`tunable`, the per-joint parameters of the spec's ``[gains]`` and ``[cost]``
-tables. They are checked against verify's own evaluation by perturbation (tests/test_condition_dependence.py):
+tables. They are checked against verify's own evaluation by perturbation (tests/verify/test_condition_dependence.py):
 every parameter a family does not declare leaves each of its conditions bit-identical, and every one it
 declares moves one of them on the reference spec.
 """

@@ -8,12 +8,11 @@ with a truncation below 0.05 u there (alternating series: the first omitted term
 correctly rounded with mpmath and printed as exact hexadecimal literals, so the C text is byte-reproducible.
 
 Error: not proven like the exp and tan kernels; :data:`ERROR_ULP` is the a-priori estimate the tests assert
-(``tests/test_sim_kernels.py``, against mpmath). The result rounds last at HI + s with |s| <= 0.35 |HI + s| on the
-reduced branches (|atan t| <= 0.42 against atan a >= 0.41 at the break points) and s = the whole result on the
-direct one; t carries at most 3 roundings (2u relative after the quotient: a - c and 2a - 1 are exact) and the
-polynomial part (|t z P| <= 0.06 |t|) about 2 more: 0.5 ulp + 0.35 (3 u + 0.06 * 2 u) + LO's rounding, under
-1.7 ulp; the direct branch 0.5 ulp + 0.06 * 3 u. Hence 2 ulp.
-"""
+(``tests/simulate/test_sim_kernels.py``, against mpmath). The result rounds last at HI + s with |s| <= 0.35 |HI + s|
+on the reduced branches (|atan t| <= 0.42 against atan a >= 0.41 at the break points) and s = the whole result on
+the direct one; t carries at most 3 roundings (2u relative after the quotient: a - c and 2a - 1 are exact) and the
+polynomial part (|t z P| <= 0.06 |t|) about 2 more: 0.5 ulp + 0.35 (3 u + 0.06 * 2 u) + LO's rounding, under 1.7
+ulp; the direct branch 0.5 ulp + 0.06 * 3 u. Hence 2 ulp."""
 
 from __future__ import annotations
 

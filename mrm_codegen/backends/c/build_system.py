@@ -3,7 +3,7 @@ Makefile rules and CMake toolchain file (:mod:`.targets`).
 
 Every library name in them follows from the first precision generated (``lib<basename>.a``, the CMake
 package ``<basename>``): ``mrm_aci`` when the double library is there, ``mrm_aci_f32`` for a single-only
-output. docs/embedded.md's table of names is checked against these files (tests/test_library_names.py).
+output. docs/embedded.md's table of names is checked against these files (tests/generate/test_library_names.py).
 """
 
 from __future__ import annotations

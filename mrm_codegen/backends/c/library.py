@@ -45,7 +45,7 @@ OUTPUT_PORTS = ("u", "diag")
 
 #: the flat API's arguments by name, in the order of ``templates/library.h.in``'s prototypes (``out``: the
 #: output union, ``dg``: the degraded mode's state): callers bind by these names (``harness.py``), and
-#: ``tests/test_sim_harness.py`` checks the header's prototypes against them
+#: ``tests/backends/test_sim_harness.py`` checks the header's prototypes against them
 FLAT_API: dict[str, tuple[str, ...]] = {
     "aci_init": ("params", "meas", "ref", "state"),
     "aci_step": ("params", "state", "meas", "ref", "out"),

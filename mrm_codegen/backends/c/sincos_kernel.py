@@ -7,7 +7,7 @@ cos (``backends/tan_bound.py``, truncation below 0.05 u on |r| <= pi/4). The con
 mpmath and printed as exact hexadecimal literals, so the C text is byte-reproducible.
 
 Error: not proven like the exp and tan kernels; :data:`ERROR_ULP` is the a-priori estimate the tests assert
-(``tests/test_sim_kernels.py``, against mpmath): the reduction carries r = x - n pi/2 to about 2^-120 absolute
+(``tests/simulate/test_sim_kernels.py``, against mpmath): the reduction carries r = x - n pi/2 to about 2^-120 absolute
 (|n| < 2^20, the four parts' error 2^-152 n), far below u |r| for every double in range; sin r = hi + (hi z PS +
 lo (1 - z/2)) rounds last at hi + small (|small| <= 0.11 |hi|): 0.5 ulp plus the correction's few roundings
 (about 4 u) scaled by 0.11/sin(pi/4)/(pi/4) and the ulp's binade (up to 2 ulp per u): about 1 ulp, plus the

@@ -8,7 +8,7 @@ SMALL on 1 - 2/(exp(2a) + 1) with the exp kernel (``templates/tanh_kernel.c.in``
 rounded with mpmath (exact rationals from the Bernoulli numbers) and printed as exact hexadecimal literals.
 
 Error: not proven like the exp and tan kernels; :data:`ERROR_ULP` is the a-priori estimate the tests assert
-(``tests/test_sim_kernels.py``, against mpmath). Polynomial branch: a + a z P with |a z P| <= 0.1 a, the last
+(``tests/simulate/test_sim_kernels.py``, against mpmath). Polynomial branch: a + a z P with |a z P| <= 0.1 a, the last
 addition 0.5 ulp, the correction's roundings (about 3 u) scaled by 0.1: under 1 ulp. Exponential branch: e = exp(2a)
 within the exp kernel's 2.21 u, e + 1 and 2/(e + 1) one rounding each: y = 2/(e + 1) <= 0.49 within
 (2.21 e/(e + 1) + 2) u relative, so 1 - y (>= 0.51, ulp u there) within 0.49 (0.75 * 2.21 + 2) + 0.5 ulp ~ 2.3 ulp at

@@ -2,7 +2,7 @@
 
 The independent check: yourdfpy reads the file for the tool, Pinocchio's ``buildModelFromUrdf`` reads the original
 of example-robot-data for the test; the tool's ArmGeometry, turned into plant/spatial.py's dynamics, must give
-Pinocchio's M(q), bias C(q, q̇)q̇ + G(q) and G(q). Tolerance as in tests/test_plant_spatial.py:
+Pinocchio's M(q), bias C(q, q̇)q̇ + G(q) and G(q). Tolerance as in tests/plant/test_plant_spatial.py:
 |ours − Pinocchio|_max ≤ 1e-12 · max(|Pinocchio|_max, 1): both sides compute the same float64 quantity by different
 operation orders (a few hundred roundings of 2.2e-16; seen ≤ 1.5e-14 absolute on torques of ~50 Nm), while a
 misplaced fixed joint or an inertia left unrotated shows at 1e-3 or more; the floor 1 (Nm, kg·m²) keeps the bound

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from folder_cases import PREFLIGHT_S, _one_line, _tree
 from tests_paths import ROOT, SPECS
 
 from mrm_codegen import generate, output
@@ -31,36 +32,6 @@ ARGS = {"generate": ["--precision", "double"], "verify": [],
 #: a file each command lists in its record, and a folder where a user's build tree would go
 LISTED = {"generate": "c/main.c", "verify": "report.md", "simulate": "table2.md"}
 BUILD = {"generate": "c/build", "verify": "build", "simulate": "build"}
-#: the pre-flight runs before the spec is loaded: its cost is a few stats, a mkdir and hashing the old
-#: output (< 2 MB), milliseconds; the cheapest computation it must precede (generate) takes ~2.5 s
-PREFLIGHT_S = 1.0
-
-
-def _tree(folder: Path) -> dict[str, object]:
-    """Every entry under ``folder`` without following links: file bytes, link targets, folders."""
-    out: dict[str, object] = {}
-    for dirpath, dirnames, filenames in os.walk(folder):
-        for name in dirnames + filenames:
-            p = Path(dirpath) / name
-            rel = str(p.relative_to(folder))
-            if p.is_symlink():
-                out[rel] = ("link", os.readlink(p))
-            elif p.is_dir() or not p.is_file():  # a FIFO must not be read (it would block)
-                out[rel] = ("dir" if p.is_dir() else "special",)
-            else:
-                out[rel] = p.read_bytes()
-    return out
-
-
-def _one_line(err: str) -> str:
-    """The single visible stderr line (a progress bar's carriage-return frames are not lines)."""
-    lines = [ln.split("\r")[-1].strip() for ln in err.split("\n")]
-    lines = [ln for ln in lines if ln]
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    return lines[0]
-
-
 @pytest.fixture(scope="module")
 def previous(tmp_path_factory) -> dict[str, Path]:
     """A real earlier output of each command (the cheapest run)."""

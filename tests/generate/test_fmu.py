@@ -12,7 +12,7 @@
   number of samples is an fmi2Error (fmpy raises);
 * in closed loop: the FMU, stepped through fmpy's FMI 2.0 API, controls the reference plant in the Python
   loop (ideal sensors, collisions, friction mismatch) and the trajectory matches the same loop with the
-  generated NumPy controller to the tolerances of tests/test_closed_loop_impls.py (1e-6 Nm, 1e-9 rad: the
+  generated NumPy controller to the tolerances of tests/simulate/test_closed_loop_impls.py (1e-6 Nm, 1e-9 rad: the
   two evaluate the same operations up to rounding);
 * the wrapper compiles warning-free with ``-Wall -Wextra -Wpedantic -Werror`` under gcc and clang.
 """

@@ -13,7 +13,7 @@ from mrm_codegen.spec.loader import load_spec
 from mrm_codegen.tune import front, space
 from mrm_codegen.validation import load_valid_spec
 
-#: two gains of the CERTIFIABLE box of tests/test_tune_cli.py
+#: two gains of the CERTIFIABLE box of tests/tune/test_tune_cli.py
 TABLE = {"W_bar": [0.3, 0.6]}
 
 

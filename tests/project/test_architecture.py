@@ -173,7 +173,7 @@ def layer_of(unit: str, layers: tuple[tuple[str, ...], ...] = LAYERS) -> int:
     for k, units in enumerate(layers):
         if unit in units:
             return k
-    raise KeyError(f"mrm_codegen.{unit} is in no layer: add it to LAYERS in tests/test_architecture.py and to "
+    raise KeyError(f"mrm_codegen.{unit} is in no layer: add it to LAYERS in tests/project/test_architecture.py and to "
                    "docs/architecture.md")
 
 

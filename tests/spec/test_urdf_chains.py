@@ -6,7 +6,7 @@ its CRBA, RNEA and gravity of that model must be the tool's plant's M(q), C(q, q
 keeps the whole tree (the other arm, the legs, the head, the locked gripper) and its world frame is the root
 link's, so the comparison also checks what the tool leaves out (only what hangs from the fixed base) and its
 gravity direction when the base link is not the root (a locked torso joint tilts it). Tolerance as in
-tests/test_spec_urdf.py: 1e-12 relative with a floor of 1 (Nm, kg·m²), two float64 computations of one quantity
+tests/spec/test_spec_urdf.py: 1e-12 relative with a floor of 1 (Nm, kg·m²), two float64 computations of one quantity
 in different operation orders; a lock at another position shows at 1e-5 kg·m² or more
 (``test_the_lock_position_matters``).
 """

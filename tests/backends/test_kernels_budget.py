@@ -1,5 +1,5 @@
 """The `--math kernels` manifest's bounds hold over the input contract: the hunt of
-tests/test_float32_budget.py run on the kernels library against the kernels manifest's own (smaller)
+tests/backends/test_float32_budget.py run on the kernels library against the kernels manifest's own (smaller)
 bounds. The torque estimate (13) is where both kernels act at once: exp(-c_W |tau|) and the tan of the
 clamped torsion, up to its edge at the largest angles."""
 

@@ -94,7 +94,7 @@ def _tool_functions(spec) -> list[Function]:
 
 def test_every_function_the_tool_builds_passes(reference_spec, paper_spec):
     """Building is the check (Function.__post_init__); every interpretation switch is built by
-    tests/test_switches.py. Here: the operators they use are exactly the declared ones, none unused."""
+    tests/symbolic/test_switches.py. Here: the operators they use are exactly the declared ones, none unused."""
     used: set[str | None] = set()
     for spec in (reference_spec, paper_spec):
         for fn in _tool_functions(spec):
@@ -176,9 +176,9 @@ def test_each_printer_writes_every_declared_operator_with_its_own_call(printer):
 # --------------------------------------------------------------------------------------------------
 # the consumers agree on the real functions
 #
-# The controller's functions are compared already: tests/test_codegen_accuracy.py checks the C library,
+# The controller's functions are compared already: tests/backends/test_codegen_accuracy.py checks the C library,
 # the NumPy module and the Evaluator against the mp oracle within the first-order error bound, and
-# tests/test_to_casadi.py the CasADi translation against the Evaluator. Here: the plant's functions (the
+# tests/backends/test_to_casadi.py the CasADi translation against the Evaluator. Here: the plant's functions (the
 # operators sin, cos and floor live only there) through pyfunc, the Evaluator, CasADi and ball arithmetic.
 
 

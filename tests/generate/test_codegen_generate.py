@@ -184,7 +184,7 @@ def test_interrupt_while_writing_keeps_previous_output(tmp_path, monkeypatch, fa
 
 def test_regenerating_replaces_previous_output(tmp_path):
     """The earlier output is the tool's own: it is replaced as a whole (its float32 files go). A file the
-    tool did not write is refused instead (tests/test_output_folders.py)."""
+    tool did not write is refused instead (tests/cli/test_output_folders.py)."""
     out = tmp_path / "gen"
     assert main(["generate", "--out", str(out), "--precision", "both"]) == 0
     assert main(["generate", "--out", str(out), "--precision", "double"]) == 0

@@ -91,7 +91,7 @@ def spec_with_new_gain(monkeypatch, tmp_path):
     path.write_text(text)
     gains = dataclasses.make_dataclass(
         "Gains", [(NEW_GAIN, schema.PerJoint, schema.q("rate", "pos", per_joint=True, ref="test",
-                                                         doc="a new gain (tests/test_layout.py)"))],
+                                                         doc="a new gain (tests/symbolic/test_layout.py)"))],
         bases=(schema.Gains,), frozen=True, kw_only=True)
     monkeypatch.setattr(schema, "Gains", gains)
     schema._leaf_fields.cache_clear()

@@ -146,7 +146,7 @@ def test_generate_target_adds_only_its_files(m4f_measured):
     assert m["target"]["arch_flags"] == list(M4F.arch_flags)
     assert set(m["files"]) >= extra
     assert m["target"]["resources_status"] == "measured" and "resources_not_measured" not in m["target"]
-    r = m["target"]["resources"]["mrm_aci_f32"]  # tests/test_firmware_resources.py checks the measurements
+    r = m["target"]["resources"]["mrm_aci_f32"]  # tests/backends/test_firmware_resources.py checks the measurements
     assert set(m["target"]["resources"]) == {"mrm_aci_f32"}
     assert r["linked"]["flash_bytes"] > 0 and r["stack"]["step_bytes"] > 0 and r["step"]["instructions_max"] > 0
 

@@ -13,7 +13,7 @@ from mrm_codegen.validation import load_valid_spec
 
 SPECS = ("specs/reference.toml", "specs/paper.toml")
 DOC = ROOT / "docs" / "conditions.md"
-BEGIN, END = "<!-- p-player table: tests/test_p_player.py -->", "<!-- end p-player table -->"
+BEGIN, END = "<!-- p-player table: tests/symbolic/test_p_player.py -->", "<!-- end p-player table -->"
 
 
 def _joint_values(path: str):

@@ -1,5 +1,5 @@
-"""verify and simulate agree on the 6-joint UR5 example and a 5-joint arm (the UR5's first five joints, the
-issue's own case): the claim of tests/test_verify_simulate_agreement.py. Marked slow: verify's loop conditions (the
+"""verify and simulate agree on the 6-joint UR5 example and a 5-joint arm (the UR5's first five joints, the issue's
+own case): the claim of tests/verify/test_verify_simulate_agreement.py. Marked slow: verify's loop conditions (the
 largest stable T by bisection, per joint) take 40-75 s and a 2-s run 15-20 s per arm on one core; a module of its
 own, so that pytest-xdist's --dist loadfile runs it beside the 2-joint arms. One perturbation instead of two."""
 

@@ -1,6 +1,6 @@
 """The generated tan kernel (``generate --math kernels``) against its proven bound (docs/accuracy.md).
 
-Reference, as for the exp kernel (tests/test_exp_kernel.py): the bulk (>= 10^6 points per precision) is
+Reference, as for the exp kernel (tests/backends/test_exp_kernel.py): the bulk (>= 10^6 points per precision) is
 NumPy's ``tan`` in x86-64 long double (64-bit significand; glibc ``tanl`` within a few ulp of it, 2^-60 relative
 taken as its error and added to the tolerance, 2^-7 u of double), a subset and every edge against mpmath at
 40 digits, which also checks the long-double reference. The kernel is compiled into a shared library and

@@ -23,7 +23,7 @@ CITATION = re.compile(
 #: this file (it must spell the patterns), and the traceability test's optional cross-check of its equation
 #: roles against the notes file when that happens to sit next to the repository (skipped otherwise; a check,
 #: not a citation a reader is sent to)
-EXEMPT = {"tests/test_no_external_citations.py", "tests/test_traceability.py"}
+EXEMPT = {"tests/project/test_no_external_citations.py", "tests/project/test_traceability.py"}
 
 
 def _files() -> list[str]:

@@ -1,6 +1,6 @@
 """Every command accepts a URDF arm (issue 12, item 4) and says which arm it ran: `simulate` and `verify` of a
 URDF spec exit as for a planar one and record the URDF (the path as given and the sha256 of the bytes read) in
-their reports, as `generate` does in its manifest (tests/test_spec_urdf.py)."""
+their reports, as `generate` does in its manifest (tests/spec/test_spec_urdf.py)."""
 
 from __future__ import annotations
 

@@ -17,7 +17,8 @@ from tests_paths import ROOT
 pytestmark = [pytest.mark.slow, pytest.mark.cli]
 
 #: test files (and -k selections) that read repository files; none of them is this file (no recursion)
-SELECTION = (["tests/test_traceability.py", "tests/test_packaging.py", "tests/test_spec_validation.py"],
+SELECTION = (["tests/project/test_traceability.py", "tests/project/test_packaging.py",
+              "tests/spec/test_spec_validation.py"],
              "not mutation and not round_trip")
 
 

@@ -12,7 +12,7 @@ import warnings
 
 import optuna
 import pytest
-from test_output_folders import PREFLIGHT_S, _one_line, _tree
+from folder_cases import PREFLIGHT_S, _one_line, _tree
 from test_tune_front import TABLE, _Confirmed
 
 from mrm_codegen import output

@@ -517,7 +517,8 @@ COUPLED = {"controller.sample_period", "plant.dt", "controller.velocity_filter_h
            "reference.duration", "gains.gamma_p", "cost.R", "model.motor_inertia", "model.gear",
            "plant.collisions.amplitude", "plant.collisions.duration", "plant.collisions.gap",
            "robot.z_link", "robot.z_motor", "robot.n_joints",
-           # left out: planar specs here; a URDF names a file (tests/test_spec_urdf.py, tests/test_urdf_chains.py)
+           # left out: planar specs here; a URDF names a file (tests/spec/test_spec_urdf.py,
+           # tests/spec/test_urdf_chains.py)
            "robot.urdf", "robot.base_link", "robot.tip_link", "robot.locked"}
 
 

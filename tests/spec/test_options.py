@@ -114,7 +114,8 @@ def test_the_comparison_finder_can_fail():
 
 
 def test_the_options_module_imports_only_errors():
-    """It sits in its own layer just above ``errors`` (tests/test_architecture.py), so the back ends may see it."""
+    """It sits in its own layer just above ``errors`` (tests/project/test_architecture.py), so the back ends may
+    see it."""
     code = ("import sys, mrm_codegen.options; "
             "print(sorted(m for m in sys.modules if m.startswith('mrm_codegen')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)

@@ -254,7 +254,7 @@ def test_failed_run_leaves_previous_output(tmp_path):
 
 
 def test_no_progress_bar_into_a_pipe(tmp_path):
-    """stderr is a pipe here: no bar even without --quiet (tests/test_progress.py covers the terminal)."""
+    """stderr is a pipe here: no bar even without --quiet (tests/cli/test_progress.py covers the terminal)."""
     r = _cli("--out", str(tmp_path / "p"), "--duration", "0.5", "--method", "proposed")
     assert r.returncode == 0 and r.stderr == "" and "simulate: proposed" in r.stdout
     assert Path(tmp_path / "p" / "metrics.json").exists()

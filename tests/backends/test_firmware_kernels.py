@@ -2,7 +2,7 @@
 QEMU over the recorded closed-loop inputs, single precision only, within its manifest's budgets, and it
 executes fewer instructions per step than the same library with newlib's expf/tanf/fminf/fmaxf.
 
-Tolerances as in tests/test_firmware_qemu.py, from the budgets of the `--math kernels` manifest (b_s) and
+Tolerances as in tests/backends/test_firmware_qemu.py, from the budgets of the `--math kernels` manifest (b_s) and
 the double library's (b_d): replay |M4F - double| <= b_s + b_d, |M4F - host kernels float32| <= 2 b_s;
 free-running u within b_s of both.
 """
